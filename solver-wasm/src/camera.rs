@@ -1,0 +1,260 @@
+//! Pinhole camera in the OpenCV convention: x right, y down, z forward, pixel
+//! centres at integer coordinates.
+
+use nalgebra::{Vector2, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::error::SolveError;
+
+/// Pinhole intrinsics, all in pixels; `width` and `height` are the image size.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Intrinsics {
+    /// Focal length along x, px.
+    pub fx: f64,
+    /// Focal length along y, px.
+    pub fy: f64,
+    /// Principal point x, px.
+    pub cx: f64,
+    /// Principal point y, px.
+    pub cy: f64,
+    /// Image width, px.
+    pub width: u32,
+    /// Image height, px.
+    pub height: u32,
+}
+
+/// Default horizontal field of view, degrees.
+pub const DEFAULT_FOV_DEG: f64 = 45.0;
+
+impl Intrinsics {
+    /// Square pixels with focal length `focal` px and the principal point at
+    /// `(width / 2, height / 2)` (the project's and the released code's choice).
+    pub fn from_focal(width: u32, height: u32, focal: f64) -> Result<Self, SolveError> {
+        let k = Intrinsics {
+            fx: focal,
+            fy: focal,
+            cx: 0.5 * f64::from(width),
+            cy: 0.5 * f64::from(height),
+            width,
+            height,
+        };
+        k.validate()?;
+        Ok(k)
+    }
+
+    /// Square pixels from a horizontal field of view in degrees (0 < fov < 180):
+    /// `f = 0.5 * width / tan(fov / 2)`.
+    pub fn from_fov_deg(width: u32, height: u32, fov_deg: f64) -> Result<Self, SolveError> {
+        if !(fov_deg.is_finite() && fov_deg > 0.5 && fov_deg < 179.5) {
+            return Err(SolveError::InvalidIntrinsics(format!(
+                "horizontal field of view must be between 0.5 and 179.5 degrees, got {fov_deg}"
+            )));
+        }
+        let f = 0.5 * f64::from(width) / (0.5 * fov_deg.to_radians()).tan();
+        Self::from_focal(width, height, f)
+    }
+
+    /// Horizontal field of view, degrees.
+    pub fn fov_deg(&self) -> f64 {
+        2.0 * (0.5 * f64::from(self.width) / self.fx).atan().to_degrees()
+    }
+
+    /// Checks that the numbers describe a usable camera.
+    pub fn validate(&self) -> Result<(), SolveError> {
+        let bad = |m: String| Err(SolveError::InvalidIntrinsics(m));
+        if self.width == 0 || self.height == 0 {
+            return bad(format!("image size {}x{} is empty", self.width, self.height));
+        }
+        for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
+            if !v.is_finite() || v <= 0.0 {
+                return bad(format!("{name} must be a positive number of pixels, got {v}"));
+            }
+            // Below ~0.05 px per image width or above 1000 widths the camera is absurd.
+            let dim = f64::from(self.width.max(self.height));
+            if v < 0.05 * dim || v > 1000.0 * dim {
+                return bad(format!(
+                    "{name} = {v} px is implausible for a {}x{} image",
+                    self.width, self.height
+                ));
+            }
+        }
+        if !self.cx.is_finite() || !self.cy.is_finite() {
+            return bad("principal point is not finite".into());
+        }
+        Ok(())
+    }
+
+    /// Projects a camera-frame point to pixels. Points at or behind the camera
+    /// give non-finite or meaningless values; check `z > 0` first.
+    #[inline]
+    pub fn project(&self, p: &Vector3<f64>) -> Vector2<f64> {
+        let iz = 1.0 / p.z;
+        Vector2::new(self.fx * p.x * iz + self.cx, self.fy * p.y * iz + self.cy)
+    }
+
+    /// Ray direction through pixel `(u, v)` with z = 1.
+    #[inline]
+    pub fn unproject(&self, px: &Vector2<f64>) -> Vector3<f64> {
+        Vector3::new((px.x - self.cx) / self.fx, (px.y - self.cy) / self.fy, 1.0)
+    }
+
+    /// Whether pixel `(u, v)` lies on the image (pixel squares included).
+    pub fn contains(&self, px: &Vector2<f64>) -> bool {
+        px.x >= -0.5
+            && px.y >= -0.5
+            && px.x <= f64::from(self.width) - 0.5
+            && px.y <= f64::from(self.height) - 0.5
+    }
+
+    /// Intrinsics after cropping then resizing the image with `map`.
+    pub fn through(&self, map: &CropResize) -> Intrinsics {
+        let (sx, sy) = map.scale();
+        let c = map.forward(&Vector2::new(self.cx, self.cy));
+        Intrinsics {
+            fx: self.fx * sx,
+            fy: self.fy * sy,
+            cx: c.x,
+            cy: c.y,
+            width: map.out_width,
+            height: map.out_height,
+        }
+    }
+}
+
+/// A crop of the source image (`x0, y0, width, height` in source pixels) followed
+/// by a resize to `out_width x out_height`. Pixel centres map as in bilinear
+/// resampling with half-pixel centres: `u' = (u - x0 + 0.5) * sx - 0.5`.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct CropResize {
+    /// Left column of the crop, source px.
+    pub x0: u32,
+    /// Top row of the crop, source px.
+    pub y0: u32,
+    /// Crop width, source px.
+    pub width: u32,
+    /// Crop height, source px.
+    pub height: u32,
+    /// Output width, px.
+    pub out_width: u32,
+    /// Output height, px.
+    pub out_height: u32,
+}
+
+impl CropResize {
+    /// The largest square crop of a `width x height` image that keeps `query`
+    /// as close to its centre as the image allows, resized to `out x out`.
+    pub fn square_around(
+        width: u32,
+        height: u32,
+        query: Vector2<f64>,
+        out: u32,
+    ) -> Result<Self, SolveError> {
+        if width == 0 || height == 0 || out == 0 {
+            return Err(SolveError::InvalidInput(format!(
+                "cannot crop a {width}x{height} image to {out}x{out}"
+            )));
+        }
+        let side = width.min(height);
+        let start = |q: f64, len: u32| -> u32 {
+            let s = (q + 0.5 - 0.5 * f64::from(side)).round();
+            s.clamp(0.0, f64::from(len - side)) as u32
+        };
+        Ok(CropResize {
+            x0: start(query.x, width),
+            y0: start(query.y, height),
+            width: side,
+            height: side,
+            out_width: out,
+            out_height: out,
+        })
+    }
+
+    /// Scale factors `(sx, sy)` from source to output pixels.
+    pub fn scale(&self) -> (f64, f64) {
+        (
+            f64::from(self.out_width) / f64::from(self.width),
+            f64::from(self.out_height) / f64::from(self.height),
+        )
+    }
+
+    /// Source pixel to output pixel.
+    pub fn forward(&self, p: &Vector2<f64>) -> Vector2<f64> {
+        let (sx, sy) = self.scale();
+        Vector2::new(
+            (p.x - f64::from(self.x0) + 0.5) * sx - 0.5,
+            (p.y - f64::from(self.y0) + 0.5) * sy - 0.5,
+        )
+    }
+
+    /// Output pixel to source pixel.
+    pub fn inverse(&self, p: &Vector2<f64>) -> Vector2<f64> {
+        let (sx, sy) = self.scale();
+        Vector2::new(
+            (p.x + 0.5) / sx - 0.5 + f64::from(self.x0),
+            (p.y + 0.5) / sy - 0.5 + f64::from(self.y0),
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    #[test]
+    fn default_focal_for_512() {
+        let k = Intrinsics::from_fov_deg(512, 512, 45.0).unwrap();
+        assert!((k.fx - 618.038_671_967_512_3).abs() < 1e-9);
+        assert!((k.fov_deg() - 45.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn rejects_absurd_cameras() {
+        assert!(Intrinsics::from_focal(512, 512, -1.0).is_err());
+        assert!(Intrinsics::from_focal(512, 512, f64::NAN).is_err());
+        assert!(Intrinsics::from_focal(0, 512, 500.0).is_err());
+        assert!(Intrinsics::from_focal(512, 512, 1e9).is_err());
+        assert!(Intrinsics::from_fov_deg(512, 512, 0.0).is_err());
+        assert!(Intrinsics::from_fov_deg(512, 512, 180.0).is_err());
+    }
+
+    #[test]
+    fn square_crop_keeps_query_central() {
+        let m = CropResize::square_around(1920, 1080, Vector2::new(1000.0, 500.0), 512).unwrap();
+        assert_eq!((m.width, m.height, m.y0), (1080, 1080, 0));
+        let centre = f64::from(m.x0) + 0.5 * f64::from(m.width - 1);
+        assert!((centre - 1000.0).abs() <= 0.5, "{m:?}");
+        let m = CropResize::square_around(1920, 1080, Vector2::new(1500.0, 500.0), 512).unwrap();
+        assert_eq!(m.x0, 840);
+        let m = CropResize::square_around(1920, 1080, Vector2::new(100.0, 500.0), 512).unwrap();
+        assert_eq!(m.x0, 0);
+        let m = CropResize::square_around(1920, 1080, Vector2::new(1919.0, 500.0), 512).unwrap();
+        assert_eq!(m.x0, 840);
+    }
+
+    proptest! {
+        #[test]
+        fn project_unproject_round_trip(u in -100.0..700.0f64, v in -100.0..700.0f64, z in 0.1..50.0f64, f in 100.0..3000.0f64) {
+            let k = Intrinsics::from_focal(640, 480, f).unwrap();
+            let ray = k.unproject(&Vector2::new(u, v));
+            let p = k.project(&(ray * z));
+            prop_assert!((p.x - u).abs() < 1e-9 && (p.y - v).abs() < 1e-9);
+        }
+
+        #[test]
+        fn crop_maps_projections_consistently(
+            x in -1.0..1.0f64, y in -1.0..1.0f64, z in 1.0..5.0f64,
+            qx in 0.0..1919.0f64, qy in 0.0..1079.0f64,
+        ) {
+            let k = Intrinsics::from_fov_deg(1920, 1080, 60.0).unwrap();
+            let m = CropResize::square_around(1920, 1080, Vector2::new(qx, qy), 512).unwrap();
+            let k2 = k.through(&m);
+            let p = Vector3::new(x, y, z);
+            let a = m.forward(&k.project(&p));
+            let b = k2.project(&p);
+            prop_assert!((a - b).norm() < 1e-9);
+            let back = m.inverse(&a);
+            prop_assert!((back - k.project(&p)).norm() < 1e-9);
+        }
+    }
+}

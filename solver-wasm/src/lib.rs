@@ -1,0 +1,23 @@
+//! `proxypose-solver`: the geometric half of ProxyPose.
+//!
+//! Frames of a proxy video (a coloured cube on black) go in; the cube's 6-DoF pose
+//! in every frame comes out. The crate does no file, network or clock access, so
+//! it runs the same natively and in WebAssembly.
+//!
+//! Conventions (shared with every part of the project, see DESIGN.md): OpenCV
+//! camera (x right, y down, z forward), pixel centres at integer coordinates,
+//! poses map cube coordinates to camera coordinates (`X_cam = R X_cube + t`).
+
+pub mod camera;
+pub mod canonical;
+pub mod cube;
+pub mod error;
+pub mod image;
+pub mod pose;
+
+pub use camera::{CropResize, Intrinsics};
+pub use canonical::canonical_pose;
+pub use cube::{Cube, Face};
+pub use error::SolveError;
+pub use image::{FrameRef, PixelFormat, RgbImage};
+pub use pose::{Pose, Velocity};

@@ -1,0 +1,259 @@
+//! Rigid poses and the SO(3)/SE(3) maps the tracker and the optimisers need.
+//!
+//! A [`Pose`] maps cube coordinates to camera coordinates: `X_cam = R * X_cube + t`.
+
+use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// A rigid transform `X_cam = r * X_cube + t`; `r` is a proper rotation.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    /// Rotation (det +1).
+    pub r: Matrix3<f64>,
+    /// Translation, scene units (the cube's units).
+    pub t: Vector3<f64>,
+}
+
+impl Default for Pose {
+    fn default() -> Self {
+        Pose::identity()
+    }
+}
+
+/// Skew-symmetric matrix of `w`, so that `skew(w) * v = w × v`.
+#[inline]
+pub fn skew(w: &Vector3<f64>) -> Matrix3<f64> {
+    Matrix3::new(0.0, -w.z, w.y, w.z, 0.0, -w.x, -w.y, w.x, 0.0)
+}
+
+/// Rotation matrix of the axis-angle vector `w` (radians), Rodrigues' formula
+/// with a Taylor expansion near zero.
+pub fn so3_exp(w: &Vector3<f64>) -> Matrix3<f64> {
+    let th2 = w.norm_squared();
+    let th = th2.sqrt();
+    let (a, b) = if th < 1e-4 {
+        (1.0 - th2 / 6.0, 0.5 - th2 / 24.0)
+    } else {
+        (th.sin() / th, (1.0 - th.cos()) / th2)
+    };
+    let k = skew(w);
+    Matrix3::identity() + k * a + k * k * b
+}
+
+/// Axis-angle vector (radians, angle in [0, π]) of a rotation matrix. Stable near
+/// 0 and near π (goes through a unit quaternion).
+pub fn so3_log(r: &Matrix3<f64>) -> Vector3<f64> {
+    let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*r));
+    let (w, v) = (q.w, q.imag());
+    // q and -q are the same rotation; take w >= 0 so the angle is in [0, π].
+    let (w, v) = if w < 0.0 { (-w, -v) } else { (w, v) };
+    let s = v.norm();
+    if s < 1e-12 {
+        return v * 2.0;
+    }
+    let angle = 2.0 * s.atan2(w);
+    v * (angle / s)
+}
+
+/// Geodesic angle between two rotations, radians.
+pub fn rotation_angle(a: &Matrix3<f64>, b: &Matrix3<f64>) -> f64 {
+    so3_log(&(a * b.transpose())).norm()
+}
+
+/// Nearest rotation (in the Frobenius sense) to an arbitrary 3x3 matrix.
+pub fn orthonormalize(m: &Matrix3<f64>) -> Matrix3<f64> {
+    let svd = m.svd(true, true);
+    let (u, vt) = (svd.u.unwrap(), svd.v_t.unwrap());
+    let mut d = Matrix3::identity();
+    if (u * vt).determinant() < 0.0 {
+        d[(2, 2)] = -1.0;
+    }
+    u * d * vt
+}
+
+impl Pose {
+    /// The identity transform.
+    pub fn identity() -> Self {
+        Pose {
+            r: Matrix3::identity(),
+            t: Vector3::zeros(),
+        }
+    }
+
+    /// Pose from a rotation and a translation.
+    pub fn new(r: Matrix3<f64>, t: Vector3<f64>) -> Self {
+        Pose { r, t }
+    }
+
+    /// Pose from an axis-angle rotation (radians) and a translation.
+    pub fn from_axis_angle(w: Vector3<f64>, t: Vector3<f64>) -> Self {
+        Pose { r: so3_exp(&w), t }
+    }
+
+    /// Pose from row-major rotation rows and a translation, as stored in files.
+    pub fn from_rows(r: [[f64; 3]; 3], t: [f64; 3]) -> Self {
+        Pose {
+            r: Matrix3::from_row_slice(&[
+                r[0][0], r[0][1], r[0][2], r[1][0], r[1][1], r[1][2], r[2][0], r[2][1], r[2][2],
+            ]),
+            t: Vector3::from(t),
+        }
+    }
+
+    /// Rotation as row-major rows, as stored in files.
+    pub fn rows(&self) -> [[f64; 3]; 3] {
+        std::array::from_fn(|i| std::array::from_fn(|j| self.r[(i, j)]))
+    }
+
+    /// Applies the pose to a point.
+    #[inline]
+    pub fn apply(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        self.r * p + self.t
+    }
+
+    /// `self ∘ other`: first `other`, then `self`.
+    pub fn compose(&self, other: &Pose) -> Pose {
+        Pose {
+            r: self.r * other.r,
+            t: self.r * other.t + self.t,
+        }
+    }
+
+    /// The inverse transform.
+    pub fn inverse(&self) -> Pose {
+        let rt = self.r.transpose();
+        Pose {
+            r: rt,
+            t: -(rt * self.t),
+        }
+    }
+
+    /// Axis-angle vector of the rotation, radians.
+    pub fn axis_angle(&self) -> Vector3<f64> {
+        so3_log(&self.r)
+    }
+
+    /// Unit quaternion of the rotation as `(x, y, z, w)`, w >= 0.
+    pub fn quaternion_xyzw(&self) -> [f64; 4] {
+        let q = UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.r));
+        let s = if q.w < 0.0 { -1.0 } else { 1.0 };
+        [s * q.i, s * q.j, s * q.k, s * q.w]
+    }
+
+    /// Left perturbation: `exp(w) R`, `t + dt`.
+    pub fn perturbed(&self, w: &Vector3<f64>, dt: &Vector3<f64>) -> Pose {
+        Pose {
+            r: so3_exp(w) * self.r,
+            t: self.t + dt,
+        }
+    }
+
+    /// Whether all numbers are finite and the rotation is proper to `tol`.
+    pub fn is_valid(&self, tol: f64) -> bool {
+        self.r.iter().all(|x| x.is_finite())
+            && self.t.iter().all(|x| x.is_finite())
+            && (self.r * self.r.transpose() - Matrix3::identity()).norm() < tol
+            && (self.r.determinant() - 1.0).abs() < tol
+    }
+}
+
+/// Constant-velocity motion between consecutive frames: rotation increment as an
+/// axis-angle vector (left, `R_next = exp(w) R`) and translation increment.
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct Velocity {
+    /// Rotation increment per frame, radians (axis-angle, applied on the left).
+    pub w: Vector3<f64>,
+    /// Translation increment per frame, scene units.
+    pub v: Vector3<f64>,
+}
+
+impl Velocity {
+    /// The velocity that carries `prev` to `cur` in one frame.
+    pub fn between(prev: &Pose, cur: &Pose) -> Velocity {
+        Velocity {
+            w: so3_log(&(cur.r * prev.r.transpose())),
+            v: cur.t - prev.t,
+        }
+    }
+
+    /// `pose` advanced by one frame.
+    pub fn predict(&self, pose: &Pose) -> Pose {
+        pose.perturbed(&self.w, &self.v)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use proptest::prelude::*;
+
+    fn vec3() -> impl Strategy<Value = Vector3<f64>> {
+        (-3.0..3.0f64, -3.0..3.0f64, -3.0..3.0f64).prop_map(|(a, b, c)| Vector3::new(a, b, c))
+    }
+
+    fn pose() -> impl Strategy<Value = Pose> {
+        (vec3(), vec3()).prop_map(|(w, t)| Pose::from_axis_angle(w, t))
+    }
+
+    #[test]
+    fn log_near_pi_and_zero() {
+        for axis in [Vector3::x(), Vector3::y(), Vector3::new(1.0, 2.0, -0.5).normalize()] {
+            for angle in [0.0, 1e-9, 1e-5, 0.3, 3.0, std::f64::consts::PI - 1e-7] {
+                let w = axis * angle;
+                let back = so3_log(&so3_exp(&w));
+                assert!((back - w).norm() < 1e-7, "{w:?} -> {back:?}");
+            }
+        }
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig { cases: 256, rng_seed: proptest::test_runner::RngSeed::Fixed(7), ..ProptestConfig::default() })]
+
+        #[test]
+        fn exp_is_a_rotation(w in vec3()) {
+            let r = so3_exp(&w);
+            prop_assert!(Pose::new(r, Vector3::zeros()).is_valid(1e-12));
+        }
+
+        #[test]
+        fn exp_log_round_trip(w in vec3()) {
+            prop_assume!(w.norm() < std::f64::consts::PI - 1e-6);
+            prop_assert!((so3_log(&so3_exp(&w)) - w).norm() < 1e-9);
+        }
+
+        #[test]
+        fn compose_with_inverse_is_identity(p in pose(), x in vec3()) {
+            let id = p.compose(&p.inverse());
+            prop_assert!((id.apply(&x) - x).norm() < 1e-9);
+            prop_assert!((p.inverse().apply(&p.apply(&x)) - x).norm() < 1e-9);
+        }
+
+        #[test]
+        fn compose_is_associative_and_acts_in_order(a in pose(), b in pose(), c in pose(), x in vec3()) {
+            let l = a.compose(&b).compose(&c);
+            let r = a.compose(&b.compose(&c));
+            prop_assert!((l.apply(&x) - r.apply(&x)).norm() < 1e-9);
+            prop_assert!((a.compose(&b).apply(&x) - a.apply(&b.apply(&x))).norm() < 1e-9);
+        }
+
+        #[test]
+        fn velocity_reproduces_step(a in pose(), b in pose()) {
+            let v = Velocity::between(&a, &b);
+            let p = v.predict(&a);
+            prop_assert!(rotation_angle(&p.r, &b.r) < 1e-9);
+            prop_assert!((p.t - b.t).norm() < 1e-9);
+        }
+
+        #[test]
+        fn quaternion_matches_rotation(p in pose()) {
+            let [x, y, z, w] = p.quaternion_xyzw();
+            let q = UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(w, x, y, z));
+            prop_assert!((q.to_rotation_matrix().into_inner() - p.r).norm() < 1e-9);
+        }
+
+        #[test]
+        fn orthonormalize_is_idempotent_on_rotations(p in pose()) {
+            prop_assert!((orthonormalize(&p.r) - p.r).norm() < 1e-9);
+        }
+    }
+}
