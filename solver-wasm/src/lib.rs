@@ -21,3 +21,6 @@ pub use cube::{Cube, Face};
 pub use error::SolveError;
 pub use image::{FrameRef, PixelFormat, RgbImage};
 pub use pose::{Pose, Velocity};
+pub mod detect;
+pub use detect::{DetectOptions, Detector, Quad};
+pub mod matching;

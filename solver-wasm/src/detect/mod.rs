@@ -1,0 +1,234 @@
+//! Per-frame detection of the cube's faces: colour segmentation, outer contours,
+//! quadrilateral fitting and sub-pixel corner refinement (paper Supp. A.2).
+
+pub mod contour;
+pub mod polygon;
+pub mod refine;
+pub mod segment;
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::cube::Face;
+use crate::error::SolveError;
+use crate::image::FrameRef;
+
+use contour::{components, trace_outer, ComponentScratch};
+use refine::{refine_quad, EdgeLine, RefineScratch};
+
+/// How corners are refined after the polygon fit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum CornerRefinement {
+    /// Keep the polygon vertices (pixel centres on the contour).
+    None,
+    /// Sub-pixel edge lines and their intersections (see [`refine`]).
+    EdgeLines,
+}
+
+/// Settings of the face detector. Defaults follow the paper and released code,
+/// except the corner refinement (see [`refine`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct DetectOptions {
+    /// Largest Euclidean RGB distance (0–441) from a face colour for a pixel to
+    /// belong to that face.
+    pub color_threshold: f64,
+    /// Smallest quadrilateral area kept, px².
+    pub min_area: f64,
+    /// Polygon approximation tolerance as a fraction of the contour perimeter.
+    pub approx_epsilon: f64,
+    /// Drop contours that touch the image border (their corners are unknown).
+    pub reject_border: bool,
+    /// Corner refinement method.
+    pub refinement: CornerRefinement,
+    /// Half-width of the scanline window across an edge, px (3–8; larger
+    /// tolerates more blur, smaller tolerates thinner faces).
+    pub edge_window: usize,
+    /// Expected colour of each face in [`Face::ALL`] order (RGB).
+    pub colors: [[u8; 3]; 6],
+}
+
+impl Default for DetectOptions {
+    fn default() -> Self {
+        DetectOptions {
+            color_threshold: 70.0,
+            min_area: 500.0,
+            approx_epsilon: 0.02,
+            reject_border: true,
+            refinement: CornerRefinement::EdgeLines,
+            edge_window: 4,
+            colors: segment::default_colors(),
+        }
+    }
+}
+
+impl DetectOptions {
+    /// Checks the ranges of the settings.
+    pub fn validate(&self) -> Result<(), SolveError> {
+        let bad = |m: String| Err(SolveError::InvalidInput(m));
+        if !(self.color_threshold > 0.0 && self.color_threshold <= 442.0) {
+            return bad(format!(
+                "colour threshold must be in (0, 442], got {}",
+                self.color_threshold
+            ));
+        }
+        if !(self.min_area.is_finite() && self.min_area >= 0.0) {
+            return bad(format!("minimum area must be >= 0 px², got {}", self.min_area));
+        }
+        if !(self.approx_epsilon > 0.0 && self.approx_epsilon < 0.5) {
+            return bad(format!(
+                "approximation tolerance must be in (0, 0.5), got {}",
+                self.approx_epsilon
+            ));
+        }
+        if !(1..=32).contains(&self.edge_window) {
+            return bad(format!(
+                "edge window must be 1 to 32 px, got {}",
+                self.edge_window
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// One detected face quadrilateral.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Quad {
+    /// The face whose colour the pixels matched.
+    pub color: Face,
+    /// Corners in px, clockwise on screen (y down), sub-pixel when refined.
+    pub corners: [Vector2<f64>; 4],
+    /// Area of the quadrilateral, px².
+    pub area: f64,
+    /// Pixels in the colour component.
+    pub pixels: usize,
+    /// Whether sub-pixel refinement ran on all four edges.
+    pub refined: bool,
+    /// Largest robust RMS of the four edge fits, px (NaN when not refined).
+    pub edge_rms: f64,
+}
+
+/// Face detector with reusable buffers: create once, call [`Detector::detect`]
+/// per frame.
+#[derive(Debug, Clone, Default)]
+pub struct Detector {
+    /// Settings in use.
+    pub options: DetectOptions,
+    labels: Vec<u8>,
+    cc: ComponentScratch,
+    contour: Vec<Vector2<f64>>,
+    refine: RefineScratch,
+}
+
+impl Detector {
+    /// A detector with the given settings.
+    pub fn new(options: DetectOptions) -> Result<Self, SolveError> {
+        options.validate()?;
+        Ok(Detector {
+            options,
+            ..Default::default()
+        })
+    }
+
+    /// Finds face quadrilaterals in `frame`: at most one per colour (the largest
+    /// valid one), sorted by decreasing area.
+    pub fn detect(&mut self, frame: &FrameRef<'_>) -> Vec<Quad> {
+        let o = self.options;
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        let mut out: Vec<Quad> = Vec::new();
+        if w < 3 || h < 3 {
+            return out;
+        }
+        let Some(roi) = segment::segment(frame, &o.colors, o.color_threshold, &mut self.labels)
+        else {
+            return out;
+        };
+        let comps = components(&self.labels, w, roi, &mut self.cc);
+        for c in comps {
+            // A quad of area A holds about A + perimeter/2 pixels of its colour.
+            if (c.pixels as f64) < 0.5 * o.min_area.max(8.0) {
+                continue;
+            }
+            if o.reject_border && c.touches_border(w, h) {
+                continue;
+            }
+            let Some(face) = Face::from_index(usize::from(c.label) - 1) else {
+                continue;
+            };
+            if out
+                .iter()
+                .any(|q| q.color == face && q.pixels >= c.pixels)
+            {
+                continue;
+            }
+            trace_outer(&self.labels, w, h, c.start, &mut self.contour);
+            let Some(coarse) = fit_quad(&self.contour, o.approx_epsilon) else {
+                continue;
+            };
+            let area = polygon::signed_area(&coarse).abs();
+            if area < o.min_area {
+                continue;
+            }
+            let (corners, lines) = match o.refinement {
+                CornerRefinement::EdgeLines => {
+                    match refine_quad(frame, &coarse, o.edge_window, &mut self.refine) {
+                        Some(r) => (r.0, Some(r.1)),
+                        None => (coarse, None),
+                    }
+                }
+                CornerRefinement::None => (coarse, None),
+            };
+            let refined = lines.is_some_and(|l: [EdgeLine; 4]| l.iter().all(|e| e.samples > 0));
+            let edge_rms = lines.map_or(f64::NAN, |l| {
+                l.iter().map(|e| e.rms).fold(0.0, |a: f64, b| a.max(b))
+            });
+            let corners = if polygon::is_convex_quad(&corners) {
+                corners
+            } else {
+                coarse
+            };
+            out.retain(|q| q.color != face);
+            out.push(Quad {
+                color: face,
+                corners,
+                area: polygon::signed_area(&corners).abs(),
+                pixels: c.pixels,
+                refined,
+                edge_rms,
+            });
+        }
+        out.sort_by(|a, b| b.area.total_cmp(&a.area));
+        out
+    }
+}
+
+/// Fits a convex quadrilateral to a closed contour: Douglas–Peucker at
+/// `eps * perimeter`, retried with a larger tolerance when noise leaves extra
+/// vertices; the result must cover the contour's area closely.
+fn fit_quad(contour: &[Vector2<f64>], eps: f64) -> Option<[Vector2<f64>; 4]> {
+    if contour.len() < 8 {
+        return None;
+    }
+    let per = polygon::perimeter(contour);
+    let contour_area = polygon::signed_area(contour).abs();
+    for scale in [1.0, 1.5, 2.0, 2.5] {
+        let idx = polygon::approx_closed(contour, eps * scale * per);
+        if idx.len() < 4 {
+            return None;
+        }
+        if idx.len() > 4 {
+            continue;
+        }
+        let q = [contour[idx[0]], contour[idx[1]], contour[idx[2]], contour[idx[3]]];
+        if !polygon::is_convex_quad(&q) {
+            return None;
+        }
+        let a = polygon::signed_area(&q).abs();
+        if scale > 1.0 && (a - contour_area).abs() > 0.1 * contour_area {
+            return None;
+        }
+        return Some(q);
+    }
+    None
+}

@@ -1,0 +1,333 @@
+//! Sub-pixel refinement of a quadrilateral's corners from its four edges.
+//!
+//! The paper refines corners with cornerSubPix on a grey image, which is a poor
+//! fit for corners between coloured faces (the grey levels of two faces can be
+//! nearly equal, and the corner structure is a T or Y junction, not an isolated
+//! corner). Instead each edge is located to sub-pixel accuracy along many
+//! scanlines and fitted with a robust line; corners are intersections of
+//! adjacent lines.
+//!
+//! Per scanline the edge position is the *area sum* of the normalised
+//! inside-membership `α` across a window: for an area-anti-aliased or
+//! symmetrically blurred straight edge, `Σα` over a column of pixels equals the
+//! inside length exactly, so the estimate is unbiased for both renders and
+//! blurred video. `α` comes from luma by default: in yuv420p video luma keeps
+//! full resolution while chroma is subsampled and smeared, and every pair of
+//! adjacent face colours differs in luma by at least 60 levels.
+
+use nalgebra::Vector2;
+
+use crate::image::FrameRef;
+
+/// A fitted edge line `{ p : normal · p = offset }` and its quality.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgeLine {
+    /// Unit normal, pointing out of the face.
+    pub normal: Vector2<f64>,
+    /// `normal · p` for points on the line, px.
+    pub offset: f64,
+    /// Number of scanline samples used (0: fallback line through the coarse corners).
+    pub samples: usize,
+    /// Robust RMS of the samples about the line, px.
+    pub rms: f64,
+}
+
+/// Reusable buffers.
+#[derive(Debug, Default, Clone)]
+pub struct RefineScratch {
+    samples: Vec<Sample>,
+    work: Vec<f64>,
+}
+
+#[derive(Debug, Clone, Copy)]
+struct Sample {
+    major: f64,
+    centre: f64,
+    w_in: f64,
+    n: f64,
+    sum: [f64; 3],
+    inside: [f64; 3],
+    outside: [f64; 3],
+}
+
+const LUMA: [f64; 3] = [0.299, 0.587, 0.114];
+
+fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    let n = v.len();
+    let mid = n / 2;
+    v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    v[mid]
+}
+
+/// Refines the corners of a convex quad. `coarse` are corner estimates good to
+/// about a pixel, in contour order; `window` is the half-width (px) of the
+/// scanline window across each edge (larger tolerates more blur). Returns the
+/// refined corners and the four edge lines (edge `i` runs from corner `i` to
+/// corner `i + 1`), or `None` when the quad is too small to refine.
+pub fn refine_quad(
+    frame: &FrameRef<'_>,
+    coarse: &[Vector2<f64>; 4],
+    window: usize,
+    scratch: &mut RefineScratch,
+) -> Option<([Vector2<f64>; 4], [EdgeLine; 4])> {
+    let g = (coarse[0] + coarse[1] + coarse[2] + coarse[3]) / 4.0;
+    let mut lines = [EdgeLine {
+        normal: Vector2::zeros(),
+        offset: 0.0,
+        samples: 0,
+        rms: 0.0,
+    }; 4];
+    for (i, line) in lines.iter_mut().enumerate() {
+        *line = fit_edge(frame, coarse, i, &g, window, scratch)
+            .unwrap_or_else(|| fallback_line(coarse, i, &g));
+    }
+    let mut out = *coarse;
+    for i in 0..4 {
+        let (l0, l1) = (&lines[(i + 3) % 4], &lines[i]);
+        let det = l0.normal.x * l1.normal.y - l0.normal.y * l1.normal.x;
+        if det.abs() < 0.05 {
+            continue; // nearly parallel: keep the coarse corner
+        }
+        let p = Vector2::new(
+            (l0.offset * l1.normal.y - l1.offset * l0.normal.y) / det,
+            (l0.normal.x * l1.offset - l1.normal.x * l0.offset) / det,
+        );
+        let edge = (coarse[(i + 1) % 4] - coarse[i])
+            .norm()
+            .min((coarse[(i + 3) % 4] - coarse[i]).norm());
+        if p.iter().all(|v| v.is_finite()) && (p - coarse[i]).norm() < 3.0f64.max(0.2 * edge) {
+            out[i] = p;
+        }
+    }
+    Some((out, lines))
+}
+
+fn outward_normal(a: &Vector2<f64>, b: &Vector2<f64>, g: &Vector2<f64>) -> Option<Vector2<f64>> {
+    let d = b - a;
+    let len = d.norm();
+    if len < 1e-9 {
+        return None;
+    }
+    let mut n = Vector2::new(d.y, -d.x) / len;
+    if n.dot(&(a - g)) < 0.0 {
+        n = -n;
+    }
+    Some(n)
+}
+
+fn fallback_line(q: &[Vector2<f64>; 4], i: usize, g: &Vector2<f64>) -> EdgeLine {
+    let (a, b) = (q[i], q[(i + 1) % 4]);
+    let n = outward_normal(&a, &b, g).unwrap_or(Vector2::x());
+    // Contour points are centres of the outermost face pixels, about half a
+    // pixel inside the true edge.
+    EdgeLine {
+        normal: n,
+        offset: n.dot(&a) + 0.5,
+        samples: 0,
+        rms: f64::NAN,
+    }
+}
+
+fn fit_edge(
+    frame: &FrameRef<'_>,
+    q: &[Vector2<f64>; 4],
+    i: usize,
+    g: &Vector2<f64>,
+    window: usize,
+    scratch: &mut RefineScratch,
+) -> Option<EdgeLine> {
+    let (a, b) = (q[i], q[(i + 1) % 4]);
+    let (prev, next) = (q[(i + 3) % 4], q[(i + 2) % 4]);
+    let d = b - a;
+    let len = d.norm();
+    if len < 6.0 {
+        return None;
+    }
+    let dir = d / len;
+    let n = outward_normal(&a, &b, g)?;
+    let ax = if d.x.abs() >= d.y.abs() { 0 } else { 1 };
+    let mx = 1 - ax;
+    let s_in = -n[mx].signum();
+    let w = window as f64;
+    // Stay clear of the neighbouring edges: at arclength s from a corner with
+    // interior angle θ the other edge is s·sin θ away.
+    let sin_at = |c: &Vector2<f64>, o: &Vector2<f64>| {
+        let e = (o - c).normalize();
+        dir.perp(&e).abs().max(0.25)
+    };
+    let trim_a = (w + 3.0) / sin_at(&a, &prev) + 1.0;
+    let trim_b = (w + 3.0) / sin_at(&b, &next) + 1.0;
+    if trim_a + trim_b > len - 3.0 {
+        return None;
+    }
+    let m0 = a[ax] + dir[ax] * trim_a;
+    let m1 = a[ax] + dir[ax] * (len - trim_b);
+    let (lo, hi) = (m0.min(m1).ceil() as isize, m0.max(m1).floor() as isize);
+    let (wd, ht) = (frame.width as isize, frame.height as isize);
+    let dims = [wd, ht];
+    let px = |major: isize, minor: isize| -> [f64; 3] {
+        let (x, y) = if ax == 0 { (major, minor) } else { (minor, major) };
+        let c = frame.rgb(x as usize, y as usize);
+        [f64::from(c[0]), f64::from(c[1]), f64::from(c[2])]
+    };
+    scratch.samples.clear();
+    for k in lo..=hi {
+        if k < 0 || k >= dims[ax] {
+            continue;
+        }
+        let t = (k as f64 - a[ax]) / d[ax];
+        let pm = a[mx] + t * d[mx];
+        // How far the face extends inwards along this scanline.
+        let mut ext_in: f64 = 0.0;
+        for j in 1..4 {
+            let (p0, p1) = (q[(i + j) % 4], q[(i + j + 1) % 4]);
+            let (u0, u1) = (p0[ax] - k as f64, p1[ax] - k as f64);
+            if u0 * u1 <= 0.0 && (u0 - u1).abs() > 1e-12 {
+                let c = p0[mx] + (p1[mx] - p0[mx]) * (u0 / (u0 - u1));
+                ext_in = ext_in.max((c - pm) * s_in);
+            }
+        }
+        let w_in = (ext_in - 3.0).floor().min(w);
+        if w_in < 2.0 {
+            continue;
+        }
+        let cm = pm.round() as isize;
+        let si = s_in as isize;
+        let (wi, wo) = (w_in as isize, window as isize);
+        // offsets o along the outward minor direction: pixel = cm - s_in * o
+        let lo_m = cm - si * (-wi - 2);
+        let hi_m = cm - si * (wo + 2);
+        if lo_m.min(hi_m) < 0 || lo_m.max(hi_m) >= dims[mx] {
+            continue;
+        }
+        let mut sum = [0.0; 3];
+        for o in -wi..=wo {
+            let c = px(k, cm - si * o);
+            for ch in 0..3 {
+                sum[ch] += c[ch];
+            }
+        }
+        let avg2 = |o1: isize, o2: isize| {
+            let (c1, c2) = (px(k, cm - si * o1), px(k, cm - si * o2));
+            [0.5 * (c1[0] + c2[0]), 0.5 * (c1[1] + c2[1]), 0.5 * (c1[2] + c2[2])]
+        };
+        scratch.samples.push(Sample {
+            major: k as f64,
+            centre: cm as f64,
+            w_in,
+            n: (wi + wo + 1) as f64,
+            sum,
+            inside: avg2(-wi - 1, -wi - 2),
+            outside: avg2(wo + 1, wo + 2),
+        });
+    }
+    let ns = scratch.samples.len();
+    if ns < 3 {
+        return None;
+    }
+    // Levels change slowly along an edge (colour drift is smooth), so one robust
+    // pair of levels per edge is steadier than per-scanline levels.
+    let mut level = |f: &dyn Fn(&Sample) -> f64| {
+        scratch.work.clear();
+        scratch.work.extend(scratch.samples.iter().map(f));
+        median(&mut scratch.work)
+    };
+    let inside: [f64; 3] = std::array::from_fn(|c| level(&|s: &Sample| s.inside[c]));
+    let outside: [f64; 3] = std::array::from_fn(|c| level(&|s: &Sample| s.outside[c]));
+    let diff = [
+        inside[0] - outside[0],
+        inside[1] - outside[1],
+        inside[2] - outside[2],
+    ];
+    let functional = if dot3(&LUMA, &diff).abs() >= 25.0 {
+        LUMA
+    } else {
+        diff
+    };
+    let contrast = dot3(&functional, &diff);
+    if contrast.abs() < 10.0 {
+        return None;
+    }
+    let f_out = dot3(&functional, &outside);
+    // Edge points (major, minor).
+    let pts: Vec<(f64, f64)> = scratch
+        .samples
+        .iter()
+        .map(|s| {
+            let alpha_sum = (dot3(&functional, &s.sum) - s.n * f_out) / contrast;
+            let e = alpha_sum - s.w_in - 0.5;
+            (s.major, s.centre - s_in * e)
+        })
+        .collect();
+    let (c0, c1, rms) = robust_line(&pts, &mut scratch.work)?;
+    // minor = c0 + c1 * major  →  implicit form.
+    let (p, dvec) = if ax == 0 {
+        (Vector2::new(0.0, c0), Vector2::new(1.0, c1))
+    } else {
+        (Vector2::new(c0, 0.0), Vector2::new(c1, 1.0))
+    };
+    let mut normal = Vector2::new(dvec.y, -dvec.x).normalize();
+    if normal.dot(&n) < 0.0 {
+        normal = -normal;
+    }
+    Some(EdgeLine {
+        normal,
+        offset: normal.dot(&p),
+        samples: ns,
+        rms,
+    })
+}
+
+/// Huber-weighted least squares fit of `minor = c0 + c1 * major`; returns
+/// `(c0, c1, robust rms)`.
+fn robust_line(pts: &[(f64, f64)], work: &mut Vec<f64>) -> Option<(f64, f64, f64)> {
+    let n = pts.len();
+    let mean_x = pts.iter().map(|p| p.0).sum::<f64>() / n as f64;
+    work.clear();
+    work.resize(n, 1.0);
+    let mut c = (0.0, 0.0);
+    for iter in 0..5 {
+        let (mut sw, mut sx, mut sy, mut sxx, mut sxy) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for (p, &wt) in pts.iter().zip(work.iter()) {
+            let x = p.0 - mean_x;
+            sw += wt;
+            sx += wt * x;
+            sy += wt * p.1;
+            sxx += wt * x * x;
+            sxy += wt * x * p.1;
+        }
+        let det = sw * sxx - sx * sx;
+        if det.abs() < 1e-12 || sw < 1e-9 {
+            return None;
+        }
+        let c1 = (sw * sxy - sx * sy) / det;
+        let c0 = (sy - c1 * sx) / sw;
+        c = (c0, c1);
+        if iter == 4 {
+            break;
+        }
+        // Huber weights with a scale floor: edge points scatter ~0.1 px on
+        // clean renders, far more where another edge or noise intrudes.
+        let mut res: Vec<f64> = pts
+            .iter()
+            .map(|p| (p.1 - (c0 + c1 * (p.0 - mean_x))).abs())
+            .collect();
+        let mad = median(&mut res.clone()) * 1.4826;
+        let delta = (1.5 * mad).max(0.15);
+        for (wt, r) in work.iter_mut().zip(res.iter_mut()) {
+            *wt = if *r <= delta { 1.0 } else { delta / *r };
+        }
+    }
+    let (c0, c1) = c;
+    let (mut num, mut den) = (0.0, 0.0);
+    for (p, &wt) in pts.iter().zip(work.iter()) {
+        let r = p.1 - (c0 + c1 * (p.0 - mean_x));
+        num += wt * r * r;
+        den += wt;
+    }
+    Some((c0 - c1 * mean_x, c1, (num / den.max(1e-12)).sqrt()))
+}

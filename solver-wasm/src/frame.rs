@@ -1,0 +1,360 @@
+//! One frame in, one result out: detection, face assignment and PnP.
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Intrinsics;
+use crate::cube::{Cube, Face};
+use crate::detect::{DetectOptions, Detector, Quad};
+use crate::error::SolveError;
+use crate::image::FrameRef;
+use crate::matching::{
+    front_winding, identity_colors, is_front_facing, match_quads, project_faces, FaceMatch,
+    MatchOptions,
+};
+use crate::pnp::{face_pose_candidates, refine_pose, Correspondence, LmOptions, RobustLoss};
+use crate::pose::Pose;
+
+/// Settings of the per-frame solver.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SolveOptions {
+    /// Face detector settings.
+    pub detect: DetectOptions,
+    /// Quad-to-face assignment settings.
+    pub matching: MatchOptions,
+    /// Transition of the Huber loss on corner reprojection errors, px.
+    pub huber_px: f64,
+    /// A frame whose reprojection RMS exceeds this (px) is not trusted: it gets
+    /// the prior (status `predicted`) when there is one.
+    pub max_rms_px: f64,
+}
+
+impl Default for SolveOptions {
+    fn default() -> Self {
+        SolveOptions {
+            detect: DetectOptions::default(),
+            matching: MatchOptions::default(),
+            huber_px: 1.5,
+            max_rms_px: 4.0,
+        }
+    }
+}
+
+/// How a frame's pose was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum FrameStatus {
+    /// From faces detected in the frame.
+    Detected,
+    /// No usable face: the pose is the prior (prediction).
+    Predicted,
+    /// No usable face and no prior: no pose.
+    Lost,
+}
+
+/// A detected face assigned to a cube face.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FaceObservation {
+    /// The cube face.
+    pub face: Face,
+    /// The colour its pixels matched.
+    pub color: Face,
+    /// Observed corners, px: `corners[i]` is vertex `face.vertices()[i]`.
+    pub corners: [Vector2<f64>; 4],
+    /// Quad area, px².
+    pub area: f64,
+    /// Whether the corners were refined to sub-pixel accuracy.
+    pub refined: bool,
+}
+
+impl FaceObservation {
+    /// The four 2D–3D correspondences of this face.
+    pub fn correspondences(&self, cube: &Cube) -> [Correspondence; 4] {
+        let w = if self.refined { 1.0 } else { 0.25 };
+        let v = self.face.vertices();
+        std::array::from_fn(|i| Correspondence {
+            object: cube.vertex(v[i]),
+            image: self.corners[i],
+            weight: w,
+        })
+    }
+}
+
+/// Result of solving one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameResult {
+    /// How the pose was obtained.
+    pub status: FrameStatus,
+    /// Cube pose (cube → camera), when known.
+    pub pose: Option<Pose>,
+    /// Faces used for the pose.
+    pub faces: Vec<FaceObservation>,
+    /// All quads the detector found (used or not).
+    pub quads: Vec<Quad>,
+    /// Reprojection RMS over the used corners, px (NaN without faces).
+    pub rms_px: f64,
+    /// 1-σ rotation uncertainty, degrees (NaN without faces).
+    pub rot_std_deg: f64,
+    /// 1-σ translation uncertainty, scene units (NaN without faces).
+    pub trans_std: f64,
+}
+
+/// Solves frames one at a time; holds the detector's buffers.
+#[derive(Debug, Clone)]
+pub struct FrameSolver {
+    /// Camera of the frames.
+    pub intrinsics: Intrinsics,
+    /// The proxy cube.
+    pub cube: Cube,
+    /// Settings.
+    pub options: SolveOptions,
+    detector: Detector,
+}
+
+/// All correspondences of a set of face observations.
+pub fn correspondences(faces: &[FaceObservation], cube: &Cube) -> Vec<Correspondence> {
+    faces.iter().flat_map(|f| f.correspondences(cube)).collect()
+}
+
+impl FrameSolver {
+    /// A solver for frames of camera `intrinsics` showing `cube`.
+    pub fn new(intrinsics: Intrinsics, cube: Cube, options: SolveOptions) -> Result<Self, SolveError> {
+        intrinsics.validate()?;
+        if !(cube.edge.is_finite() && cube.edge > 0.0) {
+            return Err(SolveError::InvalidInput(format!(
+                "cube edge must be positive, got {}",
+                cube.edge
+            )));
+        }
+        if !(options.huber_px > 0.0 && options.max_rms_px > 0.0) {
+            return Err(SolveError::InvalidInput(
+                "huber_px and max_rms_px must be positive".into(),
+            ));
+        }
+        Ok(FrameSolver {
+            intrinsics,
+            cube,
+            options,
+            detector: Detector::new(options.detect)?,
+        })
+    }
+
+    /// Detects faces in `frame` and solves its pose. `prior` is a pose estimate
+    /// (the previous pose or a prediction) used to assign quads to faces;
+    /// without it faces are identified by colour. `colors[c]` is the face that
+    /// detector colour `c` shows (`None`: no belief); use
+    /// [`identity_colors`] for the standard palette.
+    pub fn solve(
+        &mut self,
+        frame: &FrameRef<'_>,
+        prior: Option<&Pose>,
+        colors: &[Option<Face>; 6],
+    ) -> Result<FrameResult, SolveError> {
+        if frame.width != self.intrinsics.width || frame.height != self.intrinsics.height {
+            return Err(SolveError::InvalidFrame(format!(
+                "frame is {}x{} but the camera is {}x{}",
+                frame.width, frame.height, self.intrinsics.width, self.intrinsics.height
+            )));
+        }
+        let quads = self.detector.detect(frame);
+        Ok(self.solve_quads(quads, prior, colors))
+    }
+
+    /// [`FrameSolver::solve`] on quads already detected.
+    pub fn solve_quads(
+        &self,
+        quads: Vec<Quad>,
+        prior: Option<&Pose>,
+        colors: &[Option<Face>; 6],
+    ) -> FrameResult {
+        let best = match prior {
+            Some(p) => self.solve_with_prior(&quads, p, colors),
+            None => self.solve_without_prior(&quads, colors),
+        };
+        match (best, prior) {
+            (Some(s), _) if s.rms <= self.options.max_rms_px => FrameResult {
+                status: FrameStatus::Detected,
+                pose: Some(s.pose),
+                faces: s.faces,
+                quads,
+                rms_px: s.rms,
+                rot_std_deg: s.rot_std_deg,
+                trans_std: s.trans_std,
+            },
+            (_, Some(p)) => FrameResult {
+                status: FrameStatus::Predicted,
+                pose: Some(*p),
+                faces: Vec::new(),
+                quads,
+                rms_px: f64::NAN,
+                rot_std_deg: f64::NAN,
+                trans_std: f64::NAN,
+            },
+            (_, None) => FrameResult {
+                status: FrameStatus::Lost,
+                pose: None,
+                faces: Vec::new(),
+                quads,
+                rms_px: f64::NAN,
+                rot_std_deg: f64::NAN,
+                trans_std: f64::NAN,
+            },
+        }
+    }
+
+    fn lm(&self) -> LmOptions {
+        LmOptions {
+            loss: RobustLoss::Huber {
+                scale_px: self.options.huber_px,
+            },
+            ..LmOptions::default()
+        }
+    }
+
+    fn observations(quads: &[Quad], matches: &[FaceMatch]) -> Vec<FaceObservation> {
+        matches
+            .iter()
+            .map(|m| {
+                let q = &quads[m.quad];
+                let qc = front_winding(&q.corners);
+                let mut corners = [Vector2::zeros(); 4];
+                for (k, c) in qc.iter().enumerate() {
+                    corners[(k + m.shift) % 4] = *c;
+                }
+                FaceObservation {
+                    face: m.face,
+                    color: q.color,
+                    corners,
+                    area: q.area,
+                    refined: q.refined,
+                }
+            })
+            .collect()
+    }
+
+    /// Assigns quads under `init`, refines, then re-assigns under the refined
+    /// pose once (a better pose can fix an assignment made under a poor one).
+    fn fit_from(&self, quads: &[Quad], init: &Pose, colors: &[Option<Face>; 6]) -> Option<Solved> {
+        let mut pose = *init;
+        let mut last: Option<Solved> = None;
+        for _ in 0..2 {
+            let m = match_quads(quads, &self.cube, &pose, &self.intrinsics, colors, &self.options.matching);
+            if m.is_empty() {
+                return last;
+            }
+            let faces = Self::observations(quads, &m);
+            if let Some(l) = &last {
+                if l.faces.iter().map(|f| f.face).eq(faces.iter().map(|f| f.face)) {
+                    return last;
+                }
+            }
+            let corr = correspondences(&faces, &self.cube);
+            let r = refine_pose(&corr, &self.intrinsics, &pose, &self.lm());
+            let penalty = self.color_penalty(&faces, colors) + self.visibility_penalty(&r.pose, &faces);
+            pose = r.pose;
+            last = Some(Solved {
+                pose: r.pose,
+                rms: r.rms_px,
+                score: r.rms_px + penalty,
+                faces,
+                rot_std_deg: r.rot_std_deg,
+                trans_std: r.trans_std,
+            });
+        }
+        last
+    }
+
+    fn color_penalty(&self, faces: &[FaceObservation], colors: &[Option<Face>; 6]) -> f64 {
+        faces
+            .iter()
+            .filter(|f| colors[f.color.index()].is_some_and(|b| b != f.face))
+            .count() as f64
+            * 2.0
+    }
+
+    /// Faces the pose shows large but that no quad matched make a pose less
+    /// plausible (it resolves which way round a lone face is).
+    fn visibility_penalty(&self, pose: &Pose, faces: &[FaceObservation]) -> f64 {
+        let proj = project_faces(&self.cube, pose, &self.intrinsics);
+        let mut p = 0.0;
+        for f in Face::ALL {
+            if faces.iter().any(|o| o.face == f) || !is_front_facing(&self.cube, pose, f) {
+                continue;
+            }
+            if let Some(c) = proj[f.index()] {
+                let a = crate::detect::polygon::signed_area(&c).abs();
+                if a > 2.0 * self.options.detect.min_area {
+                    p += 1.0;
+                }
+            }
+        }
+        p
+    }
+
+    fn solve_with_prior(&self, quads: &[Quad], prior: &Pose, colors: &[Option<Face>; 6]) -> Option<Solved> {
+        let mut best = self.fit_from(quads, prior, colors);
+        // IPPE on the largest assigned face gives starts independent of the prior,
+        // which matters after fast motion.
+        if let Some(b) = &best {
+            if let Some(big) = b.faces.iter().max_by(|a, c| a.area.total_cmp(&c.area)) {
+                for (cand, _) in face_pose_candidates(&self.cube, big.face, &big.corners, &self.intrinsics) {
+                    if let Some(s) = self.fit_from(quads, &cand, colors) {
+                        if s.faces.len() >= b.faces.len() && s.score + 1e-9 < best.as_ref().unwrap().score {
+                            best = Some(s);
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+
+    fn solve_without_prior(&self, quads: &[Quad], colors: &[Option<Face>; 6]) -> Option<Solved> {
+        let mut best: Option<Solved> = None;
+        // Hypotheses from the two largest quads: their colour names the face,
+        // the four cyclic orders and two IPPE solutions give eight starts each.
+        for q in quads.iter().take(2) {
+            let face = colors[q.color.index()].unwrap_or(q.color);
+            let qc = front_winding(&q.corners);
+            for shift in 0..4 {
+                let mut corners = [Vector2::zeros(); 4];
+                for (k, c) in qc.iter().enumerate() {
+                    corners[(k + shift) % 4] = *c;
+                }
+                for (cand, _) in face_pose_candidates(&self.cube, face, &corners, &self.intrinsics) {
+                    if let Some(s) = self.fit_from(quads, &cand, colors) {
+                        let better = match &best {
+                            None => true,
+                            Some(b) => (s.faces.len(), -s.score) > (b.faces.len(), -b.score),
+                        };
+                        if better {
+                            best = Some(s);
+                        }
+                    }
+                }
+            }
+        }
+        best
+    }
+}
+
+struct Solved {
+    pose: Pose,
+    rms: f64,
+    score: f64,
+    faces: Vec<FaceObservation>,
+    rot_std_deg: f64,
+    trans_std: f64,
+}
+
+/// Solves a single frame with a fresh solver and the standard palette.
+pub fn solve_frame(
+    frame: &FrameRef<'_>,
+    intrinsics: &Intrinsics,
+    cube: &Cube,
+    prior: Option<&Pose>,
+    options: &SolveOptions,
+) -> Result<FrameResult, SolveError> {
+    FrameSolver::new(*intrinsics, *cube, *options)?.solve(frame, prior, &identity_colors())
+}

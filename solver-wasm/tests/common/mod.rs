@@ -1,0 +1,113 @@
+//! Helpers shared by the solver's integration tests: the sample cases in
+//! `../shared/data/cases` (present on developer machines and in CI, absent in a
+//! user's clone) and decoding through the ffmpeg command line.
+#![allow(dead_code)]
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use proxypose_solver::{Cube, Intrinsics, Pose, RgbImage};
+
+/// The folder of sample cases, or `None` (with a message) when it is absent.
+pub fn cases_dir() -> Option<PathBuf> {
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/cases");
+    if dir.is_dir() {
+        Some(dir)
+    } else {
+        eprintln!(
+            "skipped: sample cases not found at {} (they live beside the project, not in a clone)",
+            dir.display()
+        );
+        None
+    }
+}
+
+/// Ground truth of one sample case.
+pub struct Case {
+    pub name: String,
+    pub intrinsics: Intrinsics,
+    pub query: [f64; 2],
+    pub cube: Cube,
+    pub poses: Vec<Pose>,
+    pub dropped: Vec<usize>,
+    pub video: PathBuf,
+}
+
+pub fn load_cases() -> Vec<Case> {
+    let Some(dir) = cases_dir() else {
+        return Vec::new();
+    };
+    let mut names: Vec<_> = std::fs::read_dir(&dir)
+        .unwrap()
+        .filter_map(|e| e.ok())
+        .filter(|e| e.path().join("gt.json").is_file())
+        .map(|e| e.file_name().to_string_lossy().into_owned())
+        .collect();
+    names.sort();
+    names.into_iter().map(|n| load_case(&dir.join(&n))).collect()
+}
+
+pub fn load_case(dir: &Path) -> Case {
+    let text = std::fs::read_to_string(dir.join("gt.json")).unwrap();
+    let v: serde_json::Value = serde_json::from_str(&text).unwrap();
+    let k = &v["intrinsics"];
+    let f = |x: &serde_json::Value| x.as_f64().unwrap();
+    let intrinsics = Intrinsics {
+        fx: f(&k["fx"]),
+        fy: f(&k["fy"]),
+        cx: f(&k["cx"]),
+        cy: f(&k["cy"]),
+        width: k["width"].as_u64().unwrap() as u32,
+        height: k["height"].as_u64().unwrap() as u32,
+    };
+    let poses = v["frames"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|fr| {
+            let r: Vec<Vec<f64>> = serde_json::from_value(fr["R"].clone()).unwrap();
+            let t: Vec<f64> = serde_json::from_value(fr["t"].clone()).unwrap();
+            Pose::from_rows(
+                [
+                    [r[0][0], r[0][1], r[0][2]],
+                    [r[1][0], r[1][1], r[1][2]],
+                    [r[2][0], r[2][1], r[2][2]],
+                ],
+                [t[0], t[1], t[2]],
+            )
+        })
+        .collect();
+    let dropped = v["dropped_frames"]
+        .as_array()
+        .map(|a| a.iter().map(|x| x.as_u64().unwrap() as usize).collect())
+        .unwrap_or_default();
+    Case {
+        name: dir.file_name().unwrap().to_string_lossy().into_owned(),
+        intrinsics,
+        query: [f(&v["query"][0]), f(&v["query"][1])],
+        cube: Cube::new(f(&v["cube_edge"])),
+        poses,
+        dropped,
+        video: dir.join("video.mp4"),
+    }
+}
+
+/// Decodes every frame of a video or image file to RGB8 with the ffmpeg CLI.
+pub fn decode(path: &Path, width: u32, height: u32) -> Vec<RgbImage> {
+    let out = Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(path)
+        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .output()
+        .expect("ffmpeg must be installed to decode the sample cases");
+    assert!(out.status.success(), "ffmpeg failed on {}", path.display());
+    let n = (width * height * 3) as usize;
+    out.stdout
+        .chunks_exact(n)
+        .map(|c| RgbImage {
+            width,
+            height,
+            data: c.to_vec(),
+        })
+        .collect()
+}
