@@ -13,6 +13,7 @@ pub mod canonical;
 pub mod cube;
 pub mod error;
 pub mod image;
+pub mod pnp;
 pub mod pose;
 
 pub use camera::{CropResize, Intrinsics};
