@@ -28,6 +28,9 @@ pub struct SolveOptions {
     /// A frame whose reprojection RMS exceeds this (px) is not trusted: it gets
     /// the prior (status `predicted`) when there is one.
     pub max_rms_px: f64,
+    /// A face whose own reprojection RMS exceeds this (px) and three times every
+    /// other face's is dropped from the frame's solution.
+    pub outlier_face_px: f64,
 }
 
 impl Default for SolveOptions {
@@ -37,6 +40,7 @@ impl Default for SolveOptions {
             matching: MatchOptions::default(),
             huber_px: 1.5,
             max_rms_px: 4.0,
+            outlier_face_px: 2.0,
         }
     }
 }
@@ -119,7 +123,11 @@ pub fn correspondences(faces: &[FaceObservation], cube: &Cube) -> Vec<Correspond
 
 impl FrameSolver {
     /// A solver for frames of camera `intrinsics` showing `cube`.
-    pub fn new(intrinsics: Intrinsics, cube: Cube, options: SolveOptions) -> Result<Self, SolveError> {
+    pub fn new(
+        intrinsics: Intrinsics,
+        cube: Cube,
+        options: SolveOptions,
+    ) -> Result<Self, SolveError> {
         intrinsics.validate()?;
         if !(cube.edge.is_finite() && cube.edge > 0.0) {
             return Err(SolveError::InvalidInput(format!(
@@ -239,19 +247,30 @@ impl FrameSolver {
         let mut pose = *init;
         let mut last: Option<Solved> = None;
         for _ in 0..2 {
-            let m = match_quads(quads, &self.cube, &pose, &self.intrinsics, colors, &self.options.matching);
+            let m = match_quads(
+                quads,
+                &self.cube,
+                &pose,
+                &self.intrinsics,
+                colors,
+                &self.options.matching,
+            );
             if m.is_empty() {
                 return last;
             }
             let faces = Self::observations(quads, &m);
             if let Some(l) = &last {
-                if l.faces.iter().map(|f| f.face).eq(faces.iter().map(|f| f.face)) {
+                if l.faces
+                    .iter()
+                    .map(|f| f.face)
+                    .eq(faces.iter().map(|f| f.face))
+                {
                     return last;
                 }
             }
-            let corr = correspondences(&faces, &self.cube);
-            let r = refine_pose(&corr, &self.intrinsics, &pose, &self.lm());
-            let penalty = self.color_penalty(&faces, colors) + self.visibility_penalty(&r.pose, &faces);
+            let (faces, r) = self.refine_dropping_outliers(faces, &pose);
+            let penalty =
+                self.color_penalty(&faces, colors) + self.visibility_penalty(&r.pose, &faces);
             pose = r.pose;
             last = Some(Solved {
                 pose: r.pose,
@@ -263,6 +282,57 @@ impl FrameSolver {
             });
         }
         last
+    }
+
+    /// Refines over all faces, then drops the worst face while its reprojection
+    /// error stands far above the others' (a sliver seen edge-on, a merged or
+    /// clipped region): one bad quad must not drag a frame.
+    fn refine_dropping_outliers(
+        &self,
+        mut faces: Vec<FaceObservation>,
+        init: &Pose,
+    ) -> (Vec<FaceObservation>, crate::pnp::PnpResult) {
+        let lm = self.lm();
+        let mut r = refine_pose(
+            &correspondences(&faces, &self.cube),
+            &self.intrinsics,
+            init,
+            &lm,
+        );
+        while faces.len() > 1 {
+            let errs: Vec<f64> = faces
+                .iter()
+                .map(|f| {
+                    crate::pnp::reprojection_rms(
+                        &r.pose,
+                        &f.correspondences(&self.cube),
+                        &self.intrinsics,
+                    )
+                })
+                .collect();
+            let (worst, &e) = errs
+                .iter()
+                .enumerate()
+                .max_by(|a, b| a.1.total_cmp(b.1))
+                .unwrap();
+            let others = errs
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| *i != worst)
+                .map(|(_, e)| *e)
+                .fold(0.0, f64::max);
+            if e < self.options.outlier_face_px.max(3.0 * others) {
+                break;
+            }
+            faces.remove(worst);
+            r = refine_pose(
+                &correspondences(&faces, &self.cube),
+                &self.intrinsics,
+                &r.pose,
+                &lm,
+            );
+        }
+        (faces, r)
     }
 
     fn color_penalty(&self, faces: &[FaceObservation], colors: &[Option<Face>; 6]) -> f64 {
@@ -292,22 +362,25 @@ impl FrameSolver {
         p
     }
 
-    fn solve_with_prior(&self, quads: &[Quad], prior: &Pose, colors: &[Option<Face>; 6]) -> Option<Solved> {
-        let mut best = self.fit_from(quads, prior, colors);
+    fn solve_with_prior(
+        &self,
+        quads: &[Quad],
+        prior: &Pose,
+        colors: &[Option<Face>; 6],
+    ) -> Option<Solved> {
+        let mut best = self.fit_from(quads, prior, colors)?;
         // IPPE on the largest assigned face gives starts independent of the prior,
         // which matters after fast motion.
-        if let Some(b) = &best {
-            if let Some(big) = b.faces.iter().max_by(|a, c| a.area.total_cmp(&c.area)) {
-                for (cand, _) in face_pose_candidates(&self.cube, big.face, &big.corners, &self.intrinsics) {
-                    if let Some(s) = self.fit_from(quads, &cand, colors) {
-                        if s.faces.len() >= b.faces.len() && s.score + 1e-9 < best.as_ref().unwrap().score {
-                            best = Some(s);
-                        }
-                    }
+        let big = *best.faces.iter().max_by(|a, c| a.area.total_cmp(&c.area))?;
+        for (cand, _) in face_pose_candidates(&self.cube, big.face, &big.corners, &self.intrinsics)
+        {
+            if let Some(s) = self.fit_from(quads, &cand, colors) {
+                if s.faces.len() >= best.faces.len() && s.score + 1e-9 < best.score {
+                    best = s;
                 }
             }
         }
-        best
+        Some(best)
     }
 
     fn solve_without_prior(&self, quads: &[Quad], colors: &[Option<Face>; 6]) -> Option<Solved> {
@@ -322,7 +395,8 @@ impl FrameSolver {
                 for (k, c) in qc.iter().enumerate() {
                     corners[(k + shift) % 4] = *c;
                 }
-                for (cand, _) in face_pose_candidates(&self.cube, face, &corners, &self.intrinsics) {
+                for (cand, _) in face_pose_candidates(&self.cube, face, &corners, &self.intrinsics)
+                {
                     if let Some(s) = self.fit_from(quads, &cand, colors) {
                         let better = match &best {
                             None => true,

@@ -24,4 +24,6 @@ pub use image::{FrameRef, PixelFormat, RgbImage};
 pub use pose::{Pose, Velocity};
 pub mod detect;
 pub use detect::{DetectOptions, Detector, Quad};
+pub mod frame;
 pub mod matching;
+pub use frame::{solve_frame, FrameResult, FrameSolver, FrameStatus, SolveOptions};

@@ -157,13 +157,43 @@ pub fn match_quads(
         for i in 0..6 {
             if used & (1 << i) == 0 && cost[j][i].is_finite() {
                 cur[j] = Some(i);
-                search(j + 1, n, used | (1 << i), total + cost[j][i], cost, unassigned, cur, best, best_total);
+                search(
+                    j + 1,
+                    n,
+                    used | (1 << i),
+                    total + cost[j][i],
+                    cost,
+                    unassigned,
+                    cur,
+                    best,
+                    best_total,
+                );
             }
         }
         cur[j] = None;
-        search(j + 1, n, used, total + unassigned, cost, unassigned, cur, best, best_total);
+        search(
+            j + 1,
+            n,
+            used,
+            total + unassigned,
+            cost,
+            unassigned,
+            cur,
+            best,
+            best_total,
+        );
     }
-    search(0, n, 0, 0.0, &cost, unassigned, &mut cur, &mut best, &mut best_total);
+    search(
+        0,
+        n,
+        0,
+        0.0,
+        &cost,
+        unassigned,
+        &mut cur,
+        &mut best,
+        &mut best_total,
+    );
     (0..n)
         .filter_map(|j| {
             best[j].map(|i| FaceMatch {
@@ -193,7 +223,12 @@ mod tests {
         (k, cube, p)
     }
 
-    fn quads_from(cube: &Cube, pose: &Pose, k: &Intrinsics, color: impl Fn(Face) -> Face) -> Vec<Quad> {
+    fn quads_from(
+        cube: &Cube,
+        pose: &Pose,
+        k: &Intrinsics,
+        color: impl Fn(Face) -> Face,
+    ) -> Vec<Quad> {
         let proj = project_faces(cube, pose, k);
         Face::ALL
             .iter()
@@ -229,7 +264,14 @@ mod tests {
         let (k, cube, p) = setup();
         let quads = quads_from(&cube, &p, &k, |f| f);
         assert_eq!(quads.len(), 3);
-        let m = match_quads(&quads, &cube, &p, &k, &identity_colors(), &MatchOptions::default());
+        let m = match_quads(
+            &quads,
+            &cube,
+            &p,
+            &k,
+            &identity_colors(),
+            &MatchOptions::default(),
+        );
         assert_eq!(m.len(), 3);
         for fm in m {
             assert_eq!(fm.face, quads[fm.quad].color);
@@ -242,14 +284,36 @@ mod tests {
     fn geometry_overrides_a_wrong_colour_and_colour_resolves_large_motion() {
         let (k, cube, p) = setup();
         // Colour drift: the white face reads as yellow; geometry is exact.
-        let quads = quads_from(&cube, &p, &k, |f| if f == Face::NegZ { Face::PosZ } else { f });
-        let m = match_quads(&quads, &cube, &p, &k, &identity_colors(), &MatchOptions { color_penalty: 0.3, ..Default::default() });
+        let quads = quads_from(
+            &cube,
+            &p,
+            &k,
+            |f| if f == Face::NegZ { Face::PosZ } else { f },
+        );
+        let m = match_quads(
+            &quads,
+            &cube,
+            &p,
+            &k,
+            &identity_colors(),
+            &MatchOptions {
+                color_penalty: 0.3,
+                ..Default::default()
+            },
+        );
         assert!(m.iter().all(|fm| fm.distance < 1e-9));
         // Large motion: the prior is rotated 40 degrees about the view axis;
         // colour keeps each quad on its face.
         let turned = Pose::new(crate::pose::so3_exp(&(p.t.normalize() * 0.7)) * p.r, p.t);
         let quads = quads_from(&cube, &p, &k, |f| f);
-        let m = match_quads(&quads, &cube, &turned, &k, &identity_colors(), &MatchOptions::default());
+        let m = match_quads(
+            &quads,
+            &cube,
+            &turned,
+            &k,
+            &identity_colors(),
+            &MatchOptions::default(),
+        );
         for fm in m {
             assert_eq!(fm.face, quads[fm.quad].color);
         }

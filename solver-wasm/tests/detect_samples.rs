@@ -4,7 +4,7 @@
 mod common;
 
 use nalgebra::Vector2;
-use proxypose_solver::{Cube, Detector, DetectOptions, Face, Intrinsics, Pose, Quad};
+use proxypose_solver::{Cube, DetectOptions, Detector, Face, Intrinsics, Pose, Quad};
 
 /// For each detected quad whose colour is a visible face, the distance of each
 /// corner to the nearest projected vertex of that face.
@@ -16,7 +16,11 @@ fn corner_errors(q: &Quad, cube: &Cube, pose: &Pose, k: &Intrinsics) -> Vec<f64>
         .collect();
     q.corners
         .iter()
-        .map(|c| proj.iter().map(|p| (p - c).norm()).fold(f64::INFINITY, f64::min))
+        .map(|c| {
+            proj.iter()
+                .map(|p| (p - c).norm())
+                .fold(f64::INFINITY, f64::min)
+        })
         .collect()
 }
 
@@ -41,7 +45,17 @@ fn corners_on_sample_videos() {
                 let cos = visible(&case.cube, &case.poses[i], q.color);
                 let e = corner_errors(q, &case.cube, &case.poses[i], &case.intrinsics);
                 if std::env::var("PP_DEBUG").is_ok() {
-                    println!("{} f{i} {:?} cos {cos:.2} area {:.0} refined {} rms {:.2} err {:?}", case.name, q.color, q.area, q.refined, q.edge_rms, e.iter().map(|x| (x * 100.0).round() / 100.0).collect::<Vec<_>>());
+                    println!(
+                        "{} f{i} {:?} cos {cos:.2} area {:.0} refined {} rms {:.2} err {:?}",
+                        case.name,
+                        q.color,
+                        q.area,
+                        q.refined,
+                        q.edge_rms,
+                        e.iter()
+                            .map(|x| (x * 100.0).round() / 100.0)
+                            .collect::<Vec<_>>()
+                    );
                 }
                 errs.extend(e);
             }
@@ -56,6 +70,63 @@ fn corners_on_sample_videos() {
             errs[n / 2],
             errs[n * 9 / 10],
             errs[n - 1]
+        );
+    }
+}
+
+/// Issue check: per-frame PnP from detected faces, with the true pose of the
+/// previous frame as the prior, has a median rotation error under 1 degree.
+#[test]
+fn per_frame_pnp_on_sample_videos() {
+    use proxypose_solver::matching::identity_colors;
+    use proxypose_solver::pose::rotation_angle;
+    use proxypose_solver::{FrameSolver, FrameStatus, SolveOptions};
+    let cases = common::load_cases();
+    for case in &cases {
+        let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
+        let mut solver =
+            FrameSolver::new(case.intrinsics, case.cube, SolveOptions::default()).unwrap();
+        let mut rot = Vec::new();
+        let mut trans = Vec::new();
+        for (i, fr) in frames.iter().enumerate() {
+            let prior = case.poses[i.saturating_sub(1)];
+            let r = solver
+                .solve(&fr.as_frame(), Some(&prior), &identity_colors())
+                .unwrap();
+            if r.status != FrameStatus::Detected {
+                continue;
+            }
+            let p = r.pose.unwrap();
+            let e = rotation_angle(&p.r, &case.poses[i].r).to_degrees();
+            if std::env::var("PP_DEBUG").is_ok() {
+                println!(
+                    "{} f{i} faces {} rms {:.2} rot {:.2} deg",
+                    case.name,
+                    r.faces.len(),
+                    r.rms_px,
+                    e
+                );
+            }
+            rot.push(e);
+            trans.push((p.t - case.poses[i].t).norm() * 1000.0);
+        }
+        rot.sort_by(|a, b| a.total_cmp(b));
+        trans.sort_by(|a, b| a.total_cmp(b));
+        let n = rot.len();
+        println!(
+            "{}: {n}/{} frames detected; rotation error median {:.3} deg, p90 {:.3}, max {:.3}; translation median {:.2} mm",
+            case.name,
+            frames.len(),
+            rot[n / 2],
+            rot[n * 9 / 10],
+            rot[n - 1],
+            trans[n / 2]
+        );
+        assert!(
+            rot[n / 2] < 1.0,
+            "{}: median rotation error {:.3} deg",
+            case.name,
+            rot[n / 2]
         );
     }
 }

@@ -25,7 +25,10 @@ pub struct Component {
 impl Component {
     /// Whether the component reaches the first or last row or column.
     pub fn touches_border(&self, width: usize, height: usize) -> bool {
-        self.bbox.x0 == 0 || self.bbox.y0 == 0 || self.bbox.x1 + 1 >= width || self.bbox.y1 + 1 >= height
+        self.bbox.x0 == 0
+            || self.bbox.y0 == 0
+            || self.bbox.x1 + 1 >= width
+            || self.bbox.y1 + 1 >= height
     }
 }
 
@@ -278,7 +281,9 @@ mod tests {
         let cs = components(&l, w, roi, &mut ComponentScratch::default());
         assert_eq!(cs.len(), 1, "a U joined at the bottom is one component");
         trace_outer(&l, w, h, cs[0].start, &mut pts);
-        assert_eq!(pts.len(), 8, "{pts:?}");
+        // The open cavity belongs to the outer boundary: down the inside of the
+        // left arm, up and over the right arm, back along the bottom.
+        assert_eq!(pts.len(), 10, "{pts:?}");
 
         let (l, w, h) = grid(&["...", ".3.", "..."]);
         trace_outer(&l, w, h, (1, 1), &mut pts);

@@ -74,7 +74,10 @@ impl DetectOptions {
             ));
         }
         if !(self.min_area.is_finite() && self.min_area >= 0.0) {
-            return bad(format!("minimum area must be >= 0 px², got {}", self.min_area));
+            return bad(format!(
+                "minimum area must be >= 0 px², got {}",
+                self.min_area
+            ));
         }
         if !(self.approx_epsilon > 0.0 && self.approx_epsilon < 0.5) {
             return bad(format!(
@@ -156,10 +159,7 @@ impl Detector {
             let Some(face) = Face::from_index(usize::from(c.label) - 1) else {
                 continue;
             };
-            if out
-                .iter()
-                .any(|q| q.color == face && q.pixels >= c.pixels)
-            {
+            if out.iter().any(|q| q.color == face && q.pixels >= c.pixels) {
                 continue;
             }
             trace_outer(&self.labels, w, h, c.start, &mut self.contour);
@@ -172,7 +172,11 @@ impl Detector {
             }
             let (corners, lines) = match o.refinement {
                 CornerRefinement::EdgeLines => {
-                    match refine_quad(frame, &coarse, o.edge_window, &mut self.refine) {
+                    let labels = refine::Labels {
+                        map: &self.labels,
+                        face: c.label,
+                    };
+                    match refine_quad(frame, &labels, &coarse, o.edge_window, &mut self.refine) {
                         Some(r) => (r.0, Some(r.1)),
                         None => (coarse, None),
                     }
@@ -220,7 +224,12 @@ fn fit_quad(contour: &[Vector2<f64>], eps: f64) -> Option<[Vector2<f64>; 4]> {
         if idx.len() > 4 {
             continue;
         }
-        let q = [contour[idx[0]], contour[idx[1]], contour[idx[2]], contour[idx[3]]];
+        let q = [
+            contour[idx[0]],
+            contour[idx[1]],
+            contour[idx[2]],
+            contour[idx[3]],
+        ];
         if !polygon::is_convex_quad(&q) {
             return None;
         }

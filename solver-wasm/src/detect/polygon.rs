@@ -129,7 +129,10 @@ mod tests {
         assert!((p - 80.0).abs() < 1e-9);
         let idx = approx_closed(&c, 0.02 * p);
         assert_eq!(idx.len(), 4, "{idx:?}");
-        let mut corners: Vec<_> = idx.iter().map(|&i| (c[i].x as i32, c[i].y as i32)).collect();
+        let mut corners: Vec<_> = idx
+            .iter()
+            .map(|&i| (c[i].x as i32, c[i].y as i32))
+            .collect();
         corners.sort();
         assert_eq!(corners, vec![(0, 0), (0, 20), (20, 0), (20, 20)]);
         assert!((signed_area(&c) - 400.0).abs() < 1e-9);

@@ -32,6 +32,27 @@ pub struct EdgeLine {
     pub rms: f64,
 }
 
+/// The segmentation of the frame and the label of the face being refined.
+#[derive(Debug, Clone, Copy)]
+pub struct Labels<'a> {
+    /// One label per pixel, row-major (see [`super::segment`]).
+    pub map: &'a [u8],
+    /// Label of the face whose quad is refined.
+    pub face: u8,
+}
+
+/// What lies at a pixel next to an edge, for bounding the scanline window.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Region {
+    Inside,
+    Other(u8),
+    Black,
+    Mixed,
+}
+
+/// Luma below which an unlabelled pixel counts as background.
+const BLACK_LUMA: f64 = 40.0;
+
 /// Reusable buffers.
 #[derive(Debug, Default, Clone)]
 pub struct RefineScratch {
@@ -70,6 +91,7 @@ fn median(v: &mut [f64]) -> f64 {
 /// corner `i + 1`), or `None` when the quad is too small to refine.
 pub fn refine_quad(
     frame: &FrameRef<'_>,
+    labels: &Labels<'_>,
     coarse: &[Vector2<f64>; 4],
     window: usize,
     scratch: &mut RefineScratch,
@@ -82,7 +104,7 @@ pub fn refine_quad(
         rms: 0.0,
     }; 4];
     for (i, line) in lines.iter_mut().enumerate() {
-        *line = fit_edge(frame, coarse, i, &g, window, scratch)
+        *line = fit_edge(frame, labels, coarse, i, &g, window, scratch)
             .unwrap_or_else(|| fallback_line(coarse, i, &g));
     }
     let mut out = *coarse;
@@ -134,6 +156,7 @@ fn fallback_line(q: &[Vector2<f64>; 4], i: usize, g: &Vector2<f64>) -> EdgeLine 
 
 fn fit_edge(
     frame: &FrameRef<'_>,
+    labels: &Labels<'_>,
     q: &[Vector2<f64>; 4],
     i: usize,
     g: &Vector2<f64>,
@@ -170,7 +193,11 @@ fn fit_edge(
     let (wd, ht) = (frame.width as isize, frame.height as isize);
     let dims = [wd, ht];
     let px = |major: isize, minor: isize| -> [f64; 3] {
-        let (x, y) = if ax == 0 { (major, minor) } else { (minor, major) };
+        let (x, y) = if ax == 0 {
+            (major, minor)
+        } else {
+            (minor, major)
+        };
         let c = frame.rgb(x as usize, y as usize);
         [f64::from(c[0]), f64::from(c[1]), f64::from(c[2])]
     };
@@ -197,7 +224,13 @@ fn fit_edge(
         }
         let cm = pm.round() as isize;
         let si = s_in as isize;
-        let (wi, wo) = (w_in as isize, window as isize);
+        let wi = w_in as isize;
+        // Outwards the window must cover one neighbouring region only: past a
+        // thin neighbour (a sliver of another face, then black) the levels of a
+        // third region would bias the area sum.
+        let Some(wo) = outer_extent(labels, &px, k, cm, si, ax, dims, window as isize) else {
+            continue;
+        };
         // offsets o along the outward minor direction: pixel = cm - s_in * o
         let lo_m = cm - si * (-wi - 2);
         let hi_m = cm - si * (wo + 2);
@@ -213,7 +246,11 @@ fn fit_edge(
         }
         let avg2 = |o1: isize, o2: isize| {
             let (c1, c2) = (px(k, cm - si * o1), px(k, cm - si * o2));
-            [0.5 * (c1[0] + c2[0]), 0.5 * (c1[1] + c2[1]), 0.5 * (c1[2] + c2[2])]
+            [
+                0.5 * (c1[0] + c2[0]),
+                0.5 * (c1[1] + c2[1]),
+                0.5 * (c1[2] + c2[2]),
+            ]
         };
         scratch.samples.push(Sample {
             major: k as f64,
@@ -280,6 +317,54 @@ fn fit_edge(
         samples: ns,
         rms,
     })
+}
+
+/// Largest outward window half-width (≤ `window`) at scanline `k` that stays
+/// within the first region beyond the edge, or `None` when that region is too
+/// thin to measure.
+#[allow(clippy::too_many_arguments)]
+fn outer_extent(
+    labels: &Labels<'_>,
+    px: &dyn Fn(isize, isize) -> [f64; 3],
+    k: isize,
+    cm: isize,
+    si: isize,
+    ax: usize,
+    dims: [isize; 2],
+    window: isize,
+) -> Option<isize> {
+    let mx = 1 - ax;
+    let width = dims[0] as usize;
+    let mut first: Option<Region> = None;
+    for o in 1..=window + 2 {
+        let m = cm - si * o;
+        if m < 0 || m >= dims[mx] {
+            return None;
+        }
+        let (x, y) = if ax == 0 { (k, m) } else { (m, k) };
+        let lab = labels.map[y as usize * width + x as usize];
+        let region = if lab == labels.face {
+            Region::Inside
+        } else if lab != 0 {
+            Region::Other(lab)
+        } else if dot3(&LUMA, &px(k, m)) < BLACK_LUMA {
+            Region::Black
+        } else {
+            Region::Mixed
+        };
+        match (first, region) {
+            (_, Region::Mixed) | (_, Region::Inside) => {}
+            (None, r) => first = Some(r),
+            (Some(f), r) if f != r => {
+                // A second region starts at `o`: keep its transition (about two
+                // pixels) and the two level pixels out of the window.
+                let wo = (o - 5).min(window);
+                return (wo >= 1).then_some(wo);
+            }
+            _ => {}
+        }
+    }
+    Some(window)
 }
 
 /// Huber-weighted least squares fit of `minor = c0 + c1 * major`; returns

@@ -44,7 +44,10 @@ pub fn load_cases() -> Vec<Case> {
         .map(|e| e.file_name().to_string_lossy().into_owned())
         .collect();
     names.sort();
-    names.into_iter().map(|n| load_case(&dir.join(&n))).collect()
+    names
+        .into_iter()
+        .map(|n| load_case(&dir.join(&n)))
+        .collect()
 }
 
 pub fn load_case(dir: &Path) -> Case {
