@@ -63,11 +63,16 @@ impl Intrinsics {
     pub fn validate(&self) -> Result<(), SolveError> {
         let bad = |m: String| Err(SolveError::InvalidIntrinsics(m));
         if self.width == 0 || self.height == 0 {
-            return bad(format!("image size {}x{} is empty", self.width, self.height));
+            return bad(format!(
+                "image size {}x{} is empty",
+                self.width, self.height
+            ));
         }
         for (name, v) in [("fx", self.fx), ("fy", self.fy)] {
             if !v.is_finite() || v <= 0.0 {
-                return bad(format!("{name} must be a positive number of pixels, got {v}"));
+                return bad(format!(
+                    "{name} must be a positive number of pixels, got {v}"
+                ));
             }
             // Below ~0.05 px per image width or above 1000 widths the camera is absurd.
             let dim = f64::from(self.width.max(self.height));

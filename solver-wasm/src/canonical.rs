@@ -55,8 +55,12 @@ mod tests {
         for i in 0..3 {
             // The vector is printed to 10 decimals; 1e-9 is its own rounding bound.
             assert!((p.t[i] - t[i]).abs() < 1e-9, "t[{i}] = {}", p.t[i]);
-            for j in 0..3 {
-                assert!((p.r[(i, j)] - r[i][j]).abs() < 1e-9, "R[{i}][{j}] = {}", p.r[(i, j)]);
+            for (j, want) in r[i].iter().enumerate() {
+                assert!(
+                    (p.r[(i, j)] - want).abs() < 1e-9,
+                    "R[{i}][{j}] = {}",
+                    p.r[(i, j)]
+                );
             }
         }
         assert!(p.is_valid(1e-12));

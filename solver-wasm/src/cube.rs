@@ -122,9 +122,19 @@ impl Face {
         let v = |sb: bool, sc: bool| side | (usize::from(sb) << b) | (usize::from(sc) << c);
         // b × c = a, so (−,−), (+,−), (+,+), (−,+) in (b, c) winds positively about +a.
         if s > 0.0 {
-            [v(false, false), v(true, false), v(true, true), v(false, true)]
+            [
+                v(false, false),
+                v(true, false),
+                v(true, true),
+                v(false, true),
+            ]
         } else {
-            [v(false, false), v(false, true), v(true, true), v(true, false)]
+            [
+                v(false, false),
+                v(false, true),
+                v(true, true),
+                v(true, false),
+            ]
         }
     }
 }

@@ -14,6 +14,8 @@ pub mod cube;
 pub mod error;
 pub mod image;
 pub mod pose;
+pub mod render;
+pub mod synth;
 
 pub use camera::{CropResize, Intrinsics};
 pub use canonical::canonical_pose;
@@ -21,3 +23,4 @@ pub use cube::{Cube, Face};
 pub use error::SolveError;
 pub use image::{FrameRef, PixelFormat, RgbImage};
 pub use pose::{Pose, Velocity};
+pub use render::{polygon_coverage, render, visible_faces, AntiAlias, Renderer};

@@ -197,7 +197,11 @@ mod tests {
 
     #[test]
     fn log_near_pi_and_zero() {
-        for axis in [Vector3::x(), Vector3::y(), Vector3::new(1.0, 2.0, -0.5).normalize()] {
+        for axis in [
+            Vector3::x(),
+            Vector3::y(),
+            Vector3::new(1.0, 2.0, -0.5).normalize(),
+        ] {
             for angle in [0.0, 1e-9, 1e-5, 0.3, 3.0, std::f64::consts::PI - 1e-7] {
                 let w = axis * angle;
                 let back = so3_log(&so3_exp(&w));
