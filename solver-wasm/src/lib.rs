@@ -11,19 +11,22 @@
 pub mod camera;
 pub mod canonical;
 pub mod cube;
+pub mod detect;
 pub mod error;
+pub mod frame;
 pub mod image;
+pub mod matching;
 pub mod pnp;
 pub mod pose;
+pub mod render;
+pub mod synth;
 
 pub use camera::{CropResize, Intrinsics};
 pub use canonical::canonical_pose;
 pub use cube::{Cube, Face};
+pub use detect::{DetectOptions, Detector, Quad};
 pub use error::SolveError;
+pub use frame::{solve_frame, FrameResult, FrameSolver, FrameStatus, SolveOptions};
 pub use image::{FrameRef, PixelFormat, RgbImage};
 pub use pose::{Pose, Velocity};
-pub mod detect;
-pub use detect::{DetectOptions, Detector, Quad};
-pub mod frame;
-pub mod matching;
-pub use frame::{solve_frame, FrameResult, FrameSolver, FrameStatus, SolveOptions};
+pub use render::{polygon_coverage, render, visible_faces, AntiAlias, Renderer};
