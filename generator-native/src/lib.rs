@@ -1,0 +1,19 @@
+//! `proxypose`: the native half of ProxyPose.
+//!
+//! This crate holds what needs a file system or native libraries: reading and
+//! writing videos and frame folders ([`video`]), and later the proxy generator and
+//! the `proxypose` command line. The geometry lives in `proxypose-solver`, whose
+//! [`RgbImage`] is the frame type used here too.
+//!
+//! Building needs the FFmpeg development files, bindgen's libclang and
+//! pkg-config; on Debian 12: `libavcodec-dev libavformat-dev libavutil-dev
+//! libswscale-dev clang libclang-dev pkg-config`. Writing MP4 and WebM uses the
+//! libx264 and libvpx-vp9 encoders that Debian's libavcodec ships with. The
+//! `ffmpeg` command line is only used by tests, which skip what needs it when it
+//! is missing.
+
+#![warn(missing_docs)]
+
+pub mod video;
+
+pub use proxypose_solver::RgbImage;

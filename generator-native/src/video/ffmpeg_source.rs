@@ -1,0 +1,408 @@
+//! Decoding video files in-process with FFmpeg's libraries.
+
+use std::path::{Path, PathBuf};
+
+use ffmpeg_next::codec::packet::side_data::Type as SideDataType;
+use ffmpeg_next::format::Pixel;
+use ffmpeg_next::{codec, decoder, ffi, format, frame, media, Packet};
+
+use super::scaler::{Plane, Scaler, YuvColour, DECODE_SCALE_FLAGS};
+use super::{
+    ffmpeg_url, init_ffmpeg, rgb_len, FrameSource, Result, RgbImage, VideoError, VideoInfo,
+};
+
+/// Frames of a video file, decoded by FFmpeg and converted to RGB8 by swscale.
+///
+/// Holds the demuxer, the decoder and two frame buffers; nothing grows with the
+/// number of frames read.
+pub struct FfmpegSource {
+    path: PathBuf,
+    info: VideoInfo,
+    input: format::context::Input,
+    stream_index: usize,
+    decoder: decoder::Video,
+    scaler: Option<Scaler>,
+    decoded: frame::Video,
+    rgb: frame::Video,
+    /// Size of the frames before rotation; fixed by the first decoded frame.
+    coded_size: (u32, u32),
+    /// The first frame, decoded by `open` to prove the video has one.
+    pending: Option<RgbImage>,
+    eof_sent: bool,
+    finished: bool,
+    frames_read: u64,
+}
+
+impl FfmpegSource {
+    /// Opens `path` with FFmpeg, picks its best video stream and decodes the first
+    /// frame.
+    pub fn open(path: impl AsRef<Path>) -> Result<FfmpegSource> {
+        init_ffmpeg();
+        let path = path.as_ref();
+        if !path.exists() {
+            return Err(VideoError::NotFound {
+                path: path.to_path_buf(),
+            });
+        }
+        let unreadable = |e: ffmpeg_next::Error| VideoError::Unreadable {
+            path: path.to_path_buf(),
+            reason: e.to_string(),
+        };
+        let input = format::input(&ffmpeg_url(path)?).map_err(unreadable)?;
+        let stream =
+            input
+                .streams()
+                .best(media::Type::Video)
+                .ok_or_else(|| VideoError::NoVideoStream {
+                    path: path.to_path_buf(),
+                })?;
+        let stream_index = stream.index();
+        let fps = [stream.avg_frame_rate(), stream.rate()]
+            .into_iter()
+            .find(|r| r.numerator() > 0 && r.denominator() > 0)
+            .map(f64::from);
+        let frame_count = frame_count_hint(&input, &stream, fps);
+        let rotation = stream_rotation(&stream);
+
+        let mut ctx =
+            codec::context::Context::from_parameters(stream.parameters()).map_err(unreadable)?;
+        // Frame threads cost one frame of memory each, a bounded amount.
+        ctx.set_threading(codec::threading::Config {
+            kind: codec::threading::Type::Frame,
+            count: 0,
+            ..Default::default()
+        });
+        let decoder = ctx.decoder().video().map_err(unreadable)?;
+        let format = format!(
+            "{} in {}",
+            decoder
+                .codec()
+                .map(|c| c.name().to_owned())
+                .unwrap_or_else(|| "unknown codec".into()),
+            input.format().name()
+        );
+
+        let mut source = FfmpegSource {
+            path: path.to_path_buf(),
+            info: VideoInfo {
+                width: 0,
+                height: 0,
+                fps,
+                frame_count,
+                rotation,
+                format,
+            },
+            input,
+            stream_index,
+            decoder,
+            scaler: None,
+            decoded: frame::Video::empty(),
+            rgb: frame::Video::empty(),
+            coded_size: (0, 0),
+            pending: None,
+            eof_sent: false,
+            finished: false,
+            frames_read: 0,
+        };
+        match source.decode_next()? {
+            Some(first) => {
+                source.info.width = first.width;
+                source.info.height = first.height;
+                source.pending = Some(first);
+                Ok(source)
+            }
+            None => Err(VideoError::NoFrames {
+                path: path.to_path_buf(),
+            }),
+        }
+    }
+
+    fn decode_error(&self, step: &str, e: ffmpeg_next::Error) -> VideoError {
+        VideoError::Decode {
+            path: self.path.clone(),
+            frame: self.frames_read + u64::from(self.pending.is_some()),
+            reason: format!("{step}: {e}"),
+        }
+    }
+
+    /// Runs the send-packet / receive-frame loop until one frame comes out or the
+    /// decoder is drained.
+    fn decode_next(&mut self) -> Result<Option<RgbImage>> {
+        if self.finished {
+            return Ok(None);
+        }
+        loop {
+            match self.decoder.receive_frame(&mut self.decoded) {
+                Ok(()) => {
+                    let frame = self.convert();
+                    self.finished = frame.is_err();
+                    return frame.map(Some);
+                }
+                Err(ffmpeg_next::Error::Eof) => {
+                    self.finished = true;
+                    return Ok(None);
+                }
+                Err(ffmpeg_next::Error::Other {
+                    errno: ffmpeg_next::util::error::EAGAIN,
+                }) if !self.eof_sent => {}
+                Err(e) => {
+                    self.finished = true;
+                    return Err(self.decode_error("decoding", e));
+                }
+            }
+            if let Err(e) = self.feed() {
+                self.finished = true;
+                return Err(e);
+            }
+        }
+    }
+
+    /// Sends the next packet of our stream to the decoder, or end-of-stream once
+    /// the file is exhausted (which makes the decoder give up its delayed frames).
+    fn feed(&mut self) -> Result<()> {
+        loop {
+            // A fresh packet each time: av_read_frame does not release what a
+            // reused packet still holds, so skipped packets would leak.
+            let mut packet = Packet::empty();
+            match packet.read(&mut self.input) {
+                Ok(()) if packet.stream() == self.stream_index => {
+                    return self
+                        .decoder
+                        .send_packet(&packet)
+                        .map_err(|e| self.decode_error("decoding", e));
+                }
+                Ok(()) => continue,
+                Err(ffmpeg_next::Error::Eof) => {
+                    self.eof_sent = true;
+                    return self
+                        .decoder
+                        .send_eof()
+                        .map_err(|e| self.decode_error("decoding", e));
+                }
+                Err(e) => {
+                    return Err(self.decode_error("reading the file (truncated or corrupt?)", e))
+                }
+            }
+        }
+    }
+
+    /// Converts the frame in `self.decoded` to a packed RGB8 image.
+    fn convert(&mut self) -> Result<RgbImage> {
+        let (w, h) = (self.decoded.width(), self.decoded.height());
+        if w == 0 || h == 0 || self.decoded.format() == Pixel::None {
+            return Err(self.decode_error("decoding", ffmpeg_next::Error::InvalidData));
+        }
+        if self.coded_size == (0, 0) {
+            self.coded_size = (w, h);
+        }
+        let colour = YuvColour::of_frame(&self.decoded);
+        if !self
+            .scaler
+            .as_ref()
+            .is_some_and(|s| s.fits(&self.decoded, colour))
+        {
+            // A mid-stream size change is scaled back to the first frame's size, so
+            // that every frame a caller sees has the size `info` promised.
+            let (ow, oh) = self.coded_size;
+            let scaler = Scaler::new(
+                Plane {
+                    format: self.decoded.format(),
+                    width: w,
+                    height: h,
+                },
+                colour,
+                Plane {
+                    format: Pixel::RGB24,
+                    width: ow,
+                    height: oh,
+                },
+                YuvColour {
+                    matrix: colour.matrix,
+                    full_range: true,
+                },
+                DECODE_SCALE_FLAGS,
+            )
+            .map_err(|e| self.decode_error("converting to RGB", e))?;
+            self.scaler = Some(scaler);
+        }
+        if let Some(scaler) = self.scaler.as_mut() {
+            if let Err(e) = scaler.run(&self.decoded, &mut self.rgb) {
+                return Err(self.decode_error("converting to RGB", e));
+            }
+        }
+        let (ow, oh) = self.coded_size;
+        let packed = copy_packed_rgb(&self.rgb, ow, oh).ok_or_else(|| {
+            self.decode_error("converting to RGB", ffmpeg_next::Error::InvalidData)
+        })?;
+        Ok(rotate(packed, self.info.rotation))
+    }
+}
+
+impl FrameSource for FfmpegSource {
+    fn info(&self) -> &VideoInfo {
+        &self.info
+    }
+
+    fn path(&self) -> &Path {
+        &self.path
+    }
+
+    fn next_frame(&mut self) -> Result<Option<RgbImage>> {
+        let frame = match self.pending.take() {
+            Some(f) => Some(f),
+            None => self.decode_next()?,
+        };
+        if frame.is_some() {
+            self.frames_read += 1;
+        }
+        Ok(frame)
+    }
+
+    fn frames_read(&self) -> u64 {
+        self.frames_read
+    }
+}
+
+/// Copies an RGB24 frame row by row: FFmpeg pads rows to its alignment, so the
+/// stride is often more than `width * 3`.
+fn copy_packed_rgb(rgb: &frame::Video, width: u32, height: u32) -> Option<RgbImage> {
+    if rgb.planes() == 0 || height == 0 {
+        return None;
+    }
+    let row = width as usize * 3;
+    let stride = rgb.stride(0);
+    let plane = rgb.data(0);
+    let len = rgb_len(width, height)?;
+    if stride < row || plane.len() < stride * (height as usize - 1) + row {
+        return None;
+    }
+    let mut data = Vec::with_capacity(len);
+    for y in 0..height as usize {
+        data.extend_from_slice(&plane[y * stride..y * stride + row]);
+    }
+    Some(RgbImage {
+        width,
+        height,
+        data,
+    })
+}
+
+/// Rotates a packed RGB8 image clockwise by 0, 90, 180 or 270 degrees.
+pub(crate) fn rotate(img: RgbImage, clockwise_deg: u32) -> RgbImage {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let src = &img.data;
+    let px = |x: usize, y: usize| &src[(y * w + x) * 3..(y * w + x) * 3 + 3];
+    match clockwise_deg {
+        90 | 270 => {
+            let mut data = Vec::with_capacity(src.len());
+            // Output is h wide and w high; walk it row by row.
+            for oy in 0..w {
+                for ox in 0..h {
+                    let (x, y) = if clockwise_deg == 90 {
+                        (oy, h - 1 - ox)
+                    } else {
+                        (w - 1 - oy, ox)
+                    };
+                    data.extend_from_slice(px(x, y));
+                }
+            }
+            RgbImage {
+                width: img.height,
+                height: img.width,
+                data,
+            }
+        }
+        180 => {
+            let mut data = Vec::with_capacity(src.len());
+            for p in src.chunks_exact(3).rev() {
+                data.extend_from_slice(p);
+            }
+            RgbImage {
+                width: img.width,
+                height: img.height,
+                data,
+            }
+        }
+        _ => img,
+    }
+}
+
+/// The clockwise rotation, in whole quarter turns, that shows the stream upright,
+/// read from its display matrix as the `ffmpeg` CLI's autorotation reads it.
+fn stream_rotation(stream: &format::stream::Stream) -> u32 {
+    for side in stream.side_data() {
+        if side.kind() != SideDataType::DisplayMatrix || side.data().len() < 36 {
+            continue;
+        }
+        let mut m = [0i32; 9];
+        for (v, b) in m.iter_mut().zip(side.data().chunks_exact(4)) {
+            *v = i32::from_ne_bytes([b[0], b[1], b[2], b[3]]);
+        }
+        // SAFETY: `m` holds the 9 values av_display_rotation_get reads.
+        let ccw = unsafe { ffi::av_display_rotation_get(m.as_ptr()) };
+        if !ccw.is_finite() {
+            return 0;
+        }
+        let cw = (-ccw).rem_euclid(360.0);
+        let quarter = ((cw / 90.0).round() as u32) % 4;
+        return quarter * 90;
+    }
+    0
+}
+
+/// The container's frame count, or one estimated from the duration.
+fn frame_count_hint(
+    input: &format::context::Input,
+    stream: &format::stream::Stream,
+    fps: Option<f64>,
+) -> Option<u64> {
+    if stream.frames() > 0 {
+        return Some(stream.frames() as u64);
+    }
+    let fps = fps?;
+    let seconds = if stream.duration() > 0 {
+        stream.duration() as f64 * f64::from(stream.time_base())
+    } else if input.duration() > 0 {
+        input.duration() as f64 / f64::from(ffi::AV_TIME_BASE)
+    } else {
+        return None;
+    };
+    let n = (seconds * fps).round();
+    (n.is_finite() && n >= 1.0).then_some(n as u64)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn numbered(w: u32, h: u32) -> RgbImage {
+        let data = (0..w * h)
+            .flat_map(|i| [i as u8, (i >> 8) as u8, 7])
+            .collect();
+        RgbImage {
+            width: w,
+            height: h,
+            data,
+        }
+    }
+
+    #[test]
+    fn rotations_move_pixels_where_expected() {
+        let img = numbered(3, 2);
+        let at = |im: &RgbImage, x: u32, y: u32| {
+            let i = ((y * im.width + x) * 3) as usize;
+            [im.data[i], im.data[i + 1]]
+        };
+        let r90 = rotate(img.clone(), 90);
+        assert_eq!((r90.width, r90.height), (2, 3));
+        // Clockwise: the bottom-left source pixel lands top-left.
+        assert_eq!(at(&r90, 0, 0), at(&img, 0, 1));
+        assert_eq!(at(&r90, 1, 0), at(&img, 0, 0));
+        let r270 = rotate(img.clone(), 270);
+        assert_eq!(at(&r270, 0, 0), at(&img, 2, 0));
+        let r180 = rotate(img.clone(), 180);
+        assert_eq!(at(&r180, 0, 0), at(&img, 2, 1));
+        assert_eq!(rotate(rotate(img.clone(), 90), 270), img);
+        assert_eq!(rotate(img.clone(), 0), img);
+    }
+}
