@@ -131,69 +131,15 @@ pub fn match_quads(
     // Exhaustive search over injective assignments (at most 6 quads, usually
     // 1–3): each quad takes a face or stays unassigned at a cost that makes
     // any admissible face preferable.
-    let unassigned = 1e6;
-    let mut best_total = f64::INFINITY;
-    let mut best: [Option<usize>; 6] = [None; 6];
-    let mut cur: [Option<usize>; 6] = [None; 6];
-    fn search(
-        j: usize,
-        n: usize,
-        used: u8,
-        total: f64,
-        cost: &[[f64; 6]; 6],
-        unassigned: f64,
-        cur: &mut [Option<usize>; 6],
-        best: &mut [Option<usize>; 6],
-        best_total: &mut f64,
-    ) {
-        if total >= *best_total {
-            return;
-        }
-        if j == n {
-            *best_total = total;
-            *best = *cur;
-            return;
-        }
-        for i in 0..6 {
-            if used & (1 << i) == 0 && cost[j][i].is_finite() {
-                cur[j] = Some(i);
-                search(
-                    j + 1,
-                    n,
-                    used | (1 << i),
-                    total + cost[j][i],
-                    cost,
-                    unassigned,
-                    cur,
-                    best,
-                    best_total,
-                );
-            }
-        }
-        cur[j] = None;
-        search(
-            j + 1,
-            n,
-            used,
-            total + unassigned,
-            cost,
-            unassigned,
-            cur,
-            best,
-            best_total,
-        );
-    }
-    search(
-        0,
+    let mut search = Assignment {
+        cost: &cost,
         n,
-        0,
-        0.0,
-        &cost,
-        unassigned,
-        &mut cur,
-        &mut best,
-        &mut best_total,
-    );
+        cur: [None; 6],
+        best: [None; 6],
+        best_total: f64::INFINITY,
+    };
+    search.run(0, 0, 0.0);
+    let best = search.best;
     (0..n)
         .filter_map(|j| {
             best[j].map(|i| FaceMatch {
@@ -204,6 +150,39 @@ pub fn match_quads(
             })
         })
         .collect()
+}
+
+/// Branch-and-bound over injective quad-to-face assignments.
+struct Assignment<'a> {
+    cost: &'a [[f64; 6]; 6],
+    n: usize,
+    cur: [Option<usize>; 6],
+    best: [Option<usize>; 6],
+    best_total: f64,
+}
+
+impl Assignment<'_> {
+    /// Cost of leaving a quad unassigned: above any admissible face.
+    const UNASSIGNED: f64 = 1e6;
+
+    fn run(&mut self, j: usize, used: u8, total: f64) {
+        if total >= self.best_total {
+            return;
+        }
+        if j == self.n {
+            self.best_total = total;
+            self.best = self.cur;
+            return;
+        }
+        for i in 0..6 {
+            if used & (1 << i) == 0 && self.cost[j][i].is_finite() {
+                self.cur[j] = Some(i);
+                self.run(j + 1, used | (1 << i), total + self.cost[j][i]);
+            }
+        }
+        self.cur[j] = None;
+        self.run(j + 1, used, total + Self::UNASSIGNED);
+    }
 }
 
 /// The colour belief of the DESIGN.md palette: each colour shows its own face.

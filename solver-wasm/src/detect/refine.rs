@@ -50,6 +50,10 @@ enum Region {
     Mixed,
 }
 
+/// How far (RGB levels) a window pixel may lie from the segment between the two
+/// levels; chroma subsampling smears colour by a few tens of levels.
+const MIX_RGB_MARGIN: f64 = 90.0;
+
 /// Luma below which an unlabelled pixel counts as background.
 const BLACK_LUMA: f64 = 40.0;
 
@@ -62,11 +66,14 @@ pub struct RefineScratch {
 
 #[derive(Debug, Clone, Copy)]
 struct Sample {
-    major: f64,
-    centre: f64,
-    w_in: f64,
-    n: f64,
-    sum: [f64; 3],
+    major: isize,
+    centre: isize,
+    w_in: isize,
+    /// Outward half-width that stays within the first region beyond the edge.
+    w_out: isize,
+    /// What lies just beyond the edge: 0 black, else the neighbour's label.
+    neighbour: u8,
+    neighbour_color: [f64; 3],
     inside: [f64; 3],
     outside: [f64; 3],
 }
@@ -96,7 +103,22 @@ pub fn refine_quad(
     window: usize,
     scratch: &mut RefineScratch,
 ) -> Option<([Vector2<f64>; 4], [EdgeLine; 4])> {
-    let g = (coarse[0] + coarse[1] + coarse[2] + coarse[3]) / 4.0;
+    // The coarse corners come from a thresholded mask, which blur shrinks by a
+    // pixel or two; windows centred there would clip the outer tail of the edge
+    // profile. A second pass centres them on the first pass's lines.
+    let (first, _) = refine_pass(frame, labels, coarse, coarse, window, scratch);
+    Some(refine_pass(frame, labels, &first, coarse, window, scratch))
+}
+
+fn refine_pass(
+    frame: &FrameRef<'_>,
+    labels: &Labels<'_>,
+    guide: &[Vector2<f64>; 4],
+    coarse: &[Vector2<f64>; 4],
+    window: usize,
+    scratch: &mut RefineScratch,
+) -> ([Vector2<f64>; 4], [EdgeLine; 4]) {
+    let g = (guide[0] + guide[1] + guide[2] + guide[3]) / 4.0;
     let mut lines = [EdgeLine {
         normal: Vector2::zeros(),
         offset: 0.0,
@@ -104,7 +126,11 @@ pub fn refine_quad(
         rms: 0.0,
     }; 4];
     for (i, line) in lines.iter_mut().enumerate() {
-        *line = fit_edge(frame, labels, coarse, i, &g, window, scratch)
+        // Short edges of small or foreshortened faces cannot hold the full
+        // window clear of their corners: retry with narrower ones.
+        *line = (2..=window.max(2))
+            .rev()
+            .find_map(|w| fit_edge(frame, labels, guide, i, &g, w, scratch))
             .unwrap_or_else(|| fallback_line(coarse, i, &g));
     }
     let mut out = *coarse;
@@ -118,14 +144,17 @@ pub fn refine_quad(
             (l0.offset * l1.normal.y - l1.offset * l0.normal.y) / det,
             (l0.normal.x * l1.offset - l1.normal.x * l0.offset) / det,
         );
+        // Blur and thresholding cut off the acute tips of foreshortened faces,
+        // so a corner may move far along its longer edge; a wild intersection
+        // (nearly parallel lines, a failed fit) moves farther still.
         let edge = (coarse[(i + 1) % 4] - coarse[i])
             .norm()
-            .min((coarse[(i + 3) % 4] - coarse[i]).norm());
-        if p.iter().all(|v| v.is_finite()) && (p - coarse[i]).norm() < 3.0f64.max(0.2 * edge) {
+            .max((coarse[(i + 3) % 4] - coarse[i]).norm());
+        if p.iter().all(|v| v.is_finite()) && (p - coarse[i]).norm() < 3.0f64.max(0.35 * edge) {
             out[i] = p;
         }
     }
-    Some((out, lines))
+    (out, lines)
 }
 
 fn outward_normal(a: &Vector2<f64>, b: &Vector2<f64>, g: &Vector2<f64>) -> Option<Vector2<f64>> {
@@ -228,21 +257,15 @@ fn fit_edge(
         // Outwards the window must cover one neighbouring region only: past a
         // thin neighbour (a sliver of another face, then black) the levels of a
         // third region would bias the area sum.
-        let Some(wo) = outer_extent(labels, &px, k, cm, si, ax, dims, window as isize) else {
+        let Some(beyond) = outer_extent(labels, &px, k, cm, si, ax, dims, window as isize) else {
             continue;
         };
-        // offsets o along the outward minor direction: pixel = cm - s_in * o
-        let lo_m = cm - si * (-wi - 2);
-        let hi_m = cm - si * (wo + 2);
+        let wo = beyond.w_out;
+        // Offsets o run along the outward minor direction: pixel = cm - s_in * o.
+        let reach = (window as isize).max(wo) + 2;
+        let (lo_m, hi_m) = (cm + si * (wi + 2), cm - si * reach);
         if lo_m.min(hi_m) < 0 || lo_m.max(hi_m) >= dims[mx] {
             continue;
-        }
-        let mut sum = [0.0; 3];
-        for o in -wi..=wo {
-            let c = px(k, cm - si * o);
-            for ch in 0..3 {
-                sum[ch] += c[ch];
-            }
         }
         let avg2 = |o1: isize, o2: isize| {
             let (c1, c2) = (px(k, cm - si * o1), px(k, cm - si * o2));
@@ -253,11 +276,12 @@ fn fit_edge(
             ]
         };
         scratch.samples.push(Sample {
-            major: k as f64,
-            centre: cm as f64,
-            w_in,
-            n: (wi + wo + 1) as f64,
-            sum,
+            major: k,
+            centre: cm,
+            w_in: wi,
+            w_out: wo,
+            neighbour: beyond.neighbour,
+            neighbour_color: beyond.color,
             inside: avg2(-wi - 1, -wi - 2),
             outside: avg2(wo + 1, wo + 2),
         });
@@ -274,32 +298,100 @@ fn fit_edge(
         median(&mut scratch.work)
     };
     let inside: [f64; 3] = std::array::from_fn(|c| level(&|s: &Sample| s.inside[c]));
-    let outside: [f64; 3] = std::array::from_fn(|c| level(&|s: &Sample| s.outside[c]));
-    let diff = [
-        inside[0] - outside[0],
-        inside[1] - outside[1],
-        inside[2] - outside[2],
-    ];
-    let functional = if dot3(&LUMA, &diff).abs() >= 25.0 {
-        LUMA
+    // The region beyond the edge, by majority over the scanlines.
+    let mut votes = [0usize; 8];
+    for smp in &scratch.samples {
+        votes[usize::from(smp.neighbour.min(7))] += 1;
+    }
+    let neighbour = (0..8).max_by_key(|&i| votes[i]).unwrap_or(0) as u8;
+    let model = if neighbour == 0 {
+        // Face against black: luma, which keeps full resolution in yuv420p
+        // video; the window stops short of any third region.
+        let outside: [f64; 3] = std::array::from_fn(|c| level(&|s: &Sample| s.outside[c]));
+        let diff = sub3(&inside, &outside);
+        let functional = if dot3(&LUMA, &diff).abs() >= 25.0 {
+            LUMA
+        } else {
+            diff
+        };
+        EdgeModel {
+            functional,
+            offset: dot3(&functional, &outside),
+            scale: dot3(&functional, &diff),
+            basis: [diff, [0.0; 3]],
+            origin: outside,
+            truncate: true,
+        }
     } else {
-        diff
+        // Face against face: the functional orthogonal to the neighbour's colour
+        // reads 1 on this face and 0 on both the neighbour and black, so a thin
+        // neighbour with black beyond it (a sliver seen edge-on) does not bias
+        // the area sum and the window can run across it.
+        let picked = |c: usize| {
+            scratch.work.clear();
+            scratch.work.extend(
+                scratch
+                    .samples
+                    .iter()
+                    .filter(|s| s.neighbour == neighbour)
+                    .map(|s| s.neighbour_color[c]),
+            );
+            median(&mut scratch.work)
+        };
+        let cn: [f64; 3] = std::array::from_fn(picked);
+        let cn2 = dot3(&cn, &cn).max(1e-9);
+        let k_n = dot3(&inside, &cn) / cn2;
+        let perp = [
+            inside[0] - k_n * cn[0],
+            inside[1] - k_n * cn[1],
+            inside[2] - k_n * cn[2],
+        ];
+        EdgeModel {
+            functional: perp,
+            offset: 0.0,
+            scale: dot3(&perp, &inside),
+            basis: [inside, cn],
+            origin: [0.0; 3],
+            truncate: false,
+        }
     };
-    let contrast = dot3(&functional, &diff);
-    if contrast.abs() < 10.0 {
+    if model.scale.abs() < 10.0 {
         return None;
     }
-    let f_out = dot3(&functional, &outside);
-    // Edge points (major, minor).
-    let pts: Vec<(f64, f64)> = scratch
-        .samples
-        .iter()
-        .map(|s| {
-            let alpha_sum = (dot3(&functional, &s.sum) - s.n * f_out) / contrast;
-            let e = alpha_sum - s.w_in - 0.5;
-            (s.major, s.centre - s_in * e)
-        })
-        .collect();
+    // Edge points (major, minor); scanlines whose window holds a colour that
+    // the edge model does not explain cross a third region and are left out.
+    let mut pts: Vec<(f64, f64)> = Vec::with_capacity(ns);
+    for smp in &scratch.samples {
+        if smp.neighbour != neighbour && !(neighbour == 0 && smp.neighbour == NEIGHBOUR_UNKNOWN) {
+            continue;
+        }
+        let wo = if model.truncate {
+            smp.w_out
+        } else {
+            window as isize
+        };
+        let (k, cm, si) = (smp.major, smp.centre, s_in as isize);
+        let mut sum = 0.0;
+        let mut ok = true;
+        for o in -smp.w_in..=wo {
+            let c = px(k, cm - si * o);
+            if !model.explains(&c) {
+                ok = false;
+                break;
+            }
+            sum += dot3(&model.functional, &c);
+        }
+        if !ok {
+            continue;
+        }
+        let n = (smp.w_in + wo + 1) as f64;
+        let alpha_sum = (sum - n * model.offset) / model.scale;
+        let e = alpha_sum - smp.w_in as f64 - 0.5;
+        pts.push((k as f64, cm as f64 - s_in * e));
+    }
+    if pts.len() < 3 {
+        return None;
+    }
     let (c0, c1, rms) = robust_line(&pts, &mut scratch.work)?;
     // minor = c0 + c1 * major  →  implicit form.
     let (p, dvec) = if ax == 0 {
@@ -319,9 +411,21 @@ fn fit_edge(
     })
 }
 
-/// Largest outward window half-width (≤ `window`) at scanline `k` that stays
-/// within the first region beyond the edge, or `None` when that region is too
-/// thin to measure.
+/// Label code for "no stable region found beyond the edge".
+const NEIGHBOUR_UNKNOWN: u8 = 7;
+
+/// What lies beyond an edge along one scanline.
+struct Beyond {
+    /// Largest outward half-width (≤ the window) within the first region.
+    w_out: isize,
+    /// 0 for black, the neighbour's label, or [`NEIGHBOUR_UNKNOWN`].
+    neighbour: u8,
+    /// Colour of the first pixel of a neighbouring face, if one was found.
+    color: [f64; 3],
+}
+
+/// Walks outwards from the edge at scanline `k`; `None` when the first region
+/// is too thin to measure against black.
 #[allow(clippy::too_many_arguments)]
 fn outer_extent(
     labels: &Labels<'_>,
@@ -332,10 +436,16 @@ fn outer_extent(
     ax: usize,
     dims: [isize; 2],
     window: isize,
-) -> Option<isize> {
+) -> Option<Beyond> {
     let mx = 1 - ax;
     let width = dims[0] as usize;
     let mut first: Option<Region> = None;
+    let mut color = [0.0; 3];
+    let code = |r: Option<Region>| match r {
+        Some(Region::Other(l)) => l.min(6),
+        Some(Region::Black) => 0,
+        _ => NEIGHBOUR_UNKNOWN,
+    };
     for o in 1..=window + 2 {
         let m = cm - si * o;
         if m < 0 || m >= dims[mx] {
@@ -343,28 +453,88 @@ fn outer_extent(
         }
         let (x, y) = if ax == 0 { (k, m) } else { (m, k) };
         let lab = labels.map[y as usize * width + x as usize];
+        let c = px(k, m);
         let region = if lab == labels.face {
             Region::Inside
         } else if lab != 0 {
             Region::Other(lab)
-        } else if dot3(&LUMA, &px(k, m)) < BLACK_LUMA {
+        } else if dot3(&LUMA, &c) < BLACK_LUMA {
             Region::Black
         } else {
             Region::Mixed
         };
         match (first, region) {
             (_, Region::Mixed) | (_, Region::Inside) => {}
-            (None, r) => first = Some(r),
+            (None, r) => {
+                first = Some(r);
+                color = c;
+            }
+            (Some(f), r) if f == r => {
+                // Deeper pixels of the neighbour are purer than the first one,
+                // which blur mixes with this face.
+                color = c;
+            }
             (Some(f), r) if f != r => {
                 // A second region starts at `o`: keep its transition (about two
                 // pixels) and the two level pixels out of the window.
                 let wo = (o - 5).min(window);
-                return (wo >= 1).then_some(wo);
+                return Some(Beyond {
+                    w_out: wo.max(0),
+                    neighbour: code(first),
+                    color,
+                });
             }
-            _ => {}
+            (Some(_), _) => {}
         }
     }
-    Some(window)
+    Some(Beyond {
+        w_out: window,
+        neighbour: code(first),
+        color,
+    })
+}
+
+/// How pixel colours across one edge are read as inside-membership.
+struct EdgeModel {
+    /// Linear functional applied to RGB.
+    functional: [f64; 3],
+    /// Its value outside the face.
+    offset: f64,
+    /// Its value inside minus outside.
+    scale: f64,
+    /// Colours (relative to `origin`) whose non-negative mixtures the edge may show.
+    basis: [[f64; 3]; 2],
+    origin: [f64; 3],
+    /// Whether windows stop at a second region beyond the edge.
+    truncate: bool,
+}
+
+impl EdgeModel {
+    /// Whether `c` is close to a mixture the model allows.
+    fn explains(&self, c: &[f64; 3]) -> bool {
+        let d = sub3(c, &self.origin);
+        // Least squares in the span of the (one or two) basis colours.
+        let [a, b] = self.basis;
+        let (aa, bb, ab) = (dot3(&a, &a), dot3(&b, &b), dot3(&a, &b));
+        let (da, db) = (dot3(&d, &a), dot3(&d, &b));
+        let (x, y) = if bb < 1e-9 {
+            (da / aa.max(1e-9), 0.0)
+        } else {
+            let det = (aa * bb - ab * ab).max(1e-9);
+            ((da * bb - db * ab) / det, (db * aa - da * ab) / det)
+        };
+        let (x, y) = (x.clamp(-0.2, 1.2), y.clamp(-0.2, 1.2));
+        let r = [
+            d[0] - x * a[0] - y * b[0],
+            d[1] - x * a[1] - y * b[1],
+            d[2] - x * a[2] - y * b[2],
+        ];
+        dot3(&r, &r) < MIX_RGB_MARGIN * MIX_RGB_MARGIN
+    }
+}
+
+fn sub3(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
 /// Huber-weighted least squares fit of `minor = c0 + c1 * major`; returns
