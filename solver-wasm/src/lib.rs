@@ -13,6 +13,7 @@ pub mod canonical;
 pub mod cube;
 pub mod error;
 pub mod image;
+pub mod metrics;
 pub mod pnp;
 pub mod pose;
 
@@ -21,6 +22,7 @@ pub use canonical::canonical_pose;
 pub use cube::{Cube, Face};
 pub use error::SolveError;
 pub use image::{FrameRef, PixelFormat, RgbImage};
+pub use metrics::{evaluate, EvalOptions, Metrics};
 pub use pose::{Pose, Velocity};
 pub mod detect;
 pub use detect::{DetectOptions, Detector, Quad};
