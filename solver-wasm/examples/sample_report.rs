@@ -1,0 +1,105 @@
+//! Tracks every sample case in `../shared/data/cases` (decoded with the ffmpeg
+//! command line) and prints the paper's metrics against ground truth:
+//! `cargo run --release -p proxypose-solver --example sample_report [-- --no-smooth] [w_t=..] [w_r=..]`.
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use proxypose_solver::metrics::{evaluate, mask_excluding, EvalOptions};
+use proxypose_solver::track::{Tracker, TrackerOptions};
+
+fn main() {
+    let mut opts = TrackerOptions::default();
+    for a in std::env::args().skip(1) {
+        if a == "--no-smooth" {
+            opts.smooth = None;
+            continue;
+        }
+        let Some((k, v)) = a.split_once('=') else {
+            panic!("unknown argument {a}");
+        };
+        let v: f64 = v.parse().expect("a number");
+        let s = opts.smooth.get_or_insert_with(Default::default);
+        match k {
+            "w_t" => s.w_t = v,
+            "w_r" => s.w_r = v,
+            "huber" => {
+                s.loss = proxypose_solver::pnp::RobustLoss::Huber { scale_px: v };
+            }
+            "window" => opts.solve.detect.edge_window = v as usize,
+            "register" => opts.auto_register = v > 0.0,
+            _ => panic!("unknown setting {k}"),
+        }
+    }
+    let cases = common::load_cases();
+    if cases.is_empty() {
+        return;
+    }
+    println!(
+        "{:14} {:>7} {:>7} {:>7} {:>7} {:>7} {:>6} {:>6} {:>5}",
+        "case", "ATE mm", "ARE deg", "RPEt mm", "RPEr deg", "2D px", "max deg", ">5deg", "susp"
+    );
+    let mut sums = [0.0; 5];
+    for case in &cases {
+        let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
+        let mut t = Tracker::new(case.intrinsics, case.cube, Some(case.query), opts).unwrap();
+        for f in &frames {
+            t.push(&f.as_frame()).unwrap();
+        }
+        let r = t.finish().unwrap();
+        let m = evaluate(
+            &r.poses(),
+            &case.poses,
+            &case.intrinsics,
+            &EvalOptions {
+                mask: Some(mask_excluding(case.poses.len(), &[]).unwrap()),
+                ..Default::default()
+            },
+        )
+        .unwrap();
+        let suspect = r.frames.iter().filter(|f| f.suspect).count();
+        let bad_suspect = m
+            .per_frame
+            .iter()
+            .zip(&r.frames)
+            .filter(|(e, f)| e.rot_deg > 2.0 && !f.suspect)
+            .count();
+        println!(
+            "{:14} {:7.2} {:7.3} {:7.2} {:7.3} {:7.3} {:6.2} {:6.3} {:2}/{:<2} unflagged>2deg {}",
+            case.name,
+            m.ate_mm,
+            m.are_deg,
+            m.rpe_t_mm,
+            m.rpe_r_deg,
+            m.dist_2d_px,
+            m.max_rot_err_deg,
+            m.frac_rot_above,
+            suspect,
+            r.frames.len(),
+            bad_suspect
+        );
+        for (s, v) in sums.iter_mut().zip([m.ate_mm, m.are_deg, m.rpe_t_mm, m.rpe_r_deg, m.dist_2d_px]) {
+            *s += v / cases.len() as f64;
+        }
+        if std::env::var("PP_DEBUG").is_ok_and(|c| case.name.starts_with(&c)) {
+            for (e, f) in m.per_frame.iter().zip(&r.frames) {
+                println!(
+                    "  f{:02} {:?} faces {} rms {:.2} std {:.2} rot {:.2} perframe {:.2} t {:.1}mm susp {} rematch {}",
+                    f.index,
+                    f.status,
+                    f.faces.len(),
+                    f.rms_px,
+                    f.rot_std_deg,
+                    e.rot_deg,
+                    proxypose_solver::pose::rotation_angle(&f.frame_pose.r, &case.poses[f.index].r).to_degrees(),
+                    e.trans * 1000.0,
+                    f.suspect,
+                    f.rematched
+                );
+            }
+        }
+    }
+    println!(
+        "{:14} {:7.2} {:7.3} {:7.2} {:7.3} {:7.3}",
+        "mean", sums[0], sums[1], sums[2], sums[3], sums[4]
+    );
+}

@@ -1,0 +1,465 @@
+//! Streaming sequence tracker (paper Algorithm S1/S2): frames are pushed one at
+//! a time; only per-frame correspondences and poses are kept, never frames.
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Intrinsics;
+use crate::canonical::canonical_pose;
+use crate::cube::{Cube, Face};
+use crate::detect::Detector;
+use crate::error::SolveError;
+use crate::frame::{correspondences, FaceObservation, FrameResult, FrameSolver, FrameStatus, SolveOptions};
+use crate::image::FrameRef;
+use crate::matching::{front_winding, identity_colors, project_faces, quad_face_distance};
+use crate::pnp::Correspondence;
+use crate::pose::{rotation_angle, Pose, Velocity};
+use crate::refine::{smooth_track, SmoothOptions};
+
+/// How the first frame's pose was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitSource {
+    /// The canonical pose of the query pixel the caller gave.
+    Query,
+    /// The query pixel was found in frame 1 (the vertex where the visible faces
+    /// meet), then the canonical pose of that pixel was used.
+    Detected,
+}
+
+/// Settings of the sequence tracker.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrackerOptions {
+    /// Per-frame detection and PnP.
+    pub solve: SolveOptions,
+    /// Temporal smoothing run by [`Tracker::finish`]; `None` keeps per-frame poses.
+    pub smooth: Option<SmoothOptions>,
+    /// Estimate the proxy video's pixel registration from frame 1 when the query
+    /// is given (see [`Tracker::registration`]).
+    pub auto_register: bool,
+    /// A frame whose RMS exceeds this multiple of the running median RMS is
+    /// re-solved against all face assignments.
+    pub rematch_factor: f64,
+    /// Frames whose rotation uncertainty exceeds this (degrees) are flagged suspect.
+    pub suspect_rot_std_deg: f64,
+    /// Frames whose per-frame and smoothed rotations differ by more than this
+    /// (degrees) are flagged suspect.
+    pub suspect_disagreement_deg: f64,
+}
+
+impl Default for TrackerOptions {
+    fn default() -> Self {
+        TrackerOptions {
+            solve: SolveOptions::default(),
+            smooth: Some(SmoothOptions::default()),
+            auto_register: true,
+            rematch_factor: 3.0,
+            suspect_rot_std_deg: 2.0,
+            suspect_disagreement_deg: 3.0,
+        }
+    }
+}
+
+/// What the tracker keeps of one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackedFrame {
+    /// 0-based frame index.
+    pub index: usize,
+    /// How the pose was obtained.
+    pub status: FrameStatus,
+    /// Pose (after smoothing once [`Tracker::finish`] ran).
+    pub pose: Pose,
+    /// Pose from this frame's faces alone (the prediction when none).
+    pub frame_pose: Pose,
+    /// Faces used, with observed corners in video pixels.
+    pub faces: Vec<FaceObservation>,
+    /// Reprojection RMS of the used corners, px (NaN when predicted).
+    pub rms_px: f64,
+    /// 1-σ rotation uncertainty, degrees.
+    pub rot_std_deg: f64,
+    /// 1-σ translation uncertainty, scene units.
+    pub trans_std: f64,
+    /// Whether the frame was re-matched against all face assignments.
+    pub rematched: bool,
+    /// Whether the pose should not be trusted.
+    pub suspect: bool,
+}
+
+/// The result of tracking a whole sequence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackResult {
+    /// Camera of the proxy video.
+    pub intrinsics: Intrinsics,
+    /// Cube edge, scene units.
+    pub cube_edge: f64,
+    /// Query pixel (given, or found in frame 1).
+    pub query: Option<[f64; 2]>,
+    /// How frame 1's pose was obtained.
+    pub init: InitSource,
+    /// Offset (px) of the proxy video's pixel grid found in frame 1: detected
+    /// positions are the design projections plus this.
+    pub registration_px: [f64; 2],
+    /// Per-frame results.
+    pub frames: Vec<TrackedFrame>,
+    /// Whether temporal smoothing ran.
+    pub smoothed: bool,
+}
+
+impl TrackResult {
+    /// The poses, one per frame.
+    pub fn poses(&self) -> Vec<Pose> {
+        self.frames.iter().map(|f| f.pose).collect()
+    }
+
+    /// The camera that maps the poses to the proxy video's pixels (the
+    /// intrinsics with the registration offset applied).
+    pub fn video_intrinsics(&self) -> Intrinsics {
+        registered(&self.intrinsics, self.registration_px)
+    }
+
+    /// Per-frame correspondences in video pixels (for smoothing and bundle
+    /// adjustment).
+    pub fn correspondences(&self) -> Vec<Vec<Correspondence>> {
+        let cube = Cube::new(self.cube_edge);
+        self.frames
+            .iter()
+            .map(|f| correspondences(&f.faces, &cube))
+            .collect()
+    }
+}
+
+fn registered(k: &Intrinsics, off: [f64; 2]) -> Intrinsics {
+    Intrinsics {
+        cx: k.cx + off[0],
+        cy: k.cy + off[1],
+        ..*k
+    }
+}
+
+/// Streaming tracker. Create with the camera and (optionally) the query pixel,
+/// [`push`](Tracker::push) every frame, then [`finish`](Tracker::finish).
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    intrinsics: Intrinsics,
+    cube: Cube,
+    options: TrackerOptions,
+    query: Option<Vector2<f64>>,
+    init: InitSource,
+    registration: [f64; 2],
+    detector: Detector,
+    solver: FrameSolver,
+    frames: Vec<TrackedFrame>,
+    velocity: Velocity,
+    colors: [Option<Face>; 6],
+}
+
+impl Tracker {
+    /// A tracker for a proxy video of camera `intrinsics` showing `cube`.
+    /// `query` is the marked pixel (px) the proxy was generated for; without it
+    /// the tracker finds it in frame 1.
+    pub fn new(
+        intrinsics: Intrinsics,
+        cube: Cube,
+        query: Option<[f64; 2]>,
+        options: TrackerOptions,
+    ) -> Result<Self, SolveError> {
+        let solver = FrameSolver::new(intrinsics, cube, options.solve)?;
+        if let Some(q) = query {
+            let v = Vector2::new(q[0], q[1]);
+            if !(v.x.is_finite() && v.y.is_finite() && intrinsics.contains(&v)) {
+                return Err(SolveError::InvalidInput(format!(
+                    "query pixel ({}, {}) is outside the {}x{} image",
+                    q[0], q[1], intrinsics.width, intrinsics.height
+                )));
+            }
+        }
+        if !(options.rematch_factor > 1.0) {
+            return Err(SolveError::InvalidInput(
+                "rematch_factor must exceed 1".into(),
+            ));
+        }
+        Ok(Tracker {
+            intrinsics,
+            cube,
+            options,
+            query: query.map(|q| Vector2::new(q[0], q[1])),
+            init: if query.is_some() {
+                InitSource::Query
+            } else {
+                InitSource::Detected
+            },
+            registration: [0.0; 2],
+            detector: Detector::new(options.solve.detect)?,
+            solver,
+            frames: Vec::new(),
+            velocity: Velocity::default(),
+            colors: identity_colors(),
+        })
+    }
+
+    /// Frames pushed so far.
+    pub fn frames(&self) -> &[TrackedFrame] {
+        &self.frames
+    }
+
+    /// The registration offset in use (px, see [`TrackResult::registration_px`]).
+    pub fn registration(&self) -> [f64; 2] {
+        self.registration
+    }
+
+    /// Detects, matches and solves the next frame.
+    pub fn push(&mut self, frame: &FrameRef<'_>) -> Result<&TrackedFrame, SolveError> {
+        let k = &self.intrinsics;
+        if frame.width != k.width || frame.height != k.height {
+            return Err(SolveError::InvalidFrame(format!(
+                "frame {} is {}x{} but the video is {}x{}",
+                self.frames.len(),
+                frame.width,
+                frame.height,
+                k.width,
+                k.height
+            )));
+        }
+        let quads = self.detector.detect(frame);
+        let index = self.frames.len();
+        let tracked = if index == 0 {
+            self.first_frame(quads)?
+        } else {
+            self.next_frame(quads)
+        };
+        self.frames.push(tracked);
+        Ok(self.frames.last().unwrap())
+    }
+
+    fn first_frame(&mut self, quads: Vec<crate::detect::Quad>) -> Result<TrackedFrame, SolveError> {
+        let pose = match self.query {
+            Some(q) => canonical_pose(&self.intrinsics, q),
+            None => {
+                let r = self.solver.solve_quads(quads.clone(), None, &self.colors);
+                let p = r.pose.ok_or_else(|| {
+                    SolveError::InvalidInput(
+                        "no cube face found in frame 1, and no query pixel was given".into(),
+                    )
+                })?;
+                // The canonical vertex (+x, +y, −z) sits on the query pixel.
+                let h = 0.5 * self.cube.edge;
+                let v = p.apply(&nalgebra::Vector3::new(h, h, -h));
+                let q = self.intrinsics.project(&v);
+                if !(v.z > 0.0 && self.intrinsics.contains(&q)) {
+                    return Err(SolveError::InvalidInput(
+                        "frame 1 does not show the cube's canonical corner; give the query pixel"
+                            .into(),
+                    ));
+                }
+                self.query = Some(q);
+                canonical_pose(&self.intrinsics, q)
+            }
+        };
+        let r = self.solver.solve_quads(quads, Some(&pose), &self.colors);
+        if self.options.auto_register && self.init == InitSource::Query {
+            self.registration = estimate_registration(&r, &self.cube, &pose, &self.intrinsics);
+            self.solver.intrinsics = registered(&self.intrinsics, self.registration);
+        }
+        // Frame 1's faces tell which colour shows which face, under the known pose.
+        let k = self.solver.intrinsics;
+        let proj = project_faces(&self.cube, &pose, &k);
+        let mut faces = Vec::new();
+        for q in &r.quads {
+            let qc = front_winding(&q.corners);
+            let best = crate::cube::Face::ALL
+                .iter()
+                .filter_map(|f| proj[f.index()].map(|p| (*f, quad_face_distance(&qc, &p))))
+                .min_by(|a, b| a.1 .0.total_cmp(&b.1 .0));
+            if let Some((f, (d, shift))) = best {
+                if d < 0.5 * q.area.sqrt() {
+                    self.colors[q.color.index()] = Some(f);
+                    let mut corners = [Vector2::zeros(); 4];
+                    for (i, c) in qc.iter().enumerate() {
+                        corners[(i + shift) % 4] = *c;
+                    }
+                    faces.push(FaceObservation {
+                        face: f,
+                        color: q.color,
+                        corners,
+                        area: q.area,
+                        refined: q.refined,
+                    });
+                }
+            }
+        }
+        let rms = if faces.is_empty() {
+            f64::NAN
+        } else {
+            crate::pnp::reprojection_rms(&pose, &correspondences(&faces, &self.cube), &k)
+        };
+        Ok(TrackedFrame {
+            index: 0,
+            status: FrameStatus::Detected,
+            pose,
+            frame_pose: pose,
+            faces,
+            rms_px: rms,
+            rot_std_deg: 0.0,
+            trans_std: 0.0,
+            rematched: false,
+            suspect: false,
+        })
+    }
+
+    fn next_frame(&mut self, quads: Vec<crate::detect::Quad>) -> TrackedFrame {
+        let prev = *self.frames.last().unwrap();
+        let prior = self.velocity.predict(&prev.pose);
+        let mut r = self.solver.solve_quads(quads.clone(), Some(&prior), &self.colors);
+        let mut rematched = false;
+        // A wrong assignment (a 90° flip after fast motion, a face taken for its
+        // neighbour) shows as an RMS far above the recent frames': re-solve from
+        // every assignment the colours and geometry allow, and keep the better.
+        let typical = self.typical_rms();
+        let bad = match r.status {
+            FrameStatus::Detected => r.rms_px > (self.options.rematch_factor * typical).max(1.5),
+            _ => !quads.is_empty(),
+        };
+        if bad {
+            let alt = self.solver.solve_quads(quads, None, &self.colors);
+            let better = alt.status == FrameStatus::Detected
+                && (r.status != FrameStatus::Detected
+                    || alt.faces.len() > r.faces.len()
+                    || (alt.faces.len() == r.faces.len() && alt.rms_px < 0.7 * r.rms_px));
+            if better {
+                r = alt;
+                rematched = true;
+            }
+        }
+        let (pose, status) = match (r.status, r.pose) {
+            (FrameStatus::Detected, Some(p)) => (p, FrameStatus::Detected),
+            _ => (prior, FrameStatus::Predicted),
+        };
+        if status == FrameStatus::Detected {
+            self.velocity = Velocity::between(&prev.pose, &pose);
+        }
+        TrackedFrame {
+            index: prev.index + 1,
+            status,
+            pose,
+            frame_pose: pose,
+            faces: r.faces,
+            rms_px: r.rms_px,
+            rot_std_deg: r.rot_std_deg,
+            trans_std: r.trans_std,
+            rematched,
+            suspect: false,
+        }
+    }
+
+    /// Median RMS of the last few detected frames (1 px before there are any).
+    fn typical_rms(&self) -> f64 {
+        let mut v: Vec<f64> = self
+            .frames
+            .iter()
+            .rev()
+            .filter(|f| f.status == FrameStatus::Detected && f.rms_px.is_finite() && f.index > 0)
+            .take(9)
+            .map(|f| f.rms_px)
+            .collect();
+        if v.is_empty() {
+            return 1.0;
+        }
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2].max(0.3)
+    }
+
+    /// Smooths the sequence (when enabled), flags suspect frames and returns the
+    /// track.
+    pub fn finish(mut self) -> Result<TrackResult, SolveError> {
+        if self.frames.is_empty() {
+            return Err(SolveError::InvalidInput("no frames were tracked".into()));
+        }
+        let k = self.solver.intrinsics;
+        let mut smoothed = false;
+        if let Some(opts) = self.options.smooth {
+            if self.frames.len() > 1 {
+                let corr: Vec<Vec<Correspondence>> = self
+                    .frames
+                    .iter()
+                    .map(|f| correspondences(&f.faces, &self.cube))
+                    .collect();
+                let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
+                let s = smooth_track(&corr, &init, &k, &opts)?;
+                for (f, (p, (rs, ts))) in self
+                    .frames
+                    .iter_mut()
+                    .zip(s.poses.iter().zip(s.rot_std_deg.iter().zip(s.trans_std.iter())))
+                {
+                    f.pose = *p;
+                    if f.index > 0 {
+                        f.rot_std_deg = *rs;
+                        f.trans_std = *ts;
+                    }
+                }
+                smoothed = true;
+            }
+        }
+        self.flag_suspects(&k);
+        let q = self.query.map(|q| [q.x, q.y]);
+        Ok(TrackResult {
+            intrinsics: self.intrinsics,
+            cube_edge: self.cube.edge,
+            query: q,
+            init: self.init,
+            registration_px: self.registration,
+            frames: self.frames,
+            smoothed,
+        })
+    }
+
+    fn flag_suspects(&mut self, k: &Intrinsics) {
+        let mut rms: Vec<f64> = self
+            .frames
+            .iter()
+            .filter(|f| f.status == FrameStatus::Detected && f.rms_px.is_finite())
+            .map(|f| f.rms_px)
+            .collect();
+        rms.sort_by(|a, b| a.total_cmp(b));
+        let typical = rms.get(rms.len() / 2).copied().unwrap_or(1.0).max(0.3);
+        let o = self.options;
+        for f in self.frames.iter_mut().skip(1) {
+            let reproj = crate::pnp::reprojection_rms(&f.pose, &correspondences(&f.faces, &self.cube), k);
+            f.suspect = f.status != FrameStatus::Detected
+                || f.rms_px > 3.0 * typical
+                || (reproj.is_finite() && reproj > 4.0 * typical)
+                || f.rot_std_deg > o.suspect_rot_std_deg
+                || rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees() > o.suspect_disagreement_deg;
+        }
+    }
+}
+
+/// Offset between frame 1's detected corners and the projections of the known
+/// canonical pose: the proxy renderer's pixel registration. Trusted only when
+/// at least two refined faces agree to a fraction of a pixel; else zero.
+fn estimate_registration(r: &FrameResult, cube: &Cube, pose: &Pose, k: &Intrinsics) -> [f64; 2] {
+    let proj = project_faces(cube, pose, k);
+    let mut d = Vec::new();
+    let mut faces = 0;
+    for q in r.quads.iter().filter(|q| q.refined && q.area > 800.0) {
+        let qc = front_winding(&q.corners);
+        let Some(p) = proj[q.color.index()] else { continue };
+        let (dist, shift) = quad_face_distance(&qc, &p);
+        if dist > 4.0 {
+            continue;
+        }
+        faces += 1;
+        for (i, c) in qc.iter().enumerate() {
+            d.push(c - p[(i + shift) % 4]);
+        }
+    }
+    if faces < 2 {
+        return [0.0; 2];
+    }
+    let mean = d.iter().fold(Vector2::zeros(), |a, b| a + b) / d.len() as f64;
+    let spread = (d.iter().map(|x| (x - mean).norm_squared()).sum::<f64>() / d.len() as f64).sqrt();
+    if mean.norm() > 2.0 || spread > 0.6 {
+        return [0.0; 2];
+    }
+    [mean.x, mean.y]
+}

@@ -1,0 +1,295 @@
+//! The `proxypose.track/1` JSON document (DESIGN.md "Files"), shared by the
+//! command line and the browser so both write and read the same thing.
+
+use nalgebra::Vector2;
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Intrinsics;
+use crate::cube::{Cube, Face};
+use crate::error::SolveError;
+use crate::frame::{FaceObservation, FrameStatus};
+use crate::pose::Pose;
+use crate::track::{InitSource, TrackResult, TrackedFrame};
+
+/// Format tag of a track document.
+pub const TRACK_FORMAT: &str = "proxypose.track/1";
+
+/// Camera block of a track document.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FileIntrinsics {
+    /// Focal length x, px.
+    pub fx: f64,
+    /// Focal length y, px.
+    pub fy: f64,
+    /// Principal point x, px.
+    pub cx: f64,
+    /// Principal point y, px.
+    pub cy: f64,
+    /// Image width, px.
+    pub width: u32,
+    /// Image height, px.
+    pub height: u32,
+}
+
+impl From<Intrinsics> for FileIntrinsics {
+    fn from(k: Intrinsics) -> Self {
+        FileIntrinsics {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            width: k.width,
+            height: k.height,
+        }
+    }
+}
+
+impl From<FileIntrinsics> for Intrinsics {
+    fn from(k: FileIntrinsics) -> Self {
+        Intrinsics {
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+            width: k.width,
+            height: k.height,
+        }
+    }
+}
+
+/// One face's observed corners in a track document.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FileFace {
+    /// Face by outward normal: "-z", "+z", "-x", "+x", "-y", "+y".
+    pub face: String,
+    /// The colour its pixels matched (a colour name of the palette).
+    pub color: String,
+    /// Corners in video pixels: `corners[i]` is vertex `i` of the face in its
+    /// counter-clockwise order about the outward normal.
+    pub corners: [[f64; 2]; 4],
+    /// Quad area, px².
+    pub area: f64,
+    /// Whether the corners were refined to sub-pixel accuracy.
+    pub refined: bool,
+}
+
+/// One frame of a track document.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FileFrame {
+    /// 0-based frame index.
+    pub index: usize,
+    /// "detected" or "predicted".
+    pub status: FrameStatus,
+    /// Rotation, row-major, cube → camera.
+    #[serde(rename = "R")]
+    pub r: [[f64; 3]; 3],
+    /// Translation, scene units (first-frame depth 1).
+    pub t: [f64; 3],
+    /// Faces used.
+    pub faces: usize,
+    /// Reprojection RMS, px (null when predicted).
+    pub rms_px: Option<f64>,
+    /// Whether the pose should not be trusted.
+    #[serde(default)]
+    pub suspect: bool,
+    /// 1-σ rotation uncertainty, degrees.
+    #[serde(default)]
+    pub rot_std_deg: Option<f64>,
+    /// Pose from this frame alone, before smoothing: rotation.
+    #[serde(default, rename = "R_frame", skip_serializing_if = "Option::is_none")]
+    pub r_frame: Option<[[f64; 3]; 3]>,
+    /// Pose from this frame alone: translation.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub t_frame: Option<[f64; 3]>,
+    /// Observed face corners (what bundle adjustment and re-smoothing need).
+    #[serde(default)]
+    pub corners: Vec<FileFace>,
+}
+
+/// A whole `proxypose.track/1` document. Unknown fields are accepted and
+/// dropped; producers may add more (settings, timing) beside these.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackFile {
+    /// Always [`TRACK_FORMAT`].
+    pub format: String,
+    /// Camera of the proxy video.
+    pub intrinsics: FileIntrinsics,
+    /// Cube edge, scene units.
+    pub cube_edge: f64,
+    /// Query pixel, or null when unknown.
+    pub query: Option<[f64; 2]>,
+    /// "query" or "detected".
+    #[serde(default = "default_init")]
+    pub init: InitSource,
+    /// Pixel registration of the proxy video found in frame 1, px.
+    #[serde(default)]
+    pub registration_px: [f64; 2],
+    /// Whether temporal smoothing ran.
+    #[serde(default)]
+    pub smoothed: bool,
+    /// Per-frame poses.
+    pub frames: Vec<FileFrame>,
+}
+
+fn default_init() -> InitSource {
+    InitSource::Query
+}
+
+fn parse_face(label: &str) -> Option<Face> {
+    Face::ALL.into_iter().find(|f| f.label() == label)
+}
+
+fn parse_color(name: &str) -> Option<Face> {
+    Face::ALL.into_iter().find(|f| f.color_name() == name)
+}
+
+fn finite_or_none(v: f64) -> Option<f64> {
+    v.is_finite().then_some(v)
+}
+
+impl TrackFile {
+    /// The document of a tracking result.
+    pub fn from_result(r: &TrackResult) -> Self {
+        TrackFile {
+            format: TRACK_FORMAT.into(),
+            intrinsics: r.intrinsics.into(),
+            cube_edge: r.cube_edge,
+            query: r.query,
+            init: r.init,
+            registration_px: r.registration_px,
+            smoothed: r.smoothed,
+            frames: r
+                .frames
+                .iter()
+                .map(|f| FileFrame {
+                    index: f.index,
+                    status: f.status,
+                    r: f.pose.rows(),
+                    t: f.pose.t.into(),
+                    faces: f.faces.len(),
+                    rms_px: finite_or_none(f.rms_px),
+                    suspect: f.suspect,
+                    rot_std_deg: finite_or_none(f.rot_std_deg),
+                    r_frame: Some(f.frame_pose.rows()),
+                    t_frame: Some(f.frame_pose.t.into()),
+                    corners: f
+                        .faces
+                        .iter()
+                        .map(|o| FileFace {
+                            face: o.face.label().into(),
+                            color: o.color.color_name().into(),
+                            corners: o.corners.map(|c| [c.x, c.y]),
+                            area: o.area,
+                            refined: o.refined,
+                        })
+                        .collect(),
+                })
+                .collect(),
+        }
+    }
+
+    /// Checks the format tag, the camera and every pose.
+    pub fn validate(&self) -> Result<(), SolveError> {
+        if self.format != TRACK_FORMAT {
+            return Err(SolveError::InvalidInput(format!(
+                "format is {:?}, expected {TRACK_FORMAT:?}",
+                self.format
+            )));
+        }
+        Intrinsics::from(self.intrinsics).validate()?;
+        if !(self.cube_edge.is_finite() && self.cube_edge > 0.0) {
+            return Err(SolveError::InvalidInput(format!(
+                "cube_edge must be positive, got {}",
+                self.cube_edge
+            )));
+        }
+        if self.frames.is_empty() {
+            return Err(SolveError::InvalidInput("the track has no frames".into()));
+        }
+        for (i, f) in self.frames.iter().enumerate() {
+            if !f.pose().is_valid(1e-4) {
+                return Err(SolveError::InvalidInput(format!(
+                    "frame {i}: R is not a rotation or t is not finite"
+                )));
+            }
+            for c in &f.corners {
+                if parse_face(&c.face).is_none() {
+                    return Err(SolveError::InvalidInput(format!(
+                        "frame {i}: unknown face {:?}",
+                        c.face
+                    )));
+                }
+            }
+        }
+        Ok(())
+    }
+
+    /// The camera.
+    pub fn camera(&self) -> Intrinsics {
+        self.intrinsics.into()
+    }
+
+    /// The poses, one per frame.
+    pub fn poses(&self) -> Vec<Pose> {
+        self.frames.iter().map(FileFrame::pose).collect()
+    }
+
+    /// Back to a tracking result (for re-smoothing, bundle adjustment, drawing).
+    pub fn to_result(&self) -> TrackResult {
+        TrackResult {
+            intrinsics: self.camera(),
+            cube_edge: self.cube_edge,
+            query: self.query,
+            init: self.init,
+            registration_px: self.registration_px,
+            smoothed: self.smoothed,
+            frames: self
+                .frames
+                .iter()
+                .map(|f| {
+                    let pose = f.pose();
+                    let frame_pose = match (f.r_frame, f.t_frame) {
+                        (Some(r), Some(t)) => Pose::from_rows(r, t),
+                        _ => pose,
+                    };
+                    TrackedFrame {
+                        index: f.index,
+                        status: f.status,
+                        pose,
+                        frame_pose,
+                        faces: f
+                            .corners
+                            .iter()
+                            .filter_map(|c| {
+                                Some(FaceObservation {
+                                    face: parse_face(&c.face)?,
+                                    color: parse_color(&c.color).or_else(|| parse_face(&c.face))?,
+                                    corners: c.corners.map(|p| Vector2::new(p[0], p[1])),
+                                    area: c.area,
+                                    refined: c.refined,
+                                })
+                            })
+                            .collect(),
+                        rms_px: f.rms_px.unwrap_or(f64::NAN),
+                        rot_std_deg: f.rot_std_deg.unwrap_or(f64::NAN),
+                        trans_std: f64::NAN,
+                        rematched: false,
+                        suspect: f.suspect,
+                    }
+                })
+                .collect(),
+        }
+    }
+
+    /// The cube.
+    pub fn cube(&self) -> Cube {
+        Cube::new(self.cube_edge)
+    }
+}
+
+impl FileFrame {
+    /// The frame's pose.
+    pub fn pose(&self) -> Pose {
+        Pose::from_rows(self.r, self.t)
+    }
+}
