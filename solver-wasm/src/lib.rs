@@ -27,3 +27,7 @@ pub use detect::{DetectOptions, Detector, Quad};
 pub mod frame;
 pub mod matching;
 pub use frame::{solve_frame, FrameResult, FrameSolver, FrameStatus, SolveOptions};
+pub mod refine;
+pub use refine::{
+    bundle_adjust, smooth_track, BundleResult, BundleTrack, CostTerms, SmoothOptions, SmoothResult,
+};

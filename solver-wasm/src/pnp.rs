@@ -7,7 +7,7 @@
 //!   Estimation (Collins & Bartoli 2014) for one planar target, giving both
 //!   candidate poses of the classic planar two-fold ambiguity;
 //! - [`refine_pose`]: Levenberg–Marquardt over every correspondence of a frame,
-//!   with an optional Huber loss and 1-sigma uncertainties.
+//!   with an optional robust loss (Huber or Cauchy) and 1-sigma uncertainties.
 //!
 //! [`project_with_jacobian`] is the shared projection model (pixel position and
 //! its derivative with respect to a left perturbation of the pose) that the
@@ -425,7 +425,9 @@ impl Correspondence {
         }
     }
 
-    fn usable(&self) -> bool {
+    /// Whether the numbers are finite and the weight positive; other
+    /// correspondences are skipped by the optimisers.
+    pub(crate) fn usable(&self) -> bool {
         self.object
             .iter()
             .chain(self.image.iter())
@@ -447,12 +449,20 @@ pub enum RobustLoss {
         /// Transition point, px (e.g. 1–2 px for sub-pixel corner detections).
         scale_px: f64,
     },
+    /// Cauchy (Lorentzian) loss `c² ln(1 + e²/c²)` with `c = scale_px`: close
+    /// to L2 below `c`, logarithmic beyond, so a gross outlier's pull fades
+    /// instead of staying constant as with Huber. Not convex: use it from a
+    /// start that is already near the solution.
+    Cauchy {
+        /// Scale `c`, px.
+        scale_px: f64,
+    },
 }
 
 impl RobustLoss {
     /// Cost `ρ(e²)` scaled so that L2 is `e²`, and the IRLS weight `ρ'(e²)`.
     #[inline]
-    fn eval(self, e2: f64) -> (f64, f64) {
+    pub(crate) fn eval(self, e2: f64) -> (f64, f64) {
         match self {
             RobustLoss::L2 => (e2, 1.0),
             RobustLoss::Huber { scale_px } => {
@@ -464,13 +474,21 @@ impl RobustLoss {
                     (2.0 * d * e - d * d, d / e)
                 }
             }
+            RobustLoss::Cauchy { scale_px } => {
+                let c2 = scale_px * scale_px;
+                let z = e2 / c2;
+                (c2 * z.ln_1p(), 1.0 / (1.0 + z))
+            }
         }
     }
 
-    fn is_valid(self) -> bool {
+    /// Whether the loss's parameters are usable (a finite, positive scale).
+    pub(crate) fn is_valid(self) -> bool {
         match self {
             RobustLoss::L2 => true,
-            RobustLoss::Huber { scale_px } => scale_px.is_finite() && scale_px > 0.0,
+            RobustLoss::Huber { scale_px } | RobustLoss::Cauchy { scale_px } => {
+                scale_px.is_finite() && scale_px > 0.0
+            }
         }
     }
 }
@@ -628,7 +646,7 @@ fn uncertainties(a: &Matrix6<f64>, sigma: f64) -> (f64, f64) {
 /// Minimises `Σ weight · ρ(|π(R X + t) − x|²)` (px²) over the six parameters of
 /// a left perturbation `(w, dt)` as in [`Pose::perturbed`], with the analytic
 /// Jacobian of [`project_with_jacobian`], Marquardt scaling of the damping and
-/// Nielsen's damping updates. A Huber loss (see [`RobustLoss`]) is handled by
+/// Nielsen's damping updates. A robust loss (see [`RobustLoss`]) is handled by
 /// iteratively reweighted least squares.
 ///
 /// Correspondences with non-finite numbers or a non-positive weight are

@@ -1,0 +1,256 @@
+//! Sequence refinement (paper Sec. 3.2–3.3, Supp. A.3): temporal smoothing of
+//! one track ([`smooth_track`]) and multi-query bundle adjustment of several
+//! tracks of one rigid surface ([`bundle_adjust`]).
+//!
+//! Both minimise, with Levenberg–Marquardt and analytic Jacobians,
+//!
+//! `Σ_n Σ_c weight_c · ρ(|π(R_n X_c + t_n) − x_c|²) + Σ_n [w_t |t_{n+1} − t_n|² + w_r |log(R_{n+1} R_nᵀ)|²]`
+//!
+//! in px². The reprojection error is the Euclidean pixel distance, `ρ` the
+//! [`RobustLoss`] (handled by iteratively reweighted least squares); the
+//! smoothness terms are plain least squares.
+//!
+//! **Rotation term.** `|log(R)|` here is the norm of the axis-angle vector `w`
+//! (radians). The paper writes the Frobenius norm of the matrix logarithm, and
+//! `|log(R)|_F² = |[w]×|_F² = 2 |w|²`: a paper weight `w` equals `w_r = 2 w`
+//! here.
+//!
+//! **Units of the weights.** The cost is in px², so `w_t` is px² per scene
+//! unit² and `w_r` px² per rad². The released code used `w_t = 200`, `w_r = 40`
+//! with a cube edge of 0.5; this project's cube edge is `0.15 h / f` (≈ 0.124 at
+//! 512 px and 45°), so its translations are about 4× smaller and the same
+//! smoothing needs about 16× the translation weight. The defaults are
+//! placeholders until tuned on data.
+//!
+//! **Unknowns** are left perturbations `(exp(w) R, t + dt)` of each free pose
+//! (as [`Pose::perturbed`]); frame 1 is held fixed unless
+//! [`SmoothOptions::fix_first`] is false. Only consecutive frames are coupled,
+//! so the normal equations are block-tridiagonal with 6×6 blocks (plus a dense
+//! border of one column per depth scalar in the bundle adjustment) and are
+//! solved by block Cholesky (and a Schur complement on the border): time and
+//! memory grow linearly with the number of frames.
+//!
+//! **Uncertainties** are the diagonal blocks of `σ² (JᵀWJ)⁻¹` at the solution,
+//! with the pixel noise `σ = max(sqrt(Σ weight ρ' e² / dof), min_pixel_sigma)`
+//! (per coordinate; dof = 2 × observations − 6 × free frames with data −
+//! scalars). The smoothness terms act as a prior of variance `σ² / w`; with
+//! the placeholder weights that prior is not calibrated, so read the numbers as
+//! relative (which frames are poorly determined) more than absolute.
+
+mod blocktri;
+mod bundle;
+mod problem;
+mod smooth;
+
+use serde::{Deserialize, Serialize};
+
+use crate::error::SolveError;
+use crate::pnp::{Correspondence, RobustLoss};
+use crate::pose::Pose;
+
+pub use bundle::bundle_adjust;
+pub use smooth::smooth_track;
+
+/// Settings of [`smooth_track`] and [`bundle_adjust`].
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct SmoothOptions {
+    /// Weight of `|t_{n+1} − t_n|²`, px² per scene unit². Default 3000
+    /// (placeholder: the released code's 200 rescaled to this project's cube
+    /// size).
+    pub w_t: f64,
+    /// Weight of `|log(R_{n+1} R_nᵀ)|²` (axis-angle norm), px² per rad².
+    /// Default 40 (placeholder, the released code's value).
+    pub w_r: f64,
+    /// Loss on each correspondence's reprojection error. Default
+    /// Huber with a 1.5 px transition, as the per-frame solver.
+    pub loss: RobustLoss,
+    /// Most damped linear solves (accepted and rejected steps). Default 100.
+    pub max_iterations: usize,
+    /// Hold frame 1's pose (and in the bundle adjustment every track's frame 1)
+    /// at its initial value, as the paper does: it is the canonical pose the
+    /// proxy video was generated from. Set false for a track whose first pose
+    /// is itself an estimate. Default true.
+    pub fix_first: bool,
+    /// Stop when every rotation step is below this (radians), every
+    /// translation step below this times `|t|`, and every log-scale step below
+    /// this. Default 1e-10.
+    pub step_tolerance: f64,
+    /// Stop when an accepted step lowers the cost by less than this fraction.
+    /// Default 1e-8: the cost is about `2σ²` per correspondence, so for a
+    /// 49-frame track this stops once a step moves the estimate by a few
+    /// thousandths of its standard deviation. Frames that see a single face
+    /// are weakly determined and make Gauss–Newton converge linearly, so a
+    /// tighter tolerance costs many iterations for no visible change.
+    pub cost_tolerance: f64,
+    /// Initial damping relative to the normal matrix's diagonal. Default 1e-3.
+    pub initial_damping: f64,
+    /// Floor on the estimated pixel noise (1-sigma per coordinate, px) used for
+    /// the uncertainties. Default 0.1.
+    pub min_pixel_sigma: f64,
+}
+
+impl Default for SmoothOptions {
+    fn default() -> Self {
+        SmoothOptions {
+            w_t: 3000.0,
+            w_r: 40.0,
+            loss: RobustLoss::Huber { scale_px: 1.5 },
+            max_iterations: 100,
+            fix_first: true,
+            step_tolerance: 1e-10,
+            cost_tolerance: 1e-8,
+            initial_damping: 1e-3,
+            min_pixel_sigma: 0.1,
+        }
+    }
+}
+
+impl SmoothOptions {
+    fn validate(&self) -> Result<(), SolveError> {
+        let finite_nonneg = |v: f64| v.is_finite() && v >= 0.0;
+        if !(finite_nonneg(self.w_t) && finite_nonneg(self.w_r)) {
+            return Err(SolveError::InvalidInput(format!(
+                "smoothness weights must be finite and non-negative, got w_t = {}, w_r = {}",
+                self.w_t, self.w_r
+            )));
+        }
+        if !self.loss.is_valid() {
+            return Err(SolveError::InvalidInput(format!(
+                "robust loss needs a finite positive scale, got {:?}",
+                self.loss
+            )));
+        }
+        let ok = finite_nonneg(self.step_tolerance)
+            && finite_nonneg(self.cost_tolerance)
+            && self.initial_damping.is_finite()
+            && self.initial_damping > 0.0
+            && finite_nonneg(self.min_pixel_sigma);
+        if !ok {
+            return Err(SolveError::InvalidInput(
+                "tolerances and the noise floor must be finite and non-negative, \
+                 the initial damping positive"
+                    .into(),
+            ));
+        }
+        Ok(())
+    }
+}
+
+/// The parts of the cost at one estimate, px².
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+pub struct CostTerms {
+    /// `Σ weight · ρ(e²)` over all correspondences.
+    pub reprojection: f64,
+    /// `w_t Σ |t_{n+1} − t_n|²`.
+    pub translation: f64,
+    /// `w_r Σ |log(R_{n+1} R_nᵀ)|²`.
+    pub rotation: f64,
+}
+
+impl CostTerms {
+    /// The whole cost, px².
+    pub fn total(&self) -> f64 {
+        self.reprojection + self.translation + self.rotation
+    }
+}
+
+/// Outcome of [`smooth_track`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SmoothResult {
+    /// Refined pose of every frame (cube → camera); frame 1 unchanged when held
+    /// fixed.
+    pub poses: Vec<Pose>,
+    /// Damped linear solves performed.
+    pub iterations: usize,
+    /// Cost at the initial poses, px².
+    pub initial_cost: f64,
+    /// Cost at the returned poses, px².
+    pub final_cost: f64,
+    /// The parts of `final_cost`.
+    pub final_terms: CostTerms,
+    /// Whether a stopping criterion was met (rather than the iteration limit
+    /// or a numerical failure).
+    pub converged: bool,
+    /// Per frame, largest 1-sigma rotation uncertainty (any axis), degrees; 0
+    /// for a fixed frame, infinite where the normal matrix is singular.
+    pub rot_std_deg: Vec<f64>,
+    /// Per frame, largest 1-sigma translation uncertainty, scene units; 0 for
+    /// a fixed frame.
+    pub trans_std: Vec<f64>,
+    /// Pixel noise behind the uncertainties (1-sigma per coordinate), px.
+    pub sigma_px: f64,
+}
+
+/// One query's track for [`bundle_adjust`]: its per-frame correspondences
+/// (points in that proxy cube's frame, pixels) and initial poses.
+#[derive(Debug, Clone, PartialEq, Default, Serialize, Deserialize)]
+pub struct BundleTrack {
+    /// `correspondences[n]`: frame n's correspondences (empty for a predicted frame).
+    pub correspondences: Vec<Vec<Correspondence>>,
+    /// `init[n]`: frame n's initial pose. Frame 1's fixes the proxy's rigid
+    /// offset from the first track; for the first track every frame's is the
+    /// start of the shared motion.
+    pub init: Vec<Pose>,
+}
+
+/// Outcome of [`bundle_adjust`].
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct BundleResult {
+    /// `poses[q][n]`: pose of track q in frame n, in that track's own units
+    /// (its input cube, frame-1 depth as in its input), so that it projects
+    /// the track's correspondences as the fitted model does. In the first
+    /// track's units the cube has edge `scales[q] × edge` and the translation
+    /// is `scales[q] × t`.
+    pub poses: Vec<Vec<Pose>>,
+    /// Depth scalars `s_q` (`s_1 = 1`): track q's true size and depth relative
+    /// to the first track's, given that every proxy starts at unit depth.
+    pub scales: Vec<f64>,
+    /// 1-sigma of each `s_q` (0 for the first track).
+    pub scale_std: Vec<f64>,
+    /// Damped linear solves performed.
+    pub iterations: usize,
+    /// Cost at the start (all `s_q = 1`), px².
+    pub initial_cost: f64,
+    /// Cost at the result, px².
+    pub final_cost: f64,
+    /// The parts of `final_cost`.
+    pub final_terms: CostTerms,
+    /// Whether a stopping criterion was met.
+    pub converged: bool,
+    /// Per frame, largest 1-sigma rotation uncertainty of the shared motion
+    /// (the first track's pose), degrees; 0 for a fixed frame.
+    pub rot_std_deg: Vec<f64>,
+    /// Per frame, largest 1-sigma translation uncertainty of the first track's
+    /// pose, scene units; 0 for a fixed frame.
+    pub trans_std: Vec<f64>,
+    /// Pixel noise behind the uncertainties, px.
+    pub sigma_px: f64,
+}
+
+/// Checks one track's shape and initial poses.
+fn validate_track(
+    corr: &[Vec<Correspondence>],
+    init: &[Pose],
+    what: &str,
+) -> Result<(), SolveError> {
+    if init.is_empty() {
+        return Err(SolveError::InvalidInput(format!("{what}: no frames")));
+    }
+    if corr.len() != init.len() {
+        return Err(SolveError::InvalidInput(format!(
+            "{what}: {} frames of correspondences but {} initial poses",
+            corr.len(),
+            init.len()
+        )));
+    }
+    if let Some(n) = init.iter().position(|p| !p.is_valid(1e-6)) {
+        return Err(SolveError::InvalidInput(format!(
+            "{what}: initial pose of frame {n} is not a finite proper rigid transform"
+        )));
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod synth;

@@ -1,0 +1,488 @@
+//! Temporal smoothing of one track (paper eq. 5) and the smoothness residuals
+//! with their SO(3) Jacobians.
+
+use nalgebra::{Matrix3, Vector3};
+
+use super::problem::{Problem, State};
+use super::{validate_track, SmoothOptions, SmoothResult};
+use crate::camera::Intrinsics;
+use crate::error::SolveError;
+use crate::pnp::Correspondence;
+use crate::pose::{skew, so3_log, Pose};
+
+/// Coefficient of `[φ]×²` in the inverse left Jacobian,
+/// `1/θ² − (1 + cos θ) / (2 θ sin θ)`, with its series near 0 where the closed
+/// form cancels catastrophically.
+fn jinv_coefficient(theta: f64) -> f64 {
+    if theta < 1e-2 {
+        let t2 = theta * theta;
+        1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
+    } else {
+        1.0 / (theta * theta) - (1.0 + theta.cos()) / (2.0 * theta * theta.sin())
+    }
+}
+
+/// Inverse left Jacobian of SO(3) at the axis-angle vector `phi` (radians):
+/// `log(exp(δ) exp(φ)) ≈ φ + J_l⁻¹(φ) δ` for a small left increment `δ`.
+/// Defined for `|φ| < 2π`; the smoothing uses it for inter-frame rotations,
+/// far below π.
+pub(crate) fn so3_left_jacobian_inv(phi: &Vector3<f64>) -> Matrix3<f64> {
+    let k = skew(phi);
+    Matrix3::identity() - k * 0.5 + k * k * jinv_coefficient(phi.norm())
+}
+
+/// Inverse right Jacobian of SO(3): `log(exp(φ) exp(δ)) ≈ φ + J_r⁻¹(φ) δ`.
+/// Equal to `J_l⁻¹(−φ) = J_l⁻¹(φ)ᵀ`.
+pub(crate) fn so3_right_jacobian_inv(phi: &Vector3<f64>) -> Matrix3<f64> {
+    so3_left_jacobian_inv(&(-phi))
+}
+
+/// Rotation smoothness residual `φ = log(R_next R_prevᵀ)` (axis-angle, radians)
+/// and its Jacobians with respect to left perturbations of both rotations
+/// (`R ← exp(w) R`, as in [`Pose::perturbed`]).
+///
+/// Perturbing `R_next` gives `exp(w) exp(φ)`, hence `∂φ/∂w_next = J_l⁻¹(φ)`;
+/// perturbing `R_prev` gives `exp(φ) exp(−w)`, hence `∂φ/∂w_prev = −J_r⁻¹(φ)`.
+pub(crate) fn rotation_step(
+    r_prev: &Matrix3<f64>,
+    r_next: &Matrix3<f64>,
+) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
+    let phi = so3_log(&(r_next * r_prev.transpose()));
+    let j_next = so3_left_jacobian_inv(&phi);
+    let j_prev = -so3_right_jacobian_inv(&phi);
+    (phi, j_prev, j_next)
+}
+
+/// Temporal smoothing of one pose track (paper eq. 5).
+///
+/// Minimises, over the poses of frames 2..N (all N when
+/// [`SmoothOptions::fix_first`] is false),
+///
+/// `Σ_n Σ_c weight_c · ρ(|π(R_n X_c + t_n) − x_c|²)
+///  + Σ_n [w_t |t_{n+1} − t_n|² + w_r |log(R_{n+1} R_nᵀ)|²]`   (px²)
+///
+/// with `ρ` from [`SmoothOptions::loss`] and `|log(·)|` the norm of the
+/// axis-angle vector (see the module documentation for the relation to the
+/// paper's Frobenius form). `corr[n]` are frame n's correspondences (cube-frame
+/// points, pixels; an empty list for a predicted frame, which the smoothness
+/// terms then interpolate), `init[n]` its starting pose, e.g. the per-frame
+/// PnP solution or the tracker's prediction. Unusable correspondences
+/// (non-finite, weight ≤ 0) are skipped.
+///
+/// Levenberg–Marquardt with analytic Jacobians on block-tridiagonal normal
+/// equations: time and memory are linear in N.
+///
+/// Errors: `corr` and `init` of different lengths or empty, an invalid pose in
+/// `init`, unusable intrinsics or options, or a correspondence at or behind the
+/// camera at its initial pose.
+pub fn smooth_track(
+    corr: &[Vec<Correspondence>],
+    init: &[Pose],
+    k: &Intrinsics,
+    opts: &SmoothOptions,
+) -> Result<SmoothResult, SolveError> {
+    opts.validate()?;
+    k.validate()?;
+    validate_track(corr, init, "track")?;
+    let mut problem = Problem::new(k, *opts, init.len(), 1);
+    for (n, frame) in corr.iter().enumerate() {
+        for c in frame.iter().filter(|c| c.usable()) {
+            problem.push(n, 0, c.object, c);
+        }
+    }
+    problem.finish();
+    let state = State {
+        poses: init.to_vec(),
+        log_scales: Vec::new(),
+    };
+    problem.check_start(&state)?;
+    let out = problem.run(state);
+    Ok(SmoothResult {
+        poses: out.state.poses,
+        iterations: out.iterations,
+        initial_cost: out.initial.total(),
+        final_cost: out.last.total(),
+        final_terms: out.last,
+        converged: out.converged,
+        rot_std_deg: out.rot_std_deg,
+        trans_std: out.trans_std,
+        sigma_px: out.sigma_px,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::pnp::{refine_pose, LmOptions, RobustLoss};
+    use crate::pose::rotation_angle;
+    use crate::pose::so3_exp;
+    use crate::refine::synth::{mean_errors, observe, per_frame, setup, trajectory, Gauss};
+    use nalgebra::Vector2;
+    use proptest::prelude::*;
+    use proptest::test_runner::RngSeed;
+
+    fn vec3(r: f64) -> impl Strategy<Value = Vector3<f64>> {
+        (-r..r, -r..r, -r..r).prop_map(|(a, b, c)| Vector3::new(a, b, c))
+    }
+
+    /// Central differences of `f` along the three left-perturbation axes.
+    fn numeric(f: impl Fn(&Vector3<f64>) -> Vector3<f64>) -> Matrix3<f64> {
+        let h = 1e-6;
+        let mut j = Matrix3::zeros();
+        for a in 0..3 {
+            let mut e = Vector3::zeros();
+            e[a] = h;
+            j.set_column(a, &((f(&e) - f(&(-e))) / (2.0 * h)));
+        }
+        j
+    }
+
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            cases: 256,
+            rng_seed: RngSeed::Fixed(0x50_07),
+            ..ProptestConfig::default()
+        })]
+
+        #[test]
+        fn jacobian_inverses_linearise_log(phi in vec3(1.7), tiny in 0.0..1.0f64) {
+            // Also probe the series branch near zero.
+            for phi in [phi, phi * (tiny * 1e-3)] {
+                prop_assume!(phi.norm() < 3.0);
+                let r = so3_exp(&phi);
+                let jl = numeric(|d| so3_log(&(so3_exp(d) * r)));
+                let jr = numeric(|d| so3_log(&(r * so3_exp(d))));
+                prop_assert!((so3_left_jacobian_inv(&phi) - jl).norm() < 1e-7);
+                prop_assert!((so3_right_jacobian_inv(&phi) - jr).norm() < 1e-7);
+            }
+        }
+
+        #[test]
+        fn rotation_step_jacobians_match_central_differences(
+            a in vec3(3.0), step in vec3(0.8),
+        ) {
+            let r_prev = so3_exp(&a);
+            let r_next = so3_exp(&step) * r_prev;
+            let (phi, j_prev, j_next) = rotation_step(&r_prev, &r_next);
+            prop_assert!((phi - so3_log(&so3_exp(&step))).norm() < 1e-9);
+            let np = numeric(|d| rotation_step(&(so3_exp(d) * r_prev), &r_next).0);
+            let nn = numeric(|d| rotation_step(&r_prev, &(so3_exp(d) * r_next)).0);
+            prop_assert!((j_prev - np).norm() < 1e-7, "{j_prev} vs {np}");
+            prop_assert!((j_next - nn).norm() < 1e-7, "{j_next} vs {nn}");
+        }
+    }
+
+    /// A noisy 49-frame track: truth, correspondences, per-frame PnP start.
+    fn noisy_track(
+        n: usize,
+        sigma: f64,
+        seed: u64,
+    ) -> (Vec<Pose>, Vec<Vec<Correspondence>>, Vec<Pose>) {
+        let (k, cube) = setup();
+        let truth = trajectory(&k, (280.0, 230.0), n);
+        let mut rng = Gauss(seed);
+        let corr: Vec<Vec<Correspondence>> = truth
+            .iter()
+            .map(|p| observe(p, &cube, &k, &mut rng, sigma))
+            .collect();
+        let start = per_frame(&corr, &truth, &k);
+        (truth, corr, start)
+    }
+
+    /// Stronger weights than the placeholder defaults, enough to smooth the
+    /// rotation of the synthetic track (about 2°/frame, 0.5–1 px noise).
+    fn strong() -> SmoothOptions {
+        SmoothOptions {
+            w_t: 3e4,
+            w_r: 4e3,
+            ..SmoothOptions::default()
+        }
+    }
+
+    #[test]
+    fn smoothing_reduces_error_on_noisy_tracks() {
+        let (k, _) = setup();
+        for (seed, sigma) in [(11, 0.5), (12, 1.0), (13, 1.0)] {
+            let (truth, corr, start) = noisy_track(49, sigma, seed);
+            let before = mean_errors(&start, &truth);
+            let def = smooth_track(&corr, &start, &k, &SmoothOptions::default()).unwrap();
+            let soft = mean_errors(&def.poses, &truth);
+            // The same loss without smoothness: at 1 px noise Huber at 1.5 px
+            // alone costs a little accuracy against the L2 start, which is not
+            // the smoothing's doing.
+            let unsmoothed = SmoothOptions {
+                w_t: 0.0,
+                w_r: 0.0,
+                ..SmoothOptions::default()
+            };
+            let base = mean_errors(
+                &smooth_track(&corr, &start, &k, &unsmoothed).unwrap().poses,
+                &truth,
+            );
+            let res = smooth_track(&corr, &start, &k, &strong()).unwrap();
+            let after = mean_errors(&res.poses, &truth);
+            eprintln!(
+                "sigma {sigma}: per-frame {before:?}, Huber alone {base:?}, \
+                 defaults {soft:?} ({} it), strong {after:?} ({} it)",
+                def.iterations, res.iterations
+            );
+            assert!(def.converged && res.converged);
+            assert!(def.final_cost < def.initial_cost && res.final_cost < res.initial_cost);
+            assert_eq!(def.poses[0], start[0]);
+            // The placeholder weights smooth translation and must not hurt rotation.
+            assert!(soft.1 < 0.85 * base.1, "{base:?} -> {soft:?}");
+            assert!(soft.0 <= base.0, "{base:?} -> {soft:?}");
+            assert!(after.0 < 0.75 * before.0, "{before:?} -> {after:?}");
+            assert!(after.1 < 0.7 * before.1, "{before:?} -> {after:?}");
+        }
+    }
+
+    #[test]
+    fn converges_from_perturbed_starts() {
+        let (k, _) = setup();
+        let (truth, corr, start) = noisy_track(49, 0.5, 21);
+        // Tight enough that both runs reach the minimum, not just its basin.
+        let opts = SmoothOptions {
+            cost_tolerance: 1e-13,
+            ..strong()
+        };
+        let reference = smooth_track(&corr, &start, &k, &opts).unwrap();
+        let mut rng = Gauss(5);
+        for trial in 0..5 {
+            // 6° and 4% of the depth per frame, independently.
+            let init: Vec<Pose> = truth
+                .iter()
+                .enumerate()
+                .map(|(n, p)| {
+                    if n == 0 {
+                        *p
+                    } else {
+                        p.perturbed(
+                            &(rng.vec3(1.0).normalize() * 0.1),
+                            &(rng.vec3(0.04 / 3f64.sqrt())),
+                        )
+                    }
+                })
+                .collect();
+            let res = smooth_track(&corr, &init, &k, &opts).unwrap();
+            assert!(res.converged, "trial {trial}: {res:?}");
+            assert!(
+                res.iterations < 60,
+                "trial {trial}: {} iterations",
+                res.iterations
+            );
+            for (a, b) in res.poses.iter().zip(&reference.poses) {
+                // A cost-based stop resolves a pose to about sqrt(ε F / H):
+                // ~1e-8 here, far below the 1e-3 noise.
+                assert!(rotation_angle(&a.r, &b.r) < 1e-7, "trial {trial}");
+                assert!((a.t - b.t).norm() < 2e-8, "trial {trial}");
+            }
+            assert!((res.final_cost - reference.final_cost).abs() < 1e-8 * reference.final_cost);
+        }
+        // Noise-free data without smoothing lands on the truth.
+        let (k, cube) = setup();
+        let mut rng = Gauss(1);
+        let clean: Vec<Vec<Correspondence>> = truth
+            .iter()
+            .map(|p| observe(p, &cube, &k, &mut rng, 0.0))
+            .collect();
+        let init: Vec<Pose> = truth
+            .iter()
+            .map(|p| p.perturbed(&rng.vec3(0.03), &rng.vec3(0.01)))
+            .collect();
+        let opts = SmoothOptions {
+            w_t: 0.0,
+            w_r: 0.0,
+            loss: RobustLoss::L2,
+            fix_first: false,
+            ..opts
+        };
+        let res = smooth_track(&clean, &init, &k, &opts).unwrap();
+        assert!(res.converged);
+        for (a, b) in res.poses.iter().zip(&truth) {
+            assert!(rotation_angle(&a.r, &b.r) < 1e-9 && (a.t - b.t).norm() < 1e-9);
+        }
+    }
+
+    /// Without smoothness and with L2 the problem separates into per-frame
+    /// PnP: same poses as `refine_pose`, and the same uncertainties when both
+    /// use the same (floored) pixel noise.
+    #[test]
+    fn zero_weights_and_l2_equal_per_frame_lm() {
+        let (k, _) = setup();
+        let (truth, corr, _) = noisy_track(30, 0.7, 31);
+        let mut rng = Gauss(9);
+        let init: Vec<Pose> = truth
+            .iter()
+            .map(|p| p.perturbed(&rng.vec3(0.03), &rng.vec3(0.005)))
+            .collect();
+        let opts = SmoothOptions {
+            w_t: 0.0,
+            w_r: 0.0,
+            loss: RobustLoss::L2,
+            fix_first: false,
+            ..SmoothOptions::default()
+        };
+        let res = smooth_track(&corr, &init, &k, &opts).unwrap();
+        assert!(res.converged);
+        let lm = LmOptions::default();
+        for (n, (c, p)) in corr.iter().zip(&init).enumerate() {
+            let one = refine_pose(c, &k, p, &lm);
+            // Both stop on their own cost tolerance, the joint one on the sum.
+            assert!(
+                rotation_angle(&one.pose.r, &res.poses[n].r) < 1e-8,
+                "frame {n}"
+            );
+            assert!((one.pose.t - res.poses[n].t).norm() < 1e-9, "frame {n}");
+        }
+        // Noise-free, with a noise floor above the fit: identical uncertainties.
+        let (k, cube) = setup();
+        let clean: Vec<Vec<Correspondence>> = truth
+            .iter()
+            .map(|p| observe(p, &cube, &k, &mut rng, 0.0))
+            .collect();
+        let floor = SmoothOptions {
+            min_pixel_sigma: 0.5,
+            ..opts
+        };
+        let res = smooth_track(&clean, &truth, &k, &floor).unwrap();
+        for (n, c) in clean.iter().enumerate() {
+            let one = refine_pose(
+                c,
+                &k,
+                &truth[n],
+                &LmOptions {
+                    min_pixel_sigma: 0.5,
+                    ..lm
+                },
+            );
+            let (a, b) = (one.rot_std_deg, res.rot_std_deg[n]);
+            assert!((a - b).abs() < 1e-6 * a, "frame {n}: {a} vs {b}");
+            let (a, b) = (one.trans_std, res.trans_std[n]);
+            assert!((a - b).abs() < 1e-6 * a, "frame {n}: {a} vs {b}");
+        }
+    }
+
+    #[test]
+    fn frames_without_correspondences_are_interpolated() {
+        let (k, _) = setup();
+        let (truth, mut corr, mut start) = noisy_track(49, 0.5, 41);
+        let gap = 20..=25;
+        for n in gap.clone().chain(46..49) {
+            corr[n].clear();
+            // A constant-velocity prediction would be a rough start; use a bad one.
+            start[n] = start[n].perturbed(
+                &Vector3::new(0.05, -0.03, 0.02),
+                &Vector3::new(0.01, 0.0, 0.02),
+            );
+        }
+        let res = smooth_track(&corr, &start, &k, &strong()).unwrap();
+        assert!(res.converged);
+        let (a, b) = (res.poses[19], res.poses[26]);
+        let step = so3_log(&(b.r * a.r.transpose())) / 7.0;
+        for (i, n) in gap.clone().enumerate() {
+            let f = (i + 1) as f64;
+            let want_r = so3_exp(&(step * f)) * a.r;
+            let want_t = a.t + (b.t - a.t) * (f / 7.0);
+            let p = res.poses[n];
+            // A first-order penalty with no data between: equal steps on the
+            // geodesic and the straight line.
+            assert!(rotation_angle(&p.r, &want_r) < 1e-6, "frame {n}");
+            assert!((p.t - want_t).norm() < 1e-7, "frame {n}");
+            // And they are close to the truth, which moves smoothly.
+            assert!(
+                rotation_angle(&p.r, &truth[n].r).to_degrees() < 3.0,
+                "frame {n}"
+            );
+            assert!(res.rot_std_deg[n] > res.rot_std_deg[19], "frame {n}");
+            assert!(res.trans_std[n] > res.trans_std[19], "frame {n}");
+        }
+        // Trailing frames without data hold the last observed pose.
+        for n in 46..49 {
+            assert!(rotation_angle(&res.poses[n].r, &res.poses[45].r) < 1e-6);
+            assert!((res.poses[n].t - res.poses[45].t).norm() < 1e-7);
+        }
+        assert!(res.rot_std_deg.iter().all(|v| v.is_finite()));
+        assert_eq!((res.rot_std_deg[0], res.trans_std[0]), (0.0, 0.0));
+    }
+
+    #[test]
+    fn robust_losses_resist_outlier_corners() {
+        let (k, _) = setup();
+        let (truth, mut corr, _) = noisy_track(49, 0.5, 51);
+        let mut rng = Gauss(77);
+        // Every third frame has one corner 15 px off.
+        for (n, c) in corr.iter_mut().enumerate().skip(1).step_by(3) {
+            let i = n % c.len();
+            let d = rng.vec3(1.0);
+            c[i].image += Vector2::new(d.x, d.y).normalize() * 15.0;
+        }
+        let start = per_frame(&corr, &truth, &k);
+        let mut errs = Vec::new();
+        for loss in [
+            RobustLoss::L2,
+            RobustLoss::Huber { scale_px: 1.5 },
+            RobustLoss::Cauchy { scale_px: 1.5 },
+        ] {
+            let res = smooth_track(&corr, &start, &k, &SmoothOptions { loss, ..strong() }).unwrap();
+            assert!(res.converged);
+            errs.push(mean_errors(&res.poses, &truth));
+        }
+        eprintln!("L2, Huber, Cauchy with outliers: {errs:?}");
+        assert!(
+            errs[1].0 < 0.8 * errs[0].0 && errs[2].0 < 0.8 * errs[0].0,
+            "{errs:?}"
+        );
+        assert!(errs[2].0 <= errs[1].0 * 1.05, "{errs:?}");
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let (k, _) = setup();
+        let (_, corr, start) = noisy_track(5, 0.5, 1);
+        let o = SmoothOptions::default();
+        assert!(smooth_track(&corr, &start[..4], &k, &o).is_err());
+        assert!(smooth_track(&[], &[], &k, &o).is_err());
+        let mut bad = start.clone();
+        bad[2].t.x = f64::NAN;
+        assert!(smooth_track(&corr, &bad, &k, &o).is_err());
+        let mut behind = start.clone();
+        behind[3].t = -behind[3].t;
+        assert!(smooth_track(&corr, &behind, &k, &o).is_err());
+        for opts in [
+            SmoothOptions { w_t: -1.0, ..o },
+            SmoothOptions { w_r: f64::NAN, ..o },
+            SmoothOptions {
+                loss: RobustLoss::Cauchy { scale_px: 0.0 },
+                ..o
+            },
+            SmoothOptions {
+                initial_damping: 0.0,
+                ..o
+            },
+        ] {
+            assert!(smooth_track(&corr, &start, &k, &opts).is_err(), "{opts:?}");
+        }
+        let bad_k = Intrinsics { fx: -1.0, ..k };
+        assert!(matches!(
+            smooth_track(&corr, &start, &bad_k, &o),
+            Err(SolveError::InvalidIntrinsics(_))
+        ));
+        // One frame, held fixed: nothing to do, but a valid answer.
+        let one = smooth_track(&corr[..1], &start[..1], &k, &o).unwrap();
+        assert!(one.converged && one.iterations == 0 && one.poses[0] == start[0]);
+        // Unusable correspondences are skipped.
+        let mut mixed = corr.clone();
+        mixed[1][0].image.x = f64::NAN;
+        mixed[2][0].weight = 0.0;
+        assert!(smooth_track(&mixed, &start, &k, &o).unwrap().converged);
+    }
+
+    #[test]
+    fn coefficient_branches_agree() {
+        let a = jinv_coefficient(1e-2 - 1e-12);
+        let b = jinv_coefficient(1e-2 + 1e-12);
+        assert!((a - b).abs() < 1e-12, "{a} {b}");
+        assert!((jinv_coefficient(0.0) - 1.0 / 12.0).abs() < 1e-15);
+    }
+}
