@@ -61,7 +61,7 @@ fn main() {
             .per_frame
             .iter()
             .zip(&r.frames)
-            .filter(|(e, f)| e.rot_deg > 2.0 && !f.suspect)
+            .filter(|(e, f)| e.rot_deg.unwrap_or(0.0) > 2.0 && !f.suspect)
             .count();
         println!(
             "{:14} {:7.2} {:7.3} {:7.2} {:7.3} {:7.3} {:6.2} {:6.3} {:2}/{:<2} unflagged>2deg {}",
@@ -77,7 +77,10 @@ fn main() {
             r.frames.len(),
             bad_suspect
         );
-        for (s, v) in sums.iter_mut().zip([m.ate_mm, m.are_deg, m.rpe_t_mm, m.rpe_r_deg, m.dist_2d_px]) {
+        for (s, v) in
+            sums.iter_mut()
+                .zip([m.ate_mm, m.are_deg, m.rpe_t_mm, m.rpe_r_deg, m.dist_2d_px])
+        {
             *s += v / cases.len() as f64;
         }
         if std::env::var("PP_DEBUG").is_ok_and(|c| case.name.starts_with(&c)) {
@@ -89,9 +92,9 @@ fn main() {
                     f.faces.len(),
                     f.rms_px,
                     f.rot_std_deg,
-                    e.rot_deg,
+                    e.rot_deg.unwrap_or(f64::NAN),
                     proxypose_solver::pose::rotation_angle(&f.frame_pose.r, &case.poses[f.index].r).to_degrees(),
-                    e.trans * 1000.0,
+                    e.trans.unwrap_or(f64::NAN) * 1000.0,
                     f.suspect,
                     f.rematched
                 );

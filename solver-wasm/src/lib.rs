@@ -19,8 +19,11 @@ pub mod matching;
 pub mod metrics;
 pub mod pnp;
 pub mod pose;
+pub mod refine;
 pub mod render;
 pub mod synth;
+pub mod track;
+pub mod track_file;
 
 pub use camera::{CropResize, Intrinsics};
 pub use canonical::canonical_pose;
@@ -31,4 +34,9 @@ pub use frame::{solve_frame, FrameResult, FrameSolver, FrameStatus, SolveOptions
 pub use image::{FrameRef, PixelFormat, RgbImage};
 pub use metrics::{evaluate, EvalOptions, Metrics};
 pub use pose::{Pose, Velocity};
+pub use refine::{
+    bundle_adjust, smooth_track, BundleResult, BundleTrack, CostTerms, SmoothOptions, SmoothResult,
+};
 pub use render::{polygon_coverage, render, visible_faces, AntiAlias, Renderer};
+pub use track::{InitSource, TrackResult, TrackedFrame, Tracker, TrackerOptions};
+pub use track_file::TrackFile;

@@ -9,7 +9,9 @@ use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
 use crate::detect::Detector;
 use crate::error::SolveError;
-use crate::frame::{correspondences, FaceObservation, FrameResult, FrameSolver, FrameStatus, SolveOptions};
+use crate::frame::{
+    correspondences, FaceObservation, FrameResult, FrameSolver, FrameStatus, SolveOptions,
+};
 use crate::image::FrameRef;
 use crate::matching::{front_winding, identity_colors, project_faces, quad_face_distance};
 use crate::pnp::Correspondence;
@@ -308,9 +310,12 @@ impl Tracker {
     }
 
     fn next_frame(&mut self, quads: Vec<crate::detect::Quad>) -> TrackedFrame {
-        let prev = *self.frames.last().unwrap();
-        let prior = self.velocity.predict(&prev.pose);
-        let mut r = self.solver.solve_quads(quads.clone(), Some(&prior), &self.colors);
+        let last = self.frames.last().unwrap();
+        let (prev_pose, prev_index) = (last.pose, last.index);
+        let prior = self.velocity.predict(&prev_pose);
+        let mut r = self
+            .solver
+            .solve_quads(quads.clone(), Some(&prior), &self.colors);
         let mut rematched = false;
         // A wrong assignment (a 90° flip after fast motion, a face taken for its
         // neighbour) shows as an RMS far above the recent frames': re-solve from
@@ -336,10 +341,10 @@ impl Tracker {
             _ => (prior, FrameStatus::Predicted),
         };
         if status == FrameStatus::Detected {
-            self.velocity = Velocity::between(&prev.pose, &pose);
+            self.velocity = Velocity::between(&prev_pose, &pose);
         }
         TrackedFrame {
-            index: prev.index + 1,
+            index: prev_index + 1,
             status,
             pose,
             frame_pose: pose,
@@ -386,11 +391,11 @@ impl Tracker {
                     .collect();
                 let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
                 let s = smooth_track(&corr, &init, &k, &opts)?;
-                for (f, (p, (rs, ts))) in self
-                    .frames
-                    .iter_mut()
-                    .zip(s.poses.iter().zip(s.rot_std_deg.iter().zip(s.trans_std.iter())))
-                {
+                for (f, (p, (rs, ts))) in self.frames.iter_mut().zip(
+                    s.poses
+                        .iter()
+                        .zip(s.rot_std_deg.iter().zip(s.trans_std.iter())),
+                ) {
                     f.pose = *p;
                     if f.index > 0 {
                         f.rot_std_deg = *rs;
@@ -424,12 +429,14 @@ impl Tracker {
         let typical = rms.get(rms.len() / 2).copied().unwrap_or(1.0).max(0.3);
         let o = self.options;
         for f in self.frames.iter_mut().skip(1) {
-            let reproj = crate::pnp::reprojection_rms(&f.pose, &correspondences(&f.faces, &self.cube), k);
+            let reproj =
+                crate::pnp::reprojection_rms(&f.pose, &correspondences(&f.faces, &self.cube), k);
             f.suspect = f.status != FrameStatus::Detected
                 || f.rms_px > 3.0 * typical
                 || (reproj.is_finite() && reproj > 4.0 * typical)
                 || f.rot_std_deg > o.suspect_rot_std_deg
-                || rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees() > o.suspect_disagreement_deg;
+                || rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees()
+                    > o.suspect_disagreement_deg;
         }
     }
 }
@@ -443,7 +450,9 @@ fn estimate_registration(r: &FrameResult, cube: &Cube, pose: &Pose, k: &Intrinsi
     let mut faces = 0;
     for q in r.quads.iter().filter(|q| q.refined && q.area > 800.0) {
         let qc = front_winding(&q.corners);
-        let Some(p) = proj[q.color.index()] else { continue };
+        let Some(p) = proj[q.color.index()] else {
+            continue;
+        };
         let (dist, shift) = quad_face_distance(&qc, &p);
         if dist > 4.0 {
             continue;
