@@ -375,7 +375,11 @@ impl FrameSolver {
         for (cand, _) in face_pose_candidates(&self.cube, big.face, &big.corners, &self.intrinsics)
         {
             if let Some(s) = self.fit_from(quads, &cand, colors) {
-                if s.faces.len() >= best.faces.len() && s.score + 1e-9 < best.score {
+                // The solution reached from the prior is the tracking hypothesis;
+                // another start must explain the corners clearly better to win
+                // (a lone face's two IPPE branches often fit about equally).
+                let clearly = s.score < 0.7 * best.score && s.score + 0.3 < best.score;
+                if s.faces.len() >= best.faces.len() && clearly {
                     best = s;
                 }
             }
