@@ -57,6 +57,12 @@ fn main() {
         )
         .unwrap();
         let suspect = r.frames.iter().filter(|f| f.suspect).count();
+        if std::env::var("PP_CAL").is_ok() {
+            println!(
+                "  calibration {:?} silhouette {:.3}",
+                r.registration_px, r.silhouette_shift_px
+            );
+        }
         let bad_suspect = m
             .per_frame
             .iter()

@@ -223,6 +223,7 @@ mod tests {
                     pixels: 0,
                     refined: true,
                     edge_rms: 0.1,
+                    lines: None,
                 }
             })
             .collect()

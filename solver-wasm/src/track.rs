@@ -9,9 +9,7 @@ use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
 use crate::detect::Detector;
 use crate::error::SolveError;
-use crate::frame::{
-    correspondences, FaceObservation, FrameResult, FrameSolver, FrameStatus, SolveOptions,
-};
+use crate::frame::{correspondences, FaceObservation, FrameSolver, FrameStatus, SolveOptions};
 use crate::image::FrameRef;
 use crate::matching::{front_winding, identity_colors, project_faces, quad_face_distance};
 use crate::pnp::Correspondence;
@@ -102,6 +100,8 @@ pub struct TrackResult {
     /// Offset (px) of the proxy video's pixel grid found in frame 1: detected
     /// positions are the design projections plus this.
     pub registration_px: [f64; 2],
+    /// Inward correction of silhouette edges found in frame 1, px.
+    pub silhouette_shift_px: f64,
     /// Per-frame results.
     pub frames: Vec<TrackedFrame>,
     /// Whether temporal smoothing ran.
@@ -149,6 +149,7 @@ pub struct Tracker {
     query: Option<Vector2<f64>>,
     init: InitSource,
     registration: [f64; 2],
+    silhouette_shift: f64,
     detector: Detector,
     solver: FrameSolver,
     frames: Vec<TrackedFrame>,
@@ -192,6 +193,7 @@ impl Tracker {
                 InitSource::Detected
             },
             registration: [0.0; 2],
+            silhouette_shift: 0.0,
             detector: Detector::new(options.solve.detect)?,
             solver,
             frames: Vec::new(),
@@ -226,6 +228,12 @@ impl Tracker {
         let quads = self.detector.detect(frame);
         let index = self.frames.len();
         let tracked = if index == 0 {
+            let calibrated = self.calibrate(&quads);
+            let quads = if calibrated {
+                self.detector.detect(frame)
+            } else {
+                quads
+            };
             self.first_frame(quads)?
         } else {
             self.next_frame(quads)
@@ -259,10 +267,6 @@ impl Tracker {
             }
         };
         let r = self.solver.solve_quads(quads, Some(&pose), &self.colors);
-        if self.options.auto_register && self.init == InitSource::Query {
-            self.registration = estimate_registration(&r, &self.cube, &pose, &self.intrinsics);
-            self.solver.intrinsics = registered(&self.intrinsics, self.registration);
-        }
         // Frame 1's faces tell which colour shows which face, under the known pose.
         let k = self.solver.intrinsics;
         let proj = project_faces(&self.cube, &pose, &k);
@@ -341,7 +345,15 @@ impl Tracker {
             _ => (prior, FrameStatus::Predicted),
         };
         if status == FrameStatus::Detected {
-            self.velocity = Velocity::between(&prev_pose, &pose);
+            let v = Velocity::between(&prev_pose, &pose);
+            // A weakly determined frame (one small face) would throw the
+            // prediction of the next one off: keep the previous rotational
+            // velocity and trust only its translation.
+            if r.rot_std_deg > self.options.suspect_rot_std_deg {
+                self.velocity.v = v.v;
+            } else {
+                self.velocity = v;
+            }
         }
         TrackedFrame {
             index: prev_index + 1,
@@ -354,6 +366,32 @@ impl Tracker {
             trans_std: r.trans_std,
             rematched,
             suspect: false,
+        }
+    }
+
+    /// Measures the proxy renderer's pixel registration and silhouette dilation
+    /// on frame 1, whose pose is known when the query is given, and sets the
+    /// camera and detector to correct them. Returns whether anything changed.
+    fn calibrate(&mut self, quads: &[crate::detect::Quad]) -> bool {
+        if !self.options.auto_register || self.init != InitSource::Query {
+            return false;
+        }
+        let Some(q) = self.query else { return false };
+        let pose = canonical_pose(&self.intrinsics, q);
+        let Some(c) = calibrate_first_frame(quads, &self.cube, &pose, &self.intrinsics) else {
+            return false;
+        };
+        self.registration = [c.0, c.1];
+        self.solver.intrinsics = registered(&self.intrinsics, self.registration);
+        let mut opts = self.options.solve.detect;
+        opts.silhouette_shift_px = c.2;
+        self.silhouette_shift = c.2;
+        match Detector::new(opts) {
+            Ok(d) => {
+                self.detector = d;
+                true
+            }
+            Err(_) => false,
         }
     }
 
@@ -413,6 +451,7 @@ impl Tracker {
             query: q,
             init: self.init,
             registration_px: self.registration,
+            silhouette_shift_px: self.silhouette_shift,
             frames: self.frames,
             smoothed,
         })
@@ -441,34 +480,61 @@ impl Tracker {
     }
 }
 
-/// Offset between frame 1's detected corners and the projections of the known
-/// canonical pose: the proxy renderer's pixel registration. Trusted only when
-/// at least two refined faces agree to a fraction of a pixel; else zero.
-fn estimate_registration(r: &FrameResult, cube: &Cube, pose: &Pose, k: &Intrinsics) -> [f64; 2] {
+/// Fits the proxy renderer's registration `(dx, dy)` (px: where the design
+/// projection lands in the video) and silhouette dilation `δ` (px, outline
+/// edges pushed outwards) to frame 1's fitted edge lines under its known pose:
+/// each line's offset from its true edge is `n·(dx, dy) + δ·[silhouette]`.
+/// `None` unless enough lines of both kinds agree to a fraction of a pixel.
+/// `quads` must come from a detector with no silhouette shift.
+pub fn calibrate_first_frame(
+    quads: &[crate::detect::Quad],
+    cube: &Cube,
+    pose: &Pose,
+    k: &Intrinsics,
+) -> Option<(f64, f64, f64)> {
     let proj = project_faces(cube, pose, k);
-    let mut d = Vec::new();
-    let mut faces = 0;
-    for q in r.quads.iter().filter(|q| q.refined && q.area > 800.0) {
-        let qc = front_winding(&q.corners);
-        let Some(p) = proj[q.color.index()] else {
+    let mut rows: Vec<([f64; 3], f64)> = Vec::new();
+    for q in quads.iter().filter(|q| q.refined && q.area > 800.0) {
+        let (Some(lines), Some(p)) = (q.lines, proj[q.color.index()]) else {
             continue;
         };
-        let (dist, shift) = quad_face_distance(&qc, &p);
-        if dist > 4.0 {
-            continue;
+        for (i, l) in lines.iter().enumerate() {
+            if l.samples < 8 {
+                continue;
+            }
+            let mid = (q.corners[i] + q.corners[(i + 1) % 4]) / 2.0;
+            // The true edge of this face nearest to the detected one.
+            let (dist, m) = (0..4)
+                .map(|j| {
+                    let m = (p[j] + p[(j + 1) % 4]) / 2.0;
+                    ((m - mid).norm(), m)
+                })
+                .min_by(|a, b| a.0.total_cmp(&b.0))?;
+            if dist > 4.0 {
+                continue;
+            }
+            let sil = if l.silhouette { 1.0 } else { 0.0 };
+            rows.push(([l.normal.x, l.normal.y, sil], l.offset - l.normal.dot(&m)));
         }
-        faces += 1;
-        for (i, c) in qc.iter().enumerate() {
-            d.push(c - p[(i + shift) % 4]);
-        }
     }
-    if faces < 2 {
-        return [0.0; 2];
+    let n_sil = rows.iter().filter(|r| r.0[2] > 0.5).count();
+    if rows.len() < 8 || n_sil < 3 || rows.len() - n_sil < 2 {
+        return None;
     }
-    let mean = d.iter().fold(Vector2::zeros(), |a, b| a + b) / d.len() as f64;
-    let spread = (d.iter().map(|x| (x - mean).norm_squared()).sum::<f64>() / d.len() as f64).sqrt();
-    if mean.norm() > 2.0 || spread > 0.6 {
-        return [0.0; 2];
+    let mut ata = nalgebra::Matrix3::<f64>::zeros();
+    let mut atb = nalgebra::Vector3::<f64>::zeros();
+    for (a, b) in &rows {
+        let a = nalgebra::Vector3::from(*a);
+        ata += a * a.transpose();
+        atb += a * *b;
     }
-    [mean.x, mean.y]
+    let x = ata.try_inverse()? * atb;
+    let rms = (rows
+        .iter()
+        .map(|(a, b)| (nalgebra::Vector3::from(*a).dot(&x) - b).powi(2))
+        .sum::<f64>()
+        / rows.len() as f64)
+        .sqrt();
+    let ok = x.iter().all(|v| v.is_finite()) && x.xy().norm() < 2.0 && x.z.abs() < 1.0 && rms < 0.4;
+    ok.then_some((x.x, x.y, x.z))
 }

@@ -124,6 +124,9 @@ pub struct TrackFile {
     /// Pixel registration of the proxy video found in frame 1, px.
     #[serde(default)]
     pub registration_px: [f64; 2],
+    /// Inward correction of silhouette edges found in frame 1, px.
+    #[serde(default)]
+    pub silhouette_shift_px: f64,
     /// Whether temporal smoothing ran.
     #[serde(default)]
     pub smoothed: bool,
@@ -157,6 +160,7 @@ impl TrackFile {
             query: r.query,
             init: r.init,
             registration_px: r.registration_px,
+            silhouette_shift_px: r.silhouette_shift_px,
             smoothed: r.smoothed,
             frames: r
                 .frames
@@ -242,6 +246,7 @@ impl TrackFile {
             query: self.query,
             init: self.init,
             registration_px: self.registration_px,
+            silhouette_shift_px: self.silhouette_shift_px,
             smoothed: self.smoothed,
             frames: self
                 .frames

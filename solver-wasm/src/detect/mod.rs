@@ -47,6 +47,10 @@ pub struct DetectOptions {
     pub edge_window: usize,
     /// Expected colour of each face in [`Face::ALL`] order (RGB).
     pub colors: [[u8; 3]; 6],
+    /// Moves silhouette edges (face against background) inwards by this many
+    /// px before corners are computed: corrects a renderer that dilates the
+    /// outline. The tracker measures it on the known first frame.
+    pub silhouette_shift_px: f64,
 }
 
 impl Default for DetectOptions {
@@ -59,6 +63,7 @@ impl Default for DetectOptions {
             refinement: CornerRefinement::EdgeLines,
             edge_window: 4,
             colors: segment::default_colors(),
+            silhouette_shift_px: 0.0,
         }
     }
 }
@@ -83,6 +88,12 @@ impl DetectOptions {
             return bad(format!(
                 "approximation tolerance must be in (0, 0.5), got {}",
                 self.approx_epsilon
+            ));
+        }
+        if !(self.silhouette_shift_px.is_finite() && self.silhouette_shift_px.abs() <= 3.0) {
+            return bad(format!(
+                "silhouette shift must be within ±3 px, got {}",
+                self.silhouette_shift_px
             ));
         }
         if !(1..=32).contains(&self.edge_window) {
@@ -110,6 +121,9 @@ pub struct Quad {
     pub refined: bool,
     /// Largest robust RMS of the four edge fits, px (NaN when not refined).
     pub edge_rms: f64,
+    /// The fitted edge lines (edge `i` from corner `i` to `i + 1`), when refined.
+    #[serde(skip)]
+    pub lines: Option<[EdgeLine; 4]>,
 }
 
 /// Face detector with reusable buffers: create once, call [`Detector::detect`]
@@ -176,7 +190,14 @@ impl Detector {
                         map: &self.labels,
                         face: c.label,
                     };
-                    match refine_quad(frame, &labels, &coarse, o.edge_window, &mut self.refine) {
+                    match refine_quad(
+                        frame,
+                        &labels,
+                        &coarse,
+                        o.edge_window,
+                        o.silhouette_shift_px,
+                        &mut self.refine,
+                    ) {
                         Some(r) => (r.0, Some(r.1)),
                         None => (coarse, None),
                     }
@@ -200,6 +221,7 @@ impl Detector {
                 pixels: c.pixels,
                 refined,
                 edge_rms,
+                lines,
             });
         }
         out.sort_by(|a, b| b.area.total_cmp(&a.area));

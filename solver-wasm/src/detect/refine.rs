@@ -30,6 +30,9 @@ pub struct EdgeLine {
     pub samples: usize,
     /// Robust RMS of the samples about the line, px.
     pub rms: f64,
+    /// Whether the region beyond the edge is background (a silhouette edge)
+    /// rather than another face.
+    pub silhouette: bool,
 }
 
 /// The segmentation of the frame and the label of the face being refined.
@@ -96,18 +99,30 @@ fn median(v: &mut [f64]) -> f64 {
 /// scanline window across each edge (larger tolerates more blur). Returns the
 /// refined corners and the four edge lines (edge `i` runs from corner `i` to
 /// corner `i + 1`), or `None` when the quad is too small to refine.
+/// `silhouette_shift` (px) moves silhouette edges inwards before the corners
+/// are intersected: a renderer that dilates the cube's outline (the tracker
+/// measures this on the known first frame) is corrected here.
 pub fn refine_quad(
     frame: &FrameRef<'_>,
     labels: &Labels<'_>,
     coarse: &[Vector2<f64>; 4],
     window: usize,
+    silhouette_shift: f64,
     scratch: &mut RefineScratch,
 ) -> Option<([Vector2<f64>; 4], [EdgeLine; 4])> {
     // The coarse corners come from a thresholded mask, which blur shrinks by a
     // pixel or two; windows centred there would clip the outer tail of the edge
     // profile. A second pass centres them on the first pass's lines.
-    let (first, _) = refine_pass(frame, labels, coarse, coarse, window, scratch);
-    Some(refine_pass(frame, labels, &first, coarse, window, scratch))
+    let (first, _) = refine_pass(frame, labels, coarse, coarse, window, 0.0, scratch);
+    Some(refine_pass(
+        frame,
+        labels,
+        &first,
+        coarse,
+        window,
+        silhouette_shift,
+        scratch,
+    ))
 }
 
 fn refine_pass(
@@ -116,6 +131,7 @@ fn refine_pass(
     guide: &[Vector2<f64>; 4],
     coarse: &[Vector2<f64>; 4],
     window: usize,
+    silhouette_shift: f64,
     scratch: &mut RefineScratch,
 ) -> ([Vector2<f64>; 4], [EdgeLine; 4]) {
     let g = (guide[0] + guide[1] + guide[2] + guide[3]) / 4.0;
@@ -124,6 +140,7 @@ fn refine_pass(
         offset: 0.0,
         samples: 0,
         rms: 0.0,
+        silhouette: false,
     }; 4];
     for (i, line) in lines.iter_mut().enumerate() {
         // Short edges of small or foreshortened faces cannot hold the full
@@ -132,6 +149,9 @@ fn refine_pass(
             .rev()
             .find_map(|w| fit_edge(frame, labels, guide, i, &g, w, scratch))
             .unwrap_or_else(|| fallback_line(coarse, i, &g));
+        if line.silhouette {
+            line.offset -= silhouette_shift;
+        }
     }
     let mut out = *coarse;
     for i in 0..4 {
@@ -180,6 +200,7 @@ fn fallback_line(q: &[Vector2<f64>; 4], i: usize, g: &Vector2<f64>) -> EdgeLine 
         offset: n.dot(&a) + 0.5,
         samples: 0,
         rms: f64::NAN,
+        silhouette: false,
     }
 }
 
@@ -408,6 +429,7 @@ fn fit_edge(
         offset: normal.dot(&p),
         samples: ns,
         rms,
+        silhouette: neighbour == 0,
     })
 }
 

@@ -7,6 +7,9 @@ use crate::image::FrameRef;
 /// Label of a pixel that matches no face colour.
 pub const BACKGROUND: u8 = 0;
 
+/// Pixels per block of the background fast path.
+const BLOCK: usize = 32;
+
 /// Axis-aligned pixel box, inclusive bounds.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub struct PixelBox {
@@ -51,25 +54,37 @@ pub fn segment(
         let out = &mut labels[y * w..(y + 1) * w];
         let mut row_min = usize::MAX;
         let mut row_max = 0usize;
-        for (x, (px, lab)) in row.chunks_exact(ch).zip(out.iter_mut()).enumerate() {
-            let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
-            if r.max(g).max(b) < dark_limit {
+        for (block, (pxs, labs)) in row
+            .chunks(BLOCK * ch)
+            .zip(out.chunks_mut(BLOCK))
+            .enumerate()
+        {
+            // Whole blocks of background are skipped on one vectorised max
+            // (alpha bytes of RGBA count too, which only makes this rarer).
+            if i32::from(pxs.iter().copied().max().unwrap_or(0)) < dark_limit {
                 continue;
             }
-            let mut best = i32::MAX;
-            let mut best_i = 0usize;
-            for (i, c) in cols.iter().enumerate() {
-                let (dr, dg, db) = (r - c[0], g - c[1], b - c[2]);
-                let d = dr * dr + dg * dg + db * db;
-                if d < best {
-                    best = d;
-                    best_i = i;
+            for (xi, (px, lab)) in pxs.chunks_exact(ch).zip(labs.iter_mut()).enumerate() {
+                let x = block * BLOCK + xi;
+                let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
+                if r.max(g).max(b) < dark_limit {
+                    continue;
                 }
-            }
-            if best < thr2 {
-                *lab = best_i as u8 + 1;
-                row_min = row_min.min(x);
-                row_max = row_max.max(x);
+                let mut best = i32::MAX;
+                let mut best_i = 0usize;
+                for (i, c) in cols.iter().enumerate() {
+                    let (dr, dg, db) = (r - c[0], g - c[1], b - c[2]);
+                    let d = dr * dr + dg * dg + db * db;
+                    if d < best {
+                        best = d;
+                        best_i = i;
+                    }
+                }
+                if best < thr2 {
+                    *lab = best_i as u8 + 1;
+                    row_min = row_min.min(x);
+                    row_max = row_max.max(x);
+                }
             }
         }
         if row_min != usize::MAX {
