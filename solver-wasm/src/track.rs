@@ -177,7 +177,7 @@ impl Tracker {
                 )));
             }
         }
-        if !(options.rematch_factor > 1.0) {
+        if options.rematch_factor.is_nan() || options.rematch_factor <= 1.0 {
             return Err(SolveError::InvalidInput(
                 "rematch_factor must exceed 1".into(),
             ));
