@@ -75,6 +75,8 @@ pub struct FaceObservation {
 impl FaceObservation {
     /// The four 2D–3D correspondences of this face.
     pub fn correspondences(&self, cube: &Cube) -> [Correspondence; 4] {
+        // Unrefined corners (polygon vertices on the contour) are good to about
+        // a pixel, refined ones to a fraction of one.
         let w = if self.refined { 1.0 } else { 0.25 };
         let v = self.face.vertices();
         std::array::from_fn(|i| Correspondence {

@@ -114,3 +114,61 @@ pub fn decode(path: &Path, width: u32, height: u32) -> Vec<RgbImage> {
         })
         .collect()
 }
+
+/// A synthetic proxy video made with the project's renderer: a smooth
+/// trajectory from the canonical pose of `query`, optionally degraded like
+/// decoded video (blur, noise, 4:2:0 chroma).
+pub struct Synthetic {
+    pub intrinsics: Intrinsics,
+    pub cube: Cube,
+    pub query: [f64; 2],
+    pub poses: Vec<Pose>,
+    pub frames: Vec<RgbImage>,
+}
+
+pub fn synthetic(n: usize, query: [f64; 2], spin_deg: f64, degrade: bool, seed: u64) -> Synthetic {
+    use nalgebra::{Vector2, Vector3};
+    use proxypose_solver::pose::so3_exp;
+    use proxypose_solver::synth::{add_gaussian_noise, chroma_420_round_trip, gaussian_blur};
+    use proxypose_solver::{canonical_pose, render, AntiAlias};
+    let k = Intrinsics::from_fov_deg(512, 512, 45.0).unwrap();
+    let cube = Cube::for_image(512, k.fy);
+    let p0 = canonical_pose(&k, Vector2::new(query[0], query[1]));
+    let axis = Vector3::new(0.3, 1.0, 0.2).normalize();
+    let poses: Vec<Pose> = (0..n)
+        .map(|i| {
+            let s = i as f64;
+            let w =
+                axis * (spin_deg.to_radians() * s) + Vector3::new(0.0, 0.0, 0.15 * (s / 9.0).sin());
+            let dt = Vector3::new(
+                0.03 * (s / 11.0).sin(),
+                0.02 * (s / 7.0).sin(),
+                0.1 * (s / 30.0).sin(),
+            );
+            Pose::new(so3_exp(&w) * p0.r, p0.t + dt)
+        })
+        .collect();
+    let frames = poses
+        .iter()
+        .enumerate()
+        .map(|(i, p)| {
+            let img = render(&cube, p, &k, AntiAlias::Supersample(2));
+            if degrade {
+                chroma_420_round_trip(&add_gaussian_noise(
+                    &gaussian_blur(&img, 1.0),
+                    3.0,
+                    seed + i as u64,
+                ))
+            } else {
+                img
+            }
+        })
+        .collect();
+    Synthetic {
+        intrinsics: k,
+        cube,
+        query,
+        poses,
+        frames,
+    }
+}
