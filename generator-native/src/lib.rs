@@ -1,9 +1,11 @@
 //! `proxypose`: the native half of ProxyPose.
 //!
 //! This crate holds what needs a file system or native libraries: reading and
-//! writing videos and frame folders ([`video`]), and later the proxy generator and
-//! the `proxypose` command line. The geometry lives in `proxypose-solver`, whose
-//! [`RgbImage`] is the frame type used here too.
+//! writing videos and frame folders ([`video`]), tracking a video file
+//! ([`pipeline`]), track outputs ([`export`]), ground-truth files ([`gt`]),
+//! overlay videos ([`overlay`], drawn with [`draw`]) and the `proxypose`
+//! command line ([`cli`]); later the proxy generator. The geometry lives in
+//! `proxypose-solver`, whose [`RgbImage`] is the frame type used here too.
 //!
 //! Building needs the FFmpeg development files, bindgen's libclang and
 //! pkg-config; on Debian 12: `libavcodec-dev libavformat-dev libavutil-dev
@@ -14,6 +16,12 @@
 
 #![warn(missing_docs)]
 
+pub mod cli;
+pub mod draw;
+pub mod export;
+pub mod gt;
+pub mod overlay;
+pub mod pipeline;
 pub mod video;
 
 pub use proxypose_solver::RgbImage;

@@ -1,0 +1,125 @@
+//! `proxypose eval`: a track against ground truth.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::bail;
+use clap::Args;
+use proxypose_solver::metrics::{evaluate, EvalOptions, Metrics};
+use proxypose_solver::TrackFile;
+
+use super::{load_track, Flat};
+use crate::gt::GroundTruth;
+
+/// Arguments of `proxypose eval`.
+#[derive(Debug, Clone, Args)]
+pub struct EvalArgs {
+    /// The predicted track (proxypose.track/1 JSON, as `proxypose track` writes).
+    #[arg(long, value_name = "FILE")]
+    pub pred: PathBuf,
+    /// The ground truth (gt.json: intrinsics, cube_edge, frames[i].R and .t).
+    #[arg(long, value_name = "FILE")]
+    pub gt: PathBuf,
+    /// Print the metrics as one JSON object (with per-frame errors) instead of
+    /// a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Rotation error above which a frame counts as failed, degrees.
+    #[arg(long, value_name = "DEG", default_value_t = 5.0, value_parser = super::args::non_negative)]
+    pub rot_threshold_deg: f64,
+}
+
+/// Metrics of a track against its ground truth, with the suspect-flag counts.
+#[derive(Debug, Clone)]
+pub struct Evaluation {
+    /// The paper's metrics (over all frames; lengths in scene units and mm).
+    pub metrics: Metrics,
+    /// Frames the track flags suspect.
+    pub suspect: usize,
+    /// Frames whose rotation error exceeds the threshold.
+    pub above: usize,
+    /// Of those, how many the track flags suspect.
+    pub above_flagged: usize,
+}
+
+/// Evaluates `track` against `gt` on every frame; `what` names the track in
+/// errors.
+pub fn evaluate_track(
+    track: &TrackFile,
+    gt: &GroundTruth,
+    rot_threshold_deg: f64,
+    what: &Path,
+) -> anyhow::Result<Evaluation> {
+    if track.frames.len() != gt.frames.len() {
+        bail!(
+            "{}: the track has {} frames but the ground truth has {}",
+            what.display(),
+            track.frames.len(),
+            gt.frames.len()
+        );
+    }
+    let metrics = evaluate(
+        &track.poses(),
+        &gt.poses(),
+        &gt.camera(),
+        &EvalOptions {
+            rot_threshold_deg,
+            mask: None,
+            vertices: gt.cube().vertices().to_vec(),
+        },
+    )
+    .map_err(|e| anyhow::anyhow!("{}: {}", what.display(), crate::pipeline::solve_reason(&e)))?;
+    let above: Vec<usize> = metrics
+        .per_frame
+        .iter()
+        .filter(|e| e.rot_deg.is_some_and(|r| r > rot_threshold_deg))
+        .map(|e| e.index)
+        .collect();
+    Ok(Evaluation {
+        suspect: track.frames.iter().filter(|f| f.suspect).count(),
+        above_flagged: above.iter().filter(|&&i| track.frames[i].suspect).count(),
+        above: above.len(),
+        metrics,
+    })
+}
+
+/// Prints the metrics table and the suspect-flag counts.
+pub fn print_table(e: &Evaluation) {
+    for (name, value, unit) in e.metrics.table_rows() {
+        println!("  {name:<22} {value:>10.3} {unit}");
+    }
+    println!(
+        "  suspect frames: {} of {}; frames with rotation error > {} deg: {}, of which flagged suspect: {}",
+        e.suspect,
+        e.metrics.frames,
+        e.metrics.rot_threshold_deg,
+        e.above,
+        e.above_flagged
+    );
+}
+
+pub(super) fn run(a: &EvalArgs) -> anyhow::Result<()> {
+    let track = load_track(&a.pred)?;
+    let gt = GroundTruth::load(&a.gt).flat()?;
+    let e = evaluate_track(&track, &gt, a.rot_threshold_deg, &a.pred)?;
+    if a.json {
+        let mut v = serde_json::to_value(&e.metrics)?;
+        if let Some(o) = v.as_object_mut() {
+            o.insert("suspect_frames".into(), e.suspect.into());
+            o.insert("frames_above_threshold".into(), e.above.into());
+            o.insert(
+                "frames_above_threshold_suspect".into(),
+                e.above_flagged.into(),
+            );
+        }
+        println!("{}", serde_json::to_string_pretty(&v)?);
+    } else {
+        println!(
+            "{} against {} ({} frames)",
+            a.pred.display(),
+            a.gt.display(),
+            e.metrics.frames
+        );
+        print_table(&e);
+    }
+    Ok(())
+}

@@ -1,0 +1,152 @@
+//! The `proxypose` command line: argument definitions (clap) and one module per
+//! command. Every failure ends as one line on stderr,
+//! `proxypose: error: FILE: what went wrong`, and exit code 1; usage errors are
+//! clap's (exit code 2).
+
+pub mod args;
+mod bundle;
+mod demo;
+mod eval;
+mod init;
+mod render;
+mod track;
+
+use std::path::Path;
+use std::process::ExitCode;
+
+use anyhow::Context;
+use clap::{Parser, Subcommand};
+use indicatif::{ProgressBar, ProgressStyle};
+use proxypose_solver::TrackFile;
+
+pub use bundle::BundleArgs;
+pub use demo::DemoArgs;
+pub use eval::EvalArgs;
+pub use init::InitArgs;
+pub use render::RenderArgs;
+pub use track::TrackArgs;
+
+/// 6-DoF tracking of a coloured proxy cube in a video.
+///
+/// A proxy video shows a coloured cube that moves like the surface under one
+/// marked pixel of a source video. `proxypose track` finds the cube's faces in
+/// every frame, solves its pose and smooths the sequence; the other commands
+/// make, compare and combine such tracks. Lengths are in scene units (the
+/// cube centre starts at depth 1), pixels are image pixels with their centres
+/// at integer coordinates, angles are degrees unless an option says otherwise.
+#[derive(Debug, Parser)]
+#[command(
+    name = "proxypose",
+    version,
+    propagate_version = true,
+    max_term_width = 100
+)]
+pub struct Cli {
+    /// What to do.
+    #[command(subcommand)]
+    pub command: Command,
+}
+
+/// The commands.
+#[derive(Debug, Subcommand)]
+pub enum Command {
+    /// Track the proxy cube through a video and write its poses.
+    Track(TrackArgs),
+    /// Jointly refine tracks of several proxies of one rigid surface
+    /// (multi-query bundle adjustment).
+    Bundle(BundleArgs),
+    /// Render a proxy video from a pose track or a ground truth.
+    Render(RenderArgs),
+    /// Render the canonical first proxy frame of a query pixel.
+    Init(InitArgs),
+    /// Compare a track with ground truth (ATE, ARE, RPE, 2D-dist, ADD).
+    Eval(EvalArgs),
+    /// Track the bundled example proxy video and score it against its ground
+    /// truth.
+    Demo(DemoArgs),
+}
+
+/// Runs one parsed command line.
+pub fn run(cli: Cli) -> anyhow::Result<()> {
+    match cli.command {
+        Command::Track(a) => track::run(&a),
+        Command::Bundle(a) => bundle::run(&a),
+        Command::Render(a) => render::run(&a),
+        Command::Init(a) => init::run(&a),
+        Command::Eval(a) => eval::run(&a),
+        Command::Demo(a) => demo::run(&a),
+    }
+}
+
+/// The binary's entry point: parses the arguments (clap exits 2 on a usage
+/// error), runs, and turns any error, or a panic, into one line and exit code 1.
+pub fn main() -> ExitCode {
+    let cli = Cli::parse();
+    // The default hook would print a multi-line report; the message goes out
+    // below as the one error line instead.
+    std::panic::set_hook(Box::new(|_| {}));
+    let outcome = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| run(cli)));
+    let message = match outcome {
+        Ok(Ok(())) => return ExitCode::SUCCESS,
+        Ok(Err(e)) => format!("{e:#}"),
+        Err(panic) => {
+            let what = panic
+                .downcast_ref::<&str>()
+                .map(|s| s.to_string())
+                .or_else(|| panic.downcast_ref::<String>().cloned())
+                .unwrap_or_else(|| "unknown panic".into());
+            format!("internal error (please report): {what}")
+        }
+    };
+    eprintln!("proxypose: error: {}", one_line(&message));
+    ExitCode::from(1)
+}
+
+/// Joins a multi-line message into one line.
+fn one_line(s: &str) -> String {
+    s.split('\n')
+        .map(str::trim)
+        .filter(|l| !l.is_empty())
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// Turns a typed error whose message already names its file and cause into an
+/// [`anyhow::Error`] of that one message (`{:#}` would repeat the causes).
+pub(crate) trait Flat<T> {
+    fn flat(self) -> anyhow::Result<T>;
+}
+
+impl<T, E: std::fmt::Display> Flat<T> for Result<T, E> {
+    fn flat(self) -> anyhow::Result<T> {
+        self.map_err(|e| anyhow::anyhow!("{e}"))
+    }
+}
+
+/// Reads and checks a `proxypose.track/1` file.
+pub fn load_track(path: &Path) -> anyhow::Result<TrackFile> {
+    let text = args::read_text(path)?;
+    let tf: TrackFile = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a proxypose.track/1 file", path.display()))?;
+    tf.validate().map_err(|e| {
+        anyhow::anyhow!("{}: {}", path.display(), crate::pipeline::solve_reason(&e))
+    })?;
+    Ok(tf)
+}
+
+/// A progress bar on stderr; hidden when stderr is not a terminal (indicatif
+/// draws only to a terminal).
+fn progress_bar(len: Option<u64>, what: &str) -> ProgressBar {
+    let bar = match len {
+        Some(n) if n > 0 => ProgressBar::new(n),
+        _ => ProgressBar::no_length(),
+    };
+    let style = ProgressStyle::with_template(
+        "{prefix:>8} [{bar:30}] {pos}/{len} frames  {per_sec}  eta {eta}",
+    )
+    .unwrap_or_else(|_| ProgressStyle::default_bar())
+    .progress_chars("=> ");
+    bar.set_style(style);
+    bar.set_prefix(what.to_string());
+    bar
+}

@@ -1,0 +1,302 @@
+//! `proxypose track`: video in; track JSON, CSV, TUM and an overlay video out.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use proxypose_solver::frame::FrameStatus;
+use proxypose_solver::track::InitSource;
+use proxypose_solver::{TrackFile, TrackResult, TrackerOptions};
+use serde::Serialize;
+
+use super::args::{
+    check_output_file, check_parent, parse_pixel, CameraArgs, DetectArgs, SmoothArgs,
+};
+use super::{progress_bar, Flat};
+use crate::export;
+use crate::overlay::{write_overlay, SourcePanel};
+use crate::pipeline::{track_video, CameraSpec, TrackRun, TrackSettings};
+use crate::video::{write_atomic, OutputKind};
+
+/// Arguments of `proxypose track`.
+#[derive(Debug, Clone, Args)]
+#[command(allow_negative_numbers = true)]
+pub struct TrackArgs {
+    /// The proxy video: MP4/H.264, WebM/VP9, GIF, or a folder of numbered
+    /// PNG/JPEG frames.
+    #[arg(value_name = "INPUT")]
+    pub input: PathBuf,
+    /// The marked pixel the proxy was generated for, "U,V" in proxy-video
+    /// pixels (x right, y down, pixel centres at integers). Without it the
+    /// cube's canonical corner is found in frame 1.
+    #[arg(long, value_name = "U,V", value_parser = parse_pixel, allow_hyphen_values = true)]
+    pub query: Option<[f64; 2]>,
+    /// Focal length.
+    #[command(flatten)]
+    pub camera: CameraArgs,
+    /// The track, as proxypose.track/1 JSON.
+    #[arg(long, value_name = "FILE", default_value = "track.json")]
+    pub out: PathBuf,
+    /// Also write the poses as CSV, one row a frame (translation in scene units,
+    /// quaternion x,y,z,w, axis-angle in radians).
+    #[arg(long, value_name = "FILE")]
+    pub csv: Option<PathBuf>,
+    /// Also write the poses in the TUM trajectory format
+    /// (timestamp tx ty tz qx qy qz qw; timestamp in seconds).
+    #[arg(long, value_name = "FILE")]
+    pub tum: Option<PathBuf>,
+    /// Frame rate for the TUM timestamps and the overlay video, frames per
+    /// second. Default: the video's, or 24 for a frame folder.
+    #[arg(long, value_name = "FPS", value_parser = super::args::positive)]
+    pub fps: Option<f64>,
+    /// Also write an overlay video: the proxy frames with the detected faces
+    /// (white), the reprojected cube (magenta) and its axes (x red, y green,
+    /// z blue) drawn over them, and a status box (green detected, yellow
+    /// predicted, red suspect). .mp4, .webm, or a folder name for PNG frames.
+    #[arg(long, value_name = "FILE")]
+    pub vis: Option<PathBuf>,
+    /// The source video the proxy was generated from: the overlay shows it
+    /// beside the proxy with the cube's axes at the tracked point.
+    #[arg(long, value_name = "SOURCE_VIDEO", requires = "vis")]
+    pub source: Option<PathBuf>,
+    /// The marked pixel in source-video pixels, "U,V": it fixes the square crop
+    /// the proxy was cut from. Default: a centred crop.
+    #[arg(long, value_name = "U,V", value_parser = parse_pixel, requires = "source",
+          allow_hyphen_values = true)]
+    pub source_query: Option<[f64; 2]>,
+    /// Keep the per-frame poses: skip temporal smoothing.
+    #[arg(long)]
+    pub no_smooth: bool,
+    /// Detector and per-frame solver settings.
+    #[command(flatten)]
+    pub detect: DetectArgs,
+    /// Smoothing settings.
+    #[command(flatten)]
+    pub smooth: SmoothArgs,
+}
+
+/// The `settings` block of a track written by this command.
+#[derive(Debug, Serialize)]
+struct Settings<'a> {
+    input: &'a Path,
+    input_format: &'a str,
+    fps: f64,
+    camera: CameraSpec,
+    query_given: Option<[f64; 2]>,
+    tracker: &'a TrackerOptions,
+}
+
+impl TrackArgs {
+    /// The tracking settings these arguments ask for.
+    pub fn settings(&self) -> TrackSettings {
+        let mut tracker = self.detect.apply(TrackerOptions::default());
+        tracker.smooth = (!self.no_smooth).then(|| {
+            self.smooth
+                .apply(tracker.smooth.unwrap_or_default(), self.detect.huber_px)
+        });
+        TrackSettings {
+            camera: self.camera.spec(),
+            query: self.query,
+            tracker,
+        }
+    }
+}
+
+/// Numbers of the closing summary.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Summary {
+    /// Frames in the track.
+    pub frames: usize,
+    /// Frames posed from their own faces.
+    pub detected: usize,
+    /// Frames given the constant-velocity prediction.
+    pub predicted: usize,
+    /// Frames flagged suspect.
+    pub suspect: usize,
+    /// Mean reprojection RMS over detected frames, px.
+    pub mean_rms_px: f64,
+}
+
+impl Summary {
+    /// Counts over a track.
+    pub fn of(r: &TrackResult) -> Summary {
+        let det: Vec<f64> = r
+            .frames
+            .iter()
+            .filter(|f| f.status == FrameStatus::Detected)
+            .map(|f| f.rms_px)
+            .filter(|v| v.is_finite())
+            .collect();
+        Summary {
+            frames: r.frames.len(),
+            detected: r
+                .frames
+                .iter()
+                .filter(|f| f.status == FrameStatus::Detected)
+                .count(),
+            predicted: r
+                .frames
+                .iter()
+                .filter(|f| f.status != FrameStatus::Detected)
+                .count(),
+            suspect: r.frames.iter().filter(|f| f.suspect).count(),
+            mean_rms_px: if det.is_empty() {
+                f64::NAN
+            } else {
+                det.iter().sum::<f64>() / det.len() as f64
+            },
+        }
+    }
+}
+
+/// Prints the closing summary of a run to stdout.
+pub fn print_summary(run: &TrackRun, input: &Path) {
+    let r = &run.result;
+    let s = Summary::of(r);
+    let t = &run.timing;
+    println!(
+        "tracked {} ({}, {} frames)",
+        input.display(),
+        run.info.format,
+        s.frames
+    );
+    if let (InitSource::Detected, Some(q)) = (r.init, r.query) {
+        println!(
+            "  query: not given; found the cube's corner in frame 1 at ({:.2}, {:.2}) px",
+            q[0], q[1]
+        );
+    }
+    println!(
+        "  frames: {} detected, {} predicted, {} suspect",
+        s.detected, s.predicted, s.suspect
+    );
+    println!(
+        "  mean reprojection RMS: {:.3} px (detected frames)",
+        s.mean_rms_px
+    );
+    println!("  smoothing: {}", if r.smoothed { "on" } else { "off" });
+    println!(
+        "  time: {:.2} s ({:.2} ms per frame: decode {:.2}, track {:.2}, smooth {:.2})",
+        t.total_s,
+        t.ms_per_frame,
+        1e3 * t.decode_s / t.frames as f64,
+        1e3 * t.track_s / t.frames as f64,
+        1e3 * t.smooth_s / t.frames as f64
+    );
+    if let Some(m) = t.peak_rss_mib {
+        println!("  peak memory: {m:.1} MiB");
+    }
+}
+
+/// The paths this run writes, checked before any work.
+pub struct Outputs<'a> {
+    /// Track JSON.
+    pub json: &'a Path,
+    /// CSV.
+    pub csv: Option<&'a Path>,
+    /// TUM.
+    pub tum: Option<&'a Path>,
+    /// Overlay video.
+    pub vis: Option<&'a Path>,
+}
+
+impl Outputs<'_> {
+    fn check(&self) -> anyhow::Result<()> {
+        check_output_file(self.json, "track")?;
+        if let Some(p) = self.csv {
+            check_output_file(p, "CSV file")?;
+        }
+        if let Some(p) = self.tum {
+            check_output_file(p, "TUM file")?;
+        }
+        if let Some(p) = self.vis {
+            OutputKind::from_path(p).flat()?;
+            check_parent(p, "overlay video")?;
+        }
+        Ok(())
+    }
+}
+
+/// Tracks `input` and writes the outputs; shared with `proxypose demo`.
+pub fn track_and_write(
+    input: &Path,
+    settings: &TrackSettings,
+    out: &Outputs<'_>,
+    fps_override: Option<f64>,
+    source: Option<&SourcePanel>,
+) -> anyhow::Result<TrackRun> {
+    out.check()?;
+    if let Some(s) = source {
+        if !s.path.exists() {
+            anyhow::bail!("{}: no such file or folder", s.path.display());
+        }
+    }
+    let bar = progress_bar(None, "tracking");
+    let run = track_video(input, settings, |n, info| {
+        if n == 1 {
+            if let Some(len) = info.frame_count {
+                bar.set_length(len);
+            }
+        }
+        bar.set_position(n);
+    });
+    bar.finish_and_clear();
+    let mut run = run.flat()?;
+    if let Some(f) = fps_override {
+        run.fps = f;
+    }
+    let settings_block = Settings {
+        input,
+        input_format: &run.info.format,
+        fps: run.fps,
+        camera: settings.camera,
+        query_given: settings.query,
+        tracker: &settings.tracker,
+    };
+    let track_file = TrackFile::from_result(&run.result);
+    let json = export::track_json(&track_file, &settings_block, run.timing)
+        .context("serialising the track")?;
+    drop(track_file);
+    let csv = out.csv.map(|_| export::csv(&run.result));
+    let tum = out.tum.map(|_| export::tum(&run.result, run.fps));
+    // The overlay goes first: it is the output most likely to fail (encoder,
+    // disk space), and a failure then leaves no text output of a half-done run.
+    if let Some(vis) = out.vis {
+        let bar = progress_bar(Some(run.result.frames.len() as u64), "overlay");
+        write_overlay(&run.result, input, source, vis, run.fps, |n| {
+            bar.set_position(n)
+        })
+        .flat()?;
+        bar.finish_and_clear();
+    }
+    write_atomic(out.json, json.as_bytes()).flat()?;
+    if let (Some(p), Some(text)) = (out.csv, csv) {
+        write_atomic(p, text.as_bytes()).flat()?;
+    }
+    if let (Some(p), Some(text)) = (out.tum, tum) {
+        write_atomic(p, text.as_bytes()).flat()?;
+    }
+    Ok(run)
+}
+
+pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
+    let settings = a.settings();
+    let source = a.source.as_ref().map(|p| SourcePanel {
+        path: p.clone(),
+        query: a.source_query,
+    });
+    let outputs = Outputs {
+        json: &a.out,
+        csv: a.csv.as_deref(),
+        tum: a.tum.as_deref(),
+        vis: a.vis.as_deref(),
+    };
+    let run = track_and_write(&a.input, &settings, &outputs, a.fps, source.as_ref())?;
+    print_summary(&run, &a.input);
+    let mut wrote = vec![a.out.display().to_string()];
+    wrote.extend(outputs.csv.map(|p| p.display().to_string()));
+    wrote.extend(outputs.tum.map(|p| p.display().to_string()));
+    wrote.extend(outputs.vis.map(|p| p.display().to_string()));
+    println!("  wrote: {}", wrote.join(", "));
+    Ok(())
+}
