@@ -30,9 +30,9 @@ fn blend(img: &mut RgbImage, x: i64, y: i64, color: Rgb, alpha: f64) {
     }
     let i = (y as usize * img.width as usize + x as usize) * 3;
     let a = alpha.min(1.0);
-    for c in 0..3 {
-        let d = f64::from(img.data[i + c]);
-        img.data[i + c] = (d + (f64::from(color[c]) - d) * a + 0.5) as u8;
+    for (d, &c) in img.data[i..i + 3].iter_mut().zip(&color) {
+        let v = f64::from(*d);
+        *d = (v + (f64::from(c) - v) * a + 0.5) as u8;
     }
 }
 
@@ -150,6 +150,7 @@ pub fn detected_quads(img: &mut RgbImage, faces: &[FaceObservation]) {
             line(img, f.corners[i], f.corners[(i + 1) % 4], 1.0, DETECTED);
         }
         for c in &f.corners {
+            dot(img, *c, 3.0, [0, 0, 0]);
             dot(img, *c, 2.0, DETECTED);
         }
     }

@@ -51,7 +51,7 @@ pub struct Cli {
 #[derive(Debug, Subcommand)]
 pub enum Command {
     /// Track the proxy cube through a video and write its poses.
-    Track(TrackArgs),
+    Track(Box<TrackArgs>),
     /// Jointly refine tracks of several proxies of one rigid surface
     /// (multi-query bundle adjustment).
     Bundle(BundleArgs),
