@@ -193,6 +193,11 @@ fn render_then_track_round_trip() {
     );
     assert_eq!(doc["settings"]["fps"], 24.0);
     assert!(doc["timing"]["ms_per_frame"].as_f64().unwrap() > 0.0);
+
+    // A track renders back to a proxy video of its length.
+    let again = tmp.path().join("again.webm");
+    ok(&["render", "--track", s(&track), "--out", s(&again)]);
+    assert_eq!(open_video(&again).unwrap().info().width, 512);
 }
 
 #[test]
@@ -579,6 +584,7 @@ fn bundle_recovers_the_depth_scalar_of_a_second_proxy() {
     let doc: Value =
         serde_json::from_str(&std::fs::read_to_string(out.join("b.json")).unwrap()).unwrap();
     let s2 = doc["settings"]["depth_scale"].as_f64().unwrap();
+    eprintln!("depth scalar {s2:.4} (true {scale})");
     assert!(
         (s2 - scale).abs() < 0.1 * scale,
         "depth scalar {s2}, expected {scale}"

@@ -94,11 +94,11 @@ impl CameraArgs {
 #[derive(Debug, Clone, Args)]
 #[command(next_help_heading = "Smoothing (temporal Levenberg-Marquardt)")]
 pub struct SmoothArgs {
-    /// Weight of the translation smoothness term |t[n+1] - t[n]|², px² per
+    /// Weight of the translation smoothness term |t(n+1) - t(n)|², px² per
     /// scene unit² (scene unit: frame-1 depth). Default 3000.
     #[arg(long = "w-t", value_name = "W", value_parser = non_negative)]
     pub w_t: Option<f64>,
-    /// Weight of the rotation smoothness term |log(R[n+1] R[n]ᵀ)|², px² per
+    /// Weight of the rotation smoothness term |log(R(n+1) R(n)ᵀ)|², px² per
     /// rad². Default 40.
     #[arg(long = "w-r", value_name = "W", value_parser = non_negative)]
     pub w_r: Option<f64>,

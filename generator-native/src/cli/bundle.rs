@@ -2,7 +2,7 @@
 //! surface (paper Sec. 3.3).
 
 use std::collections::HashSet;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
@@ -219,10 +219,6 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
         };
         println!("  {:<40} s = {:.4} {note}", p.display(), ba.scales[q]);
     }
-    println!("wrote {} tracks to {}", docs.len(), display_dir(&a.out));
+    println!("wrote {} tracks to {}", docs.len(), a.out.display());
     Ok(())
-}
-
-fn display_dir(p: &Path) -> String {
-    p.display().to_string()
 }

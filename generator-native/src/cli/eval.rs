@@ -16,7 +16,7 @@ pub struct EvalArgs {
     /// The predicted track (proxypose.track/1 JSON, as `proxypose track` writes).
     #[arg(long, value_name = "FILE")]
     pub pred: PathBuf,
-    /// The ground truth (gt.json: intrinsics, cube_edge, frames[i].R and .t).
+    /// The ground truth (gt.json: intrinsics, cube_edge, and per frame R and t).
     #[arg(long, value_name = "FILE")]
     pub gt: PathBuf,
     /// Print the metrics as one JSON object (with per-frame errors) instead of
