@@ -25,7 +25,10 @@ fn wrong_buffer_length_is_an_error() {
     let mut s = FrameSolver::new(k, cube, SolveOptions::default()).unwrap();
     let small = vec![0u8; 16 * 16 * 3];
     let f = FrameRef::new(16, 16, &small, PixelFormat::Rgb8).unwrap();
-    assert!(s.solve(&f, None, &identity_colors()).is_err(), "size differs from the camera");
+    assert!(
+        s.solve(&f, None, &identity_colors()).is_err(),
+        "size differs from the camera"
+    );
 }
 
 #[test]
@@ -49,7 +52,9 @@ fn noise_frames_do_not_panic() {
     let (k, cube) = camera(256, 256);
     let mut rng = Rng::new(42);
     for _ in 0..5 {
-        let data: Vec<u8> = (0..256 * 256 * 3).map(|_| (rng.next_u64() & 0xff) as u8).collect();
+        let data: Vec<u8> = (0..256 * 256 * 3)
+            .map(|_| (rng.next_u64() & 0xff) as u8)
+            .collect();
         let f = FrameRef::new(256, 256, &data, PixelFormat::Rgb8).unwrap();
         let _ = solve_frame(&f, &k, &cube, None, &SolveOptions::default()).unwrap();
     }
@@ -61,14 +66,28 @@ fn one_face_and_half_outside() {
     // Looking straight at the −z face: one face only.
     let front = Pose::new(nalgebra::Matrix3::identity(), Vector3::new(0.0, 0.0, 1.0));
     let img = render(&cube, &front, &k, AntiAlias::Supersample(2));
-    let r = solve_frame(&img.as_frame(), &k, &cube, Some(&front), &SolveOptions::default()).unwrap();
+    let r = solve_frame(
+        &img.as_frame(),
+        &k,
+        &cube,
+        Some(&front),
+        &SolveOptions::default(),
+    )
+    .unwrap();
     assert_eq!(r.status, FrameStatus::Detected);
     assert_eq!(r.faces.len(), 1);
     assert!((r.pose.unwrap().t - front.t).norm() < 2e-3);
     // The cube half outside the image: no panic, border faces are dropped.
     let p = canonical_pose(&k, Vector2::new(505.0, 256.0));
     let img = render(&cube, &p, &k, AntiAlias::Supersample(2));
-    let r = solve_frame(&img.as_frame(), &k, &cube, Some(&p), &SolveOptions::default()).unwrap();
+    let r = solve_frame(
+        &img.as_frame(),
+        &k,
+        &cube,
+        Some(&p),
+        &SolveOptions::default(),
+    )
+    .unwrap();
     for q in &r.quads {
         assert!(q.corners.iter().all(|c| c.x < 511.0));
     }
