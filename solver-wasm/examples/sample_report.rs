@@ -1,11 +1,36 @@
 //! Tracks every sample case in `../shared/data/cases` (decoded with the ffmpeg
 //! command line) and prints the paper's metrics against ground truth:
-//! `cargo run --release -p proxypose-solver --example sample_report [-- --no-smooth] [w_t=..] [w_r=..]`.
+//! `cargo run --release -p proxypose-solver --example sample_report [-- --no-smooth] [w_t=..]
+//! [w_r=..] [w_at=..] [w_ar=..] [loss_at=l2|huber|cauchy] [acc_t=MM] [loss_ar=..] [acc_r=DEG]
+//! [huber=PX]` (settings on top of the default smoothing; `acc_t`, `acc_r` are the
+//! acceleration losses' scales in mm/frame² and °/frame²).
 #[path = "../tests/common/mod.rs"]
 mod common;
 
-use proxypose_solver::metrics::{evaluate, mask_excluding, EvalOptions};
+use proxypose_solver::metrics::{evaluate, mask_excluding, EvalOptions, MM_PER_UNIT};
+use proxypose_solver::refine::AccelLoss;
 use proxypose_solver::track::{Tracker, TrackerOptions};
+
+/// `old` with its kind (`l2`, `huber`, `cauchy`) and/or scale replaced; a
+/// scale given to L2 makes it Huber.
+fn accel_loss(old: AccelLoss, kind: Option<&str>, scale: Option<f64>) -> AccelLoss {
+    let (old_kind, old_scale) = match old {
+        AccelLoss::L2 => ("l2", None),
+        AccelLoss::Huber { scale } => ("huber", Some(scale)),
+        AccelLoss::Cauchy { scale } => ("cauchy", Some(scale)),
+    };
+    let kind = match kind {
+        Some(k) => k,
+        None if old_kind == "l2" => "huber",
+        None => old_kind,
+    };
+    match (kind, scale.or(old_scale)) {
+        ("l2", _) => AccelLoss::L2,
+        ("huber", Some(scale)) => AccelLoss::Huber { scale },
+        ("cauchy", Some(scale)) => AccelLoss::Cauchy { scale },
+        _ => panic!("acceleration losses are l2, huber or cauchy, the latter two with a scale"),
+    }
+}
 
 fn main() {
     let mut opts = TrackerOptions::default();
@@ -17,11 +42,28 @@ fn main() {
         let Some((k, v)) = a.split_once('=') else {
             panic!("unknown argument {a}");
         };
-        let v: f64 = v.parse().expect("a number");
         let s = opts.smooth.get_or_insert_with(Default::default);
+        match k {
+            "loss_at" => {
+                s.accel_loss_t = accel_loss(s.accel_loss_t, Some(v), None);
+                continue;
+            }
+            "loss_ar" => {
+                s.accel_loss_r = accel_loss(s.accel_loss_r, Some(v), None);
+                continue;
+            }
+            _ => {}
+        }
+        let v: f64 = v.parse().expect("a number");
         match k {
             "w_t" => s.w_t = v,
             "w_r" => s.w_r = v,
+            "w_at" => s.w_at = v,
+            "w_ar" => s.w_ar = v,
+            // Acceleration loss scales: translation in mm/frame² (scene units
+            // are metres at frame 1's unit depth), rotation in °/frame².
+            "acc_t" => s.accel_loss_t = accel_loss(s.accel_loss_t, None, Some(v / MM_PER_UNIT)),
+            "acc_r" => s.accel_loss_r = accel_loss(s.accel_loss_r, None, Some(v)),
             "huber" => {
                 s.loss = proxypose_solver::pnp::RobustLoss::Huber { scale_px: v };
             }
@@ -63,8 +105,20 @@ fn main() {
             .zip(&r.frames)
             .filter(|(e, f)| e.rot_deg.unwrap_or(0.0) > 2.0 && !f.suspect)
             .count();
+        // The per-case targets, in the order of the columns.
+        let misses: String = [
+            (m.ate_mm > 5.0, 'A'),
+            (m.are_deg > 1.0, 'R'),
+            (m.rpe_t_mm > 3.0, 't'),
+            (m.rpe_r_deg > 0.3, 'r'),
+            (m.dist_2d_px > 1.0, '2'),
+            (m.max_rot_err_deg >= 5.0, 'M'),
+        ]
+        .iter()
+        .filter_map(|&(miss, c)| miss.then_some(c))
+        .collect();
         println!(
-            "{:14} {:7.2} {:7.3} {:7.2} {:7.3} {:7.3} {:6.2} {:6.3} {:2}/{:<2} unflagged>2deg {}",
+            "{:14} {:7.2} {:7.3} {:7.2} {:7.3} {:7.3} {:6.2} {:6.3} {:2}/{:<2} unflagged>2deg {} missed [{}]",
             case.name,
             m.ate_mm,
             m.are_deg,
@@ -75,7 +129,8 @@ fn main() {
             m.frac_rot_above,
             suspect,
             r.frames.len(),
-            bad_suspect
+            bad_suspect,
+            misses
         );
         for (s, v) in
             sums.iter_mut()

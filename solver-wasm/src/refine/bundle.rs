@@ -25,7 +25,8 @@ use crate::pose::Pose;
 /// started from the first track's initial poses and `s_q = 1`. The scalars are
 /// optimised as `ln s_q`, so they stay positive without bounds or clamping.
 /// The cost is [`super::smooth_track`]'s summed over all tracks, with the
-/// smoothness terms on the shared motion; with Q = 1 it is the smoothing.
+/// smoothness terms (velocity and acceleration) on the shared motion; with
+/// Q = 1 it is the smoothing.
 ///
 /// The initial poses of tracks 2..Q other than frame 1 are not used (they are
 /// what the adjustment replaces). The frame-1 poses stay the rigid offsets
@@ -212,10 +213,8 @@ mod tests {
             *p = p.perturbed(&rng.vec3(0.03), &rng.vec3(0.01));
         }
         let opts = SmoothOptions {
-            w_t: 0.0,
-            w_r: 0.0,
             loss: RobustLoss::L2,
-            ..SmoothOptions::default()
+            ..crate::refine::synth::no_prior()
         };
         let ba = bundle_adjust(&tr, &k, &opts).unwrap();
         assert!(ba.converged, "{ba:?}");

@@ -4,40 +4,71 @@
 //!
 //! Both minimise, with Levenberg–Marquardt and analytic Jacobians,
 //!
-//! `Σ_n Σ_c weight_c · ρ(|π(R_n X_c + t_n) − x_c|²) + Σ_n [w_t |t_{n+1} − t_n|² + w_r |log(R_{n+1} R_nᵀ)|²]`
+//! `Σ_n Σ_c weight_c · ρ(|π(R_n X_c + t_n) − x_c|²)
+//!  + Σ_n [w_t |t_{n+1} − t_n|² + w_r |log(R_{n+1} R_nᵀ)|²]
+//!  + Σ_n [w_at ρ_t(|t_{n+1} − 2 t_n + t_{n−1}|²) + w_ar ρ_r(|φ_n − φ_{n−1}|²)]`
 //!
-//! in px². The reprojection error is the Euclidean pixel distance, `ρ` the
-//! [`RobustLoss`] (handled by iteratively reweighted least squares); the
-//! smoothness terms are plain least squares.
+//! in px², with `φ_n = log(R_{n+1} R_nᵀ)` the inter-frame rotation. The
+//! reprojection error is the Euclidean pixel distance, `ρ` the [`RobustLoss`],
+//! `ρ_t`, `ρ_r` the [`AccelLoss`] on each acceleration's norm (all handled by
+//! iteratively reweighted least squares); the first-order (velocity) terms are
+//! plain least squares.
 //!
-//! **Rotation term.** `|log(R)|` here is the norm of the axis-angle vector `w`
+//! **Why a second-order prior.** The velocity terms pull every frame towards
+//! its neighbours, i.e. towards standing still: strong enough to remove the
+//! per-frame noise they also make a moving object lag. The acceleration terms
+//! cost nothing for constant velocity (linear and geodesic motion), so they
+//! can be made strong where the motion is smooth; the robust loss caps the
+//! pull at the few frames where the motion really changes abruptly.
+//!
+//! **Rotation terms.** `|log(R)|` here is the norm of the axis-angle vector `w`
 //! (radians). The paper writes the Frobenius norm of the matrix logarithm, and
 //! `|log(R)|_F² = |[w]×|_F² = 2 |w|²`: a paper weight `w` equals `w_r = 2 w`
-//! here.
+//! here. The rotation acceleration compares consecutive inter-frame rotations
+//! as axis-angle vectors in the camera frame (left convention): it vanishes for
+//! a constant angular velocity.
 //!
 //! **Units of the weights.** The cost is in px², so `w_t` is px² per scene
-//! unit² and `w_r` px² per rad². The released code used `w_t = 200`, `w_r = 40`
-//! with a cube edge of 0.5; this project's cube edge is `0.15 h / f` (≈ 0.124 at
-//! 512 px and 45°), so its translations are about 4× smaller and the same
-//! smoothing needs about 16× the translation weight. The defaults are
-//! placeholders until tuned on data.
+//! unit², `w_r` px² per rad², `w_at` px² per (scene unit / frame²)² and `w_ar`
+//! px² per (rad / frame²)². Read as a Gaussian prior against pixel noise `σ`
+//! (px per coordinate), a weight `w` says the penalised quantity has standard
+//! deviation `σ / √w` (per component), with scene units taken as metres at
+//! frame 1's unit depth (see [`crate::metrics::MM_PER_UNIT`]). The released
+//! code used `w_t = 200`, `w_r = 40` with a cube edge of 0.5; this project's
+//! cube edge is `0.15 h / f` (≈ 0.124 at 512 px and 45°), so its translations
+//! are about 4× smaller and the same smoothing needs about 16× the
+//! translation weight.
+//!
+//! **Defaults** (chosen on the six sample videos with `examples/sample_report`,
+//! in a region where the results change slowly with the weights): no velocity
+//! terms; `w_at = 1.5e5` with Huber at 1 mm/frame², `w_ar = 3e4` with Huber at
+//! 1°/frame². At the fitted pixel noise of those videos (0.3–1.1 px) that is a
+//! Gaussian core of 0.8–2.8 mm/frame² and 0.1–0.36°/frame² per component,
+//! the range of their smooth accelerations (0.1–2 mm/frame², 0.1–1°/frame²).
+//! Beyond the Huber scales the prior is a Laplace tail: a velocity change of
+//! `a` costs `2 w c |a|`, so the sudden changes of those videos (5–30
+//! mm/frame² in one frame) are kept. Plain least squares there spreads them
+//! over several frames; a Cauchy tail lets the noise of weakly determined
+//! depths through as well and did worse on the samples.
 //!
 //! **Unknowns** are left perturbations `(exp(w) R, t + dt)` of each free pose
 //! (as [`Pose::perturbed`]); frame 1 is held fixed unless
-//! [`SmoothOptions::fix_first`] is false. Only consecutive frames are coupled,
-//! so the normal equations are block-tridiagonal with 6×6 blocks (plus a dense
-//! border of one column per depth scalar in the bundle adjustment) and are
-//! solved by block Cholesky (and a Schur complement on the border): time and
-//! memory grow linearly with the number of frames.
+//! [`SmoothOptions::fix_first`] is false. The velocity terms couple
+//! consecutive frames and the acceleration terms frames up to two apart, so
+//! the normal equations are block-banded with 6×6 blocks (bandwidth 1 or 2;
+//! plus a dense border of one column per depth scalar in the bundle
+//! adjustment) and are solved by banded block Cholesky (and a Schur complement
+//! on the border): time and memory grow linearly with the number of frames.
 //!
 //! **Uncertainties** are the diagonal blocks of `σ² (JᵀWJ)⁻¹` at the solution,
 //! with the pixel noise `σ = max(sqrt(Σ weight ρ' e² / dof), min_pixel_sigma)`
 //! (per coordinate; dof = 2 × observations − 6 × free frames with data −
-//! scalars). The smoothness terms act as a prior of variance `σ² / w`; with
-//! the placeholder weights that prior is not calibrated, so read the numbers as
-//! relative (which frames are poorly determined) more than absolute.
+//! scalars). The smoothness terms act as a prior of variance `σ² / w`
+//! (reweighted by the robust loss where an acceleration is large), so the
+//! numbers are as calibrated as the weights are; read them as relative (which
+//! frames are poorly determined) more than absolute.
 
-mod blocktri;
+mod banded;
 mod bundle;
 mod problem;
 mod smooth;
@@ -51,17 +82,76 @@ use crate::pose::Pose;
 pub use bundle::bundle_adjust;
 pub use smooth::smooth_track;
 
+/// Robust loss on the norm of an acceleration residual of the second-order
+/// smoothness prior (see [`SmoothOptions::accel_loss_t`] and
+/// [`SmoothOptions::accel_loss_r`], which give the unit of the scale).
+///
+/// Below its scale each loss is the plain square; beyond it the prior's pull
+/// stops growing (Huber) or fades (Cauchy), so that a real change of velocity,
+/// far larger than the smooth motion's accelerations, is kept instead of being
+/// spread over the neighbouring frames.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub enum AccelLoss {
+    /// Plain least squares.
+    L2,
+    /// Huber: quadratic up to `scale`, linear beyond (convex).
+    Huber {
+        /// Transition point.
+        scale: f64,
+    },
+    /// Cauchy `c² ln(1 + a²/c²)` with `c = scale`: close to the square below
+    /// `c`, logarithmic beyond, so a jump's pull fades instead of staying
+    /// constant. Not convex: use it from a start near the solution (the
+    /// per-frame poses).
+    Cauchy {
+        /// Scale `c`.
+        scale: f64,
+    },
+}
+
+impl AccelLoss {
+    /// The same loss as a [`RobustLoss`] (whose evaluation is unit-agnostic),
+    /// its scale multiplied by `unit`.
+    pub(crate) fn to_robust(self, unit: f64) -> RobustLoss {
+        match self {
+            AccelLoss::L2 => RobustLoss::L2,
+            AccelLoss::Huber { scale } => RobustLoss::Huber {
+                scale_px: scale * unit,
+            },
+            AccelLoss::Cauchy { scale } => RobustLoss::Cauchy {
+                scale_px: scale * unit,
+            },
+        }
+    }
+}
+
 /// Settings of [`smooth_track`] and [`bundle_adjust`].
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 #[serde(default)]
 pub struct SmoothOptions {
-    /// Weight of `|t_{n+1} − t_n|²`, px² per scene unit². Default 3000
-    /// (placeholder: the released code's 200 rescaled to this project's cube
-    /// size).
+    /// Weight of the velocity term `|t_{n+1} − t_n|²`, px² per scene unit².
+    /// Default 0: it biases towards standing still, which the acceleration
+    /// term does not, so the latter does the smoothing.
     pub w_t: f64,
-    /// Weight of `|log(R_{n+1} R_nᵀ)|²` (axis-angle norm), px² per rad².
-    /// Default 40 (placeholder, the released code's value).
+    /// Weight of the angular velocity term `|log(R_{n+1} R_nᵀ)|²` (axis-angle
+    /// norm), px² per rad². Default 0, as `w_t`.
     pub w_r: f64,
+    /// Weight of the translation acceleration `ρ_t(|t_{n+1} − 2t_n + t_{n−1}|²)`,
+    /// px² per (scene unit / frame²)²: a prior standard deviation of
+    /// `σ_px / √w_at` per component against pixel noise `σ_px`. Default 1.5e5
+    /// (2.6 mm/frame² at 1 px).
+    pub w_at: f64,
+    /// Weight of the rotation acceleration `ρ_r(|φ_n − φ_{n−1}|²)` with
+    /// `φ_n = log(R_{n+1} R_nᵀ)`, px² per (rad / frame²)². Default 3e4
+    /// (0.33°/frame² at 1 px).
+    pub w_ar: f64,
+    /// Robust loss on the translation acceleration's norm, scale in scene
+    /// units per frame² (0.001 is 1 mm/frame² with frame 1's unit depth taken
+    /// as 1 m, as [`crate::metrics`] does). Default Huber at 1 mm/frame².
+    pub accel_loss_t: AccelLoss,
+    /// Robust loss on the rotation acceleration's norm, scale in degrees per
+    /// frame². Default Huber at 1°/frame².
+    pub accel_loss_r: AccelLoss,
     /// Loss on each correspondence's reprojection error. Default
     /// Huber with a 1.5 px transition, as the per-frame solver.
     pub loss: RobustLoss,
@@ -93,8 +183,12 @@ pub struct SmoothOptions {
 impl Default for SmoothOptions {
     fn default() -> Self {
         SmoothOptions {
-            w_t: 3000.0,
-            w_r: 40.0,
+            w_t: 0.0,
+            w_r: 0.0,
+            w_at: 1.5e5,
+            w_ar: 3e4,
+            accel_loss_t: AccelLoss::Huber { scale: 0.001 },
+            accel_loss_r: AccelLoss::Huber { scale: 1.0 },
             loss: RobustLoss::Huber { scale_px: 1.5 },
             max_iterations: 100,
             fix_first: true,
@@ -107,18 +201,41 @@ impl Default for SmoothOptions {
 }
 
 impl SmoothOptions {
+    /// Whether the acceleration terms are on (and the normal matrix has
+    /// bandwidth 2 rather than 1).
+    pub(crate) fn has_accel(&self) -> bool {
+        self.w_at > 0.0 || self.w_ar > 0.0
+    }
+
+    /// The acceleration losses in the solver's units: scene units and radians.
+    pub(crate) fn accel_losses(&self) -> (RobustLoss, RobustLoss) {
+        (
+            self.accel_loss_t.to_robust(1.0),
+            self.accel_loss_r.to_robust(1f64.to_radians()),
+        )
+    }
+
     fn validate(&self) -> Result<(), SolveError> {
         let finite_nonneg = |v: f64| v.is_finite() && v >= 0.0;
-        if !(finite_nonneg(self.w_t) && finite_nonneg(self.w_r)) {
+        let weights = [self.w_t, self.w_r, self.w_at, self.w_ar];
+        if !weights.iter().all(|&w| finite_nonneg(w)) {
             return Err(SolveError::InvalidInput(format!(
-                "smoothness weights must be finite and non-negative, got w_t = {}, w_r = {}",
-                self.w_t, self.w_r
+                "smoothness weights must be finite and non-negative, got w_t = {}, w_r = {}, \
+                 w_at = {}, w_ar = {}",
+                self.w_t, self.w_r, self.w_at, self.w_ar
             )));
         }
         if !self.loss.is_valid() {
             return Err(SolveError::InvalidInput(format!(
                 "robust loss needs a finite positive scale, got {:?}",
                 self.loss
+            )));
+        }
+        let (lt, lr) = self.accel_losses();
+        if !(lt.is_valid() && lr.is_valid()) {
+            return Err(SolveError::InvalidInput(format!(
+                "acceleration losses need finite positive scales, got {:?} and {:?}",
+                self.accel_loss_t, self.accel_loss_r
             )));
         }
         let ok = finite_nonneg(self.step_tolerance)
@@ -139,6 +256,7 @@ impl SmoothOptions {
 
 /// The parts of the cost at one estimate, px².
 #[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
 pub struct CostTerms {
     /// `Σ weight · ρ(e²)` over all correspondences.
     pub reprojection: f64,
@@ -146,12 +264,20 @@ pub struct CostTerms {
     pub translation: f64,
     /// `w_r Σ |log(R_{n+1} R_nᵀ)|²`.
     pub rotation: f64,
+    /// `w_at Σ ρ_t(|t_{n+1} − 2t_n + t_{n−1}|²)`.
+    pub accel_translation: f64,
+    /// `w_ar Σ ρ_r(|φ_n − φ_{n−1}|²)`.
+    pub accel_rotation: f64,
 }
 
 impl CostTerms {
     /// The whole cost, px².
     pub fn total(&self) -> f64 {
-        self.reprojection + self.translation + self.rotation
+        self.reprojection
+            + self.translation
+            + self.rotation
+            + self.accel_translation
+            + self.accel_rotation
     }
 }
 

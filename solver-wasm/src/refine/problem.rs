@@ -2,7 +2,7 @@
 //! adjustment, and its Levenberg–Marquardt solver.
 //!
 //! Unknowns: a left perturbation `(w, dt)` of every free frame's reference pose
-//! (block-tridiagonal part) and the log depth scalars of the extra tracks (the
+//! (block-banded part) and the log depth scalars of the extra tracks (the
 //! dense border). An observation of track `q` sees the reference-frame point
 //! `Y = s_q a − b_q` (`s_0 = 1`, `b_0 = 0`), imaged at `π(R_n Y + t_n)`; with one
 //! track and `a` the cube-frame point this is the smoothing problem.
@@ -11,13 +11,13 @@ use nalgebra::{
     DMatrix, DVector, Matrix2x6, Matrix3, Matrix6, SymmetricEigen, Vector2, Vector3, Vector6,
 };
 
-use super::blocktri::{BlockCholesky, BlockTridiagonal};
-use super::smooth::rotation_step;
+use super::banded::{BandedCholesky, BlockBanded};
+use super::smooth::{rotation_accel_from_steps, rotation_step};
 use super::{CostTerms, SmoothOptions};
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
 use crate::pnp::{project_with_jacobian, Correspondence};
-use crate::pose::Pose;
+use crate::pose::{so3_log, Pose};
 
 /// One usable 2D–3D correspondence, its point already in the track's form `a`.
 #[derive(Debug, Clone, Copy)]
@@ -71,7 +71,7 @@ struct Linear {
     cost: CostTerms,
     /// `Σ weight ρ' e²`, px², for the noise estimate.
     weighted_sq: f64,
-    a: BlockTridiagonal,
+    a: BlockBanded,
     g: Vec<Vector6<f64>>,
     /// `border[j][i]`: coupling of free frame i with scale j.
     border: Vec<Vec<Vector6<f64>>>,
@@ -177,14 +177,63 @@ impl<'a> Problem<'a> {
         }
     }
 
-    /// The smoothness part of the cost.
-    fn smoothness_cost(&self, poses: &[Pose]) -> (f64, f64) {
-        let (mut ct, mut cr) = (0.0, 0.0);
-        for w in poses.windows(2) {
-            ct += (w[1].t - w[0].t).norm_squared();
-            cr += crate::pose::so3_log(&(w[1].r * w[0].r.transpose())).norm_squared();
+    /// Bandwidth (in frames) of the normal matrix: how far apart the
+    /// smoothness terms couple frames.
+    fn bandwidth(&self) -> usize {
+        if self.opts.has_accel() {
+            2
+        } else {
+            1
         }
-        (self.opts.w_t * ct, self.opts.w_r * cr)
+    }
+
+    /// The smoothness parts of the cost (the reprojection part left 0).
+    fn smoothness_cost(&self, poses: &[Pose]) -> CostTerms {
+        let o = &self.opts;
+        let mut c = CostTerms::default();
+        for w in poses.windows(2) {
+            c.translation += o.w_t * (w[1].t - w[0].t).norm_squared();
+            c.rotation += o.w_r * so3_log(&(w[1].r * w[0].r.transpose())).norm_squared();
+        }
+        if o.has_accel() {
+            let (loss_t, loss_r) = o.accel_losses();
+            let mut phi_prev: Option<Vector3<f64>> = None;
+            for w in poses.windows(2) {
+                let phi = so3_log(&(w[1].r * w[0].r.transpose()));
+                if let Some(prev) = phi_prev {
+                    c.accel_rotation += o.w_ar * loss_r.eval((phi - prev).norm_squared()).0;
+                }
+                phi_prev = Some(phi);
+            }
+            for w in poses.windows(3) {
+                let a = w[2].t - w[1].t * 2.0 + w[0].t;
+                c.accel_translation += o.w_at * loss_t.eval(a.norm_squared()).0;
+            }
+        }
+        c
+    }
+
+    /// Adds one smoothness residual `r` (3-vector) with weight `w` to the
+    /// normal equations: `parts` are `(frame, offset, J)` with `J` its 3×3
+    /// Jacobian with respect to that frame's rotation (offset 0) or
+    /// translation (offset 3) perturbation. Fixed frames are skipped.
+    fn add_prior(&self, lin: &mut Linear, w: f64, r: &Vector3<f64>, parts: &[Part]) {
+        for &(fp, op, ref jp) in parts {
+            let Some(ip) = fp.checked_sub(self.first) else {
+                continue;
+            };
+            add_v3(&mut lin.g[ip], op, &(jp.transpose() * r * w));
+            // Only blocks on or below the diagonal are stored; within a
+            // diagonal block every ordered pair lands, so it stays symmetric.
+            for &(fq, oq, ref jq) in parts {
+                match fq.checked_sub(self.first) {
+                    Some(iq) if iq <= ip => {
+                        add3(lin.a.lower_mut(ip, iq), op, oq, &(jp.transpose() * jq * w));
+                    }
+                    _ => {}
+                }
+            }
+        }
     }
 
     /// Cost at `state`; `None` when a point is at or behind the camera.
@@ -201,11 +250,9 @@ impl<'a> Problem<'a> {
                 reproj += o.weight * self.opts.loss.eval(e2).0;
             }
         }
-        let (translation, rotation) = self.smoothness_cost(&state.poses);
         let c = CostTerms {
             reprojection: reproj,
-            translation,
-            rotation,
+            ..self.smoothness_cost(&state.poses)
         };
         c.total().is_finite().then_some(c)
     }
@@ -254,7 +301,7 @@ impl<'a> Problem<'a> {
         let mut lin = Linear {
             cost: CostTerms::default(),
             weighted_sq: 0.0,
-            a: BlockTridiagonal::zeros(m),
+            a: BlockBanded::zeros(m, self.bandwidth()),
             g: vec![Vector6::zeros(); m],
             border: vec![vec![Vector6::zeros(); m]; nb],
             s: vec![0.0; nb],
@@ -288,39 +335,49 @@ impl<'a> Problem<'a> {
                 }
             }
             if let Some(i) = free {
-                lin.a.diag[i] += a_n;
+                lin.a.diag_mut()[i] += a_n;
                 lin.g[i] += g_n;
             }
         }
-        let (wt, wr) = (self.opts.w_t, self.opts.w_r);
-        for n in 0..self.n_frames.saturating_sub(1) {
-            let (p0, p1) = (&state.poses[n], &state.poses[n + 1]);
-            let dt = p1.t - p0.t;
-            let (phi, j0, j1) = rotation_step(&p0.r, &p1.r);
-            lin.cost.translation += wt * dt.norm_squared();
-            lin.cost.rotation += wr * phi.norm_squared();
-            // Residuals √w_t dt (∂/∂dt_{n+1} = I, ∂/∂dt_n = −I) and √w_r φ.
-            let i1 = n + 1 - self.first;
-            {
-                let d = &mut lin.a.diag[i1];
-                let jj = j1.transpose() * j1 * wr;
-                add3(d, 0, 0, &jj);
-                add3(d, 3, 3, &(Matrix3::identity() * wt));
-                let g = &mut lin.g[i1];
-                add_v3(g, 0, &(j1.transpose() * phi * wr));
-                add_v3(g, 3, &(dt * wt));
+        let o = &self.opts;
+        let eye = Matrix3::identity();
+        // Each inter-frame rotation and its Jacobians, shared by the velocity
+        // and the acceleration terms.
+        let steps: Vec<_> = state
+            .poses
+            .windows(2)
+            .map(|w| rotation_step(&w[0].r, &w[1].r))
+            .collect();
+        for (n, (w, (phi, j0, j1))) in state.poses.windows(2).zip(&steps).enumerate() {
+            let dt = w[1].t - w[0].t;
+            lin.cost.translation += o.w_t * dt.norm_squared();
+            lin.cost.rotation += o.w_r * phi.norm_squared();
+            if o.w_t > 0.0 {
+                self.add_prior(&mut lin, o.w_t, &dt, &[(n, 3, -eye), (n + 1, 3, eye)]);
             }
-            if let Some(i0) = n.checked_sub(self.first) {
-                let d = &mut lin.a.diag[i0];
-                add3(d, 0, 0, &(j0.transpose() * j0 * wr));
-                add3(d, 3, 3, &(Matrix3::identity() * wt));
-                let g = &mut lin.g[i0];
-                add_v3(g, 0, &(j0.transpose() * phi * wr));
-                add_v3(g, 3, &(-dt * wt));
-                // Block (n + 1, n) = J_{n+1}ᵀ J_n.
-                let l = &mut lin.a.lower[i0];
-                add3(l, 0, 0, &(j1.transpose() * j0 * wr));
-                add3(l, 3, 3, &(-Matrix3::identity() * wt));
+            if o.w_r > 0.0 {
+                self.add_prior(&mut lin, o.w_r, phi, &[(n, 0, *j0), (n + 1, 0, *j1)]);
+            }
+        }
+        if o.has_accel() {
+            let (loss_t, loss_r) = o.accel_losses();
+            for (i, w) in state.poses.windows(3).enumerate() {
+                // The middle frame.
+                let n = i + 1;
+                let a = w[2].t - w[1].t * 2.0 + w[0].t;
+                let (rho, w_irls) = loss_t.eval(a.norm_squared());
+                lin.cost.accel_translation += o.w_at * rho;
+                if o.w_at > 0.0 {
+                    let parts = [(n - 1, 3, eye), (n, 3, eye * -2.0), (n + 1, 3, eye)];
+                    self.add_prior(&mut lin, o.w_at * w_irls, &a, &parts);
+                }
+                let (b, [j0, j1, j2]) = rotation_accel_from_steps(&steps[i], &steps[n]);
+                let (rho, w_irls) = loss_r.eval(b.norm_squared());
+                lin.cost.accel_rotation += o.w_ar * rho;
+                if o.w_ar > 0.0 {
+                    let parts = [(n - 1, 0, j0), (n, 0, j1), (n + 1, 0, j2)];
+                    self.add_prior(&mut lin, o.w_ar * w_irls, &b, &parts);
+                }
             }
         }
         lin.cost.total().is_finite().then_some(lin)
@@ -330,7 +387,7 @@ impl<'a> Problem<'a> {
     /// eliminated by its Schur complement.
     fn solve(&self, lin: &Linear, lambda: f64, dx: &[Vector6<f64>], ds: &[f64]) -> Option<Step> {
         let mut a = lin.a.clone();
-        for (blk, d) in a.diag.iter_mut().zip(dx) {
+        for (blk, d) in a.diag_mut().iter_mut().zip(dx) {
             for r in 0..6 {
                 blk[(r, r)] += lambda * d[r];
             }
@@ -367,7 +424,7 @@ impl<'a> Problem<'a> {
     /// `X = A⁻¹ C` (one column of blocks per scale) and the Schur complement
     /// `S − Cᵀ X` with diagonal `s_diag(j)`.
     fn schur(
-        chol: &BlockCholesky,
+        chol: &BandedCholesky,
         lin: &Linear,
         s_diag: impl Fn(usize) -> f64,
     ) -> (Vec<Vec<Vector6<f64>>>, DMatrix<f64>) {
@@ -428,7 +485,7 @@ impl<'a> Problem<'a> {
         // makes the damping invariant to the units of each unknown.
         let mut dx: Vec<Vector6<f64>> = lin
             .a
-            .diag
+            .diag()
             .iter()
             .map(|b| Vector6::from_fn(|r, _| b[(r, r)]))
             .collect();
@@ -445,7 +502,7 @@ impl<'a> Problem<'a> {
                 break;
             }
             iterations += 1;
-            for (d, b) in dx.iter_mut().zip(&lin.a.diag) {
+            for (d, b) in dx.iter_mut().zip(lin.a.diag()) {
                 for r in 0..6 {
                     d[r] = d[r].max(b[(r, r)]);
                 }
@@ -600,6 +657,11 @@ impl<'a> Problem<'a> {
     }
 }
 
+/// One frame's share of a smoothness residual: frame, offset of the 3×3
+/// Jacobian's columns in the frame's 6-vector (0 rotation, 3 translation), and
+/// the Jacobian.
+type Part = (usize, usize, Matrix3<f64>);
+
 #[inline]
 fn add3(m: &mut Matrix6<f64>, r: usize, c: usize, v: &Matrix3<f64>) {
     let mut view = m.fixed_view_mut::<3, 3>(r, c);
@@ -616,7 +678,8 @@ fn add_v3(g: &mut Vector6<f64>, r: usize, v: &Vector3<f64>) {
 mod tests {
     use super::*;
     use crate::pnp::RobustLoss;
-    use crate::refine::synth::{rigid_body, setup, Gauss};
+    use crate::refine::synth::{rigid_body, setup, trajectory, Gauss};
+    use crate::refine::AccelLoss;
     use proptest::prelude::*;
     use proptest::test_runner::RngSeed;
 
@@ -679,6 +742,16 @@ mod tests {
         }
     }
 
+    /// Acceleration losses with scales below the jittered accelerations
+    /// (a few mm and degrees), so that the robust branches are exercised.
+    fn accel_loss_of(i: u8, scale: f64) -> AccelLoss {
+        match i % 3 {
+            0 => AccelLoss::L2,
+            1 => AccelLoss::Huber { scale },
+            _ => AccelLoss::Cauchy { scale },
+        }
+    }
+
     proptest! {
         #![proptest_config(ProptestConfig {
             cases: 24,
@@ -728,15 +801,24 @@ mod tests {
         }
 
         /// The assembled gradient `g = JᵀWr` is half the gradient of the total
-        /// cost (reprojection with any loss, both smoothness terms, the
-        /// border), whether or not the first frame is free.
+        /// cost (reprojection with any loss, all four smoothness terms with
+        /// any acceleration loss, the border), whether or not the first frame
+        /// is free.
         #[test]
         fn assembled_gradient_matches_cost_differences(
             seed in 0u64..1000, jitter in 0.0..0.05f64, l1 in -0.2..0.2f64, l2 in -0.2..0.2f64,
-            loss in 0u8..3, fix_first in any::<bool>(),
+            loss in 0u8..3, accel in 0u8..9, fix_first in any::<bool>(),
         ) {
             let (k, _) = setup();
-            let opts = SmoothOptions { loss: loss_of(loss), fix_first, w_t: 3000.0, w_r: 400.0, ..SmoothOptions::default() };
+            let opts = SmoothOptions {
+                loss: loss_of(loss),
+                accel_loss_t: accel_loss_of(accel, 0.002),
+                accel_loss_r: accel_loss_of(accel / 3, 0.5),
+                fix_first,
+                w_t: 3000.0,
+                w_r: 400.0,
+                ..SmoothOptions::default()
+            };
             let (p, state) = problem_and_state(&k, 5, opts, seed, jitter, [l1, l2]);
             let lin = p.linearize(&state).unwrap();
             let total = lin.cost.total();
@@ -767,17 +849,27 @@ mod tests {
         }
     }
 
-    /// The bordered solve against a dense solve of the same damped system.
+    /// The bordered solve against a dense solve of the same damped system,
+    /// with the acceleration terms (bandwidth 2) and without (bandwidth 1).
     #[test]
     fn bordered_solve_matches_dense() {
         let (k, _) = setup();
-        for fix_first in [true, false] {
-            let opts = SmoothOptions {
-                fix_first,
-                ..SmoothOptions::default()
-            };
+        let first_order = SmoothOptions {
+            w_t: 3000.0,
+            w_r: 400.0,
+            w_at: 0.0,
+            w_ar: 0.0,
+            ..SmoothOptions::default()
+        };
+        for (fix_first, base) in [
+            (true, SmoothOptions::default()),
+            (false, SmoothOptions::default()),
+            (true, first_order),
+        ] {
+            let opts = SmoothOptions { fix_first, ..base };
             let (p, state) = problem_and_state(&k, 6, opts, 3, 0.02, [0.1, -0.1]);
             let lin = p.linearize(&state).unwrap();
+            assert_eq!(lin.a.bandwidth(), if opts.has_accel() { 2 } else { 1 });
             let m = p.free();
             let dim = 6 * m + 2;
             let mut dense = DMatrix::<f64>::zeros(dim, dim);
@@ -843,6 +935,88 @@ mod tests {
                 let sd = sigma * inv[(6 * m + j, 6 * m + j)].sqrt();
                 assert!((sd - out.log_scale_std[j]).abs() < 1e-8 * sd);
             }
+        }
+    }
+
+    /// Without observations the normal matrix is the smoothness terms' `JᵀJ`:
+    /// check it (and `g = Jᵀr`), band by band, against a Jacobian of the
+    /// stacked residuals `√w r` taken by central differences, computed here
+    /// independently of the assembly.
+    #[test]
+    fn smoothness_normal_matrix_is_jtj_of_numeric_jacobian() {
+        let (k, _) = setup();
+        let n = 7;
+        for fix_first in [true, false] {
+            let opts = SmoothOptions {
+                w_t: 300.0,
+                w_r: 50.0,
+                w_at: 2e4,
+                w_ar: 900.0,
+                accel_loss_t: AccelLoss::L2,
+                accel_loss_r: AccelLoss::L2,
+                fix_first,
+                ..SmoothOptions::default()
+            };
+            let mut p = Problem::new(&k, opts, n, 1);
+            p.finish();
+            let mut rng = Gauss(17);
+            let poses = trajectory(&k, (250.0, 260.0), n)
+                .iter()
+                .map(|t| t.perturbed(&rng.vec3(0.05), &rng.vec3(0.01)))
+                .collect();
+            let state = State {
+                poses,
+                log_scales: Vec::new(),
+            };
+            let stacked = |s: &State| -> DVector<f64> {
+                let mut r = Vec::new();
+                let phi: Vec<Vector3<f64>> = s
+                    .poses
+                    .windows(2)
+                    .map(|w| so3_log(&(w[1].r * w[0].r.transpose())))
+                    .collect();
+                for (w, f) in s.poses.windows(2).zip(&phi) {
+                    r.extend((w[1].t - w[0].t).iter().map(|v| v * opts.w_t.sqrt()));
+                    r.extend(f.iter().map(|v| v * opts.w_r.sqrt()));
+                }
+                for (w, f) in s.poses.windows(3).zip(phi.windows(2)) {
+                    let a = w[2].t - w[1].t * 2.0 + w[0].t;
+                    r.extend(a.iter().map(|v| v * opts.w_at.sqrt()));
+                    r.extend((f[1] - f[0]).iter().map(|v| v * opts.w_ar.sqrt()));
+                }
+                DVector::from_vec(r)
+            };
+            let m = p.free();
+            let r0 = stacked(&state);
+            let h = 1e-6;
+            let mut jac = DMatrix::<f64>::zeros(r0.len(), 6 * m);
+            for i in 0..m {
+                for c in 0..6 {
+                    let at = |e: f64| {
+                        let mut x = vec![Vector6::zeros(); m];
+                        x[i][c] = e;
+                        stacked(&p.apply(&state, &Step { x, s: Vec::new() }))
+                    };
+                    jac.set_column(6 * i + c, &((at(h) - at(-h)) / (2.0 * h)));
+                }
+            }
+            let lin = p.linearize(&state).unwrap();
+            assert_eq!(lin.a.bandwidth(), 2);
+            let want = jac.transpose() * &jac;
+            let got = lin.a.to_dense();
+            let err = (&got - &want).norm() / want.norm();
+            assert!(
+                err < 1e-7,
+                "fix_first {fix_first}: normal matrix error {err}"
+            );
+            let g = jac.transpose() * &r0;
+            for i in 0..m {
+                for c in 0..6 {
+                    let (a, b) = (lin.g[i][c], g[6 * i + c]);
+                    assert!((a - b).abs() < 1e-6 * g.norm(), "g[{i}][{c}]: {a} vs {b}");
+                }
+            }
+            assert!((lin.cost.total() - r0.norm_squared()).abs() < 1e-9 * r0.norm_squared());
         }
     }
 }

@@ -1,5 +1,5 @@
-//! Temporal smoothing of one track (paper eq. 5) and the smoothness residuals
-//! with their SO(3) Jacobians.
+//! Temporal smoothing of one track (paper eq. 5, with a second-order prior
+//! added) and the smoothness residuals with their SO(3) Jacobians.
 
 use nalgebra::{Matrix3, Vector3};
 
@@ -53,24 +53,59 @@ pub(crate) fn rotation_step(
     (phi, j_prev, j_next)
 }
 
-/// Temporal smoothing of one pose track (paper eq. 5).
+/// Rotation acceleration residual `a = φ₊ − φ₋` with `φ₋ = log(R_1 R_0ᵀ)`,
+/// `φ₊ = log(R_2 R_1ᵀ)` (axis-angle, radians per frame²), and its Jacobians
+/// with respect to left perturbations of `R_0`, `R_1`, `R_2`.
+///
+/// Chain rule on [`rotation_step`]: `R_0` enters `φ₋` only,
+/// `∂a/∂w_0 = J_r⁻¹(φ₋)`; `R_2` enters `φ₊` only, `∂a/∂w_2 = J_l⁻¹(φ₊)`; `R_1`
+/// is the earlier rotation of `φ₊` and the later of `φ₋`,
+/// `∂a/∂w_1 = −J_r⁻¹(φ₊) − J_l⁻¹(φ₋)`.
+///
+/// The solver calls [`rotation_accel_from_steps`] with the steps it already
+/// has; this form is what the tests check against finite differences.
+#[cfg(test)]
+pub(crate) fn rotation_accel(
+    r0: &Matrix3<f64>,
+    r1: &Matrix3<f64>,
+    r2: &Matrix3<f64>,
+) -> (Vector3<f64>, [Matrix3<f64>; 3]) {
+    rotation_accel_from_steps(&rotation_step(r0, r1), &rotation_step(r1, r2))
+}
+
+/// [`rotation_accel`] from the two [`rotation_step`]s (earlier, later), which
+/// the solver has at hand from the velocity terms.
+pub(crate) fn rotation_accel_from_steps(
+    (phi_m, jm_prev, jm_next): &(Vector3<f64>, Matrix3<f64>, Matrix3<f64>),
+    (phi_p, jp_prev, jp_next): &(Vector3<f64>, Matrix3<f64>, Matrix3<f64>),
+) -> (Vector3<f64>, [Matrix3<f64>; 3]) {
+    (phi_p - phi_m, [-jm_prev, jp_prev - jm_next, *jp_next])
+}
+
+/// Temporal smoothing of one pose track (paper eq. 5, plus an acceleration
+/// prior).
 ///
 /// Minimises, over the poses of frames 2..N (all N when
 /// [`SmoothOptions::fix_first`] is false),
 ///
 /// `Σ_n Σ_c weight_c · ρ(|π(R_n X_c + t_n) − x_c|²)
-///  + Σ_n [w_t |t_{n+1} − t_n|² + w_r |log(R_{n+1} R_nᵀ)|²]`   (px²)
+///  + Σ_n [w_t |t_{n+1} − t_n|² + w_r |φ_n|²]
+///  + Σ_n [w_at ρ_t(|t_{n+1} − 2t_n + t_{n−1}|²) + w_ar ρ_r(|φ_n − φ_{n−1}|²)]`   (px²)
 ///
-/// with `ρ` from [`SmoothOptions::loss`] and `|log(·)|` the norm of the
-/// axis-angle vector (see the module documentation for the relation to the
-/// paper's Frobenius form). `corr[n]` are frame n's correspondences (cube-frame
+/// with `φ_n = log(R_{n+1} R_nᵀ)`, `ρ` from [`SmoothOptions::loss`], `ρ_t`,
+/// `ρ_r` from [`SmoothOptions::accel_loss_t`] and [`SmoothOptions::accel_loss_r`]
+/// and `|log(·)|` the norm of the axis-angle vector (see the module
+/// documentation for the relation to the paper's Frobenius form and for the
+/// defaults). `corr[n]` are frame n's correspondences (cube-frame
 /// points, pixels; an empty list for a predicted frame, which the smoothness
-/// terms then interpolate), `init[n]` its starting pose, e.g. the per-frame
+/// terms then interpolate, at constant velocity with the acceleration terms
+/// alone), `init[n]` its starting pose, e.g. the per-frame
 /// PnP solution or the tracker's prediction. Unusable correspondences
 /// (non-finite, weight ≤ 0) are skipped.
 ///
-/// Levenberg–Marquardt with analytic Jacobians on block-tridiagonal normal
-/// equations: time and memory are linear in N.
+/// Levenberg–Marquardt with analytic Jacobians on block-banded normal
+/// equations (bandwidth 2 with the acceleration terms): time and memory are
+/// linear in N.
 ///
 /// Errors: `corr` and `init` of different lengths or empty, an invalid pose in
 /// `init`, unusable intrinsics or options, or a correspondence at or behind the
@@ -116,7 +151,10 @@ mod tests {
     use crate::pnp::{refine_pose, LmOptions, RobustLoss};
     use crate::pose::rotation_angle;
     use crate::pose::so3_exp;
-    use crate::refine::synth::{mean_errors, observe, per_frame, setup, trajectory, Gauss};
+    use crate::refine::synth::{
+        mean_errors, no_prior, observe, per_frame, setup, trajectory, Gauss,
+    };
+    use crate::refine::AccelLoss;
     use nalgebra::Vector2;
     use proptest::prelude::*;
     use proptest::test_runner::RngSeed;
@@ -172,6 +210,38 @@ mod tests {
         }
     }
 
+    proptest! {
+        #![proptest_config(ProptestConfig {
+            cases: 256,
+            rng_seed: RngSeed::Fixed(0xacce1),
+            ..ProptestConfig::default()
+        })]
+
+        #[test]
+        fn rotation_accel_jacobians_match_central_differences(
+            a in vec3(3.0), s1 in vec3(0.8), s2 in vec3(0.8), tiny in 0.0..1.0f64,
+        ) {
+            // Also steps near zero (the series branch of J⁻¹) and equal steps
+            // (zero acceleration).
+            for (s1, s2) in [(s1, s2), (s1 * tiny * 1e-3, s2 * tiny * 1e-3), (s1, s1)] {
+                let r0 = so3_exp(&a);
+                let r1 = so3_exp(&s1) * r0;
+                let r2 = so3_exp(&s2) * r1;
+                let (acc, j) = rotation_accel(&r0, &r1, &r2);
+                let want = so3_log(&so3_exp(&s2)) - so3_log(&so3_exp(&s1));
+                prop_assert!((acc - want).norm() < 1e-9);
+                let num = [
+                    numeric(|d| rotation_accel(&(so3_exp(d) * r0), &r1, &r2).0),
+                    numeric(|d| rotation_accel(&r0, &(so3_exp(d) * r1), &r2).0),
+                    numeric(|d| rotation_accel(&r0, &r1, &(so3_exp(d) * r2)).0),
+                ];
+                for (i, (a, n)) in j.iter().zip(&num).enumerate() {
+                    prop_assert!((a - n).norm() < 1e-7, "frame {i}: {a} vs {n}");
+                }
+            }
+        }
+    }
+
     /// A noisy 49-frame track: truth, correspondences, per-frame PnP start.
     fn noisy_track(
         n: usize,
@@ -189,13 +259,13 @@ mod tests {
         (truth, corr, start)
     }
 
-    /// Stronger weights than the placeholder defaults, enough to smooth the
+    /// The paper's first-order prior alone, strong enough to smooth the
     /// rotation of the synthetic track (about 2°/frame, 0.5–1 px noise).
-    fn strong() -> SmoothOptions {
+    fn first_order() -> SmoothOptions {
         SmoothOptions {
             w_t: 3e4,
             w_r: 4e3,
-            ..SmoothOptions::default()
+            ..no_prior()
         }
     }
 
@@ -206,34 +276,35 @@ mod tests {
             let (truth, corr, start) = noisy_track(49, sigma, seed);
             let before = mean_errors(&start, &truth);
             let def = smooth_track(&corr, &start, &k, &SmoothOptions::default()).unwrap();
-            let soft = mean_errors(&def.poses, &truth);
+            let accel = mean_errors(&def.poses, &truth);
             // The same loss without smoothness: at 1 px noise Huber at 1.5 px
             // alone costs a little accuracy against the L2 start, which is not
             // the smoothing's doing.
-            let unsmoothed = SmoothOptions {
-                w_t: 0.0,
-                w_r: 0.0,
-                ..SmoothOptions::default()
-            };
             let base = mean_errors(
-                &smooth_track(&corr, &start, &k, &unsmoothed).unwrap().poses,
+                &smooth_track(&corr, &start, &k, &no_prior()).unwrap().poses,
                 &truth,
             );
-            let res = smooth_track(&corr, &start, &k, &strong()).unwrap();
-            let after = mean_errors(&res.poses, &truth);
+            let res = smooth_track(&corr, &start, &k, &first_order()).unwrap();
+            let first = mean_errors(&res.poses, &truth);
             eprintln!(
                 "sigma {sigma}: per-frame {before:?}, Huber alone {base:?}, \
-                 defaults {soft:?} ({} it), strong {after:?} ({} it)",
+                 defaults {accel:?} ({} it), first-order {first:?} ({} it)",
                 def.iterations, res.iterations
             );
             assert!(def.converged && res.converged);
             assert!(def.final_cost < def.initial_cost && res.final_cost < res.initial_cost);
             assert_eq!(def.poses[0], start[0]);
-            // The placeholder weights smooth translation and must not hurt rotation.
-            assert!(soft.1 < 0.85 * base.1, "{base:?} -> {soft:?}");
-            assert!(soft.0 <= base.0, "{base:?} -> {soft:?}");
-            assert!(after.0 < 0.75 * before.0, "{before:?} -> {after:?}");
-            assert!(after.1 < 0.7 * before.1, "{before:?} -> {after:?}");
+            assert!(first.0 < 0.75 * before.0, "{before:?} -> {first:?}");
+            assert!(first.1 < 0.7 * before.1, "{before:?} -> {first:?}");
+            // The acceleration prior removes most of the noise of both...
+            assert!(accel.0 < 0.6 * base.0, "{base:?} -> {accel:?}");
+            assert!(accel.1 < 0.6 * base.1, "{base:?} -> {accel:?}");
+            // ...and, not biased towards standing still, beats the velocity
+            // prior that smooths as hard.
+            assert!(
+                accel.0 < first.0 && accel.1 < first.1,
+                "{first:?} vs {accel:?}"
+            );
         }
     }
 
@@ -244,7 +315,7 @@ mod tests {
         // Tight enough that both runs reach the minimum, not just its basin.
         let opts = SmoothOptions {
             cost_tolerance: 1e-13,
-            ..strong()
+            ..SmoothOptions::default()
         };
         let reference = smooth_track(&corr, &start, &k, &opts).unwrap();
         let mut rng = Gauss(5);
@@ -291,11 +362,10 @@ mod tests {
             .map(|p| p.perturbed(&rng.vec3(0.03), &rng.vec3(0.01)))
             .collect();
         let opts = SmoothOptions {
-            w_t: 0.0,
-            w_r: 0.0,
             loss: RobustLoss::L2,
             fix_first: false,
-            ..opts
+            cost_tolerance: 1e-13,
+            ..no_prior()
         };
         let res = smooth_track(&clean, &init, &k, &opts).unwrap();
         assert!(res.converged);
@@ -317,11 +387,9 @@ mod tests {
             .map(|p| p.perturbed(&rng.vec3(0.03), &rng.vec3(0.005)))
             .collect();
         let opts = SmoothOptions {
-            w_t: 0.0,
-            w_r: 0.0,
             loss: RobustLoss::L2,
             fix_first: false,
-            ..SmoothOptions::default()
+            ..no_prior()
         };
         let res = smooth_track(&corr, &init, &k, &opts).unwrap();
         assert!(res.converged);
@@ -376,7 +444,7 @@ mod tests {
                 &Vector3::new(0.01, 0.0, 0.02),
             );
         }
-        let res = smooth_track(&corr, &start, &k, &strong()).unwrap();
+        let res = smooth_track(&corr, &start, &k, &first_order()).unwrap();
         assert!(res.converged);
         let (a, b) = (res.poses[19], res.poses[26]);
         let step = so3_log(&(b.r * a.r.transpose())) / 7.0;
@@ -406,6 +474,100 @@ mod tests {
         assert_eq!((res.rot_std_deg[0], res.trans_std[0]), (0.0, 0.0));
     }
 
+    /// With the acceleration prior alone, frames without data follow a
+    /// constant-velocity model: a gap is bridged smoothly (closer to the true
+    /// curved motion than the first-order prior's straight steps) and trailing
+    /// frames keep the last velocity instead of stopping.
+    #[test]
+    fn acceleration_prior_bridges_gaps_and_extrapolates() {
+        let (k, _) = setup();
+        let (truth, mut corr, mut start) = noisy_track(49, 0.5, 41);
+        let gap = 20..=25;
+        for n in gap.clone().chain(44..49) {
+            corr[n].clear();
+            start[n] = start[n].perturbed(
+                &Vector3::new(0.05, -0.03, 0.02),
+                &Vector3::new(0.01, 0.0, 0.02),
+            );
+        }
+        let accel = SmoothOptions {
+            accel_loss_t: AccelLoss::L2,
+            accel_loss_r: AccelLoss::L2,
+            ..SmoothOptions::default()
+        };
+        let res = smooth_track(&corr, &start, &k, &accel).unwrap();
+        let first = smooth_track(&corr, &start, &k, &first_order()).unwrap();
+        assert!(res.converged && first.converged);
+        let gap_err = |p: &[Pose]| {
+            gap.clone()
+                .map(|n| rotation_angle(&p[n].r, &truth[n].r).to_degrees())
+                .fold(0.0, f64::max)
+        };
+        let (a, f) = (gap_err(&res.poses), gap_err(&first.poses));
+        eprintln!("worst rotation error in the gap: acceleration {a:.3}°, velocity {f:.3}°");
+        assert!(a < 1.0 && a < f, "{a} vs {f}");
+        // Zero acceleration past the last observed frame 43.
+        let p = &res.poses;
+        let v = p[43].t - p[42].t;
+        let w = so3_log(&(p[43].r * p[42].r.transpose()));
+        for n in 44..49 {
+            assert!((p[n].t - p[n - 1].t - v).norm() < 1e-7, "frame {n}");
+            let step = so3_log(&(p[n].r * p[n - 1].r.transpose()));
+            assert!((step - w).norm() < 1e-7, "frame {n}");
+            assert!(res.rot_std_deg[n] > res.rot_std_deg[n - 1], "frame {n}");
+        }
+        assert!(res.rot_std_deg.iter().all(|v| v.is_finite()));
+    }
+
+    /// A sudden change of velocity (30 mm/frame towards the camera from frame
+    /// 25 on, as the sample videos' jumps) survives the robust acceleration
+    /// prior; the same prior in plain least squares spreads it over the
+    /// neighbouring frames, worse there than no smoothing at all.
+    #[test]
+    fn robust_acceleration_loss_keeps_velocity_jumps() {
+        let (k, cube) = setup();
+        let mut truth = trajectory(&k, (280.0, 230.0), 49);
+        for (n, p) in truth.iter_mut().enumerate().skip(25) {
+            p.t.z -= 0.03 * (n - 24) as f64;
+        }
+        let mut rng = Gauss(61);
+        let corr: Vec<Vec<Correspondence>> = truth
+            .iter()
+            .map(|p| observe(p, &cube, &k, &mut rng, 0.5))
+            .collect();
+        let start = per_frame(&corr, &truth, &k);
+        // Mean translation error over frames 21..30, and over all frames.
+        let errors = |p: &[Pose]| {
+            let near = (21..30).map(|n| (p[n].t - truth[n].t).norm()).sum::<f64>() / 9.0;
+            (near, mean_errors(p, &truth).1)
+        };
+        let base = errors(&smooth_track(&corr, &start, &k, &no_prior()).unwrap().poses);
+        let mut errs = Vec::new();
+        for accel_loss_t in [
+            AccelLoss::L2,
+            AccelLoss::Huber { scale: 0.001 },
+            AccelLoss::Cauchy { scale: 0.001 },
+        ] {
+            let opts = SmoothOptions {
+                accel_loss_t,
+                ..SmoothOptions::default()
+            };
+            let res = smooth_track(&corr, &start, &k, &opts).unwrap();
+            assert!(res.converged);
+            errs.push(errors(&res.poses));
+        }
+        eprintln!("near the jump, overall: none {base:?}; L2, Huber, Cauchy {errs:?}");
+        assert!(errs[0].0 > base.0, "{errs:?} vs {base:?}");
+        for e in &errs[1..] {
+            assert!(
+                e.0 < 0.6 * errs[0].0 && e.0 < base.0,
+                "{errs:?} vs {base:?}"
+            );
+            // Robust, the prior still smooths everywhere else.
+            assert!(e.1 < 0.6 * base.1, "{e:?} vs {base:?}");
+        }
+    }
+
     #[test]
     fn robust_losses_resist_outlier_corners() {
         let (k, _) = setup();
@@ -424,7 +586,16 @@ mod tests {
             RobustLoss::Huber { scale_px: 1.5 },
             RobustLoss::Cauchy { scale_px: 1.5 },
         ] {
-            let res = smooth_track(&corr, &start, &k, &SmoothOptions { loss, ..strong() }).unwrap();
+            let res = smooth_track(
+                &corr,
+                &start,
+                &k,
+                &SmoothOptions {
+                    loss,
+                    ..SmoothOptions::default()
+                },
+            )
+            .unwrap();
             assert!(res.converged);
             errs.push(mean_errors(&res.poses, &truth));
         }

@@ -9,6 +9,7 @@ use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
 use crate::pnp::{refine_pose, Correspondence, LmOptions};
 use crate::pose::{rotation_angle, so3_exp, Pose};
+use crate::refine::SmoothOptions;
 
 /// SplitMix64 with Box–Muller.
 pub struct Gauss(pub u64);
@@ -164,4 +165,16 @@ pub fn rigid_body(
             (truth, corr)
         })
         .collect()
+}
+
+/// The default options with every smoothness weight 0: per-frame fits with the
+/// default loss.
+pub fn no_prior() -> SmoothOptions {
+    SmoothOptions {
+        w_t: 0.0,
+        w_r: 0.0,
+        w_at: 0.0,
+        w_ar: 0.0,
+        ..SmoothOptions::default()
+    }
 }
