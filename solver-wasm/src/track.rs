@@ -385,6 +385,14 @@ impl Tracker {
         self.solver.intrinsics = registered(&self.intrinsics, self.registration);
         let mut opts = self.options.solve.detect;
         opts.silhouette_shift_px = c.2;
+        // Measured on frame 1's faces; faces that shrink with distance get a
+        // proportionally smaller correction (see DetectOptions).
+        let areas: Vec<f64> = quads
+            .iter()
+            .filter(|q| q.refined && q.area > 800.0)
+            .map(|q| q.area)
+            .collect();
+        opts.silhouette_ref_area = areas.iter().sum::<f64>() / areas.len().max(1) as f64;
         self.silhouette_shift = c.2;
         match Detector::new(opts) {
             Ok(d) => {

@@ -124,8 +124,10 @@ fn sudden_turn_is_recovered() {
             AntiAlias::Supersample(2),
         );
     }
-    let mut opts = TrackerOptions::default();
-    opts.smooth = None;
+    let opts = TrackerOptions {
+        smooth: None,
+        ..Default::default()
+    };
     let r = track(&s, Some(s.query), opts);
     for i in 15..30 {
         let e = rotation_angle(&r.frames[i].pose.r, &s.poses[i].r).to_degrees();

@@ -51,6 +51,10 @@ pub struct DetectOptions {
     /// px before corners are computed: corrects a renderer that dilates the
     /// outline. The tracker measures it on the known first frame.
     pub silhouette_shift_px: f64,
+    /// Face area (px²) at which the full silhouette shift applies; smaller
+    /// faces get it in proportion to their size (a renderer whose cube is a
+    /// little larger than nominal dilates a small outline less). 0: constant.
+    pub silhouette_ref_area: f64,
 }
 
 impl Default for DetectOptions {
@@ -64,6 +68,7 @@ impl Default for DetectOptions {
             edge_window: 4,
             colors: segment::default_colors(),
             silhouette_shift_px: 0.0,
+            silhouette_ref_area: 0.0,
         }
     }
 }
@@ -195,7 +200,7 @@ impl Detector {
                         &labels,
                         &coarse,
                         o.edge_window,
-                        o.silhouette_shift_px,
+                        o.silhouette_shift_px * silhouette_scale(area, o.silhouette_ref_area),
                         &mut self.refine,
                     ) {
                         Some(r) => (r.0, Some(r.1)),
@@ -226,6 +231,15 @@ impl Detector {
         }
         out.sort_by(|a, b| b.area.total_cmp(&a.area));
         out
+    }
+}
+
+/// Fraction of the silhouette shift for a face of `area` px².
+fn silhouette_scale(area: f64, reference: f64) -> f64 {
+    if reference > 0.0 {
+        (area / reference).sqrt().min(1.5)
+    } else {
+        1.0
     }
 }
 
