@@ -111,6 +111,20 @@ fn main() {
             .zip(&r.frames)
             .filter(|(e, f)| e.rot_deg.unwrap_or(0.0) > 2.0 && !f.suspect)
             .count();
+        let false_alarm = m
+            .per_frame
+            .iter()
+            .zip(&r.frames)
+            .filter(|(e, f)| e.rot_deg.unwrap_or(0.0) < 1.0 && f.suspect)
+            .count();
+        let above2 = m
+            .per_frame
+            .iter()
+            .filter(|e| e.rot_deg.unwrap_or(0.0) > 2.0)
+            .count();
+        if std::env::var("PP_SUSP").is_ok() {
+            println!("  suspects {suspect}: frames >2deg {above2}, unflagged of them {bad_suspect}, flagged with <1deg {false_alarm}");
+        }
         // The per-case targets, in the order of the columns.
         let misses: String = [
             (m.ate_mm > 5.0, 'A'),

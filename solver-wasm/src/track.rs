@@ -55,7 +55,7 @@ impl Default for TrackerOptions {
             smooth: Some(SmoothOptions::default()),
             auto_register: true,
             rematch_factor: 3.0,
-            suspect_rot_std_deg: 2.0,
+            suspect_rot_std_deg: 1.5,
             suspect_disagreement_deg: 3.0,
         }
     }
@@ -465,6 +465,10 @@ impl Tracker {
         })
     }
 
+    /// Flags frames whose final pose should not be trusted: poorly determined
+    /// (large rotation uncertainty), inconsistent (the pose does not explain
+    /// the frame's own faces, or a multi-face measurement disagrees with the
+    /// sequence), or bridged over a gap of several undetected frames.
     fn flag_suspects(&mut self, k: &Intrinsics) {
         let mut rms: Vec<f64> = self
             .frames
@@ -475,15 +479,25 @@ impl Tracker {
         rms.sort_by(|a, b| a.total_cmp(b));
         let typical = rms.get(rms.len() / 2).copied().unwrap_or(1.0).max(0.3);
         let o = self.options;
-        for f in self.frames.iter_mut().skip(1) {
-            let reproj =
-                crate::pnp::reprojection_rms(&f.pose, &correspondences(&f.faces, &self.cube), k);
-            f.suspect = f.status != FrameStatus::Detected
-                || f.rms_px > 3.0 * typical
-                || (reproj.is_finite() && reproj > 4.0 * typical)
-                || f.rot_std_deg > o.suspect_rot_std_deg
-                || rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees()
+        let n = self.frames.len();
+        let predicted: Vec<bool> = self
+            .frames
+            .iter()
+            .map(|f| f.status != FrameStatus::Detected)
+            .collect();
+        for i in 1..n {
+            let gap = predicted[i]
+                && ((i > 0 && predicted[i - 1]) || (i + 1 < n && predicted[i + 1]) || i + 1 == n);
+            let f = &mut self.frames[i];
+            let corr = correspondences(&f.faces, &self.cube);
+            let reproj = crate::pnp::reprojection_rms(&f.pose, &corr, k);
+            let disagree = f.faces.len() >= 2
+                && rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees()
                     > o.suspect_disagreement_deg;
+            f.suspect = gap
+                || f.rot_std_deg > o.suspect_rot_std_deg
+                || (reproj.is_finite() && reproj > (4.0 * typical).max(2.0))
+                || disagree;
         }
     }
 }

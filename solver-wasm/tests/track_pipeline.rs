@@ -64,8 +64,10 @@ fn lost_frames_are_predicted_and_tracking_resumes() {
     let r = track(&s, Some(s.query), TrackerOptions::default());
     for i in [10, 11, 20] {
         assert_eq!(r.frames[i].status, FrameStatus::Predicted);
-        assert!(r.frames[i].suspect);
     }
+    // A gap of two frames is bridged by the smoother but flagged; a single
+    // missing frame between good ones is interpolated and trusted.
+    assert!(r.frames[10].suspect && r.frames[11].suspect);
     assert_eq!(r.frames[12].status, FrameStatus::Detected);
     let m = evaluate(&r.poses(), &s.poses, &s.intrinsics, &EvalOptions::default()).unwrap();
     assert!(m.max_rot_err_deg < 2.0, "{m:?}");
