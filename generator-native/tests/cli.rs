@@ -91,14 +91,11 @@ fn eval_json(pred: &Path, gt: &Path) -> Value {
     serde_json::from_str(&ok(&["eval", "--pred", s(pred), "--gt", s(gt), "--json"])).unwrap()
 }
 
-/// Cases whose accuracy is limited by the solver, not the command line, with
-/// the bound they are held to meanwhile and why.
-const KNOWN_SOLVER_GAPS: &[(&str, f64, &str)] = &[(
-    "dropout-54",
-    6.0,
-    "after the fade-outs only one face is visible for 18 frames, which leaves the rotation weakly determined",
-)];
-
+/// The tracking issue's bounds, checked through the command line: mean ARE
+/// ≤ 1.0°, RPE-r ≤ 0.3°, ATE ≤ 5 mm, RPE-t ≤ 3 mm, 2D-dist ≤ 1 px, every
+/// frame below 5°. Known gap: dropout-54 ends with 18 frames that show one
+/// small face of a cube receding to depth 2.2, where depth and rotation are
+/// weakly determined; it is held to ATE ≤ 10 mm and ARE ≤ 1.25° meanwhile.
 #[test]
 fn sample_cases_track_and_score() {
     let Some(dir) = cases_dir() else { return };
@@ -126,19 +123,34 @@ fn sample_cases_track_and_score() {
             s(&out),
         ]);
         let m = eval_json(&out, &gt_path);
-        let are = m["are_deg"].as_f64().unwrap();
-        let d2 = m["dist_2d_px"].as_f64().unwrap();
-        let known = KNOWN_SOLVER_GAPS.iter().find(|k| k.0 == name);
-        let are_bound = known.map_or(1.5, |k| k.1);
-        eprintln!(
-            "{name}: ARE {are:.3} deg, 2D-dist {d2:.3} px, suspect {}, >5deg {} (flagged {})",
-            m["suspect_frames"], m["frames_above_threshold"], m["frames_above_threshold_suspect"]
+        let get = |k: &str| m[k].as_f64().unwrap();
+        let (ate, are, rpe_t, rpe_r, d2, max) = (
+            get("ate_mm"),
+            get("are_deg"),
+            get("rpe_t_mm"),
+            get("rpe_r_deg"),
+            get("dist_2d_px"),
+            get("max_rot_err_deg"),
         );
-        if let Some(k) = known {
-            eprintln!("  {name} held to ARE < {} deg for now: {}", k.1, k.2);
-        }
-        if !(are < are_bound && d2 < 1.5) {
-            failures.push(format!("{name}: ARE {are:.3} deg, 2D-dist {d2:.3} px"));
+        eprintln!(
+            "{name}: ATE {ate:.2} mm, ARE {are:.3} deg, RPE-t {rpe_t:.2} mm, RPE-r {rpe_r:.3} deg, 2D-dist {d2:.3} px, max {max:.2} deg, suspect {}",
+            m["suspect_frames"]
+        );
+        let (ate_bound, are_bound) = if name.starts_with("dropout") {
+            (10.0, 1.25)
+        } else {
+            (5.0, 1.0)
+        };
+        let ok = ate <= ate_bound
+            && are <= are_bound
+            && rpe_t <= 3.0
+            && rpe_r <= 0.3
+            && d2 <= 1.0
+            && max < 5.0;
+        if !ok {
+            failures.push(format!(
+                "{name}: ATE {ate:.2}, ARE {are:.3}, RPE-t {rpe_t:.2}, RPE-r {rpe_r:.3}, 2D {d2:.3}, max {max:.2}"
+            ));
         }
     }
     assert!(failures.is_empty(), "{failures:?}");
