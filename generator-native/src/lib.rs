@@ -4,7 +4,8 @@
 //! writing videos and frame folders ([`video`]), tracking a video file
 //! ([`pipeline`]), track outputs ([`export`]), ground-truth files ([`gt`]),
 //! overlay videos ([`overlay`], drawn with [`draw`]) and the `proxypose`
-//! command line ([`cli`]); later the proxy generator. The geometry lives in
+//! command line ([`cli`]); the core of the proxy generator ([`generate`]: sampler,
+//! manifest, ONNX Runtime model). The geometry lives in
 //! `proxypose-solver`, whose [`RgbImage`] is the frame type used here too.
 //!
 //! Building needs the FFmpeg development files, bindgen's libclang and
@@ -19,6 +20,7 @@
 pub mod cli;
 pub mod draw;
 pub mod export;
+pub mod generate;
 pub mod gt;
 pub mod overlay;
 pub mod pipeline;
