@@ -1,8 +1,14 @@
 #!/usr/bin/env bash
-# The project's test command: sets up a fresh Debian machine, then runs every
-# test of the workspace. Tests that need ../shared (sample cases) say so and
-# skip when it is absent.
+# The project's test command: sets up a fresh Debian machine (apt packages, the
+# wasm32 target, ONNX Runtime from PyPI's wheel for the generator's tests), then
+# runs every test of the workspace. Tests that need ../shared (sample cases)
+# say so and skip when it is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 scripts/setup.sh
+if [ -z "${ORT_DYLIB_PATH:-}" ]; then
+  ORT_DYLIB_PATH="$(ORT_VENV="${ORT_VENV:-$PWD/.ort/venv}" scripts/setup-ort.sh)"
+  export ORT_DYLIB_PATH
+fi
+echo "test: ONNX Runtime at $ORT_DYLIB_PATH" >&2
 cargo test --workspace --release "$@"
