@@ -24,6 +24,8 @@ pub mod render;
 pub mod synth;
 pub mod track;
 pub mod track_file;
+#[cfg(target_arch = "wasm32")]
+pub mod wasm;
 
 pub use camera::{CropResize, Intrinsics};
 pub use canonical::canonical_pose;

@@ -1,0 +1,76 @@
+#!/usr/bin/env bash
+# Builds the static site into www/dist: both wasm packages (solver and
+# viewer renderer), wasm-opt when Debian's binaryen is installed, the page's
+# files and the demuxer. `npm --prefix www run build` calls this.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$root"
+target_dir="${CARGO_TARGET_DIR:-$root/target}"
+www="$root/www"
+pkg="$www/pkg"
+dist="$www/dist"
+
+command -v wasm-bindgen >/dev/null || { echo "build-web: wasm-bindgen not found (cargo install wasm-bindgen-cli --version 0.2.130)" >&2; exit 1; }
+[ -d "$www/node_modules/mediabunny" ] || { echo "build-web: run 'npm --prefix www ci' first" >&2; exit 1; }
+
+# Profiles for the browser, set here so the workspace's native profiles stay
+# as they are: the solver optimised for speed, the renderer (mostly wgpu)
+# for size; both with LTO and no unwinding machinery.
+wasm_profiles=(
+  --config 'profile.wasm-fast.inherits="release"' --config 'profile.wasm-fast.lto=true'
+  --config 'profile.wasm-fast.codegen-units=1' --config 'profile.wasm-fast.panic="abort"'
+  --config 'profile.wasm-small.inherits="release"' --config 'profile.wasm-small.lto=true'
+  --config 'profile.wasm-small.codegen-units=1' --config 'profile.wasm-small.panic="abort"'
+  --config 'profile.wasm-small.opt-level="s"'
+)
+build() { # crate profile
+  cargo build "${wasm_profiles[@]}" --profile "$2" --target wasm32-unknown-unknown -p "$1"
+}
+build proxypose-solver wasm-fast
+build proxypose-web wasm-small
+
+rm -rf "$pkg"
+mkdir -p "$pkg"
+wasm-bindgen --target web --no-typescript --out-dir "$pkg" \
+  "$target_dir/wasm32-unknown-unknown/wasm-fast/proxypose_solver.wasm"
+wasm-bindgen --target web --no-typescript --out-dir "$pkg" \
+  "$target_dir/wasm32-unknown-unknown/wasm-small/proxypose_web.wasm"
+
+if [ -z "${NO_WASM_OPT:-}" ] && command -v wasm-opt >/dev/null; then
+  # Optional: Debian's binaryen may be older than the features rustc emits;
+  # then the unoptimised file is kept.
+  opt() { # file level
+    # The features rustc enables by default; not --all-features, under which
+    # binaryen 108 retypes the externref table wasm-bindgen relies on.
+    if wasm-opt "$2" --enable-bulk-memory --enable-sign-ext --enable-mutable-globals \
+        --enable-nontrapping-float-to-int --enable-reference-types --enable-multivalue \
+        "$1" -o "$1.opt" 2>/dev/null; then mv "$1.opt" "$1"; else
+      rm -f "$1.opt"; echo "build-web: wasm-opt could not process $(basename "$1"); kept as is" >&2; fi
+  }
+  # Only the renderer: binaryen 108 breaks the solver's module (its
+  # externref table no longer accepts wasm-bindgen's entries at start-up),
+  # and the solver is already small.
+  opt "$pkg/proxypose_web_bg.wasm" -Oz
+fi
+
+rm -rf "$dist"
+mkdir -p "$dist/vendor"
+cp -r "$www/src/." "$dist/"
+cp -r "$pkg" "$dist/pkg"
+cp "$www/node_modules/mediabunny/dist/bundles/mediabunny.min.mjs" "$dist/vendor/mediabunny.mjs"
+cp "$www/node_modules/mediabunny/LICENSE" "$dist/vendor/mediabunny.LICENSE"
+
+# The service worker's precache list: every file of the site but the
+# example video, under a version that changes with the content.
+(
+  cd "$dist"
+  files=$(find . -type f ! -name sw.js ! -path './examples/*' | sort)
+  version=$(cat $files | sha256sum | cut -c1-12)
+  list=$(printf '%s\n' ./ $files | sed 's|^\./||; s|^$|./|' | awk 'BEGIN{printf "["} {printf "%s\"%s\"", (NR>1?", ":""), ($0==""?"./":$0)} END{printf "]"}')
+  sed -i "s|__VERSION__|$version|; s|__FILES__|$list|" sw.js
+)
+
+for f in "$dist"/pkg/*.wasm; do
+  printf 'build-web: %-28s %8d bytes (%d gzip)\n' "$(basename "$f")" "$(stat -c %s "$f")" "$(gzip -9c "$f" | wc -c)"
+done
+echo "build-web: site in $dist"

@@ -1,0 +1,795 @@
+// <proxypose-viewer src="proxy.mp4" query="U,V" fov-deg="45">: solves a proxy
+// video in the browser and shows the result. One script tag brings it in;
+// the worker and the wasm files are found next to this module.
+//
+// Properties: .track (proxypose.track/1 of the first proxy), .tracks (all),
+// .bundle, .timing, .settings. Methods: solveFiles(files, {source, query}),
+// metrics(gt), downloadOverlayVideo(). Events: 'track' (detail: the track),
+// 'progress', 'solve-error'.
+
+import { rotate, mulT, logSO3, videoCamera, project, trackToCsv, trackToTum } from './track-math.js';
+
+const BASE = new URL('.', import.meta.url);
+
+/** A module worker next to this file, also when the page is on another origin. */
+function startWorker() {
+  const url = new URL('worker.js', BASE);
+  if (url.origin === location.origin) return new Worker(url, { type: 'module' });
+  // Browsers refuse cross-origin worker scripts; a same-origin blob that
+  // imports it works wherever the host allows CORS.
+  const blob = new Blob([`import ${JSON.stringify(url.href)};`], { type: 'text/javascript' });
+  return new Worker(URL.createObjectURL(blob), { type: 'module' });
+}
+
+/** Request/response over the worker, plus a stream of progress messages. */
+class SolverClient {
+  constructor(onEvent) {
+    this.worker = startWorker();
+    this.next = 1;
+    this.pending = new Map();
+    this.onEvent = onEvent;
+    this.worker.onmessage = (e) => {
+      const m = e.data;
+      const p = this.pending.get(m.id);
+      if (m.type === 'progress' || m.type === 'frames') {
+        this.onEvent(m);
+        return;
+      }
+      if (!p) return;
+      this.pending.delete(m.id);
+      if (m.type === 'error') p.reject(new Error(m.message));
+      else p.resolve(m);
+    };
+    this.worker.onerror = (e) => {
+      for (const p of this.pending.values()) p.reject(new Error(`solver worker failed: ${e.message ?? 'could not start'}`));
+      this.pending.clear();
+    };
+  }
+  request(msg, transfer = []) {
+    const id = this.next++;
+    return new Promise((resolve, reject) => {
+      this.pending.set(id, { resolve, reject });
+      this.worker.postMessage({ ...msg, id }, transfer);
+    });
+  }
+}
+
+const STYLE = `
+:host { display: block; font: 14px/1.4 system-ui, sans-serif; color: #e8e8ee; background: #15151b; border-radius: 8px; padding: 12px; }
+* { box-sizing: border-box; }
+.status { display: flex; gap: 12px; align-items: center; min-height: 28px; }
+.status .msg { flex: 1; }
+.status .msg.error { color: #ff7b7b; white-space: pre-wrap; }
+progress { width: 220px; }
+.grid { display: grid; grid-template-columns: minmax(0, 1fr) minmax(0, 1fr); gap: 12px; margin-top: 8px; }
+.panel { background: #1e1e26; border-radius: 6px; padding: 8px; }
+.panel h3 { margin: 0 0 6px; font-size: 13px; font-weight: 600; color: #aab; }
+canvas.video, canvas.view3d { width: 100%; aspect-ratio: 1; background: #000; display: block; border-radius: 4px; }
+canvas.view3d { cursor: grab; touch-action: none; }
+.controls { display: flex; gap: 8px; align-items: center; margin-top: 6px; flex-wrap: wrap; }
+.controls input[type=range] { flex: 1; min-width: 120px; }
+.plots { display: grid; grid-template-columns: repeat(3, minmax(0, 1fr)); gap: 12px; margin-top: 12px; }
+.plots canvas { width: 100%; height: 150px; display: block; }
+.settings { display: grid; grid-template-columns: repeat(auto-fill, minmax(170px, 1fr)); gap: 6px 12px; }
+.settings label { display: flex; flex-direction: column; font-size: 12px; color: #aab; }
+.settings input, .settings select { background: #101016; color: #eee; border: 1px solid #333; border-radius: 4px; padding: 3px 5px; }
+button, .dl a { background: #2d5bd7; color: #fff; border: 0; border-radius: 4px; padding: 4px 10px; cursor: pointer; font: inherit; text-decoration: none; }
+button:disabled { opacity: .5; cursor: default; }
+.dl { display: flex; gap: 8px; flex-wrap: wrap; margin-top: 6px; }
+.info { font-size: 12px; color: #aab; white-space: pre-wrap; }
+.hidden { display: none !important; }
+.row2 { display: grid; grid-template-columns: minmax(0, 1fr) minmax(0, 1fr); gap: 12px; margin-top: 12px; }
+table.metrics { border-collapse: collapse; font-size: 12px; }
+table.metrics td { padding: 1px 8px 1px 0; }
+@media (max-width: 800px) { .grid, .row2, .plots { grid-template-columns: 1fr; } }
+`;
+
+const HTML = `
+<style>${STYLE}</style>
+<div class="status"><span class="msg">No video yet.</span><progress class="hidden" max="1" value="0"></progress></div>
+<div class="grid">
+  <div class="panel">
+    <h3>Proxy video <span class="proxy-select"></span></h3>
+    <canvas class="video" width="512" height="512"></canvas>
+    <div class="controls">
+      <button class="play" disabled>Play</button>
+      <input class="scrub" type="range" min="0" max="0" value="0" step="1" disabled>
+      <span class="frame-label">–</span>
+    </div>
+    <div class="controls">
+      <label><input type="checkbox" class="show-quads" checked> detected faces</label>
+      <label><input type="checkbox" class="show-cube" checked> reprojected cube</label>
+      <label><input type="checkbox" class="show-axes" checked> axes</label>
+    </div>
+    <div class="info frame-info"></div>
+  </div>
+  <div class="panel">
+    <h3>Trajectory (3D) <span class="backend"></span></h3>
+    <canvas class="view3d" width="512" height="512"></canvas>
+    <div class="info">Drag to orbit, wheel to zoom. Path: blue → orange in time, red where suspect.</div>
+  </div>
+</div>
+<div class="plots">
+  <div class="panel"><h3>Rotation from frame 1 (axis-angle, °)</h3><canvas class="plot-rot" width="480" height="150"></canvas></div>
+  <div class="panel"><h3>Translation from frame 1 (mm)</h3><canvas class="plot-trans" width="480" height="150"></canvas></div>
+  <div class="panel"><h3>Reprojection RMS (px), suspect frames red</h3><canvas class="plot-rms" width="480" height="150"></canvas></div>
+</div>
+<div class="row2">
+  <div class="panel">
+    <h3>Settings</h3>
+    <form class="settings">
+      <label>Camera <select name="camera"><option value="fov">field of view</option><option value="focal">focal length</option></select></label>
+      <label>Field of view (°) <input name="fov_deg" type="number" step="0.1" min="1" max="179" value="45"></label>
+      <label>Focal length (px) <input name="focal_px" type="number" step="0.1" min="1"></label>
+      <label>Query pixel u,v (empty: find it) <input name="query" type="text" placeholder="auto"></label>
+      <label>Colour threshold (RGB distance) <input name="color_threshold" type="number" step="1" min="1" max="441"></label>
+      <label>Minimum face area (px²) <input name="min_area" type="number" step="10" min="0"></label>
+      <label>Max frame RMS (px) <input name="max_rms_px" type="number" step="0.1" min="0.1"></label>
+      <label>Smoothing <select name="smooth_on"><option value="1">on</option><option value="0">off</option></select></label>
+      <label>Translation weight w_t <input name="w_t" type="number" step="any" min="0"></label>
+      <label>Rotation weight w_r <input name="w_r" type="number" step="any" min="0"></label>
+    </form>
+    <div class="controls"><button class="apply" disabled>Re-solve</button><span class="info apply-info"></span></div>
+  </div>
+  <div class="panel">
+    <h3>Result</h3>
+    <div class="dl">
+      <button class="dl-json" disabled>Track JSON</button>
+      <button class="dl-csv" disabled>CSV</button>
+      <button class="dl-tum" disabled>TUM</button>
+      <button class="dl-webm" disabled>Overlay video (WebM)</button>
+    </div>
+    <div class="info summary"></div>
+    <div class="metrics-box"></div>
+  </div>
+</div>
+`;
+
+const SETTINGS_DEFAULT = { camera: 'fov', fov_deg: 45 };
+
+export class ProxyPoseViewer extends HTMLElement {
+  static get observedAttributes() {
+    return ['src', 'query', 'fov-deg', 'focal-px'];
+  }
+
+  constructor() {
+    super();
+    this.root = this.attachShadow({ mode: 'open' });
+    this.root.innerHTML = HTML;
+    this.$ = (s) => this.root.querySelector(s);
+    this.client = null;
+    this._track = null;
+    this.tracks = [];
+    this.bundle = null;
+    this.timing = null;
+    this.frames = []; // per proxy: ImageBitmap[]
+    this.fps = [];
+    this.current = 0; // which proxy is shown
+    this.frame = 0;
+    this.jobs = [];
+    this.lastConfig = null;
+    this.info = null;
+    this.view3d = null;
+    this.playing = false;
+    this._wire();
+  }
+
+  /** The track of the first proxy (bundled when several were solved). */
+  get track() {
+    return this._track;
+  }
+
+  connectedCallback() {
+    if (this.getAttribute('src') && !this._started) this._solveAttributes();
+  }
+
+  attributeChangedCallback(name, old, value) {
+    if (!this.isConnected || old === value) return;
+    if (name === 'src' && value) this._solveAttributes();
+  }
+
+  _ensureClient() {
+    if (!this.client) {
+      this.client = new SolverClient((m) => this._onWorkerEvent(m));
+      this.infoPromise = this.client.request({ type: 'info' }).then((r) => {
+        this.info = r.value;
+        this._fillSettings(this.info.defaults);
+        return this.info;
+      });
+    }
+    return this.infoPromise;
+  }
+
+  _solveAttributes() {
+    this._started = true;
+    const src = this.getAttribute('src');
+    const url = new URL(src, document.baseURI).href;
+    const settings = { ...SETTINGS_DEFAULT };
+    const q = this.getAttribute('query');
+    if (q) settings.query = q;
+    const fov = this.getAttribute('fov-deg');
+    if (fov) settings.fov_deg = Number(fov);
+    const f = this.getAttribute('focal-px');
+    if (f) Object.assign(settings, { camera: 'focal', focal_px: Number(f) });
+    this._pendingSettings = settings;
+    this.solveJobs([{ url, name: src.split('/').pop() || src }]);
+  }
+
+  /** Solves dropped files: `files` are the proxy videos; `source` (optional)
+   * is the source video the query pixel was marked on. */
+  async solveFiles(files, { source = null, query = null } = {}) {
+    const jobs = [...files].map((f) => ({ blob: f, name: f.name }));
+    if (!jobs.length) {
+      this._status('Drop at least one proxy video.', true);
+      return;
+    }
+    this.source = source;
+    if (query) this._pendingSettings = { ...(this._pendingSettings ?? SETTINGS_DEFAULT), query: query.join(',') };
+    return this.solveJobs(jobs);
+  }
+
+  async solveJobs(jobs) {
+    this.jobs = jobs;
+    this.frames = [];
+    this.fps = [];
+    await this._ensureClient();
+    if (this._pendingSettings) {
+      this._applySettings(this._pendingSettings);
+      this._pendingSettings = null;
+    }
+    return this._solve(true);
+  }
+
+  async _solve(sendFrames) {
+    const config = this._config();
+    const t0 = performance.now();
+    this._busy(true);
+    this._status(`Solving ${this.jobs.map((j) => j.name).join(', ')}…`);
+    try {
+      const r = await this.client.request({ type: 'solve', jobs: this.jobs, config, sendFrames });
+      this.lastConfig = config;
+      this._finish(r, performance.now() - t0);
+    } catch (e) {
+      this._fail(e);
+    } finally {
+      this._busy(false);
+    }
+  }
+
+  async _resmooth() {
+    const config = this._config();
+    const t0 = performance.now();
+    this._busy(true);
+    try {
+      const r = await this.client.request({ type: 'resmooth', smooth: config.tracker.smooth });
+      this.lastConfig = config;
+      this._finish(r, performance.now() - t0, true);
+    } catch (e) {
+      this._fail(e);
+    } finally {
+      this._busy(false);
+    }
+  }
+
+  _fail(e) {
+    this._status(e.message, true);
+    this.dispatchEvent(new CustomEvent('solve-error', { detail: e.message, bubbles: true, composed: true }));
+  }
+
+  _finish(r, ms, resmoothed = false) {
+    this.tracks = r.tracks;
+    this.bundle = r.bundle;
+    if (r.timing) this.timing = { ...r.timing[0], all: r.timing, wall_ms: ms };
+    this._track = r.tracks[0];
+    const n = this._track.frames.length;
+    const susp = this._track.frames.filter((f) => f.suspect).length;
+    const det = this._track.frames.filter((f) => f.status === 'detected').length;
+    const what = resmoothed ? 'Re-smoothed' : 'Solved';
+    this._status(`${what} ${n} frames in ${ms.toFixed(0)} ms: ${det} detected, ${susp} suspect.`);
+    this.$('.summary').textContent = this._summary();
+    this.$('.proxy-select').innerHTML = '';
+    if (this.tracks.length > 1) {
+      const sel = document.createElement('select');
+      this.tracks.forEach((_, i) => sel.add(new Option(`${i + 1}: ${this.jobs[i].name}`, i)));
+      sel.value = String(this.current);
+      sel.onchange = () => this._show(Number(sel.value));
+      this.$('.proxy-select').append(sel);
+    }
+    this._show(Math.min(this.current, this.tracks.length - 1));
+    for (const b of this.root.querySelectorAll('.dl button, .apply, .play, .scrub')) b.disabled = false;
+    this.dispatchEvent(new CustomEvent('track', { detail: this._track, bubbles: true, composed: true }));
+    if (this.gt) this._showMetrics(this.gt);
+  }
+
+  _summary() {
+    const t = this._track;
+    const k = t.intrinsics;
+    const lines = [
+      `${this.jobs[0]?.name ?? ''}: ${k.width}×${k.height}, f = ${k.fx.toFixed(1)} px, cube edge ${t.cube_edge.toFixed(4)}`,
+      `query ${t.query ? t.query.map((x) => x.toFixed(1)).join(', ') : '–'} (${t.init}), registration ${t.registration_px.map((x) => x.toFixed(2)).join(', ')} px, smoothed: ${t.smoothed}`,
+    ];
+    if (this.timing) lines.push(`solve ${this.timing.per_frame_ms.toFixed(2)} ms/frame in wasm; file to track ${this.timing.wall_ms.toFixed(0)} ms`);
+    if (this.bundle) lines.push(`bundle: scales ${this.bundle.scales.map((s) => s.toFixed(3)).join(', ')}, converged ${this.bundle.converged}`);
+    return lines.join('\n');
+  }
+
+  _onWorkerEvent(m) {
+    if (m.type === 'progress') {
+      const p = this.$('progress');
+      p.classList.remove('hidden');
+      p.max = Math.max(1, m.total || m.frame);
+      p.value = m.frame;
+      this._status(`Proxy ${m.job + 1}/${m.jobs}: frame ${m.frame}${m.total ? ` of ${m.total}` : ''}`);
+      this.dispatchEvent(new CustomEvent('progress', { detail: m }));
+    } else if (m.type === 'frames') {
+      this.frames[m.job] = m.bitmaps;
+      this.fps[m.job] = m.fps;
+    }
+  }
+
+  _status(text, error = false) {
+    const s = this.$('.status .msg');
+    s.textContent = text;
+    s.classList.toggle('error', error);
+    if (error) this.$('progress').classList.add('hidden');
+  }
+
+  _busy(b) {
+    this.$('progress').classList.toggle('hidden', !b);
+    this.$('.apply').disabled = b;
+  }
+
+  // ---- settings ----
+
+  _fillSettings(defaults) {
+    const f = this.$('.settings').elements;
+    const t = defaults.tracker;
+    f.color_threshold.value = t.solve.detect.color_threshold;
+    f.min_area.value = t.solve.detect.min_area;
+    f.max_rms_px.value = t.solve.max_rms_px;
+    f.w_t.value = t.smooth?.w_t ?? 3000;
+    f.w_r.value = t.smooth?.w_r ?? 40;
+  }
+
+  _applySettings(s) {
+    const f = this.$('.settings').elements;
+    for (const [k, v] of Object.entries(s)) if (f[k]) f[k].value = v;
+  }
+
+  /** The form as a tracker configuration (see the solver's TrackConfig). */
+  _config() {
+    const f = this.$('.settings').elements;
+    const num = (el) => (el.value === '' ? undefined : Number(el.value));
+    const config = { tracker: { solve: { detect: {} } } };
+    if (f.camera.value === 'focal' && num(f.focal_px)) {
+      config.focal_px = num(f.focal_px);
+      if (this.principalPoint) config.principal_point = this.principalPoint;
+    } else config.fov_deg = num(f.fov_deg) ?? 45;
+    const q = f.query.value.split(',').map((x) => Number(x.trim()));
+    config.query = q.length === 2 && q.every(Number.isFinite) && f.query.value.trim() ? q : null;
+    const d = config.tracker.solve.detect;
+    if (num(f.color_threshold) !== undefined) d.color_threshold = num(f.color_threshold);
+    if (num(f.min_area) !== undefined) d.min_area = num(f.min_area);
+    if (num(f.max_rms_px) !== undefined) config.tracker.solve.max_rms_px = num(f.max_rms_px);
+    config.tracker.smooth = f.smooth_on.value === '1' ? { w_t: num(f.w_t) ?? 3000, w_r: num(f.w_r) ?? 40 } : null;
+    return config;
+  }
+
+  get settings() {
+    return this._config();
+  }
+
+  /** Applies the settings form: re-smoothing alone when only the weights
+   * changed, a new detection otherwise. */
+  async apply() {
+    if (!this.jobs.length) return;
+    const c = this._config();
+    const same = this.lastConfig && JSON.stringify({ ...c, tracker: { ...c.tracker, smooth: 0 } }) ===
+      JSON.stringify({ ...this.lastConfig, tracker: { ...this.lastConfig.tracker, smooth: 0 } });
+    this.$('.apply-info').textContent = same ? 're-smoothing only' : 're-detecting';
+    if (same) return this._resmooth();
+    return this._solve(this.frames.length !== this.jobs.length);
+  }
+
+  // ---- display ----
+
+  _show(i) {
+    this.current = i;
+    const t = this.tracks[i];
+    const n = t.frames.length;
+    const s = this.$('.scrub');
+    s.max = n - 1;
+    this.frame = Math.min(this.frame, n - 1);
+    s.value = this.frame;
+    this._drawPlots();
+    this._setup3d();
+    this._drawFrame();
+  }
+
+  async _setup3d() {
+    const t = this.tracks[this.current];
+    if (!this.view3dPromise) {
+      this.view3dPromise = (async () => {
+        const web = await import(new URL('pkg/proxypose_web.js', BASE).href);
+        await web.default({ module_or_path: new URL('pkg/proxypose_web_bg.wasm', BASE) });
+        const canvas = this.$('.view3d');
+        const dpr = Math.min(2, window.devicePixelRatio || 1);
+        canvas.width = Math.round(canvas.clientWidth * dpr) || 512;
+        canvas.height = Math.round(canvas.clientHeight * dpr) || 512;
+        const v = await web.TrajectoryView.create(canvas, new URLSearchParams(location.search).has('webgl'));
+        const info = this.info;
+        v.setCube(
+          new Float32Array(info.vertices.flat()),
+          new Uint32Array(info.faces.flatMap((f) => f.vertices)),
+          new Uint8Array(info.faces.flatMap((f) => f.rgb)),
+        );
+        this.$('.backend').textContent = `(${v.backend})`;
+        this._wire3d(canvas, v);
+        return v;
+      })().catch((e) => {
+        this.$('.backend').textContent = `(3D view unavailable: ${e.message})`;
+        return null;
+      });
+    }
+    const v = await this.view3dPromise;
+    this.view3d = v;
+    if (!v) return;
+    v.setTrack(
+      new Float32Array(t.frames.flatMap((f) => f.t)),
+      new Float32Array(t.frames.flatMap((f) => f.R.flat())),
+      new Uint8Array(t.frames.map((f) => (f.suspect ? 1 : 0))),
+      t.cube_edge,
+    );
+    v.setFrame(this.frame);
+    v.render();
+  }
+
+  _wire3d(canvas, v) {
+    let drag = null;
+    canvas.addEventListener('pointerdown', (e) => {
+      drag = [e.clientX, e.clientY];
+      canvas.setPointerCapture(e.pointerId);
+    });
+    canvas.addEventListener('pointermove', (e) => {
+      if (!drag) return;
+      v.orbit((e.clientX - drag[0]) * 0.01, (e.clientY - drag[1]) * 0.01, 1);
+      drag = [e.clientX, e.clientY];
+      v.render();
+    });
+    canvas.addEventListener('pointerup', () => (drag = null));
+    canvas.addEventListener('wheel', (e) => {
+      e.preventDefault();
+      v.orbit(0, 0, Math.exp(e.deltaY * 0.001));
+      v.render();
+    }, { passive: false });
+  }
+
+  seek(i) {
+    const t = this.tracks[this.current];
+    if (!t) return;
+    this.frame = Math.max(0, Math.min(t.frames.length - 1, i));
+    this.$('.scrub').value = this.frame;
+    this._drawFrame();
+    this._drawPlots();
+    if (this.view3d) {
+      this.view3d.setFrame(this.frame);
+      this.view3d.render();
+    }
+  }
+
+  /** Draws frame `i` of the shown proxy with the overlays on `ctx`. */
+  drawOverlay(ctx, i, opts = this._overlayOptions()) {
+    const t = this.tracks[this.current];
+    const f = t.frames[i];
+    const k = t.intrinsics;
+    const bm = this.frames[this.current]?.[i];
+    ctx.canvas.width = k.width;
+    ctx.canvas.height = k.height;
+    ctx.fillStyle = '#000';
+    ctx.fillRect(0, 0, k.width, k.height);
+    if (bm) ctx.drawImage(bm, 0, 0);
+    const lw = Math.max(1, k.width / 400);
+    const faces = this.info.faces;
+    const byName = Object.fromEntries(faces.map((x) => [x.color_name, x]));
+    if (opts.quads) {
+      for (const q of f.corners) {
+        const c = byName[q.color]?.rgb ?? [255, 255, 255];
+        ctx.beginPath();
+        q.corners.forEach(([u, v], j) => (j ? ctx.lineTo(u, v) : ctx.moveTo(u, v)));
+        ctx.closePath();
+        ctx.lineWidth = 3 * lw;
+        ctx.strokeStyle = '#000';
+        ctx.stroke();
+        ctx.lineWidth = 1.5 * lw;
+        ctx.strokeStyle = `rgb(${c})`;
+        ctx.stroke();
+        for (const [u, v] of q.corners) {
+          ctx.fillStyle = '#ff0';
+          ctx.fillRect(u - 1.5 * lw, v - 1.5 * lw, 3 * lw, 3 * lw);
+        }
+      }
+    }
+    const cam = videoCamera(t);
+    const X = this.info.vertices.map((v) => {
+      const p = rotate(f.R, v.map((x) => x * t.cube_edge));
+      return [p[0] + f.t[0], p[1] + f.t[1], p[2] + f.t[2]];
+    });
+    if (opts.cube && X.every((p) => p[2] > 0)) {
+      const px = X.map((p) => project(cam, p));
+      for (const face of faces) {
+        const n = rotate(f.R, face.normal);
+        const c = X[face.vertices[0]];
+        const visible = n[0] * c[0] + n[1] * c[1] + n[2] * c[2] < 0;
+        ctx.beginPath();
+        face.vertices.forEach((vi, j) => (j ? ctx.lineTo(...px[vi]) : ctx.moveTo(...px[vi])));
+        ctx.closePath();
+        ctx.setLineDash(visible ? [] : [4 * lw, 4 * lw]);
+        ctx.lineWidth = (visible ? 1.5 : 1) * lw;
+        ctx.strokeStyle = f.suspect ? 'rgba(255,80,80,.95)' : 'rgba(255,255,255,.9)';
+        ctx.stroke();
+      }
+      ctx.setLineDash([]);
+    }
+    if (opts.axes && f.t[2] > 0) {
+      const o = project(cam, f.t);
+      const cols = ['#ff3b3b', '#3bff5a', '#3b8bff'];
+      for (let a = 0; a < 3; a++) {
+        const d = [0, 0, 0];
+        d[a] = 0.8 * t.cube_edge;
+        const p = rotate(f.R, d);
+        const e = [f.t[0] + p[0], f.t[1] + p[1], f.t[2] + p[2]];
+        if (e[2] <= 0) continue;
+        ctx.beginPath();
+        ctx.moveTo(...o);
+        ctx.lineTo(...project(cam, e));
+        ctx.lineWidth = 2.5 * lw;
+        ctx.strokeStyle = cols[a];
+        ctx.stroke();
+      }
+    }
+    ctx.font = `${Math.round(12 * lw)}px system-ui, sans-serif`;
+    ctx.fillStyle = f.suspect ? '#ff7b7b' : '#ddd';
+    ctx.fillText(`${i + 1}/${t.frames.length} ${f.status}${f.suspect ? ' suspect' : ''}`, 6 * lw, 16 * lw);
+  }
+
+  _overlayOptions() {
+    return {
+      quads: this.$('.show-quads').checked,
+      cube: this.$('.show-cube').checked,
+      axes: this.$('.show-axes').checked,
+    };
+  }
+
+  _drawFrame() {
+    const t = this.tracks[this.current];
+    if (!t) return;
+    const ctx = this.$('canvas.video').getContext('2d');
+    this.drawOverlay(ctx, this.frame);
+    const f = t.frames[this.frame];
+    this.$('.frame-label').textContent = `${this.frame + 1} / ${t.frames.length}`;
+    this.$('.frame-info').textContent =
+      `status ${f.status}, ${f.faces} face(s), RMS ${f.rms_px == null ? '–' : f.rms_px.toFixed(3) + ' px'}, ` +
+      `rot σ ${f.rot_std_deg == null ? '–' : f.rot_std_deg.toFixed(2) + '°'}${f.suspect ? ', SUSPECT' : ''}`;
+  }
+
+  _drawPlots() {
+    const t = this.tracks[this.current];
+    if (!t) return;
+    const R0 = t.frames[0].R;
+    const t0 = t.frames[0].t;
+    const rot = t.frames.map((f) => logSO3(mulT(f.R, R0)).map((x) => (x * 180) / Math.PI));
+    const tr = t.frames.map((f) => f.t.map((x, j) => (x - t0[j]) * 1000));
+    const rms = t.frames.map((f) => [f.rms_px]);
+    const suspect = t.frames.map((f) => f.suspect);
+    const xyz = ['#ff5b5b', '#4fdc6a', '#5b9bff'];
+    plot(this.$('.plot-rot'), rot, xyz, this.frame, suspect);
+    plot(this.$('.plot-trans'), tr, xyz, this.frame, suspect);
+    plot(this.$('.plot-rms'), rms, ['#f0c040'], this.frame, suspect, true);
+  }
+
+  // ---- playback, downloads ----
+
+  play() {
+    const t = this.tracks[this.current];
+    if (!t) return;
+    this.playing = !this.playing;
+    this.$('.play').textContent = this.playing ? 'Pause' : 'Play';
+    const fps = this.fps[this.current] || 24;
+    let last = performance.now();
+    const tick = (now) => {
+      if (!this.playing) return;
+      if (now - last >= 1000 / fps) {
+        last = now;
+        this.seek((this.frame + 1) % t.frames.length);
+      }
+      requestAnimationFrame(tick);
+    };
+    requestAnimationFrame(tick);
+  }
+
+  _download(name, blob) {
+    const a = document.createElement('a');
+    a.href = URL.createObjectURL(blob);
+    a.download = name;
+    this.root.append(a);
+    a.click();
+    a.remove();
+    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+  }
+
+  _baseName() {
+    return (this.jobs[this.current]?.name ?? 'proxy').replace(/\.[^.]*$/, '');
+  }
+
+  /** Records the overlay, frame by frame at the video's rate, as WebM. */
+  async overlayVideo() {
+    const t = this.tracks[this.current];
+    const canvas = document.createElement('canvas');
+    const ctx = canvas.getContext('2d');
+    this.drawOverlay(ctx, 0);
+    const fps = this.fps[this.current] || 24;
+    const stream = canvas.captureStream(0);
+    const [vt] = stream.getVideoTracks();
+    const mime = ['video/webm;codecs=vp9', 'video/webm;codecs=vp8', 'video/webm'].find((m) => MediaRecorder.isTypeSupported(m));
+    const rec = new MediaRecorder(stream, { mimeType: mime, videoBitsPerSecond: 8e6 });
+    const chunks = [];
+    rec.ondataavailable = (e) => e.data.size && chunks.push(e.data);
+    const stopped = new Promise((r) => (rec.onstop = r));
+    rec.start();
+    for (let i = 0; i < t.frames.length; i++) {
+      this.drawOverlay(ctx, i);
+      vt.requestFrame();
+      await new Promise((r) => setTimeout(r, 1000 / fps));
+    }
+    rec.stop();
+    await stopped;
+    return new Blob(chunks, { type: 'video/webm' });
+  }
+
+  async downloadOverlayVideo() {
+    const b = this.$('.dl-webm');
+    b.disabled = true;
+    b.textContent = 'Recording…';
+    try {
+      this._download(`${this._baseName()}-overlay.webm`, await this.overlayVideo());
+    } finally {
+      b.disabled = false;
+      b.textContent = 'Overlay video (WebM)';
+    }
+  }
+
+  /** The paper's metrics of the shown track against a gt.json object. */
+  async metrics(gt, options = {}) {
+    await this._ensureClient();
+    const r = await this.client.request({ type: 'metrics', track: this.tracks[this.current], gt, options });
+    return r.value;
+  }
+
+  async _showMetrics(gt) {
+    this.gt = gt;
+    if (!this._track) return;
+    try {
+      const m = await this.metrics(gt, { exclude_dropped: true });
+      const rows = [['ATE', m.ate_mm, 'mm'], ['ARE', m.are_deg, '°'], ['RPE-t', m.rpe_t_mm, 'mm'], ['RPE-r', m.rpe_r_deg, '°'],
+        ['2D-dist', m.dist_2d_px, 'px'], ['ADD', (m.add ?? NaN) * 1000, 'mm']];
+      this.$('.metrics-box').innerHTML = '<h3>Against ground truth</h3><table class="metrics">' +
+        rows.map(([a, b, c]) => `<tr><td>${a}</td><td>${b.toFixed(3)}</td><td>${c}</td></tr>`).join('') + '</table>';
+    } catch (e) {
+      this.$('.metrics-box').textContent = `Ground truth: ${e.message}`;
+    }
+  }
+
+  /** Shows the paper's metrics against a dropped gt.json. */
+  setGroundTruth(gt) {
+    return this._showMetrics(gt);
+  }
+
+  _wire() {
+    this.$('.scrub').addEventListener('input', (e) => this.seek(Number(e.target.value)));
+    this.$('.play').addEventListener('click', () => this.play());
+    for (const c of ['.show-quads', '.show-cube', '.show-axes']) this.$(c).addEventListener('change', () => this._drawFrame());
+    this.$('.apply').addEventListener('click', () => this.apply());
+    this.$('.settings').addEventListener('submit', (e) => {
+      e.preventDefault();
+      this.apply();
+    });
+    this.$('.dl-json').addEventListener('click', () =>
+      this._download(`${this._baseName()}.track.json`, new Blob([JSON.stringify(this.tracks[this.current], null, 1)], { type: 'application/json' })));
+    this.$('.dl-csv').addEventListener('click', () =>
+      this._download(`${this._baseName()}.csv`, new Blob([trackToCsv(this.tracks[this.current], this.fps[this.current] || 24)], { type: 'text/csv' })));
+    this.$('.dl-tum').addEventListener('click', () =>
+      this._download(`${this._baseName()}.tum.txt`, new Blob([trackToTum(this.tracks[this.current], this.fps[this.current] || 24)], { type: 'text/plain' })));
+    this.$('.dl-webm').addEventListener('click', () => this.downloadOverlayVideo());
+    // Clicking frame 1 of the proxy marks the query pixel there.
+    this.$('canvas.video').addEventListener('click', (e) => {
+      if (this.frame !== 0 || !this._track || this.source) return;
+      const c = e.currentTarget;
+      const r = c.getBoundingClientRect();
+      const u = ((e.clientX - r.left) / r.width) * c.width - 0.5;
+      const v = ((e.clientY - r.top) / r.height) * c.height - 0.5;
+      this.$('.settings').elements.query.value = `${u.toFixed(1)},${v.toFixed(1)}`;
+      this.apply();
+    });
+  }
+
+  /** Marks the query on the source video: maps it through the proxy's crop
+   * (DESIGN.md "Input prep") and re-solves with the proxy's camera. */
+  async setSourceQuery(width, height, u, v, sourceFov = 45) {
+    await this._ensureClient();
+    const out = this._track?.intrinsics.width ?? 512;
+    const r = await this.client.request({ type: 'proxyCamera', width, height, u, v, out, config: { fov_deg: sourceFov } });
+    const p = r.value;
+    const f = this.$('.settings').elements;
+    f.camera.value = 'focal';
+    f.focal_px.value = p.intrinsics.fx;
+    this.principalPoint = [p.intrinsics.cx, p.intrinsics.cy];
+    f.query.value = p.query.map((x) => x.toFixed(2)).join(',');
+    return this.jobs.length ? this.apply() : p;
+  }
+
+  /** Decodes the first frame of a video (for marking the query on it). */
+  async firstFrame(file) {
+    await this._ensureClient();
+    return this.client.request({ type: 'firstFrame', blob: file, name: file.name });
+  }
+}
+
+/** A small line plot: `series[n]` is frame n's values, one line each. */
+function plot(canvas, series, colors, cursor, suspect, points = false) {
+  const dpr = Math.min(2, window.devicePixelRatio || 1);
+  const w = Math.round((canvas.clientWidth || 480) * dpr);
+  const h = Math.round((canvas.clientHeight || 150) * dpr);
+  canvas.width = w;
+  canvas.height = h;
+  const ctx = canvas.getContext('2d');
+  ctx.fillStyle = '#101016';
+  ctx.fillRect(0, 0, w, h);
+  const n = series.length;
+  const vals = series.flat().filter((x) => x !== null && Number.isFinite(x));
+  let lo = Math.min(0, ...vals);
+  let hi = Math.max(0, ...vals);
+  if (hi - lo < 1e-9) hi = lo + 1;
+  const pad = 24 * dpr;
+  const X = (i) => pad + ((w - pad - 6 * dpr) * i) / Math.max(1, n - 1);
+  const Y = (v) => h - 14 * dpr - ((h - 22 * dpr) * (v - lo)) / (hi - lo);
+  ctx.fillStyle = 'rgba(255,60,60,.25)';
+  suspect.forEach((s, i) => s && ctx.fillRect(X(i) - 2 * dpr, 0, 4 * dpr, h));
+  ctx.strokeStyle = '#333';
+  ctx.beginPath();
+  ctx.moveTo(pad, Y(0));
+  ctx.lineTo(w, Y(0));
+  ctx.stroke();
+  ctx.fillStyle = '#889';
+  ctx.font = `${10 * dpr}px system-ui, sans-serif`;
+  ctx.fillText(hi.toPrecision(3), 2, 10 * dpr);
+  ctx.fillText(lo.toPrecision(3), 2, h - 16 * dpr);
+  ctx.fillText('frame', w - 34 * dpr, h - 2 * dpr);
+  const m = series[0]?.length ?? 0;
+  for (let j = 0; j < m; j++) {
+    ctx.strokeStyle = colors[j];
+    ctx.fillStyle = colors[j];
+    ctx.lineWidth = 1.5 * dpr;
+    ctx.beginPath();
+    let pen = false;
+    for (let i = 0; i < n; i++) {
+      const v = series[i][j];
+      if (v === null || !Number.isFinite(v)) {
+        pen = false;
+        continue;
+      }
+      if (pen) ctx.lineTo(X(i), Y(v));
+      else ctx.moveTo(X(i), Y(v));
+      pen = true;
+      if (points) ctx.fillRect(X(i) - 1.5 * dpr, Y(v) - 1.5 * dpr, 3 * dpr, 3 * dpr);
+    }
+    ctx.stroke();
+  }
+  ctx.strokeStyle = '#fff';
+  ctx.lineWidth = dpr;
+  ctx.beginPath();
+  ctx.moveTo(X(cursor), 0);
+  ctx.lineTo(X(cursor), h);
+  ctx.stroke();
+}
+
+if (!customElements.get('proxypose-viewer')) customElements.define('proxypose-viewer', ProxyPoseViewer);

@@ -1,0 +1,205 @@
+// The solver worker: decodes proxy videos (mediabunny demuxes, WebCodecs
+// decodes, every frame in presentation order) and runs the wasm tracker on
+// them, so the page stays responsive while it solves.
+//
+// Messages in:  {type: 'solve', id, jobs: [{blob|url, name}], config, sendFrames}
+//               {type: 'resmooth', id, smooth}
+//               {type: 'bundle', id, smooth}
+//               {type: 'metrics', id, track, gt, options}
+//               {type: 'firstFrame', id, blob|url, name}
+//               {type: 'render', id, width, height, config}
+// Messages out: {type: 'progress'|'frames'|'track'|'done'|'error'|'result', id, ...}
+
+import init, * as solver from './pkg/proxypose_solver.js';
+import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediabunny.mjs';
+
+const ready = init({ module_or_path: new URL('./pkg/proxypose_solver_bg.wasm', import.meta.url) });
+
+// Finished trackers of the last solve, one per proxy, kept for re-smoothing.
+let trackers = [];
+// The last solve's tracks (after bundling when there were several proxies).
+let lastTracks = [];
+
+const post = (msg, transfer = []) => self.postMessage(msg, transfer);
+
+/** A user-facing reason why a file cannot be read. */
+class ReadError extends Error {}
+
+async function openVideo(job) {
+  let blob = job.blob;
+  if (!blob) {
+    let res;
+    try {
+      res = await fetch(job.url);
+    } catch (e) {
+      throw new ReadError(`${job.name}: cannot download it (${e.message})`);
+    }
+    if (!res.ok) throw new ReadError(`${job.name}: cannot download it (HTTP ${res.status})`);
+    blob = await res.blob();
+  }
+  const input = new Input({ formats: ALL_FORMATS, source: new BlobSource(blob) });
+  let track;
+  try {
+    track = await input.getPrimaryVideoTrack();
+  } catch (e) {
+    throw new ReadError(`${job.name}: not a video this page can read (MP4 or WebM expected): ${e.message}`);
+  }
+  if (!track) throw new ReadError(`${job.name}: the file has no video track`);
+  if (!(await track.canDecode())) {
+    throw new ReadError(`${job.name}: this browser cannot decode its ${track.codec ?? 'unknown'} video`);
+  }
+  return { input, track };
+}
+
+/** Yields every decoded frame of a video as RGBA bytes, in order. */
+async function* frames(job) {
+  const { track } = await openVideo(job);
+  const sink = new VideoSampleSink(track);
+  let canvas = null;
+  let ctx = null;
+  for await (const sample of sink.samples()) {
+    try {
+      const w = sample.displayWidth;
+      const h = sample.displayHeight;
+      if (!canvas || canvas.width !== w || canvas.height !== h) {
+        canvas = new OffscreenCanvas(w, h);
+        ctx = canvas.getContext('2d', { willReadFrequently: true, alpha: false });
+      }
+      sample.draw(ctx, 0, 0, w, h);
+      const image = ctx.getImageData(0, 0, w, h);
+      yield { image, timestamp: sample.timestamp, canvas };
+    } finally {
+      sample.close();
+    }
+  }
+}
+
+async function frameCount(job) {
+  try {
+    const { track } = await openVideo(job);
+    const stats = await track.computePacketStats();
+    return { count: stats.packetCount, fps: stats.averagePacketRate || 24 };
+  } catch (e) {
+    if (e instanceof ReadError) throw e;
+    return { count: 0, fps: 24 };
+  }
+}
+
+async function solve(msg) {
+  await ready;
+  const { id, jobs, config, sendFrames } = msg;
+  for (const t of trackers) t.free();
+  trackers = [];
+  const tracks = [];
+  const timing = [];
+  for (let j = 0; j < jobs.length; j++) {
+    const job = jobs[j];
+    const t0 = performance.now();
+    const { count, fps } = await frameCount(job);
+    let tracker = null;
+    let solveMs = 0;
+    let n = 0;
+    const bitmaps = [];
+    for await (const { image, canvas } of frames(job)) {
+      if (!tracker) {
+        try {
+          tracker = new solver.Tracker(image.width, image.height, config);
+        } catch (e) {
+          throw new ReadError(`${job.name}: ${e.message}`);
+        }
+      }
+      const s0 = performance.now();
+      let report;
+      try {
+        report = tracker.push(image.data, image.width, image.height);
+      } catch (e) {
+        throw new ReadError(`${job.name}, frame ${n + 1}: ${e.message}`);
+      }
+      solveMs += performance.now() - s0;
+      if (sendFrames) bitmaps.push(canvas.transferToImageBitmap());
+      n++;
+      post({ type: 'progress', id, job: j, jobs: jobs.length, frame: n, total: count, report });
+    }
+    if (!tracker) throw new ReadError(`${job.name}: no frame could be decoded`);
+    const s0 = performance.now();
+    let track;
+    try {
+      track = tracker.finish();
+    } catch (e) {
+      tracker.free();
+      throw new ReadError(`${job.name}: ${e.message}`);
+    }
+    solveMs += performance.now() - s0;
+    trackers.push(tracker);
+    tracks.push(track);
+    timing.push({ frames: n, total_ms: performance.now() - t0, solve_ms: solveMs, per_frame_ms: solveMs / n });
+    if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps }, bitmaps);
+  }
+  lastTracks = tracks;
+  let bundle = null;
+  if (tracks.length > 1) {
+    bundle = solver.bundle(tracks, config?.tracker?.smooth ?? {});
+    lastTracks = bundle.tracks;
+  }
+  post({ type: 'done', id, tracks: lastTracks, raw: tracks, bundle, timing });
+}
+
+function resmooth(msg) {
+  const tracks = trackers.map((t) => t.resmooth(msg.smooth));
+  lastTracks = tracks;
+  let bundle = null;
+  if (tracks.length > 1) {
+    bundle = solver.bundle(tracks, msg.smooth ?? {});
+    lastTracks = bundle.tracks;
+  }
+  post({ type: 'done', id: msg.id, tracks: lastTracks, raw: tracks, bundle, timing: null });
+}
+
+async function firstFrame(msg) {
+  for await (const { canvas, image } of frames(msg)) {
+    const bitmap = canvas.transferToImageBitmap();
+    post({ type: 'result', id: msg.id, width: image.width, height: image.height, bitmap }, [bitmap]);
+    return;
+  }
+  throw new ReadError(`${msg.name}: no frame could be decoded`);
+}
+
+self.onmessage = async (e) => {
+  const msg = e.data;
+  try {
+    await ready;
+    switch (msg.type) {
+      case 'solve':
+        await solve(msg);
+        break;
+      case 'resmooth':
+        resmooth(msg);
+        break;
+      case 'metrics':
+        post({ type: 'result', id: msg.id, value: solver.metrics(msg.track, msg.gt, msg.options ?? {}) });
+        break;
+      case 'firstFrame':
+        await firstFrame(msg);
+        break;
+      case 'render': {
+        const rgba = solver.renderCanonical(msg.width, msg.height, msg.config);
+        post({ type: 'result', id: msg.id, value: rgba }, [rgba.buffer]);
+        break;
+      }
+      case 'info':
+        post({
+          type: 'result',
+          id: msg.id,
+          value: { version: solver.version(), defaults: solver.defaultConfig(), faces: solver.faces(), vertices: solver.unitVertices() },
+        });
+        break;
+      case 'proxyCamera':
+        post({ type: 'result', id: msg.id, value: solver.proxyCamera(msg.width, msg.height, msg.u, msg.v, msg.out, msg.config) });
+        break;
+      default:
+        throw new Error(`unknown message ${msg.type}`);
+    }
+  } catch (err) {
+    post({ type: 'error', id: msg.id, message: err instanceof ReadError ? err.message : `${err.message ?? err}` });
+  }
+};

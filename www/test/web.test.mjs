@@ -1,0 +1,336 @@
+// Browser tests of the site: the solver's wasm bindings, agreement with the
+// native tracker on identical frames, the sample cases end to end, upload,
+// settings, downloads, embedding and offline use. Benchmarks are printed as
+// '# bench:' lines.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import path from 'node:path';
+import { execFileSync } from 'node:child_process';
+import {
+  start, newPage, waitTrack, cases, synthFrames, nativeTrack, compareTracks, decodeRgba, hasFfmpeg, OUT, WORK,
+} from './helpers.mjs';
+
+let env;
+before(async () => {
+  env = await start();
+});
+after(async () => {
+  await env?.browser.close();
+  await env?.server.close();
+});
+
+const CASES = cases();
+const bench = (what, value) => console.log(`# bench: ${what}: ${value}`);
+
+/** Runs `fn(solver, args)` in a page with the solver's wasm package loaded. */
+async function withSolver(fn, args) {
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html?no-sw`, { waitUntil: "domcontentloaded" });
+    return await page.evaluate(async ([src, a]) => {
+      const solver = await import('/pkg/proxypose_solver.js');
+      await solver.default();
+      // eslint-disable-next-line no-new-func
+      return new Function('solver', 'args', `return (${src})(solver, args);`)(solver, a);
+    }, [fn.toString(), args]);
+  } finally {
+    await context.close();
+  }
+}
+
+/** In-page helper source: tracks raw RGBA frames fetched from `url`. */
+const trackRaw = async (solver, { url, width, height, config, resmooth }) => {
+  const buf = new Uint8Array(await (await fetch(url)).arrayBuffer());
+  const size = width * height * 4;
+  const tracker = new solver.Tracker(width, height, config);
+  const perFrame = [];
+  for (let o = 0; o + size <= buf.length; o += size) {
+    const frame = buf.subarray(o, o + size);
+    const t0 = performance.now();
+    tracker.push(frame, width, height);
+    perFrame.push(performance.now() - t0);
+  }
+  const track = tracker.finish();
+  const out = { track, perFrame };
+  if (resmooth) out.resmoothed = resmooth.map((s) => tracker.resmooth(s));
+  tracker.free();
+  return out;
+};
+
+const median = (v) => [...v].sort((a, b) => a - b)[Math.floor(v.length / 2)];
+
+test('bindings: defaults, errors, canonical render', async () => {
+  const r = await withSolver(async (solver) => {
+    const d = solver.defaultConfig();
+    const errors = [];
+    try {
+      new solver.Tracker(512, 512, { query: [9999, 1] });
+    } catch (e) {
+      errors.push(e.message);
+    }
+    try {
+      new solver.Tracker(512, 512, { tracker: { solve: { detect: { color_threshold: 'x' } } } });
+    } catch (e) {
+      errors.push(e.message);
+    }
+    const t = new solver.Tracker(512, 512, { query: [300, 200] });
+    try {
+      t.push(new Uint8Array(10), 512, 512);
+    } catch (e) {
+      errors.push(e.message);
+    }
+    // The canonical frame of DESIGN.md's test vector, tracked from its query.
+    const rgba = solver.renderCanonical(512, 512, { query: [300, 200] });
+    t.push(rgba, 512, 512);
+    const track = t.finish();
+    return { d, errors, f0: track.frames[0], faces: track.frames[0].faces, len: rgba.length, version: solver.version() };
+  });
+  assert.equal(r.d.fov_deg, 45);
+  assert.equal(r.d.tracker.solve.detect.color_threshold, 70);
+  assert.match(r.errors[0], /outside/);
+  assert.match(r.errors[1], /tracker settings/);
+  assert.match(r.errors[2], /needs 1048576 bytes/);
+  assert.equal(r.len, 512 * 512 * 4);
+  const t1 = [0.071192956, -0.0906092168, 1];
+  r.f0.t.forEach((x, i) => assert.ok(Math.abs(x - t1[i]) < 1e-9, `t1[${i}] = ${x}`));
+  assert.ok(Math.abs(r.f0.R[0][0] - -0.7435450818) < 1e-9);
+  assert.equal(r.faces, 3);
+});
+
+test('native and wasm give the same track on identical frames (synthetic, degraded)', async () => {
+  const { file, meta } = synthFrames();
+  const config = { fov_deg: meta.fov_deg, query: meta.query };
+  const native = nativeTrack(file, meta.width, meta.height, config);
+  const wasm = await withSolver(trackRaw, { url: '/work/synth/frames.rgba', width: meta.width, height: meta.height, config });
+  const c = compareTracks(native.track, wasm.track);
+  console.log(`# synthetic: max |Δ| native vs wasm = ${c.maxDiff.toExponential(2)}`);
+  assert.ok(c.maxDiff < 1e-6, `poses differ by ${c.maxDiff}`);
+  assert.deepEqual(c.mismatches, []);
+  assert.equal(wasm.track.format, 'proxypose.track/1');
+  assert.deepEqual(Object.keys(wasm.track).sort(), Object.keys(native.track).sort());
+  const ratio = median(wasm.perFrame) / median(native.per_frame_ms);
+  bench('synthetic 49x512x512, per-frame solve (median) wasm / native',
+    `${median(wasm.perFrame).toFixed(2)} ms / ${median(native.per_frame_ms).toFixed(2)} ms = ${ratio.toFixed(2)}`);
+});
+
+test('native and wasm agree on ffmpeg-decoded sample frames; per-frame time', { skip: !CASES.length || !hasFfmpeg() }, async () => {
+  const ratios = [];
+  for (const c of CASES) {
+    const raw = decodeRgba(c.video, c.name);
+    const k = c.gt.intrinsics;
+    const config = { fov_deg: 45, query: c.gt.query };
+    const native = nativeTrack(raw, k.width, k.height, config);
+    const wasm = await withSolver(trackRaw, { url: `/work/${path.basename(raw)}`, width: k.width, height: k.height, config });
+    const d = compareTracks(native.track, wasm.track);
+    const ratio = median(wasm.perFrame) / median(native.per_frame_ms);
+    ratios.push(ratio);
+    bench(`${c.name} per-frame solve (median) wasm / native`,
+      `${median(wasm.perFrame).toFixed(2)} ms / ${median(native.per_frame_ms).toFixed(2)} ms = ${ratio.toFixed(2)}; max |Δ| ${d.maxDiff.toExponential(2)}`);
+    assert.ok(d.maxDiff < 1e-6, `${c.name}: poses differ by ${d.maxDiff}`);
+    assert.deepEqual(d.mismatches, [], `${c.name}: frames differ`);
+  }
+  bench('per-frame wasm / native ratio, median over cases (target <= 2)', median(ratios).toFixed(2));
+});
+
+test('re-smoothing equals solving afresh with the new weights', async () => {
+  const { meta } = synthFrames();
+  const base = { fov_deg: 45, query: meta.query };
+  const a = { w_t: 3000, w_r: 40 };
+  const b = { w_t: 500, w_r: 400 };
+  const args = { url: '/work/synth/frames.rgba', width: 512, height: 512 };
+  const [first, withB, without] = await Promise.all([
+    withSolver(trackRaw, { ...args, config: { ...base, tracker: { smooth: a } }, resmooth: [b, null] }),
+    withSolver(trackRaw, { ...args, config: { ...base, tracker: { smooth: b } } }),
+    withSolver(trackRaw, { ...args, config: { ...base, tracker: { smooth: null } } }),
+  ]);
+  for (const [got, want, what] of [[first.resmoothed[0], withB.track, 'weights B'], [first.resmoothed[1], without.track, 'no smoothing']]) {
+    const d = compareTracks(got, want);
+    assert.ok(d.maxDiff < 1e-9, `${what}: ${d.maxDiff}`);
+    assert.deepEqual(d.mismatches, [], what);
+    assert.equal(got.smoothed, want.smoothed);
+    got.frames.forEach((f, i) => assert.ok(Math.abs((f.rot_std_deg ?? 0) - (want.frames[i].rot_std_deg ?? 0)) < 1e-9, `${what} σ ${i}`));
+  }
+  assert.ok(compareTracks(first.track, withB.track).maxDiff > 1e-6, 'the weights should matter');
+});
+
+test('bundle adjustment of two tracks of one video', async () => {
+  const r = await withSolver(async (solver, { trackRaw: src }) => {
+    const run = new Function(`return (${src})`)();
+    const one = await run(solver, { url: '/work/synth/frames.rgba', width: 512, height: 512, config: { query: [300, 220] } });
+    return solver.bundle([one.track, one.track], { w_t: 3000, w_r: 40 });
+  }, { trackRaw: trackRaw.toString() });
+  assert.equal(r.tracks.length, 2);
+  assert.ok(Math.abs(r.scales[1] - 1) < 1e-3, `scale ${r.scales[1]}`);
+  assert.equal(r.tracks[0].format, 'proxypose.track/1');
+});
+
+for (const c of CASES) {
+  test(`sample case ${c.name}: index.html?src=… solves within the accuracy targets`, async () => {
+    const { context, page } = await newPage(env.browser);
+    try {
+      const q = c.gt.query.map((x) => x.toFixed(3)).join(',');
+      await page.goto(`${env.url}/index.html?src=/cases/${c.name}/video.mp4&query=${q}&fov-deg=45&no-sw`);
+      const { track, timing } = await waitTrack(page);
+      assert.equal(track.frames.length, c.gt.frames.length);
+      const m = await page.evaluate((gt) => document.querySelector('proxypose-viewer').metrics(gt, { exclude_dropped: true }), c.gt);
+      console.log(`# ${c.name}: ARE ${m.are_deg.toFixed(3)} deg, 2D ${m.dist_2d_px.toFixed(3)} px, ATE ${m.ate_mm.toFixed(2)} mm ` +
+        `(dropped frames excluded: ${c.gt.dropped_frames?.length ?? 0}); file to track ${timing.wall_ms.toFixed(0)} ms`);
+      assert.ok(m.are_deg < 1.5, `ARE ${m.are_deg}`);
+      assert.ok(m.dist_2d_px < 1.5, `2D-dist ${m.dist_2d_px}`);
+      assert.deepEqual(page.errors, []);
+    } finally {
+      await context.close();
+    }
+  });
+}
+
+test('upload through the drop zone, ground truth, settings, downloads, screenshot', { skip: !CASES.length && 'no sample cases' }, async () => {
+  const c = CASES.find((x) => x.name.startsWith('clean')) ?? CASES[0];
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html?no-sw`);
+    await page.waitForFunction(() => customElements.get('proxypose-viewer'));
+    // Warm up once (wasm compile, worker start), then time file → track.
+    const gtFile = path.join(WORK, `${c.name}-gt.json`);
+    fs.writeFileSync(gtFile, JSON.stringify(c.gt));
+    const times = [];
+    for (let i = 0; i < 3; i++) {
+      const t0 = await page.evaluate(() => {
+        const v = document.querySelector('proxypose-viewer');
+        window.__track = new Promise((r) => v.addEventListener('track', () => r(performance.now()), { once: true }));
+        return performance.now();
+      });
+      await page.setInputFiles('#proxy-input', i === 0 ? [c.video, gtFile] : [c.video]);
+      const t1 = await page.evaluate(() => window.__track);
+      times.push(t1 - t0);
+    }
+    bench(`file to track, ${c.name} (49 frames 512x512 MP4), first / warm (target <= 1000 ms)`,
+      `${times[0].toFixed(0)} ms / ${median(times.slice(1)).toFixed(0)} ms`);
+    assert.ok(median(times.slice(1)) < 3000, 'far too slow');
+    const v = page.locator('proxypose-viewer');
+    await page.waitForFunction(() => document.querySelector('proxypose-viewer').shadowRoot.querySelector('.metrics-box table'));
+    await page.waitForFunction(() => /\((webgl2|webgpu)\)/.test(document.querySelector('proxypose-viewer').shadowRoot.querySelector('.backend').textContent));
+    const backend = await v.locator('.backend').textContent();
+    console.log(`# 3D view backend: ${backend}`);
+
+    // Scrub to a middle frame for the screenshot.
+    await v.locator('.scrub').fill('20');
+    await page.waitForTimeout(300);
+    fs.mkdirSync(OUT, { recursive: true });
+    await page.screenshot({ path: path.join(OUT, 'solved-page.png'), fullPage: true });
+
+    // Weights only: re-smoothing, no new detection.
+    const before = await page.evaluate(() => document.querySelector('proxypose-viewer').track);
+    await v.locator('input[name=w_t]').fill('100');
+    let done = page.evaluate(() => new Promise((r) => document.querySelector('proxypose-viewer').addEventListener('track', (e) => r(e.detail), { once: true })));
+    await v.locator('.apply').click();
+    const resmoothed = await done;
+    assert.equal(await v.locator('.apply-info').textContent(), 're-smoothing only');
+    assert.ok(compareTracks(before, resmoothed).maxDiff > 1e-7, 'new weights changed nothing');
+    // A threshold: new detection.
+    await v.locator('input[name=color_threshold]').fill('60');
+    done = page.evaluate(() => new Promise((r) => document.querySelector('proxypose-viewer').addEventListener('track', (e) => r(e.detail), { once: true })));
+    await v.locator('.apply').click();
+    await done;
+    assert.equal(await v.locator('.apply-info').textContent(), 're-detecting');
+
+    for (const [button, check] of [
+      ['.dl-json', (b) => assert.equal(JSON.parse(b).format, 'proxypose.track/1')],
+      ['.dl-csv', (b) => assert.equal(b.trim().split('\n').length, 50)],
+      ['.dl-tum', (b) => assert.match(b.split('\n')[1], /^0\.000000 (-?[\d.e-]+ ){6}-?[\d.e-]+$/)],
+      ['.dl-webm', (b) => assert.equal(b.subarray(0, 4).toString('hex'), '1a45dfa3')],
+    ]) {
+      const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 30000 }), v.locator(button).click()]);
+      const file = path.join(WORK, dl.suggestedFilename());
+      await dl.saveAs(file);
+      const bytes = fs.readFileSync(file);
+      check(button === '.dl-webm' ? bytes : bytes.toString('utf8'));
+    }
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
+test('clear messages for files the page cannot read', async () => {
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html?no-sw`);
+    const bogus = path.join(WORK, 'not-a-video.mp4');
+    fs.writeFileSync(bogus, 'this is text, not a video');
+    await page.setInputFiles('#proxy-input', bogus);
+    await page.waitForFunction(() => document.getElementById('message').classList.contains('error'));
+    const msg = await page.locator('#message').textContent();
+    assert.match(msg, /not-a-video\.mp4: not a video this page can read/);
+    const txt = path.join(WORK, 'notes.txt');
+    fs.writeFileSync(txt, 'x');
+    await page.setInputFiles('#proxy-input', txt);
+    await page.waitForFunction(() => /notes\.txt/.test(document.getElementById('message').textContent));
+    // A missing URL.
+    await page.goto(`${env.url}/index.html?src=/nothing-here.mp4&no-sw`);
+    await assert.rejects(waitTrack(page), /HTTP 404/);
+  } finally {
+    await context.close();
+  }
+});
+
+test('WebM/VP9 proxy video decodes and solves', { skip: (!CASES.length || !hasFfmpeg()) && 'needs sample cases and ffmpeg' }, async () => {
+  const c = CASES.find((x) => x.name.startsWith('clean')) ?? CASES[0];
+  const webm = path.join(WORK, `${c.name}.webm`);
+  if (!fs.existsSync(webm)) {
+    execFileSync('ffmpeg', ['-v', 'error', '-y', '-i', c.video, '-c:v', 'libvpx-vp9', '-b:v', '0', '-crf', '20', '-deadline', 'realtime', '-cpu-used', '8', '-pix_fmt', 'yuv420p', webm]);
+  }
+  const { context, page } = await newPage(env.browser);
+  try {
+    const q = c.gt.query.join(',');
+    await page.goto(`${env.url}/index.html?src=/work/${path.basename(webm)}&query=${q}&no-sw`);
+    const { track } = await waitTrack(page);
+    assert.equal(track.frames.length, 49);
+    const m = await page.evaluate((gt) => document.querySelector('proxypose-viewer').metrics(gt, { exclude_dropped: true }), c.gt);
+    console.log(`# ${c.name} as VP9 WebM: ARE ${m.are_deg.toFixed(3)} deg, 2D ${m.dist_2d_px.toFixed(3)} px`);
+    assert.ok(m.are_deg < 1.5);
+  } finally {
+    await context.close();
+  }
+});
+
+test('embedding example: <proxypose-viewer src> solves, exposes .track and fires "track"', async () => {
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/embed.html`);
+    const { track } = await waitTrack(page, '#demo');
+    assert.equal(track.format, 'proxypose.track/1');
+    await page.waitForFunction(() => /frames tracked/.test(document.getElementById('out').textContent));
+    await page.screenshot({ path: path.join(OUT, 'embed-page.png'), fullPage: true });
+  } finally {
+    await context.close();
+  }
+});
+
+test('works offline once visited (service worker)', async () => {
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html`);
+    await page.evaluate(async () => {
+      await navigator.serviceWorker.ready;
+      if (!navigator.serviceWorker.controller) {
+        await new Promise((r) => navigator.serviceWorker.addEventListener('controllerchange', r, { once: true }));
+      }
+    });
+    await context.setOffline(true);
+    await page.reload();
+    await page.waitForFunction(() => customElements.get('proxypose-viewer'));
+    // The solver and renderer still load: render the canonical frame offline.
+    const ok = await page.evaluate(async () => {
+      const s = await import('/pkg/proxypose_solver.js');
+      await s.default();
+      const w = await import('/pkg/proxypose_web.js');
+      await w.default();
+      return s.renderCanonical(64, 64, {}).length === 64 * 64 * 4;
+    });
+    assert.ok(ok);
+  } finally {
+    await context.close();
+  }
+});
