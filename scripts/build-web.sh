@@ -15,13 +15,14 @@ command -v wasm-bindgen >/dev/null || { echo "build-web: wasm-bindgen not found 
 
 # Profiles for the browser, set here so the workspace's native profiles stay
 # as they are: the solver optimised for speed, the renderer (mostly wgpu)
-# for size; both with LTO and no unwinding machinery.
+# for size; both with LTO, no unwinding machinery and no symbol names.
 wasm_profiles=(
   --config 'profile.wasm-fast.inherits="release"' --config 'profile.wasm-fast.lto=true'
   --config 'profile.wasm-fast.codegen-units=1' --config 'profile.wasm-fast.panic="abort"'
   --config 'profile.wasm-small.inherits="release"' --config 'profile.wasm-small.lto=true'
   --config 'profile.wasm-small.codegen-units=1' --config 'profile.wasm-small.panic="abort"'
-  --config 'profile.wasm-small.opt-level="s"'
+  --config 'profile.wasm-small.opt-level="z"'
+  --config 'profile.wasm-fast.strip=true' --config 'profile.wasm-small.strip=true'
 )
 build() { # crate profile
   cargo build "${wasm_profiles[@]}" --profile "$2" --target wasm32-unknown-unknown -p "$1"
@@ -36,21 +37,21 @@ wasm-bindgen --target web --no-typescript --out-dir "$pkg" \
 wasm-bindgen --target web --no-typescript --out-dir "$pkg" \
   "$target_dir/wasm32-unknown-unknown/wasm-small/proxypose_web.wasm"
 
-if [ -z "${NO_WASM_OPT:-}" ] && command -v wasm-opt >/dev/null; then
-  # Optional: Debian's binaryen may be older than the features rustc emits;
-  # then the unoptimised file is kept.
+# wasm-opt (binaryen) is optional. Versions before 117 mistype the externref
+# table that wasm-bindgen's glue fills at start-up (both modules then fail to
+# instantiate), so older ones, like Debian 12's 108, are skipped.
+opt_version=$(wasm-opt --version 2>/dev/null | grep -o '[0-9]\+' | head -1 || true)
+if [ -z "${NO_WASM_OPT:-}" ] && [ -n "$opt_version" ] && [ "$opt_version" -ge 117 ]; then
   opt() { # file level
-    # The features rustc enables by default; not --all-features, under which
-    # binaryen 108 retypes the externref table wasm-bindgen relies on.
     if wasm-opt "$2" --enable-bulk-memory --enable-sign-ext --enable-mutable-globals \
         --enable-nontrapping-float-to-int --enable-reference-types --enable-multivalue \
-        "$1" -o "$1.opt" 2>/dev/null; then mv "$1.opt" "$1"; else
+        "$1" -o "$1.opt"; then mv "$1.opt" "$1"; else
       rm -f "$1.opt"; echo "build-web: wasm-opt could not process $(basename "$1"); kept as is" >&2; fi
   }
-  # Only the renderer: binaryen 108 breaks the solver's module (its
-  # externref table no longer accepts wasm-bindgen's entries at start-up),
-  # and the solver is already small.
+  opt "$pkg/proxypose_solver_bg.wasm" -O3
   opt "$pkg/proxypose_web_bg.wasm" -Oz
+elif [ -n "$opt_version" ]; then
+  echo "build-web: wasm-opt $opt_version is too old (needs 117+), skipped" >&2
 fi
 
 rm -rf "$dist"

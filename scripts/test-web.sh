@@ -1,0 +1,39 @@
+#!/usr/bin/env bash
+# Browser tests of the site (CI entry point): installs what is missing
+# (Debian's Chromium, wasm-bindgen-cli at the pinned version, the npm
+# packages), builds www/dist and the native comparison tool, then runs the
+# Playwright tests with node's test runner. Sample cases in
+# ../shared/data/cases are used when present and skipped with a message when
+# not.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+cd "$root"
+WASM_BINDGEN_VERSION=0.2.130
+SUDO=""; [ "$(id -u)" -ne 0 ] && SUDO="sudo"
+
+need_apt=()
+command -v chromium >/dev/null || need_apt+=(chromium)
+command -v ffmpeg >/dev/null || need_apt+=(ffmpeg)
+command -v node >/dev/null || need_apt+=(nodejs npm)
+if [ ${#need_apt[@]} -gt 0 ]; then
+  echo "test-web: installing ${need_apt[*]}" >&2
+  $SUDO apt-get update -qq
+  DEBIAN_FRONTEND=noninteractive $SUDO apt-get install -y -qq --no-install-recommends "${need_apt[@]}" >/dev/null
+fi
+
+rustup target list --installed 2>/dev/null | grep -q wasm32-unknown-unknown || rustup target add wasm32-unknown-unknown
+
+# The CLI must match the wasm-bindgen crate exactly; installing it is the
+# slow step, so an installed one of the right version is kept.
+if [ "$(wasm-bindgen --version 2>/dev/null | awk '{print $2}')" != "$WASM_BINDGEN_VERSION" ]; then
+  echo "test-web: installing wasm-bindgen-cli $WASM_BINDGEN_VERSION" >&2
+  # Not --locked: its lock file names a webpki-roots release the registry
+  # mirror here does not carry.
+  cargo install wasm-bindgen-cli --version "$WASM_BINDGEN_VERSION"
+fi
+
+[ -d www/node_modules/playwright-core ] || npm --prefix www ci --no-audit --no-fund
+
+npm --prefix www run build
+cargo build --release -p proxypose-web --example track_frames
+npm --prefix www test
