@@ -24,10 +24,12 @@ wasm_profiles=(
   --config 'profile.wasm-small.opt-level="z"'
   --config 'profile.wasm-fast.strip=true' --config 'profile.wasm-small.strip=true'
 )
-build() { # crate profile
-  cargo build "${wasm_profiles[@]}" --profile "$2" --target wasm32-unknown-unknown -p "$1"
+build() { # crate profile [extra cargo arguments]
+  cargo build "${wasm_profiles[@]}" --profile "$2" --target wasm32-unknown-unknown -p "$1" "${@:3}"
 }
-build proxypose-solver wasm-fast
+# 128-bit SIMD (every current browser has it) lets LLVM vectorise the
+# detector's pixel loops.
+build proxypose-solver wasm-fast --config 'target.wasm32-unknown-unknown.rustflags=["-C","target-feature=+simd128"]'
 build proxypose-web wasm-small
 
 rm -rf "$pkg"

@@ -123,14 +123,18 @@ test('native and wasm agree on ffmpeg-decoded sample frames; per-frame time', { 
     const native = nativeTrack(raw, k.width, k.height, config);
     const wasm = await withSolver(trackRaw, { url: `/work/${path.basename(raw)}`, width: k.width, height: k.height, config });
     const d = compareTracks(native.track, wasm.track);
-    const ratio = median(wasm.perFrame) / median(native.per_frame_ms);
+    const sum = (v) => v.reduce((a, b) => a + b, 0);
+    // Browsers coarsen performance.now() to 0.1 ms, so the sums are the
+    // steadier comparison; the medians show the typical frame.
+    const ratio = sum(wasm.perFrame) / sum(native.per_frame_ms);
     ratios.push(ratio);
-    bench(`${c.name} per-frame solve (median) wasm / native`,
-      `${median(wasm.perFrame).toFixed(2)} ms / ${median(native.per_frame_ms).toFixed(2)} ms = ${ratio.toFixed(2)}; max |Δ| ${d.maxDiff.toExponential(2)}`);
+    bench(`${c.name} solve time wasm / native, all frames (median frame)`,
+      `${sum(wasm.perFrame).toFixed(1)} ms / ${sum(native.per_frame_ms).toFixed(1)} ms = ${ratio.toFixed(2)} ` +
+      `(${median(wasm.perFrame).toFixed(2)} / ${median(native.per_frame_ms).toFixed(2)} ms); max |Δ| ${d.maxDiff.toExponential(2)}`);
     assert.ok(d.maxDiff < 1e-6, `${c.name}: poses differ by ${d.maxDiff}`);
     assert.deepEqual(d.mismatches, [], `${c.name}: frames differ`);
   }
-  bench('per-frame wasm / native ratio, median over cases (target <= 2)', median(ratios).toFixed(2));
+  bench('solve time wasm / native (all frames, warm-up included), median over cases (target <= 2)', median(ratios).toFixed(2));
 });
 
 test('re-smoothing equals solving afresh with the new weights', async () => {
@@ -152,6 +156,16 @@ test('re-smoothing equals solving afresh with the new weights', async () => {
     got.frames.forEach((f, i) => assert.ok(Math.abs((f.rot_std_deg ?? 0) - (want.frames[i].rot_std_deg ?? 0)) < 1e-9, `${what} σ ${i}`));
   }
   assert.ok(compareTracks(first.track, withB.track).maxDiff > 1e-6, 'the weights should matter');
+});
+
+test('bindings: source-video query mapped through the proxy crop', async () => {
+  const p = await withSolver(async (solver) => solver.proxyCamera(1920, 1080, 1500, 400, 512, { fov_deg: 60 }));
+  // 1080x1080 crop as centred on the query as the frame allows: x0 = 840.
+  assert.equal(p.crop.x0, 840);
+  assert.equal(p.crop.width, 1080);
+  assert.ok(Math.abs(p.query[0] - ((1500 - 840 + 0.5) * 512 / 1080 - 0.5)) < 1e-9);
+  assert.ok(Math.abs(p.intrinsics.fx - (0.5 * 1920 / Math.tan(Math.PI / 6)) * 512 / 1080) < 1e-9);
+  await assert.rejects(withSolver(async (solver) => solver.proxyCamera(100, 100, 200, 5, 512, {})), /outside/);
 });
 
 test('bundle adjustment of two tracks of one video', async () => {
@@ -263,6 +277,27 @@ test('upload through the drop zone, ground truth, settings, downloads, screensho
       check(button === '.dl-webm' ? bytes : bytes.toString('utf8'));
     }
     assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
+test('several proxies dropped at once are bundle-adjusted', { skip: CASES.length < 1 && 'no sample cases' }, async () => {
+  const c = CASES.find((x) => x.name.startsWith('clean')) ?? CASES[0];
+  const copy = path.join(WORK, `${c.name}-second.mp4`);
+  fs.copyFileSync(c.video, copy);
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html?no-sw`);
+    await page.setInputFiles('#proxy-input', [c.video, copy]);
+    await waitTrack(page);
+    const r = await page.evaluate(() => {
+      const v = document.querySelector('proxypose-viewer');
+      return { n: v.tracks.length, scales: v.bundle?.scales, options: v.shadowRoot.querySelectorAll('.proxy-select option').length };
+    });
+    assert.equal(r.n, 2);
+    assert.equal(r.options, 2);
+    assert.ok(Math.abs(r.scales[1] - 1) < 1e-2, `scale ${r.scales[1]}`);
   } finally {
     await context.close();
   }
