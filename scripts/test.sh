@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The project's test command: sets up a fresh Debian machine (apt packages, the
 # wasm32 target, ONNX Runtime from PyPI's wheel for the generator's tests), then
-# runs every test of the workspace. Tests that need ../shared (sample cases)
+# runs every test of the workspace and the browser tests. Tests that need ../shared (sample cases)
 # say so and skip when it is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -12,3 +12,7 @@ if [ -z "${ORT_DYLIB_PATH:-}" ]; then
 fi
 echo "test: ONNX Runtime at $ORT_DYLIB_PATH" >&2
 cargo test --workspace --release "$@"
+# The browser viewer: wasm build, headless Chromium, Playwright (SKIP_WEB=1 skips).
+if [ -z "${SKIP_WEB:-}" ]; then
+  scripts/test-web.sh
+fi

@@ -80,6 +80,10 @@ pub struct TrackedFrame {
     pub rot_std_deg: f64,
     /// 1-σ translation uncertainty, scene units.
     pub trans_std: f64,
+    /// 1-σ rotation uncertainty of this frame's faces alone, degrees.
+    pub frame_rot_std_deg: f64,
+    /// 1-σ translation uncertainty of this frame's faces alone, scene units.
+    pub frame_trans_std: f64,
     /// Whether the frame was re-matched against all face assignments.
     pub rematched: bool,
     /// Whether the pose should not be trusted.
@@ -308,6 +312,8 @@ impl Tracker {
             rms_px: rms,
             rot_std_deg: 0.0,
             trans_std: 0.0,
+            frame_rot_std_deg: 0.0,
+            frame_trans_std: 0.0,
             rematched: false,
             suspect: false,
         })
@@ -364,6 +370,8 @@ impl Tracker {
             rms_px: r.rms_px,
             rot_std_deg: r.rot_std_deg,
             trans_std: r.trans_std,
+            frame_rot_std_deg: r.rot_std_deg,
+            frame_trans_std: r.trans_std,
             rematched,
             suspect: false,
         }
@@ -422,54 +430,62 @@ impl Tracker {
 
     /// Smooths the sequence (when enabled), flags suspect frames and returns the
     /// track.
-    pub fn finish(mut self) -> Result<TrackResult, SolveError> {
+    pub fn finish(self) -> Result<TrackResult, SolveError> {
         if self.frames.is_empty() {
             return Err(SolveError::InvalidInput("no frames were tracked".into()));
         }
-        let k = self.solver.intrinsics;
-        let mut smoothed = false;
-        if let Some(opts) = self.options.smooth {
-            if self.frames.len() > 1 {
-                let corr: Vec<Vec<Correspondence>> = self
-                    .frames
-                    .iter()
-                    .map(|f| correspondences(&f.faces, &self.cube))
-                    .collect();
-                let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
-                let s = smooth_track(&corr, &init, &k, &opts)?;
-                for (f, (p, (rs, ts))) in self.frames.iter_mut().zip(
-                    s.poses
-                        .iter()
-                        .zip(s.rot_std_deg.iter().zip(s.trans_std.iter())),
-                ) {
-                    f.pose = *p;
-                    if f.index > 0 {
-                        f.rot_std_deg = *rs;
-                        f.trans_std = *ts;
-                    }
-                }
-                smoothed = true;
-            }
-        }
-        self.flag_suspects(&k);
-        let q = self.query.map(|q| [q.x, q.y]);
-        Ok(TrackResult {
+        let mut r = TrackResult {
             intrinsics: self.intrinsics,
             cube_edge: self.cube.edge,
-            query: q,
+            query: self.query.map(|q| [q.x, q.y]),
             init: self.init,
             registration_px: self.registration,
             silhouette_shift_px: self.silhouette_shift,
             frames: self.frames,
-            smoothed,
-        })
+            smoothed: false,
+        };
+        r.resmooth(&self.options)?;
+        Ok(r)
+    }
+}
+
+impl TrackResult {
+    /// Re-runs temporal smoothing (`options.smooth`; `None` restores the
+    /// per-frame poses) from the per-frame poses and correspondences, and
+    /// re-flags suspect frames: new weights cost one smoothing, no detection.
+    pub fn resmooth(&mut self, options: &TrackerOptions) -> Result<(), SolveError> {
+        let k = self.video_intrinsics();
+        for f in &mut self.frames {
+            f.pose = f.frame_pose;
+            f.rot_std_deg = f.frame_rot_std_deg;
+            f.trans_std = f.frame_trans_std;
+        }
+        self.smoothed = false;
+        if let Some(opts) = options.smooth {
+            if self.frames.len() > 1 {
+                let corr = self.correspondences();
+                let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
+                let s = smooth_track(&corr, &init, &k, &opts)?;
+                for (i, f) in self.frames.iter_mut().enumerate() {
+                    f.pose = s.poses[i];
+                    if f.index > 0 {
+                        f.rot_std_deg = s.rot_std_deg[i];
+                        f.trans_std = s.trans_std[i];
+                    }
+                }
+                self.smoothed = true;
+            }
+        }
+        self.flag_suspects(&k, options);
+        Ok(())
     }
 
     /// Flags frames whose final pose should not be trusted: poorly determined
     /// (large rotation uncertainty), inconsistent (the pose does not explain
     /// the frame's own faces, or a multi-face measurement disagrees with the
     /// sequence), or bridged over a gap of several undetected frames.
-    fn flag_suspects(&mut self, k: &Intrinsics) {
+    fn flag_suspects(&mut self, k: &Intrinsics, o: &TrackerOptions) {
+        let cube = Cube::new(self.cube_edge);
         let mut rms: Vec<f64> = self
             .frames
             .iter()
@@ -478,7 +494,6 @@ impl Tracker {
             .collect();
         rms.sort_by(|a, b| a.total_cmp(b));
         let typical = rms.get(rms.len() / 2).copied().unwrap_or(1.0).max(0.3);
-        let o = self.options;
         let n = self.frames.len();
         let predicted: Vec<bool> = self
             .frames
@@ -486,11 +501,11 @@ impl Tracker {
             .map(|f| f.status != FrameStatus::Detected)
             .collect();
         for i in 1..n {
-            let gap = predicted[i]
-                && ((i > 0 && predicted[i - 1]) || (i + 1 < n && predicted[i + 1]) || i + 1 == n);
+            let gap =
+                predicted[i] && (predicted[i - 1] || (i + 1 < n && predicted[i + 1]) || i + 1 == n);
             let f = &mut self.frames[i];
-            let corr = correspondences(&f.faces, &self.cube);
-            let reproj = crate::pnp::reprojection_rms(&f.pose, &corr, k);
+            let reproj =
+                crate::pnp::reprojection_rms(&f.pose, &correspondences(&f.faces, &cube), k);
             let disagree = f.faces.len() >= 2
                 && rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees()
                     > o.suspect_disagreement_deg;

@@ -95,6 +95,9 @@ pub struct FileFrame {
     /// 1-σ rotation uncertainty, degrees.
     #[serde(default)]
     pub rot_std_deg: Option<f64>,
+    /// 1-σ rotation uncertainty of this frame's faces alone, degrees.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_rot_std_deg: Option<f64>,
     /// Pose from this frame alone, before smoothing: rotation.
     #[serde(default, rename = "R_frame", skip_serializing_if = "Option::is_none")]
     pub r_frame: Option<[[f64; 3]; 3]>,
@@ -174,6 +177,7 @@ impl TrackFile {
                     rms_px: finite_or_none(f.rms_px),
                     suspect: f.suspect,
                     rot_std_deg: finite_or_none(f.rot_std_deg),
+                    frame_rot_std_deg: finite_or_none(f.frame_rot_std_deg),
                     r_frame: Some(f.frame_pose.rows()),
                     t_frame: Some(f.frame_pose.t.into()),
                     corners: f
@@ -278,6 +282,8 @@ impl TrackFile {
                         rms_px: f.rms_px.unwrap_or(f64::NAN),
                         rot_std_deg: f.rot_std_deg.unwrap_or(f64::NAN),
                         trans_std: f64::NAN,
+                        frame_rot_std_deg: f.frame_rot_std_deg.unwrap_or(f64::NAN),
+                        frame_trans_std: f64::NAN,
                         rematched: false,
                         suspect: f.suspect,
                     }
