@@ -128,6 +128,8 @@ const HTML = `
       <label>Smoothing <select name="smooth_on"><option value="1">on</option><option value="0">off</option></select></label>
       <label>Translation weight w_t <input name="w_t" type="number" step="any" min="0"></label>
       <label>Rotation weight w_r <input name="w_r" type="number" step="any" min="0"></label>
+      <label>Acceleration weight w_at <input name="w_at" type="number" step="any" min="0"></label>
+      <label>Angular acceleration weight w_ar <input name="w_ar" type="number" step="any" min="0"></label>
     </form>
     <div class="controls"><button class="apply" disabled>Re-solve</button><span class="info apply-info"></span></div>
   </div>
@@ -347,8 +349,10 @@ export class ProxyPoseViewer extends HTMLElement {
     f.color_threshold.value = t.solve.detect.color_threshold;
     f.min_area.value = t.solve.detect.min_area;
     f.max_rms_px.value = t.solve.max_rms_px;
-    f.w_t.value = t.smooth?.w_t ?? 3000;
-    f.w_r.value = t.smooth?.w_r ?? 40;
+    f.w_t.value = t.smooth?.w_t ?? 0;
+    f.w_r.value = t.smooth?.w_r ?? 0;
+    f.w_at.value = t.smooth?.w_at ?? 150000;
+    f.w_ar.value = t.smooth?.w_ar ?? 30000;
   }
 
   _applySettings(s) {
@@ -371,7 +375,9 @@ export class ProxyPoseViewer extends HTMLElement {
     if (num(f.color_threshold) !== undefined) d.color_threshold = num(f.color_threshold);
     if (num(f.min_area) !== undefined) d.min_area = num(f.min_area);
     if (num(f.max_rms_px) !== undefined) config.tracker.solve.max_rms_px = num(f.max_rms_px);
-    config.tracker.smooth = f.smooth_on.value === '1' ? { w_t: num(f.w_t) ?? 3000, w_r: num(f.w_r) ?? 40 } : null;
+    config.tracker.smooth = f.smooth_on.value === '1'
+      ? { w_t: num(f.w_t) ?? 0, w_r: num(f.w_r) ?? 0, w_at: num(f.w_at) ?? 150000, w_ar: num(f.w_ar) ?? 30000 }
+      : null;
     return config;
   }
 
