@@ -11,6 +11,7 @@
 pub mod camera;
 pub mod canonical;
 pub mod cube;
+mod damping;
 pub mod detect;
 pub mod error;
 pub mod frame;

@@ -691,8 +691,7 @@ pub fn refine_pose(
     // Moré's scaling: the running maximum of diag(JᵀJ) keeps the damping
     // invariant to the units of rotation (rad) and translation (scene units).
     let mut scale = Vector6::from_fn(|i, _| normal.a[(i, i)]);
-    let mut lambda = opts.initial_damping;
-    let mut nu = 2.0;
+    let mut damping = crate::damping::Damping::new(opts.initial_damping);
     let mut converged = false;
     let mut iterations = 0;
 
@@ -709,12 +708,10 @@ pub fn refine_pose(
         let d = scale.map(|s| s.max(floor));
         let mut damped = normal.a;
         for i in 0..6 {
-            damped[(i, i)] += lambda * d[i];
+            damped[(i, i)] += damping.lambda * d[i];
         }
         let Some(chol) = damped.cholesky() else {
-            lambda *= nu;
-            nu *= 2.0;
-            if !lambda.is_finite() {
+            if !damping.reject() {
                 break;
             }
             continue;
@@ -726,7 +723,7 @@ pub fn refine_pose(
         let small_step = w.norm() <= tol && dt.norm() <= tol * (pose.t.norm() + tol);
         let trial = pose.perturbed(&w, &dt);
         // Predicted decrease of the quadratic model 2gᵀh + hᵀAh.
-        let predicted = h.dot(&(d.component_mul(&h) * lambda)) - normal.g.dot(&h);
+        let predicted = h.dot(&(d.component_mul(&h) * damping.lambda)) - normal.g.dot(&h);
         let new_cost = robust_cost(&trial, &used, k, opts.loss);
         let gain = match new_cost {
             Some(c) if predicted > 0.0 => (normal.cost - c) / predicted,
@@ -739,8 +736,7 @@ pub fn refine_pose(
             };
             pose = trial;
             normal = next;
-            lambda *= (1.0 - (2.0 * gain - 1.0).powi(3)).max(1.0 / 3.0);
-            nu = 2.0;
+            damping.accept(gain);
             if small_step || old_cost - normal.cost <= opts.cost_tolerance * old_cost {
                 converged = true;
                 break;
@@ -751,9 +747,7 @@ pub fn refine_pose(
                 converged = true;
                 break;
             }
-            lambda *= nu;
-            nu *= 2.0;
-            if !lambda.is_finite() {
+            if !damping.reject() {
                 break;
             }
         }

@@ -490,8 +490,7 @@ impl<'a> Problem<'a> {
             .map(|b| Vector6::from_fn(|r, _| b[(r, r)]))
             .collect();
         let mut ds = lin.s.clone();
-        let mut lambda = opts.initial_damping;
-        let mut nu = 2.0;
+        let mut damping = crate::damping::Damping::new(opts.initial_damping);
         let mut converged = false;
         let mut iterations = 0;
         let tol = opts.step_tolerance;
@@ -521,10 +520,9 @@ impl<'a> Problem<'a> {
             let floor = 1e-12 * biggest;
             let d_x: Vec<Vector6<f64>> = dx.iter().map(|d| d.map(|v| v.max(floor))).collect();
             let d_s: Vec<f64> = ds.iter().map(|v| v.max(floor)).collect();
+            let lambda = damping.lambda;
             let Some(h) = self.solve(&lin, lambda, &d_x, &d_s) else {
-                lambda *= nu;
-                nu *= 2.0;
-                if !lambda.is_finite() {
+                if !damping.reject() {
                     break;
                 }
                 continue;
@@ -554,8 +552,7 @@ impl<'a> Problem<'a> {
                 };
                 state = trial;
                 lin = next;
-                lambda *= (1.0 - (2.0 * gain - 1.0).powi(3)).max(1.0 / 3.0);
-                nu = 2.0;
+                damping.accept(gain);
                 if small_step || old - lin.cost.total() <= opts.cost_tolerance * old {
                     converged = true;
                     break;
@@ -566,9 +563,7 @@ impl<'a> Problem<'a> {
                     converged = true;
                     break;
                 }
-                lambda *= nu;
-                nu *= 2.0;
-                if !lambda.is_finite() {
+                if !damping.reject() {
                     break;
                 }
             }
