@@ -356,7 +356,7 @@ impl FrameSolver {
             }
             if let Some(c) = proj[f.index()] {
                 let a = crate::detect::polygon::signed_area(&c).abs();
-                if a > 2.0 * self.options.detect.min_area {
+                if a > 2.0 * self.options.detect.min_area_for(self.intrinsics.height) {
                     p += 1.0;
                 }
             }

@@ -108,3 +108,27 @@ proptest! {
         let _ = solve_frame(&f, &k, &cube, None, &SolveOptions::default()).unwrap();
     }
 }
+
+#[test]
+fn small_videos_keep_their_faces() {
+    // The minimum face area is given at 512 px height and scales with the
+    // image: a 128x128 proxy (faces ~200 px²) is still tracked.
+    let (k, cube) = camera(128, 128);
+    let p = canonical_pose(&k, Vector2::new(70.0, 60.0));
+    let img = render(&cube, &p, &k, AntiAlias::Supersample(2));
+    let r = solve_frame(
+        &img.as_frame(),
+        &k,
+        &cube,
+        Some(&p),
+        &SolveOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(r.status, FrameStatus::Detected);
+    assert_eq!(r.faces.len(), 3);
+    let e = proxypose_solver::pose::rotation_angle(&r.pose.unwrap().r, &p.r).to_degrees();
+    println!("128x128: rotation error {e:.3} deg, rms {:.3} px", r.rms_px);
+    // Faces with ~15 px edges leave little room for the edge windows, so the
+    // pose is coarser than at 512 px.
+    assert!(e < 5.0, "{e}");
+}

@@ -34,7 +34,9 @@ pub struct DetectOptions {
     /// Largest Euclidean RGB distance (0–441) from a face colour for a pixel to
     /// belong to that face.
     pub color_threshold: f64,
-    /// Smallest quadrilateral area kept, px².
+    /// Smallest quadrilateral area kept, px² of a 512-pixel-high image; other
+    /// sizes scale it by `(height / 512)²`, since the cube's projected size is
+    /// proportional to the image height (DESIGN.md's cube edge `0.15 h / f`).
     pub min_area: f64,
     /// Polygon approximation tolerance as a fraction of the contour perimeter.
     pub approx_epsilon: f64,
@@ -73,7 +75,15 @@ impl Default for DetectOptions {
     }
 }
 
+/// Image height at which [`DetectOptions::min_area`] is given.
+pub const MIN_AREA_REFERENCE_HEIGHT: f64 = 512.0;
+
 impl DetectOptions {
+    /// The smallest kept quad area for an image `height` px high, px².
+    pub fn min_area_for(&self, height: u32) -> f64 {
+        self.min_area * (f64::from(height) / MIN_AREA_REFERENCE_HEIGHT).powi(2)
+    }
+
     /// Checks the ranges of the settings.
     pub fn validate(&self) -> Result<(), SolveError> {
         let bad = |m: String| Err(SolveError::InvalidInput(m));
@@ -167,9 +177,10 @@ impl Detector {
             return out;
         };
         let comps = components(&self.labels, w, roi, &mut self.cc);
+        let min_area = o.min_area_for(frame.height);
         for c in comps {
             // A quad of area A holds about A + perimeter/2 pixels of its colour.
-            if (c.pixels as f64) < 0.5 * o.min_area.max(8.0) {
+            if (c.pixels as f64) < 0.5 * min_area.max(8.0) {
                 continue;
             }
             if o.reject_border && c.touches_border(w, h) {
@@ -186,7 +197,7 @@ impl Detector {
                 continue;
             };
             let area = polygon::signed_area(&coarse).abs();
-            if area < o.min_area {
+            if area < min_area {
                 continue;
             }
             let (corners, lines) = match o.refinement {
