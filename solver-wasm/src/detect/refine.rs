@@ -148,7 +148,15 @@ fn refine_pass(
         *line = (2..=window.max(2))
             .rev()
             .find_map(|w| fit_edge(frame, labels, guide, i, &g, w, scratch))
-            .unwrap_or_else(|| fallback_line(coarse, i, &g));
+            .unwrap_or_else(|| {
+                // In the second pass the guide holds the first pass's lines,
+                // far better than the contour polygon.
+                if std::ptr::eq(guide, coarse) {
+                    fallback_line(coarse, i, &g, 0.5)
+                } else {
+                    fallback_line(guide, i, &g, 0.0)
+                }
+            });
         if line.silhouette {
             line.offset -= silhouette_shift;
         }
@@ -190,14 +198,15 @@ fn outward_normal(a: &Vector2<f64>, b: &Vector2<f64>, g: &Vector2<f64>) -> Optio
     Some(n)
 }
 
-fn fallback_line(q: &[Vector2<f64>; 4], i: usize, g: &Vector2<f64>) -> EdgeLine {
+/// The line through corners `i` and `i + 1`, moved `outset` px outwards
+/// (contour points are centres of the outermost face pixels, about half a
+/// pixel inside the true edge).
+fn fallback_line(q: &[Vector2<f64>; 4], i: usize, g: &Vector2<f64>, outset: f64) -> EdgeLine {
     let (a, b) = (q[i], q[(i + 1) % 4]);
     let n = outward_normal(&a, &b, g).unwrap_or(Vector2::x());
-    // Contour points are centres of the outermost face pixels, about half a
-    // pixel inside the true edge.
     EdgeLine {
         normal: n,
-        offset: n.dot(&a) + 0.5,
+        offset: n.dot(&a) + outset,
         samples: 0,
         rms: f64::NAN,
         silhouette: false,
