@@ -7,6 +7,7 @@ pub mod args;
 mod bundle;
 mod demo;
 mod eval;
+mod generate;
 mod init;
 mod render;
 mod track;
@@ -22,6 +23,7 @@ use proxypose_solver::TrackFile;
 pub use bundle::BundleArgs;
 pub use demo::DemoArgs;
 pub use eval::EvalArgs;
+pub use generate::GenerateArgs;
 pub use init::InitArgs;
 pub use render::RenderArgs;
 pub use track::TrackArgs;
@@ -64,6 +66,9 @@ pub enum Command {
     /// Track the bundled example proxy video and score it against its ground
     /// truth.
     Demo(DemoArgs),
+    /// Generate a proxy video from a source video and a marked pixel with the
+    /// ONNX export of the ProxyPose diffusion model (ONNX Runtime).
+    Generate(Box<GenerateArgs>),
 }
 
 /// Runs one parsed command line.
@@ -75,6 +80,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Init(a) => init::run(&a),
         Command::Eval(a) => eval::run(&a),
         Command::Demo(a) => demo::run(&a),
+        Command::Generate(a) => generate::run(&a),
     }
 }
 

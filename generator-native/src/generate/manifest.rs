@@ -10,8 +10,17 @@
 //! ```
 //!
 //! The `velocity` graph's inputs are, in this order: proxy latents `x`, source
-//! latents `y`, the global timestep and the first frame's timestep; the names
-//! are the graph's own. A latent tensor may have any shape with the latent's
+//! latents `y`, the global timestep, the first frame's timestep and,
+//! optionally, the prompt embedding (then `prompt` names its `.npy` file); the
+//! names are the graph's own.
+//!
+//! A folder that `proxypose generate` can use also has `video` (the working
+//! resolution and frame count) and three VAE graphs: `encoder` (a clip
+//! `[1, 3, F, H, W]` in [−1, 1] → latents), `first_frame_encoder` (one frame
+//! `[1, 3, 1, H, W]` → one latent frame) and `decoder` (latents → clip). The
+//! latents the graphs exchange are normalised (`(z − mean) / std` per
+//! channel) inside the graphs, unless `latent_normalization` gives `mean` and
+//! `std`, which are then applied here. A latent tensor may have any shape with the latent's
 //! element count (e.g. a leading batch of 1); a timestep has one element. Paths
 //! are relative to the manifest's folder. Unknown top-level fields are
 //! allowed (notes, graphs for later stages); unknown fields inside the known
@@ -32,6 +41,12 @@ pub const FORMAT: &str = "proxypose.models/1";
 pub const FILE_NAME: &str = "manifest.json";
 /// Name of the velocity (DiT) graph in `graphs`.
 pub const VELOCITY: &str = "velocity";
+/// Name of the VAE encoder of the source clip.
+pub const ENCODER: &str = "encoder";
+/// Name of the VAE encoder of the first proxy frame alone.
+pub const FIRST_FRAME_ENCODER: &str = "first_frame_encoder";
+/// Name of the VAE decoder.
+pub const DECODER: &str = "decoder";
 
 /// Element type of a tensor.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
@@ -152,6 +167,53 @@ impl Default for SchedulerSettings {
     }
 }
 
+/// The pixel side of the model: what the VAE encoder takes and the decoder
+/// returns.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct VideoSpec {
+    /// Frame width, px (512 for the real model).
+    pub width: usize,
+    /// Frame height, px.
+    pub height: usize,
+    /// Frames per clip (49).
+    pub frames: usize,
+}
+
+impl VideoSpec {
+    /// Values in one RGB clip `[3, F, H, W]`.
+    pub fn clip_len(&self) -> usize {
+        3 * self.frames * self.height * self.width
+    }
+
+    /// Values in one RGB frame `[3, H, W]`.
+    pub fn frame_len(&self) -> usize {
+        3 * self.height * self.width
+    }
+}
+
+/// The prompt embedding file (NumPy `.npy`, little-endian float32, C order).
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct PromptSpec {
+    /// The `.npy` file, relative to the manifest's folder.
+    pub file: PathBuf,
+    /// Its shape, e.g. `[1, 512, 4096]` for Wan's T5 embedding.
+    pub shape: Vec<usize>,
+    /// Element type (float32).
+    pub dtype: DType,
+}
+
+/// Per-channel latent normalisation applied outside the graphs.
+#[derive(Debug, Clone, PartialEq, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct LatentNormalization {
+    /// Channel means (one per latent channel).
+    pub mean: Vec<f32>,
+    /// Channel standard deviations.
+    pub std: Vec<f32>,
+}
+
 #[derive(Deserialize)]
 struct Raw {
     format: String,
@@ -159,6 +221,12 @@ struct Raw {
     #[serde(default)]
     scheduler: SchedulerSettings,
     graphs: BTreeMap<String, GraphSpec>,
+    #[serde(default)]
+    video: Option<VideoSpec>,
+    #[serde(default)]
+    prompt: Option<PromptSpec>,
+    #[serde(default)]
+    latent_normalization: Option<LatentNormalization>,
 }
 
 /// A loaded and checked manifest.
@@ -172,6 +240,12 @@ pub struct Manifest {
     pub scheduler: SchedulerSettings,
     /// Graphs by role.
     pub graphs: BTreeMap<String, GraphSpec>,
+    /// Working resolution and clip length (needed to generate).
+    pub video: Option<VideoSpec>,
+    /// The prompt embedding, when the velocity graph takes one.
+    pub prompt: Option<PromptSpec>,
+    /// Latent normalisation to apply outside the graphs; `None`: inside them.
+    pub latent_normalization: Option<LatentNormalization>,
 }
 
 impl Manifest {
@@ -203,6 +277,9 @@ impl Manifest {
             latent: raw.latent,
             scheduler: raw.scheduler,
             graphs: raw.graphs,
+            video: raw.video,
+            prompt: raw.prompt,
+            latent_normalization: raw.latent_normalization,
         };
         if raw.format != FORMAT {
             return Err(err(format!(
@@ -227,6 +304,129 @@ impl Manifest {
     /// The velocity graph (present in every checked manifest).
     pub fn velocity(&self) -> &GraphSpec {
         &self.graphs[VELOCITY]
+    }
+
+    /// Checks that the folder has everything `proxypose generate` needs (the
+    /// video size, the three VAE graphs) and that their shapes agree with the
+    /// latent; returns the video size.
+    pub fn check_generation(&self) -> Result<VideoSpec> {
+        let err = |msg: String| GenerateError::Manifest {
+            path: self.path.clone(),
+            msg,
+        };
+        let v = self.video.ok_or_else(|| {
+            err("no \"video\" (width, height, frames): this folder cannot generate".into())
+        })?;
+        if v.width == 0 || v.height == 0 || v.frames == 0 {
+            return Err(err(format!("video: every field must be ≥ 1, got {v:?}")));
+        }
+        let l = self.latent;
+        let frame_latent = l.channels * l.height * l.width;
+        let roles = [
+            (
+                ENCODER,
+                v.clip_len(),
+                l.len(),
+                "the clip [1, 3, F, H, W]",
+                "the latents",
+            ),
+            (
+                FIRST_FRAME_ENCODER,
+                v.frame_len(),
+                frame_latent,
+                "one frame [1, 3, 1, H, W]",
+                "one latent frame [1, C, 1, h, w]",
+            ),
+            (
+                DECODER,
+                l.len(),
+                v.clip_len(),
+                "the latents",
+                "the clip [1, 3, F, H, W]",
+            ),
+        ];
+        for (role, n_in, n_out, what_in, what_out) in roles {
+            let Some(g) = self.graphs.get(role) else {
+                return Err(err(format!(
+                    "graphs: no \"{role}\" graph (needed to generate)"
+                )));
+            };
+            let at = format!("graphs.{role}");
+            if g.inputs.len() != 1 || g.outputs.len() != 1 {
+                return Err(err(format!(
+                    "{at}: takes one input and returns one output, {} and {} listed",
+                    g.inputs.len(),
+                    g.outputs.len()
+                )));
+            }
+            for (kind, t, want, what) in [
+                ("inputs[0]", &g.inputs[0], n_in, what_in),
+                ("outputs[0]", &g.outputs[0], n_out, what_out),
+            ] {
+                if t.len() != want {
+                    return Err(err(format!(
+                        "{at}.{kind} (\"{}\"): shape {:?} has {} elements, {what} has {want} \
+                         (video {}x{}x{} frames, latent {:?})",
+                        t.name,
+                        t.shape,
+                        t.len(),
+                        v.width,
+                        v.height,
+                        v.frames,
+                        l.dims()
+                    )));
+                }
+                if t.dtype != DType::Float32 {
+                    return Err(err(format!(
+                        "{at}.{kind} (\"{}\"): dtype {} is not supported yet, use float32",
+                        t.name,
+                        t.dtype.name()
+                    )));
+                }
+            }
+        }
+        if let Some(n) = &self.latent_normalization {
+            if n.mean.len() != l.channels || n.std.len() != l.channels {
+                return Err(err(format!(
+                    "latent_normalization: {} means and {} stds for {} channels",
+                    n.mean.len(),
+                    n.std.len(),
+                    l.channels
+                )));
+            }
+            if n.std.iter().any(|s| !(s.is_finite() && *s > 0.0))
+                || n.mean.iter().any(|m| !m.is_finite())
+            {
+                return Err(err(
+                    "latent_normalization: std must be > 0 and mean finite".into()
+                ));
+            }
+        }
+        Ok(v)
+    }
+
+    /// Reads the prompt embedding named by `prompt` as flat row-major values.
+    pub fn load_prompt(&self) -> Result<Vec<f32>> {
+        let Some(p) = &self.prompt else {
+            return Err(GenerateError::Manifest {
+                path: self.path.clone(),
+                msg: "the velocity graph takes a prompt embedding but no \"prompt\" is named"
+                    .into(),
+            });
+        };
+        let file = self.dir().join(&p.file);
+        let (shape, data) = super::npy::read_f32(&file)?;
+        if shape != p.shape {
+            return Err(GenerateError::Manifest {
+                path: self.path.clone(),
+                msg: format!(
+                    "prompt: {} has shape {shape:?}, the manifest says {:?}",
+                    file.display(),
+                    p.shape
+                ),
+            });
+        }
+        Ok(data)
     }
 
     fn check(&self) -> std::result::Result<(), String> {
@@ -275,18 +475,37 @@ impl Manifest {
             return Err(format!("graphs: no \"{VELOCITY}\" graph"));
         };
         let at = format!("graphs.{VELOCITY}");
-        const ROLES: [&str; 4] = [
+        const ROLES: [&str; 5] = [
             "x (proxy latents)",
             "y (source latents)",
             "timestep",
             "first-frame timestep",
+            "prompt embedding",
         ];
-        if v.inputs.len() != ROLES.len() {
+        let want_inputs = if self.prompt.is_some() { 5 } else { 4 };
+        if v.inputs.len() != want_inputs {
             return Err(format!(
-                "{at}.inputs: {} listed, the velocity graph takes 4: {}",
+                "{at}.inputs: {} listed, the velocity graph takes {want_inputs}: {}{}",
                 v.inputs.len(),
-                ROLES.join(", ")
+                ROLES[..want_inputs].join(", "),
+                if want_inputs == 4 {
+                    " (and the prompt embedding when the manifest names a \"prompt\")"
+                } else {
+                    ""
+                }
             ));
+        }
+        if let Some(p) = &self.prompt {
+            let file = self.dir().join(&p.file);
+            if !file.is_file() {
+                return Err(format!("prompt.file: {} does not exist", file.display()));
+            }
+            if p.dtype != DType::Float32 {
+                return Err(format!(
+                    "prompt.dtype: {} is not supported yet, use float32",
+                    p.dtype.name()
+                ));
+            }
         }
         if v.outputs.len() != 1 {
             return Err(format!(
@@ -299,15 +518,21 @@ impl Manifest {
             .iter()
             .zip(ROLES)
             .enumerate()
-            .map(|(i, (t, role))| (format!("{at}.inputs[{i}]"), t, role, i < 2))
+            .map(|(i, (t, role))| (format!("{at}.inputs[{i}]"), t, role, i))
             .chain(std::iter::once((
                 format!("{at}.outputs[0]"),
                 &v.outputs[0],
                 "velocity",
-                true,
+                0,
             )));
-        for (at, t, role, latent) in checks {
-            let want = if latent { l.len() } else { 1 };
+        let prompt_len = self.prompt.as_ref().map_or(0, |p| p.shape.iter().product());
+        for (at, t, role, i) in checks {
+            let latent = i < 2;
+            let want = match i {
+                0 | 1 => l.len(),
+                4 => prompt_len,
+                _ => 1,
+            };
             if t.len() != want {
                 return Err(format!(
                     "{at} (\"{}\", {role}): shape {:?} has {} elements, expected {want}{}",
@@ -316,6 +541,8 @@ impl Manifest {
                     t.len(),
                     if latent {
                         format!(" (latent {:?})", l.dims())
+                    } else if i == 4 {
+                        " (the prompt's shape)".to_string()
                     } else {
                         String::new()
                     }

@@ -12,10 +12,15 @@
 
 use std::path::PathBuf;
 
+pub mod da3;
 pub mod manifest;
+pub mod npy;
 pub mod onnx;
+pub mod prep;
+pub mod run;
 pub mod sampler;
 pub mod schedule;
+pub mod vae;
 
 /// What can go wrong while setting up or running generation. Messages are
 /// written for the user who made the model folder.

@@ -13,7 +13,7 @@ use ndarray::Array4;
 use ort::session::Session;
 use ort::value::{Tensor, TensorElementType, ValueType};
 
-use super::manifest::{DType, Manifest, TensorSpec};
+use super::manifest::{DType, Manifest, TensorSpec, VELOCITY};
 use super::sampler::Velocity;
 use super::{GenerateError, Result};
 
@@ -109,42 +109,86 @@ impl Runtime {
     }
 }
 
-/// The manifest's velocity graph in an ONNX Runtime session.
-pub struct OnnxVelocity {
-    session: Session,
-    path: PathBuf,
-    inputs: [TensorSpec; 4],
-    output: TensorSpec,
-    latent: [usize; 4],
+/// Where a graph runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Device {
+    /// ONNX Runtime's CPU provider.
+    #[default]
+    Cpu,
+    /// The CUDA provider (needs the `onnxruntime-gpu` library and a GPU);
+    /// nodes it cannot run fall back to the CPU.
+    Cuda,
 }
 
-impl std::fmt::Debug for OnnxVelocity {
+impl Device {
+    /// The command line's spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            Device::Cpu => "cpu",
+            Device::Cuda => "cuda",
+        }
+    }
+}
+
+/// How sessions are built.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct SessionOptions {
+    /// Execution provider.
+    pub device: Device,
+    /// Intra-op threads, 0 for ONNX Runtime's choice.
+    pub threads: usize,
+}
+
+/// One graph of the model folder in an ONNX Runtime session, with its
+/// inputs and outputs checked against the manifest. Every input and output is
+/// `float32` (the manifest refuses other types for now).
+pub struct Graph {
+    session: Session,
+    path: PathBuf,
+    inputs: Vec<TensorSpec>,
+    outputs: Vec<TensorSpec>,
+}
+
+impl std::fmt::Debug for Graph {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
-        f.debug_struct("OnnxVelocity")
+        f.debug_struct("Graph")
             .field("path", &self.path)
             .field("inputs", &self.inputs)
-            .field("output", &self.output)
+            .field("outputs", &self.outputs)
             .finish_non_exhaustive()
     }
 }
 
-impl OnnxVelocity {
-    /// Opens the velocity graph of `manifest` and checks that its inputs and
-    /// output have the manifest's names, element types and shapes (a dynamic
-    /// dimension in the graph matches any). `threads`: intra-op threads, 0 for
-    /// ONNX Runtime's choice.
-    pub fn new(runtime: &Runtime, manifest: &Manifest, threads: usize) -> Result<Self> {
-        let spec = manifest.velocity();
+impl Graph {
+    /// Opens the graph `role` of `manifest` and checks that its inputs and
+    /// outputs have the manifest's names, element types and shapes (a dynamic
+    /// dimension in the graph matches any).
+    pub fn open(
+        runtime: &Runtime,
+        manifest: &Manifest,
+        role: &str,
+        options: SessionOptions,
+    ) -> Result<Self> {
+        let spec = manifest
+            .graphs
+            .get(role)
+            .ok_or_else(|| GenerateError::Manifest {
+                path: manifest.path.clone(),
+                msg: format!("graphs: no \"{role}\" graph"),
+            })?;
         let path = manifest.graph_path(spec);
         let gerr = |msg: String| GenerateError::Graph {
             path: path.clone(),
             msg,
         };
         let mut builder = Session::builder(&runtime.env).map_err(|e| gerr(e.to_string()))?;
-        if threads > 0 {
+        if options.threads > 0 {
             builder = builder
-                .with_intra_threads(threads)
+                .with_intra_threads(options.threads)
                 .map_err(|e| gerr(e.to_string()))?;
+        }
+        if options.device == Device::Cuda {
+            builder = with_cuda(builder, runtime)?;
         }
         let session = builder
             .commit_from_file(&path)
@@ -161,20 +205,153 @@ impl OnnxVelocity {
             .collect();
         check_io("input", &spec.inputs, &graph_inputs, true).map_err(&gerr)?;
         check_io("output", &spec.outputs, &graph_outputs, false).map_err(&gerr)?;
-        let inputs = [0, 1, 2, 3].map(|i| spec.inputs[i].clone());
-        Ok(OnnxVelocity {
+        Ok(Graph {
             session,
             path,
-            inputs,
-            output: spec.outputs[0].clone(),
-            latent: manifest.latent.dims(),
+            inputs: spec.inputs.clone(),
+            outputs: spec.outputs.clone(),
         })
     }
 
-    fn tensor(spec: &TensorSpec, data: Vec<f32>) -> Result<Tensor<f32>> {
-        let shape: Vec<i64> = spec.shape.iter().map(|&d| d as i64).collect();
-        Tensor::from_array((shape, data))
-            .map_err(|e| GenerateError::Model(format!("input \"{}\": {e}", spec.name)))
+    /// The graph file.
+    pub fn path(&self) -> &Path {
+        &self.path
+    }
+
+    /// The manifest's inputs, in order.
+    pub fn inputs(&self) -> &[TensorSpec] {
+        &self.inputs
+    }
+
+    /// The manifest's outputs, in order.
+    pub fn outputs(&self) -> &[TensorSpec] {
+        &self.outputs
+    }
+
+    /// Runs the graph on one flat row-major buffer per manifest input, in the
+    /// manifest's order, and returns the first output's values.
+    pub fn run(&mut self, values: &[&[f32]]) -> Result<Vec<f32>> {
+        if values.len() != self.inputs.len() {
+            return Err(GenerateError::Invalid(format!(
+                "{}: {} inputs given, the graph takes {}",
+                self.path.display(),
+                values.len(),
+                self.inputs.len()
+            )));
+        }
+        let mut feed = Vec::with_capacity(values.len());
+        for (spec, data) in self.inputs.iter().zip(values) {
+            if data.len() != spec.len() {
+                return Err(GenerateError::Invalid(format!(
+                    "{}: input \"{}\" needs {} values ({:?}), got {}",
+                    self.path.display(),
+                    spec.name,
+                    spec.len(),
+                    spec.shape,
+                    data.len()
+                )));
+            }
+            let shape: Vec<i64> = spec.shape.iter().map(|&d| d as i64).collect();
+            let t = Tensor::from_array((shape, data.to_vec()))
+                .map_err(|e| GenerateError::Model(format!("input \"{}\": {e}", spec.name)))?;
+            feed.push((spec.name.clone(), t));
+        }
+        let outputs = self
+            .session
+            .run(feed)
+            .map_err(|e| GenerateError::Model(format!("{}: {e}", self.path.display())))?;
+        let out = &self.outputs[0];
+        let value = outputs.get(&out.name).ok_or_else(|| {
+            GenerateError::Model(format!(
+                "{}: no output \"{}\"",
+                self.path.display(),
+                out.name
+            ))
+        })?;
+        let (_, data) = value
+            .try_extract_tensor::<f32>()
+            .map_err(|e| GenerateError::Model(format!("output \"{}\": {e}", out.name)))?;
+        if data.len() != out.len() {
+            return Err(GenerateError::Model(format!(
+                "{}: output \"{}\" has {} values, the manifest says {:?}",
+                self.path.display(),
+                out.name,
+                data.len(),
+                out.shape
+            )));
+        }
+        Ok(data.to_vec())
+    }
+}
+
+/// Adds the CUDA provider, refusing (rather than silently running on the CPU)
+/// when the loaded library has none.
+fn with_cuda(
+    builder: ort::session::builder::SessionBuilder,
+    runtime: &Runtime,
+) -> Result<ort::session::builder::SessionBuilder> {
+    use ort::ep::ExecutionProvider;
+    let missing = || {
+        GenerateError::Runtime(format!(
+            "--device cuda: {} has no CUDA execution provider; install onnxruntime-gpu \
+             (`pip install onnxruntime-gpu==1.31.1`) and point --ort-lib or {ORT_DYLIB_ENV} \
+             at its onnxruntime/capi/libonnxruntime.so.1.31.1, or use --device cpu",
+            runtime.library.display()
+        ))
+    };
+    if !ort::ep::CUDA::is_available().unwrap_or(false) {
+        return Err(missing());
+    }
+    builder
+        .with_execution_providers([ort::ep::CUDA::default().build().error_on_failure()])
+        .map_err(|e| GenerateError::Runtime(format!("--device cuda: {e}")))
+}
+
+/// The manifest's velocity graph as a [`Velocity`] model. The prompt
+/// embedding, when the graph takes one, is fed with every call.
+pub struct OnnxVelocity {
+    graph: Graph,
+    prompt: Option<Vec<f32>>,
+    latent: [usize; 4],
+}
+
+impl std::fmt::Debug for OnnxVelocity {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("OnnxVelocity")
+            .field("graph", &self.graph)
+            .field("prompt", &self.prompt.as_ref().map(Vec::len))
+            .finish_non_exhaustive()
+    }
+}
+
+impl OnnxVelocity {
+    /// Opens the velocity graph of `manifest` on the CPU with `threads`
+    /// intra-op threads (0: ONNX Runtime's choice); see [`OnnxVelocity::open`].
+    pub fn new(runtime: &Runtime, manifest: &Manifest, threads: usize) -> Result<Self> {
+        Self::open(
+            runtime,
+            manifest,
+            SessionOptions {
+                device: Device::Cpu,
+                threads,
+            },
+        )
+    }
+
+    /// Opens the velocity graph of `manifest` and, when it takes the prompt
+    /// embedding, reads the manifest's prompt file.
+    pub fn open(runtime: &Runtime, manifest: &Manifest, options: SessionOptions) -> Result<Self> {
+        let graph = Graph::open(runtime, manifest, VELOCITY, options)?;
+        let prompt = if graph.inputs().len() == 5 {
+            Some(manifest.load_prompt()?)
+        } else {
+            None
+        };
+        Ok(OnnxVelocity {
+            graph,
+            prompt,
+            latent: manifest.latent.dims(),
+        })
     }
 }
 
@@ -272,32 +449,18 @@ impl Velocity for OnnxVelocity {
             }
         }
         // `iter` walks in logical row-major order whatever the memory layout.
-        let values = [
-            x.iter().copied().collect(),
-            y.iter().copied().collect(),
-            vec![timestep],
-            vec![first_timestep],
-        ];
-        let mut feed = Vec::with_capacity(4);
-        for (spec, data) in self.inputs.iter().zip(values) {
-            feed.push((spec.name.clone(), Self::tensor(spec, data)?));
+        let xs: Vec<f32> = x.iter().copied().collect();
+        let ys: Vec<f32> = y.iter().copied().collect();
+        let (t, ft) = ([timestep], [first_timestep]);
+        let mut values: Vec<&[f32]> = vec![&xs, &ys, &t, &ft];
+        if let Some(p) = &self.prompt {
+            values.push(p);
         }
-        let [a, b, c, d] = <[_; 4]>::try_from(feed).expect("four inputs");
-        let outputs = self
-            .session
-            .run(ort::inputs![a.0 => a.1, b.0 => b.1, c.0 => c.1, d.0 => d.1])
-            .map_err(|e| GenerateError::Model(format!("{}: {e}", self.path.display())))?;
-        let name = &self.output.name;
-        let value = outputs.get(name).ok_or_else(|| {
-            GenerateError::Model(format!("{}: no output \"{name}\"", self.path.display()))
-        })?;
-        let (_, data) = value
-            .try_extract_tensor::<f32>()
-            .map_err(|e| GenerateError::Model(format!("output \"{name}\": {e}")))?;
-        Array4::from_shape_vec(self.latent, data.to_vec()).map_err(|_| {
+        let data = self.graph.run(&values)?;
+        Array4::from_shape_vec(self.latent, data).map_err(|_| {
             GenerateError::Model(format!(
-                "output \"{name}\" has {} elements, the latent {}",
-                data.len(),
+                "{}: the velocity does not have the latent's {} elements",
+                self.graph.path().display(),
                 self.latent.iter().product::<usize>()
             ))
         })

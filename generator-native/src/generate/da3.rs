@@ -1,0 +1,138 @@
+//! The focal length from a Depth Anything 3 result (`.npz`).
+//!
+//! DA3 estimates intrinsics for the images it processed, which it resizes
+//! (e.g. to 504 px on the long side); its `intrinsics` (`[N, 3, 3]` or
+//! `[3, 3]`) are in those pixels. They are rescaled to the source video by
+//! the ratio of the sizes, per axis, as the released pipeline does: the
+//! processed size comes from `depth` (`[N, H, W]`), `conf`, or
+//! `processed_images` (`[N, H, W, 3]`). The focal length is the mean of `fx`
+//! and `fy` over frames after rescaling (square pixels).
+
+use std::path::Path;
+
+use super::npy::Npz;
+use super::{GenerateError, Result};
+
+/// What the file says, rescaled to a `width × height` video.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Da3Focal {
+    /// Focal length, source px.
+    pub focal: f64,
+    /// DA3's processed image size `(width, height)`, px.
+    pub processed: (usize, usize),
+    /// Frames averaged.
+    pub frames: usize,
+}
+
+/// Reads `path` and returns the focal length in pixels of the `width ×
+/// height` source video.
+pub fn focal_from_da3(path: &Path, width: u32, height: u32) -> Result<Da3Focal> {
+    let bad = |msg: String| GenerateError::Invalid(format!("{}: {msg}", path.display()));
+    let mut z = Npz::open(path)?;
+    let (shape, k) = z.read_f32("intrinsics")?;
+    let frames = match shape.as_slice() {
+        [3, 3] => 1,
+        [n, 3, 3] if *n > 0 => *n,
+        _ => {
+            return Err(bad(format!(
+                "\"intrinsics\" has shape {shape:?}, expected [N, 3, 3] or [3, 3]"
+            )))
+        }
+    };
+    let processed = ["depth", "conf", "processed_images"]
+        .iter()
+        .find(|n| z.has(n))
+        .map(|n| -> Result<(usize, usize)> {
+            let (s, _) = z.read_f32(n)?;
+            match s.as_slice() {
+                [_, h, w] if *n != "processed_images" => Ok((*w, *h)),
+                [h, w] if *n != "processed_images" => Ok((*w, *h)),
+                [_, h, w, 3] => Ok((*w, *h)),
+                _ => Err(bad(format!(
+                    "\"{n}\" has shape {s:?}, cannot tell the image size"
+                ))),
+            }
+        })
+        .transpose()?
+        .ok_or_else(|| {
+            bad(
+                "no \"depth\", \"conf\" or \"processed_images\" to tell the size the \
+                 intrinsics are in"
+                    .into(),
+            )
+        })?;
+    if processed.0 == 0 || processed.1 == 0 {
+        return Err(bad(format!("processed size {processed:?} is empty")));
+    }
+    let sx = f64::from(width) / processed.0 as f64;
+    let sy = f64::from(height) / processed.1 as f64;
+    let mut sum = 0.0;
+    for f in 0..frames {
+        let m = &k[9 * f..9 * f + 9];
+        let (fx, fy) = (f64::from(m[0]), f64::from(m[4]));
+        if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
+            return Err(bad(format!(
+                "frame {f}: focal lengths ({fx}, {fy}) are not positive numbers"
+            )));
+        }
+        sum += 0.5 * (fx * sx + fy * sy);
+    }
+    Ok(Da3Focal {
+        focal: sum / frames as f64,
+        processed,
+        frames,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use ndarray::{Array3, Array4};
+    use ndarray_npy::NpzWriter;
+    use std::fs::File;
+
+    fn write(path: &Path, k: &Array3<f32>, depth: Option<(usize, usize)>) {
+        let mut w = NpzWriter::new(File::create(path).unwrap());
+        w.add_array("intrinsics", k).unwrap();
+        if let Some((h, wd)) = depth {
+            w.add_array("depth", &Array3::<f32>::zeros((k.shape()[0], h, wd)))
+                .unwrap();
+        }
+        w.finish().unwrap();
+    }
+
+    #[test]
+    fn rescales_to_the_source_size() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("da3.npz");
+        // Two frames at 504x280 (a 1920x1080 video's processed size ≈).
+        let mut k = Array3::<f32>::zeros((2, 3, 3));
+        for (f, fx) in [(0, 400.0), (1, 420.0)] {
+            k[[f, 0, 0]] = fx;
+            k[[f, 1, 1]] = fx;
+            k[[f, 2, 2]] = 1.0;
+        }
+        write(&p, &k, Some((280, 504)));
+        let r = focal_from_da3(&p, 1008, 560).unwrap();
+        assert_eq!(r.processed, (504, 280));
+        assert_eq!(r.frames, 2);
+        assert!((r.focal - 820.0).abs() < 1e-9, "{r:?}");
+    }
+
+    #[test]
+    fn says_what_is_missing() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("da3.npz");
+        write(&p, &Array3::<f32>::ones((1, 3, 3)), None);
+        let e = focal_from_da3(&p, 640, 480).unwrap_err().to_string();
+        assert!(e.contains("da3.npz") && e.contains("depth"), "{e}");
+        let mut w = NpzWriter::new(File::create(&p).unwrap());
+        w.add_array("intrinsics", &Array4::<f32>::ones((1, 1, 3, 3)))
+            .unwrap();
+        w.finish().unwrap();
+        let e = focal_from_da3(&p, 640, 480).unwrap_err().to_string();
+        assert!(e.contains("[1, 1, 3, 3]"), "{e}");
+        std::fs::write(&p, b"nope").unwrap();
+        assert!(focal_from_da3(&p, 640, 480).is_err());
+    }
+}

@@ -1,0 +1,300 @@
+//! One generation run, from a source video to proxy frames: open the model
+//! folder, crop and resize the clip around the query, render and encode the
+//! canonical first proxy frame, encode the clip, sample, decode. And the way
+//! back: a track of the proxy expressed in the source video's camera.
+
+use std::path::PathBuf;
+use std::time::Instant;
+
+use nalgebra::Vector2;
+use proxypose_solver::{CropResize, Intrinsics, RgbImage, TrackFile};
+
+use super::manifest::Manifest;
+use super::onnx::{OnnxVelocity, Runtime, SessionOptions};
+use super::prep::{clip_frame, first_proxy_frame, frame_tensor, read_clip};
+use super::sampler::Sampler;
+use super::schedule::Schedule;
+use super::vae::Vae;
+use super::{da3, GenerateError, Result};
+use crate::video::open_video;
+
+/// How the camera's focal length is known.
+#[derive(Debug, Clone, PartialEq)]
+pub enum CameraChoice {
+    /// Horizontal field of view of the square crop the model sees, degrees
+    /// (45: the camera the model was trained with).
+    CropFovDeg(f64),
+    /// Focal length of the source video, source px.
+    SourceFocalPx(f64),
+    /// A Depth Anything 3 `.npz` of the source video ([`da3`]).
+    Da3(PathBuf),
+}
+
+impl Default for CameraChoice {
+    fn default() -> Self {
+        CameraChoice::CropFovDeg(proxypose_solver::camera::DEFAULT_FOV_DEG)
+    }
+}
+
+/// Everything a run needs.
+#[derive(Debug, Clone)]
+pub struct GenerateRequest {
+    /// Source video or frame folder.
+    pub video: PathBuf,
+    /// The marked pixel, source px.
+    pub query: [f64; 2],
+    /// Model folder or its manifest.
+    pub models: PathBuf,
+    /// The camera.
+    pub camera: CameraChoice,
+    /// Frames to generate (at most the model's clip length); `None`: the
+    /// model's.
+    pub frames: Option<usize>,
+    /// Sampling steps; `None`: the manifest's.
+    pub steps: Option<usize>,
+    /// Guidance scale; `None`: the manifest's.
+    pub cfg: Option<f32>,
+    /// First-frame noise-schedule offset, timesteps; `None`: the manifest's.
+    pub noise_offset: Option<f32>,
+    /// Seed of the initial noise.
+    pub seed: u64,
+    /// Execution provider and threads.
+    pub session: SessionOptions,
+    /// The ONNX Runtime library (else `$ORT_DYLIB_PATH`).
+    pub ort_lib: Option<PathBuf>,
+}
+
+/// What a run is doing, for progress displays.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Stage {
+    /// Loading the graphs.
+    Loading,
+    /// Reading source frames: done, of total.
+    Reading(usize, usize),
+    /// VAE encoding.
+    Encoding,
+    /// Sampling step done, of total.
+    Step(usize, usize),
+    /// VAE decoding.
+    Decoding,
+}
+
+/// Seconds spent per stage.
+#[derive(Debug, Clone, Copy, Default, PartialEq, serde::Serialize)]
+pub struct GenerateTiming {
+    /// Opening the folder and the sessions.
+    pub load_s: f64,
+    /// Decoding and preparing the source clip.
+    pub read_s: f64,
+    /// VAE encoding (clip and first frame).
+    pub encode_s: f64,
+    /// Sampling.
+    pub sample_s: f64,
+    /// VAE decoding.
+    pub decode_s: f64,
+}
+
+/// A generated proxy clip and the cameras that relate it to its source.
+#[derive(Debug, Clone)]
+pub struct Generated {
+    /// The proxy frames (as many as were asked for and the video had).
+    pub frames: Vec<RgbImage>,
+    /// The proxy video's camera (the crop's intrinsics).
+    pub proxy_camera: Intrinsics,
+    /// The source video's camera.
+    pub source_camera: Intrinsics,
+    /// The crop from source to proxy pixels.
+    pub crop: CropResize,
+    /// The query in proxy pixels.
+    pub proxy_query: [f64; 2],
+    /// Frames per second of the source (24 where it does not say).
+    pub fps: f64,
+    /// Source frames used; the clip was padded past them.
+    pub frames_read: usize,
+    /// Sampling steps run.
+    pub steps: usize,
+    /// Guidance scale used.
+    pub cfg: f32,
+    /// Where the time went.
+    pub timing: GenerateTiming,
+}
+
+/// The source and proxy cameras for a `width × height` source cropped with
+/// `crop`. Principal points sit at image centres of the source; the proxy's
+/// follows the crop.
+pub fn cameras(
+    choice: &CameraChoice,
+    width: u32,
+    height: u32,
+    crop: &CropResize,
+) -> Result<(Intrinsics, Intrinsics)> {
+    let invalid = |e: proxypose_solver::SolveError| GenerateError::Invalid(e.to_string());
+    let focal = match choice {
+        CameraChoice::SourceFocalPx(f) => *f,
+        CameraChoice::Da3(path) => da3::focal_from_da3(path, width, height)?.focal,
+        CameraChoice::CropFovDeg(d) => {
+            let k =
+                Intrinsics::from_fov_deg(crop.out_width, crop.out_height, *d).map_err(invalid)?;
+            k.fx / crop.scale().0
+        }
+    };
+    let source = Intrinsics::from_focal(width, height, focal).map_err(invalid)?;
+    Ok((source, source.through(crop)))
+}
+
+/// Runs generation; `progress` hears about each stage.
+pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Result<Generated> {
+    let t0 = Instant::now();
+    progress(Stage::Loading);
+    let manifest = Manifest::load(&req.models)?;
+    let spec = manifest.check_generation()?;
+    if spec.width != spec.height {
+        return Err(GenerateError::Manifest {
+            path: manifest.path.clone(),
+            msg: format!(
+                "video: {}x{} is not square; the proxy is generated on a square crop",
+                spec.width, spec.height
+            ),
+        });
+    }
+    let frames = req.frames.unwrap_or(spec.frames);
+    if frames == 0 || frames > spec.frames {
+        return Err(GenerateError::Invalid(format!(
+            "--frames {frames}: this model folder generates clips of {} frames (its graphs \
+             have fixed shapes); ask for 1 to {}",
+            spec.frames, spec.frames
+        )));
+    }
+    let settings = manifest.scheduler;
+    let steps = req.steps.unwrap_or(settings.steps);
+    let cfg = req.cfg.unwrap_or(settings.cfg);
+    let offset = req.noise_offset.unwrap_or(settings.first_frame_offset);
+    let schedule = Schedule::new(steps, settings.shift, offset)?;
+    let sampler = Sampler::new(schedule, cfg)?;
+
+    let mut source = open_video(&req.video).map_err(|e| GenerateError::Invalid(e.to_string()))?;
+    let info = source.info().clone();
+    let q = Vector2::new(req.query[0], req.query[1]);
+    let inside = q.x > -0.5
+        && q.y > -0.5
+        && q.x < f64::from(info.width) - 0.5
+        && q.y < f64::from(info.height) - 0.5;
+    if !inside {
+        return Err(GenerateError::Invalid(format!(
+            "{}: query pixel ({}, {}) is outside the {}x{} video",
+            req.video.display(),
+            q.x,
+            q.y,
+            info.width,
+            info.height
+        )));
+    }
+    let crop = CropResize::square_around(info.width, info.height, q, spec.width as u32)
+        .map_err(|e| GenerateError::Invalid(e.to_string()))?;
+    let (source_camera, proxy_camera) = cameras(&req.camera, info.width, info.height, &crop)?;
+    let pq = crop.forward(&q);
+
+    let runtime = Runtime::from_env(req.ort_lib.as_deref())?;
+    let mut vae = Vae::open(&runtime, &manifest, req.session)?;
+    let mut velocity = OnnxVelocity::open(&runtime, &manifest, req.session)?;
+    let mut timing = GenerateTiming {
+        load_s: t0.elapsed().as_secs_f64(),
+        ..Default::default()
+    };
+
+    let t = Instant::now();
+    let clip = read_clip(source.as_mut(), &crop, spec.frames, |n| {
+        progress(Stage::Reading(n, frames))
+    })?;
+    drop(source);
+    timing.read_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    progress(Stage::Encoding);
+    let first = first_proxy_frame(&proxy_camera, pq);
+    let first_latent = vae.encode_first(&frame_tensor(&first))?;
+    let y = vae.encode_clip(&clip.data)?;
+    drop(clip.data);
+    timing.encode_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    let total = sampler.schedule().len();
+    let x = sampler.sample(&mut velocity, &y, first_latent.view(), req.seed, |s, _| {
+        progress(Stage::Step(s.index + 1, total))
+    })?;
+    timing.sample_s = t.elapsed().as_secs_f64();
+
+    let t = Instant::now();
+    progress(Stage::Decoding);
+    let video = vae.decode(&x)?;
+    let n = frames.min(clip.frames_read);
+    let out = (0..n)
+        .map(|f| {
+            clip_frame(
+                &video,
+                spec.frames,
+                f,
+                spec.width as u32,
+                spec.height as u32,
+            )
+        })
+        .collect();
+    timing.decode_s = t.elapsed().as_secs_f64();
+
+    Ok(Generated {
+        frames: out,
+        proxy_camera,
+        source_camera,
+        crop,
+        proxy_query: [pq.x, pq.y],
+        fps: crate::pipeline::frame_rate(&info),
+        frames_read: clip.frames_read,
+        steps,
+        cfg,
+        timing,
+    })
+}
+
+/// A track of the proxy video (in proxy pixels) expressed in the source
+/// video's camera. Poses are unchanged (the crop and resize move pixels, not
+/// the camera frame); the intrinsics, the query, the registration offset
+/// and every detected corner and area are mapped back through `crop`.
+pub fn track_in_source(tf: &TrackFile, crop: &CropResize, source: &Intrinsics) -> TrackFile {
+    let (sx, sy) = crop.scale();
+    let back = |p: [f64; 2]| {
+        let v = crop.inverse(&Vector2::new(p[0], p[1]));
+        [v.x, v.y]
+    };
+    let mut out = tf.clone();
+    out.intrinsics = (*source).into();
+    out.query = tf.query.map(back);
+    out.registration_px = [tf.registration_px[0] / sx, tf.registration_px[1] / sy];
+    out.silhouette_shift_px = tf.silhouette_shift_px / sx;
+    for f in &mut out.frames {
+        for face in &mut f.corners {
+            face.corners = face.corners.map(back);
+            face.area /= sx * sy;
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn crop_fov_is_the_proxy_fov() {
+        let crop = CropResize::square_around(1920, 1080, Vector2::new(1500.0, 300.0), 512).unwrap();
+        let (s, p) = cameras(&CameraChoice::CropFovDeg(45.0), 1920, 1080, &crop).unwrap();
+        assert!((p.fov_deg() - 45.0).abs() < 1e-9);
+        assert!((s.fx * crop.scale().0 - p.fx).abs() < 1e-9);
+        assert_eq!((s.cx, s.cy), (960.0, 540.0));
+        // The proxy's principal point follows the crop: the source centre.
+        let c = crop.forward(&Vector2::new(960.0, 540.0));
+        assert!((p.cx - c.x).abs() < 1e-12 && (p.cy - c.y).abs() < 1e-12);
+        let (s, _) = cameras(&CameraChoice::SourceFocalPx(1500.0), 1920, 1080, &crop).unwrap();
+        assert_eq!(s.fx, 1500.0);
+        assert!(cameras(&CameraChoice::SourceFocalPx(-3.0), 1920, 1080, &crop).is_err());
+    }
+}
