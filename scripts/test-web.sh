@@ -1,10 +1,11 @@
 #!/usr/bin/env bash
 # Browser tests of the site (CI entry point): installs what is missing
 # (Debian's Chromium, wasm-bindgen-cli at the pinned version, the npm
-# packages), builds www/dist and the native comparison tool, then runs the
-# Playwright tests with node's test runner. Sample cases in
-# ../shared/data/cases are used when present and skipped with a message when
-# not.
+# packages), runs the wasm-bindgen tests of the solver's bindings in Node
+# (solver-wasm/tests/wasm_bindings.rs), builds www/dist and the native
+# comparison tool, then runs the Playwright tests with node's test runner.
+# Sample cases in ../shared/data/cases are used when present and skipped with
+# a message when not.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
@@ -24,13 +25,22 @@ fi
 rustup target list --installed 2>/dev/null | grep -q wasm32-unknown-unknown || rustup target add wasm32-unknown-unknown
 
 # The CLI must match the wasm-bindgen crate exactly; installing it is the
-# slow step, so an installed one of the right version is kept.
-if [ "$(wasm-bindgen --version 2>/dev/null | awk '{print $2}')" != "$WASM_BINDGEN_VERSION" ]; then
+# slow step, so an installed one of the right version is kept. It also
+# provides wasm-bindgen-test-runner.
+if [ "$(wasm-bindgen --version 2>/dev/null | awk '{print $2}')" != "$WASM_BINDGEN_VERSION" ] \
+  || [ "$(wasm-bindgen-test-runner --version 2>/dev/null | awk '{print $2}')" != "$WASM_BINDGEN_VERSION" ]; then
   echo "test-web: installing wasm-bindgen-cli $WASM_BINDGEN_VERSION" >&2
   # Not --locked: its lock file names a webpki-roots release the registry
   # mirror here does not carry.
   cargo install wasm-bindgen-cli --version "$WASM_BINDGEN_VERSION"
 fi
+
+# The bindings themselves (src/wasm.rs), compiled to wasm32 and run in Node
+# by wasm-bindgen-test-runner: every export called with JS values, checked
+# against the rendered truth and the native API.
+echo "test-web: wasm-bindgen tests of the solver's bindings (Node)" >&2
+CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
+  cargo test --release --target wasm32-unknown-unknown -p proxypose-solver --test wasm_bindings
 
 [ -d www/node_modules/playwright-core ] || npm --prefix www ci --no-audit --no-fund
 
