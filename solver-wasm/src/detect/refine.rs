@@ -357,6 +357,41 @@ fn fit_edge(
         // reads 1 on this face and 0 on both the neighbour and black, so a thin
         // neighbour with black beyond it (a sliver seen edge-on) does not bias
         // the area sum and the window can run across it.
+        // That needs the neighbour's own colour: blur mixes this face into a
+        // thin neighbour's pixels, and a neighbour colour with some of this
+        // face in it makes the functional read negative across the neighbour,
+        // pulling the edge inwards. Mixing with black only scales a colour, so
+        // per scanline the neighbour pixel farthest in direction from this
+        // face's colour is the least mixed one.
+        let width = frame.width as usize;
+        let in_norm = dot3(&inside, &inside).sqrt().max(1e-9);
+        for smp in scratch
+            .samples
+            .iter_mut()
+            .filter(|s| s.neighbour == neighbour)
+        {
+            let mut best = f64::INFINITY;
+            for o in 1..=window as isize + 2 {
+                let m = smp.centre - s_in as isize * o;
+                if m < 0 || m >= dims[mx] {
+                    break;
+                }
+                let (x, y) = if ax == 0 {
+                    (smp.major, m)
+                } else {
+                    (m, smp.major)
+                };
+                if labels.map[y as usize * width + x as usize].min(6) != neighbour {
+                    continue;
+                }
+                let c = px(smp.major, m);
+                let cos = dot3(&c, &inside) / (dot3(&c, &c).sqrt().max(1e-9) * in_norm);
+                if cos < best {
+                    best = cos;
+                    smp.neighbour_color = c;
+                }
+            }
+        }
         let picked = |c: usize| {
             scratch.work.clear();
             scratch.work.extend(
