@@ -65,6 +65,7 @@ fn main() {
             fps: 24.0,
             quality: Quality::Crf(CRF),
             pad_odd: false,
+            deterministic: true,
         },
     )
     .unwrap();

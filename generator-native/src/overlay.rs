@@ -173,6 +173,7 @@ pub fn write_overlay(
         WriterOptions {
             fps,
             pad_odd: true,
+            deterministic: false,
             ..Default::default()
         },
     )?;

@@ -7,52 +7,24 @@
 //! `.ort/onnxruntime/capi/` or the venv `.ort/venv` in the workspace, or pip's
 //! user site (`scripts/setup-ort.sh`). Without one they print a line and pass.
 
-use std::path::{Path, PathBuf};
+mod common;
+
+use std::path::Path;
+
+use common::{fixtures, ort_lib};
 
 use ndarray::{s, Array4, Axis};
 use proxypose::generate::manifest::Manifest;
-use proxypose::generate::onnx::{OnnxVelocity, Runtime, ORT_DYLIB_ENV};
+use proxypose::generate::onnx::{OnnxVelocity, Runtime};
 use proxypose::generate::sampler::{gaussian_noise, Sampler};
 use proxypose::generate::schedule::Schedule;
 use proxypose::generate::GenerateError;
 
-const LIB: &str = "libonnxruntime.so.1.31.1";
 /// The oracle's `K`: its velocity is `(x − (X0 + K y))/σ`.
 const K: f32 = 0.1;
 
-fn fixtures() -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/fixtures")
-}
-
-fn ort_lib() -> Option<PathBuf> {
-    if let Some(p) = std::env::var_os(ORT_DYLIB_ENV).filter(|p| !p.is_empty()) {
-        return Some(PathBuf::from(p));
-    }
-    let workspace = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    let mut candidates = vec![workspace.join(".ort/onnxruntime/capi").join(LIB)];
-    // pip's user site and `ORT_VENV=.ort/venv scripts/setup-ort.sh`.
-    let mut libs = vec![workspace.join(".ort/venv/lib")];
-    if let Some(home) = std::env::var_os("HOME") {
-        libs.push(Path::new(&home).join(".local/lib"));
-    }
-    for lib in libs {
-        if let Ok(dirs) = std::fs::read_dir(&lib) {
-            for d in dirs.flatten() {
-                candidates.push(d.path().join("site-packages/onnxruntime/capi").join(LIB));
-            }
-        }
-    }
-    candidates.into_iter().find(|p| p.is_file())
-}
-
 fn runtime() -> Option<Runtime> {
-    match ort_lib() {
-        Some(p) => Some(Runtime::load(&p).expect("load ONNX Runtime")),
-        None => {
-            println!("skipped: ONNX Runtime library not found (set {ORT_DYLIB_ENV})");
-            None
-        }
-    }
+    ort_lib().map(|p| Runtime::load(&p).expect("load ONNX Runtime"))
 }
 
 /// The oracle's clean latent, by the formula `make_oracle.py` uses.

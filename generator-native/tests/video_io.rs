@@ -347,6 +347,7 @@ fn odd_size_mp4_is_refused_or_padded() {
 
     let options = WriterOptions {
         pad_odd: true,
+        deterministic: false,
         ..Default::default()
     };
     write_video(&path, &[frame.clone(), frame], options);
@@ -435,6 +436,7 @@ fn bitrate_quality_and_other_frame_rates() {
         fps: 30000.0 / 1001.0,
         quality: Quality::Bitrate(2_000_000),
         pad_odd: false,
+        deterministic: false,
     };
     write_video(&path, &frames, opts);
     let (src, back) = read_all(&path);
@@ -735,4 +737,50 @@ fn long_video_decodes_in_bounded_memory() {
         eprintln!("RSS after frame 100: {early} KiB; after frame {N}: {late} KiB (+{grown} KiB); checksum {checksum}");
         assert!(grown < 48 * 1024, "RSS grew by {grown} KiB while decoding");
     }
+}
+
+/// Leaves the heap full of freed blocks of every small size holding `fill`.
+fn pollute_heap(fill: u8) {
+    let mut blocks = Vec::new();
+    for i in 0..4000usize {
+        let len = 16 + (i * 7919) % (96 * 1024);
+        blocks.push(vec![fill.wrapping_add(i as u8); len]);
+    }
+    // Freed in a scrambled order, so that the bins hold a mix.
+    for i in (0..blocks.len()).rev().step_by(2) {
+        blocks.swap_remove(i);
+    }
+    drop(blocks);
+}
+
+#[test]
+fn deterministic_encodes_do_not_depend_on_old_heap_contents() {
+    let _g = heavy();
+    let tmp = tempfile::tempdir().unwrap();
+    // Textured frames, so that the encoder has decisions to make.
+    let frames: Vec<RgbImage> = (0..30)
+        .map(|i| {
+            let mut f = synthetic(96, 64, i);
+            for (k, v) in f.data.iter_mut().enumerate() {
+                *v = v.wrapping_add(((k as u32 * 2_654_435_761 + i * 97) >> 27) as u8);
+            }
+            f
+        })
+        .collect();
+    let options = WriterOptions {
+        deterministic: true,
+        ..Default::default()
+    };
+    let mut outs = Vec::new();
+    for (n, fill) in [0x13u8, 0xC7, 0x5A].into_iter().enumerate() {
+        pollute_heap(fill);
+        let path = tmp.path().join(format!("{n}.mp4"));
+        write_video(&path, &frames, options);
+        outs.push(std::fs::read(&path).unwrap());
+    }
+    assert!(
+        outs.iter().all(|o| *o == outs[0]),
+        "the same frames encoded to different bytes: sizes {:?}",
+        outs.iter().map(Vec::len).collect::<Vec<_>>()
+    );
 }

@@ -177,6 +177,8 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
             fps: g.fps,
             quality: Quality::Crf(a.crf),
             pad_odd: true,
+            // A seed names one video, byte for byte.
+            deterministic: true,
         },
     )
     .flat()?;

@@ -126,6 +126,7 @@ pub(super) fn run(a: &RenderArgs) -> anyhow::Result<()> {
             fps: a.fps,
             quality: Quality::Crf(a.crf),
             pad_odd: false,
+            deterministic: false,
         },
     )?;
     println!(

@@ -41,6 +41,10 @@ pub struct WriterOptions {
     /// frame is an error. `true`: the frame is padded by repeating its last column
     /// and/or row, so the video is one pixel wider and/or higher than the frames.
     pub pad_odd: bool,
+    /// Make the same frames give the same bytes on every run: encode on one
+    /// thread and keep the encoder's uninitialised reads constant (see
+    /// `HeapPerturb`). Slower; default `false`.
+    pub deterministic: bool,
 }
 
 impl Default for WriterOptions {
@@ -49,6 +53,7 @@ impl Default for WriterOptions {
             fps: 24.0,
             quality: Quality::default(),
             pad_odd: false,
+            deterministic: false,
         }
     }
 }
@@ -264,6 +269,46 @@ struct Session {
     encoder_tb: Rational,
     stream_tb: Rational,
     next_pts: i64,
+    /// Set while a deterministic encode runs; dropped last.
+    _heap: Option<HeapPerturb>,
+}
+
+/// Makes glibc fill every new heap allocation with one constant byte while
+/// it lives (`mallopt(M_PERTURB)`), process-wide.
+///
+/// Why: libx264 (or libswscale under it) reads some bytes of its own
+/// buffers before writing them. In a process whose heap is fresh those bytes
+/// are zero, but after ONNX Runtime has allocated and freed they are
+/// whatever it left, which depends on thread timing: the same 49 frames then
+/// encoded to four different MP4s in twelve runs. With the fill, they encoded
+/// to one. Heap allocations cost a fill while the guard lives, so only
+/// encodes that must be repeatable byte for byte take it.
+struct HeapPerturb;
+
+impl HeapPerturb {
+    // The byte glibc fills with is the complement of this one.
+    const BYTE: i32 = 0xA5;
+
+    fn new() -> Option<HeapPerturb> {
+        #[cfg(all(target_os = "linux", target_env = "gnu"))]
+        {
+            // SAFETY: mallopt only changes a glibc setting.
+            if unsafe { libc::mallopt(libc::M_PERTURB, Self::BYTE) } == 1 {
+                return Some(HeapPerturb);
+            }
+        }
+        None
+    }
+}
+
+impl Drop for HeapPerturb {
+    fn drop(&mut self) {
+        #[cfg(all(target_os = "linux", target_env = "gnu"))]
+        // SAFETY: as above.
+        unsafe {
+            libc::mallopt(libc::M_PERTURB, 0);
+        }
+    }
 }
 
 impl EncodedWriter {
@@ -350,6 +395,12 @@ impl EncodedWriter {
     }
 
     fn start(&self, path: &Path, index: u64, width: u32, height: u32) -> Result<Session> {
+        // Before anything of the encoder is allocated.
+        let heap = if self.options.deterministic {
+            HeapPerturb::new()
+        } else {
+            None
+        };
         let encode_err = |what: &str, e: ffmpeg_next::Error| VideoError::Encode {
             path: path.to_path_buf(),
             reason: format!("{what}: {e}"),
@@ -415,6 +466,12 @@ impl EncodedWriter {
             }
             _ => opts.set("preset", "medium"),
         }
+        if self.options.deterministic {
+            opts.set("threads", "1");
+            if self.kind == OutputKind::WebM {
+                opts.set("row-mt", "0");
+            }
+        }
         let encoder = enc
             .open_with(opts)
             .map_err(|e| encode_err("opening the encoder", e))?;
@@ -454,15 +511,27 @@ impl EncodedWriter {
             ENCODE_SCALE_FLAGS,
         )
         .map_err(|e| encode_err("setting up the colour conversion", e))?;
+        // FFmpeg leaves the bytes past each row's end uninitialised, and the
+        // colour conversion reads some of them: left as heap garbage, they made
+        // the same frames encode to different files from run to run. Zeroed,
+        // the output depends on the frames alone.
+        let mut rgb = frame::Video::new(Pixel::RGB24, ew, eh);
+        let mut yuv = frame::Video::new(Pixel::YUV420P, ew, eh);
+        for f in [&mut rgb, &mut yuv] {
+            for p in 0..f.planes() {
+                f.data_mut(p).fill(0);
+            }
+        }
         Ok(Session {
             octx,
             encoder,
             scaler,
-            rgb: frame::Video::new(Pixel::RGB24, ew, eh),
-            yuv: frame::Video::new(Pixel::YUV420P, ew, eh),
+            rgb,
+            yuv,
             encoder_tb,
             stream_tb,
             next_pts: 0,
+            _heap: heap,
         })
     }
 

@@ -1,0 +1,458 @@
+//! `proxypose generate` end to end on the tiny model folder
+//! (`fixtures/tiny`, made by `export/export_wan.py --tiny`): a randomly
+//! initialised Wan, so its proxies are noise, but every graph, shape and
+//! step of the real pipeline runs. Also: the graphs through `ort` against
+//! PyTorch's outputs saved by the exporter, broken folders, bad inputs, and
+//! a track mapped back to the source camera.
+//!
+//! Needs the ONNX Runtime library (see `common::ort_lib`); without it the
+//! tests print a line and pass.
+
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+use nalgebra::{Vector2, Vector3};
+use proxypose::generate::manifest::Manifest;
+use proxypose::generate::npy::Npz;
+use proxypose::generate::onnx::{Graph, Runtime, SessionOptions};
+use proxypose::generate::run::{cameras, track_in_source, CameraChoice};
+use proxypose::video::{open_video, VideoWriter, WriterOptions};
+use proxypose_solver::pose::so3_exp;
+use proxypose_solver::{
+    canonical_pose, render, AntiAlias, CropResize, Cube, Face, Pose, RgbImage, TrackFile, Tracker,
+    TrackerOptions,
+};
+
+use common::{fixtures, ort_lib};
+
+const BIN: &str = env!("CARGO_BIN_EXE_proxypose");
+
+fn tiny() -> PathBuf {
+    fixtures().join("tiny")
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("test paths are UTF-8")
+}
+
+fn proxypose(args: &[&str], lib: &Path) -> Output {
+    Command::new(BIN)
+        .args(args)
+        .env("ORT_DYLIB_PATH", lib)
+        .output()
+        .expect("running the proxypose binary")
+}
+
+fn ok(args: &[&str], lib: &Path) -> String {
+    let out = proxypose(args, lib);
+    assert!(
+        out.status.success(),
+        "proxypose {args:?} failed ({:?}):\n{}",
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr)
+    );
+    String::from_utf8(out.stdout).unwrap()
+}
+
+/// Requires exit code 1 with one error line containing every `needle`.
+fn fails(args: &[&str], lib: &Path, needles: &[&str]) -> String {
+    let out = proxypose(args, lib);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert_eq!(out.status.code(), Some(1), "proxypose {args:?}: {err}");
+    assert_eq!(err.lines().count(), 1, "not one line: {err:?}");
+    assert!(err.starts_with("proxypose: error: "), "{err}");
+    assert!(!err.contains("panicked"), "{err}");
+    for n in needles {
+        assert!(err.contains(n), "error lacks {n:?}: {err}");
+    }
+    err
+}
+
+/// A source video: a textured disc drifting over a gradient, `n` frames.
+fn source_video(dir: &Path, name: &str, n: usize, w: u32, h: u32) -> PathBuf {
+    let path = dir.join(name);
+    let mut wr = VideoWriter::create(&path, WriterOptions::default()).unwrap();
+    for f in 0..n {
+        let (cx, cy) = (30.0 + 1.5 * f as f64, 40.0 + 0.5 * f as f64);
+        let mut data = Vec::with_capacity((3 * w * h) as usize);
+        for y in 0..h {
+            for x in 0..w {
+                let d = ((x as f64 - cx).powi(2) + (y as f64 - cy).powi(2)).sqrt();
+                let inside = d < 18.0;
+                data.extend_from_slice(&[
+                    if inside { 220 } else { (x * 2) as u8 },
+                    if inside {
+                        ((x + y) % 40 * 5) as u8
+                    } else {
+                        (y * 2) as u8
+                    },
+                    if inside { 40 } else { 90 },
+                ]);
+            }
+        }
+        wr.write_frame(&RgbImage {
+            width: w,
+            height: h,
+            data,
+        })
+        .unwrap();
+    }
+    wr.finish().unwrap();
+    path
+}
+
+fn frames_of(path: &Path) -> Vec<RgbImage> {
+    let mut src = open_video(path).unwrap();
+    let mut out = vec![];
+    while let Some(f) = src.next_frame().unwrap() {
+        out.push(f);
+    }
+    out
+}
+
+/// A copy of the tiny folder to break.
+fn tiny_copy(dir: &Path) -> PathBuf {
+    let to = dir.join("models");
+    std::fs::create_dir_all(&to).unwrap();
+    for e in std::fs::read_dir(tiny()).unwrap() {
+        let e = e.unwrap();
+        std::fs::copy(e.path(), to.join(e.file_name())).unwrap();
+    }
+    to
+}
+
+fn edit_manifest(models: &Path, f: impl FnOnce(&mut serde_json::Value)) {
+    let p = models.join("manifest.json");
+    let mut v: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&p).unwrap()).unwrap();
+    f(&mut v);
+    std::fs::write(&p, serde_json::to_string_pretty(&v).unwrap()).unwrap();
+}
+
+#[test]
+fn generates_a_49_frame_proxy_repeatably() {
+    let Some(lib) = ort_lib() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let video = source_video(dir.path(), "source.mp4", 55, 120, 96);
+    let run = |seed: &str, out: &Path| {
+        ok(
+            &[
+                "generate",
+                s(&video),
+                "--query",
+                "60,50",
+                "--models",
+                s(&tiny()),
+                "--steps",
+                "3",
+                "--seed",
+                seed,
+                "--out",
+                s(out),
+            ],
+            &lib,
+        )
+    };
+    let a = dir.path().join("a.mp4");
+    let stdout = run("5", &a);
+    assert!(
+        stdout.contains("generated 49 proxy frames of 64x64"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("3 steps"), "{stdout}");
+    let frames = frames_of(&a);
+    assert_eq!(frames.len(), 49);
+    assert_eq!((frames[0].width, frames[0].height), (64, 64));
+    // The same seed gives the same bytes; another seed, another video.
+    let b = dir.path().join("b.mp4");
+    run("5", &b);
+    assert!(
+        std::fs::read(&a).unwrap() == std::fs::read(&b).unwrap(),
+        "the same seed gave different videos"
+    );
+    let c = dir.path().join("c.mp4");
+    run("6", &c);
+    assert!(
+        std::fs::read(&a).unwrap() != std::fs::read(&c).unwrap(),
+        "another seed gave the same video"
+    );
+}
+
+#[test]
+fn short_videos_and_frame_counts() {
+    let Some(lib) = ort_lib() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let video = source_video(dir.path(), "short.mp4", 12, 80, 64);
+    let out = dir.path().join("p.mp4");
+    let t = tiny();
+    let base = ["generate", s(&video), "--query", "40,30", "--models", s(&t)];
+    let mut args = base.to_vec();
+    args.extend(["--steps", "2", "--cfg", "1", "--out", s(&out)]);
+    let stdout = ok(&args, &lib);
+    assert!(stdout.contains("12 source frames used"), "{stdout}");
+    assert_eq!(frames_of(&out).len(), 12);
+    // A PNG folder and --frames.
+    let png = dir.path().join("frames");
+    let mut args = base.to_vec();
+    args.extend(["--steps", "1", "--frames", "5", "--out", s(&png)]);
+    ok(&args, &lib);
+    assert_eq!(std::fs::read_dir(&png).unwrap().count(), 5);
+    let bad = dir.path().join("bad.mp4");
+    let mut args = base.to_vec();
+    args.extend(["--frames", "50", "--out", s(&bad)]);
+    fails(&args, &lib, &["--frames 50", "49"]);
+    assert!(!bad.exists());
+}
+
+#[test]
+fn broken_model_folders_are_named() {
+    let Some(lib) = ort_lib() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let video = source_video(dir.path(), "v.mp4", 6, 64, 64);
+    let out = dir.path().join("p.mp4");
+    let run = |models: &Path, needles: &[&str]| {
+        let e = fails(
+            &[
+                "generate",
+                s(&video),
+                "--query",
+                "32,32",
+                "--models",
+                s(models),
+                "--steps",
+                "1",
+                "--out",
+                s(&out),
+            ],
+            &lib,
+            needles,
+        );
+        assert!(!out.exists(), "output left after: {e}");
+        e
+    };
+    // Missing graph file.
+    let m = tiny_copy(&dir.path().join("1"));
+    std::fs::remove_file(m.join("decoder.onnx")).unwrap();
+    run(&m, &["decoder.onnx", "does not exist"]);
+    // Malformed manifest.
+    let m = tiny_copy(&dir.path().join("2"));
+    std::fs::write(m.join("manifest.json"), "{\"format\": ").unwrap();
+    run(&m, &["manifest.json"]);
+    // A shape that does not fit the latent.
+    let m = tiny_copy(&dir.path().join("3"));
+    edit_manifest(&m, |v| {
+        v["graphs"]["encoder"]["inputs"][0]["shape"] = serde_json::json!([1, 3, 49, 64, 32])
+    });
+    run(&m, &["graphs.encoder.inputs[0]", "[1, 3, 49, 64, 32]"]);
+    // A manifest shape the graph does not have (same element count).
+    let m = tiny_copy(&dir.path().join("4"));
+    edit_manifest(&m, |v| {
+        v["graphs"]["first_frame_encoder"]["inputs"][0]["shape"] =
+            serde_json::json!([1, 3, 1, 32, 128])
+    });
+    run(&m, &["first_frame_encoder.onnx", "in the graph"]);
+    // Wrong input name.
+    let m = tiny_copy(&dir.path().join("5"));
+    edit_manifest(&m, |v| {
+        v["graphs"]["velocity"]["inputs"][4]["name"] = serde_json::json!("text")
+    });
+    run(&m, &["dit.onnx", "\"text\""]);
+    // Missing prompt embedding; no video block.
+    let m = tiny_copy(&dir.path().join("6"));
+    std::fs::remove_file(m.join("prompt.npy")).unwrap();
+    run(&m, &["prompt.file", "prompt.npy"]);
+    let m = tiny_copy(&dir.path().join("7"));
+    edit_manifest(&m, |v| {
+        v.as_object_mut().unwrap().remove("video");
+    });
+    run(&m, &["manifest.json", "cannot generate"]);
+    // A prompt file of the wrong shape.
+    let m = tiny_copy(&dir.path().join("8"));
+    std::fs::copy(
+        fixtures().join("oracle/velocity.onnx"),
+        m.join("prompt.npy"),
+    )
+    .unwrap();
+    run(&m, &["prompt.npy"]);
+    run(&dir.path().join("nowhere"), &["nowhere"]);
+}
+
+#[test]
+fn bad_inputs_are_refused_before_work() {
+    let Some(lib) = ort_lib() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let video = source_video(dir.path(), "v.mp4", 6, 64, 48);
+    let out = dir.path().join("p.mp4");
+    let t = tiny();
+    let npz = dir.path().join("da3.npz");
+    std::fs::write(&npz, b"not a zip").unwrap();
+    let args = |q: &str, extra: &[&str]| {
+        let mut a: Vec<String> = ["generate", s(&video), "--query", q, "--models", s(&t)]
+            .iter()
+            .map(|x| x.to_string())
+            .collect();
+        a.extend(extra.iter().map(|x| x.to_string()));
+        a.extend(["--out".to_string(), s(&out).to_string()]);
+        a
+    };
+    let run = |a: Vec<String>, needles: &[&str]| {
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        fails(&a, &lib, needles);
+        assert!(!out.exists());
+    };
+    run(
+        args("70,20", &[]),
+        &["query pixel (70, 20) is outside the 64x48 video"],
+    );
+    run(args("20,20", &["--focal", "-5"]), &["focal"]);
+    run(args("20,20", &["--fov-deg", "0"]), &["field of view"]);
+    run(
+        args("20,20", &["--device", "cuda"]),
+        &[
+            "--device cuda",
+            "no CUDA execution provider",
+            "onnxruntime-gpu",
+        ],
+    );
+    run(args("20,20", &["--da3", s(&npz)]), &["da3.npz"]);
+    let text = dir.path().join("notes.txt");
+    std::fs::write(&text, "hello").unwrap();
+    let a: Vec<&str> = vec![
+        "generate",
+        s(&text),
+        "--query",
+        "1,1",
+        "--models",
+        s(&t),
+        "--out",
+        s(&out),
+    ];
+    fails(&a, &lib, &["notes.txt"]);
+    let a: Vec<&str> = vec![
+        "generate",
+        "/nonexistent.mp4",
+        "--query",
+        "1,1",
+        "--models",
+        s(&t),
+        "--out",
+        s(&out),
+    ];
+    fails(&a, &lib, &["/nonexistent.mp4"]);
+    let bad_ext = dir.path().join("p.avi");
+    let a: Vec<&str> = vec![
+        "generate",
+        s(&video),
+        "--query",
+        "1,1",
+        "--models",
+        s(&t),
+        "--out",
+        s(&bad_ext),
+    ];
+    fails(&a, &lib, &["p.avi"]);
+    // No ONNX Runtime library.
+    let a = args("20,20", &[]);
+    let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    fails(
+        &a,
+        Path::new("/nonexistent/libonnxruntime.so"),
+        &["ONNX Runtime", "/nonexistent"],
+    );
+    assert!(!out.exists());
+}
+
+/// `ort` feeds and reads every graph as PyTorch does: PyTorch's outputs on
+/// fixed inputs, saved by the exporter in `reference.npz`.
+#[test]
+fn graphs_agree_with_pytorch_through_ort() {
+    let Some(lib) = ort_lib() else { return };
+    let rt = Runtime::load(&lib).unwrap();
+    let m = Manifest::load(&tiny()).unwrap();
+    let mut refs = Npz::open(&tiny().join("reference.npz")).unwrap();
+    let mut get = |n: &str| refs.read_f32(n).unwrap().1;
+    let rel = |got: &[f32], want: &[f32]| {
+        let scale = want.iter().fold(0f32, |a, v| a.max(v.abs()));
+        got.iter()
+            .zip(want)
+            .fold(0f32, |a, (g, w)| a.max((g - w).abs()))
+            / scale
+    };
+    let mut dit = Graph::open(&rt, &m, "velocity", SessionOptions::default()).unwrap();
+    let prompt = m.load_prompt().unwrap();
+    let (x, y, t, ft) = (
+        get("dit_x"),
+        get("dit_y"),
+        get("dit_timestep"),
+        get("dit_first_timestep"),
+    );
+    let v = dit.run(&[&x, &y, &t, &ft, &prompt]).unwrap();
+    let e = rel(&v, &get("dit_velocity"));
+    assert!(e < 1e-4, "DiT: relative error {e}");
+    // The proxy's first-frame timestep matters: the graph is not ignoring it.
+    let v2 = dit.run(&[&x, &y, &t, &t, &prompt]).unwrap();
+    assert!(rel(&v2, &v) > 1e-3);
+    let mut enc = Graph::open(&rt, &m, "first_frame_encoder", SessionOptions::default()).unwrap();
+    let z = enc.run(&[&get("first_image")]).unwrap();
+    let e = rel(&z, &get("first_latent"));
+    assert!(e < 1e-4, "first-frame encoder: relative error {e}");
+}
+
+/// A track made in the proxy camera, mapped back, reprojects onto the source
+/// pixels that the crop maps to the proxy's corners.
+#[test]
+fn tracks_map_back_to_the_source_camera() {
+    let (sw, sh) = (640u32, 400u32);
+    let q = Vector2::new(470.0, 150.0);
+    let crop = CropResize::square_around(sw, sh, q, 256).unwrap();
+    let (source, proxy) = cameras(&CameraChoice::CropFovDeg(45.0), sw, sh, &crop).unwrap();
+    let pq = crop.forward(&q);
+    let cube = Cube::for_image(proxy.height, proxy.fy);
+    let p0 = canonical_pose(&proxy, pq);
+    let mut tracker =
+        Tracker::new(proxy, cube, Some([pq.x, pq.y]), TrackerOptions::default()).unwrap();
+    let poses: Vec<Pose> = (0..8)
+        .map(|n| {
+            let w = Vector3::new(0.2, 1.0, 0.1).normalize() * (2f64.to_radians() * n as f64);
+            Pose::new(
+                so3_exp(&w) * p0.r,
+                p0.t + Vector3::new(0.004 * n as f64, 0.0, 0.01),
+            )
+        })
+        .collect();
+    for p in &poses {
+        let img = render(&cube, p, &proxy, AntiAlias::Supersample(2));
+        tracker.push(&img.as_frame()).unwrap();
+    }
+    let result = tracker.finish().unwrap();
+    let tf = TrackFile::from_result(&result);
+    let back = track_in_source(&tf, &crop, &source);
+    assert_eq!((back.intrinsics.width, back.intrinsics.height), (sw, sh));
+    let bq = back.query.unwrap();
+    assert!((bq[0] - q.x).abs() < 1e-9 && (bq[1] - q.y).abs() < 1e-9);
+    let k = back.camera();
+    let video_k = proxypose_solver::Intrinsics {
+        cx: k.cx + back.registration_px[0],
+        cy: k.cy + back.registration_px[1],
+        ..k
+    };
+    let mut worst = 0f64;
+    for (f, pf) in back.frames.iter().zip(&tf.frames) {
+        assert_eq!(f.r, pf.r);
+        let pose = Pose::new(nalgebra::Matrix3::from_fn(|i, j| f.r[i][j]), f.t.into());
+        for face in &f.corners {
+            let id = (0..6)
+                .filter_map(Face::from_index)
+                .find(|f| f.label() == face.face)
+                .unwrap();
+            for (c, v) in face.corners.iter().zip(cube.face_corners(id)) {
+                let p = video_k.project(&pose.apply(&v));
+                worst = worst.max((p - Vector2::new(c[0], c[1])).norm());
+            }
+        }
+    }
+    // Corners are within a proxy pixel's worth (2.5 source px per proxy px).
+    assert!(worst < 2.5, "{worst}");
+}
