@@ -108,3 +108,97 @@ fn degraded_renders_give_corners_within_0_8_px() {
     );
     assert!(median < 0.15 && p95 < 0.8, "median {median}, p95 {p95}");
 }
+
+/// Corner errors (px) of the detected faces whose true area lies in
+/// `[lo, hi)` px², on a clean 2×2 supersampled render.
+fn small_face_errors(
+    cube: &Cube,
+    pose: &Pose,
+    k: &Intrinsics,
+    (lo, hi): (f64, f64),
+    out: &mut Vec<f64>,
+) {
+    let img = render(cube, pose, k, AntiAlias::Supersample(2));
+    let proj = proxypose_solver::matching::project_faces(cube, pose, k);
+    let mut det = Detector::new(DetectOptions::default()).unwrap();
+    for q in det.detect(&img.as_frame()) {
+        let Some(truth) = proj[q.color.index()] else {
+            continue;
+        };
+        let area = proxypose_solver::detect::polygon::signed_area(&truth).abs();
+        if area < lo || area >= hi {
+            continue;
+        }
+        for c in q.corners {
+            out.push(
+                truth
+                    .iter()
+                    .map(|p| (p - c).norm())
+                    .fold(f64::INFINITY, f64::min),
+            );
+        }
+    }
+}
+
+/// Small faces (600–1500 px², the far end of a receding cube) on clean
+/// renders: their short edges must still be fitted along most of their length.
+/// A fixed trim at each end of an edge, sized for blurred video, left a few
+/// scanlines near the middle, and the extrapolated lines missed the corners by
+/// up to 2.5 px (p95 about 0.8 px over this sweep; now about 0.25 px).
+#[test]
+fn small_faces_on_clean_renders_keep_sub_pixel_corners() {
+    let mut errs = Vec::new();
+    for (w, h, fov) in [(512, 512, 45.0), (512, 384, 50.0)] {
+        let k = Intrinsics::from_fov_deg(w, h, fov).unwrap();
+        let cube = Cube::for_image(h, k.fy);
+        let mut rng = Rng::new(7);
+        for _ in 0..150 {
+            let (fw, fh) = (f64::from(w), f64::from(h));
+            let q = Vector2::new(
+                0.3 * fw + 0.4 * fw * rng.uniform(),
+                0.3 * fh + 0.4 * fh * rng.uniform(),
+            );
+            let p0 = canonical_pose(&k, q);
+            let rot = Vector3::new(rng.normal(), rng.normal(), rng.normal()) * 0.6;
+            let depth = 1.0 + 1.4 * rng.uniform();
+            let pose = Pose::new(so3_exp(&rot) * p0.r, p0.t * depth);
+            small_face_errors(&cube, &pose, &k, (600.0, 1500.0), &mut errs);
+        }
+    }
+    assert!(errs.len() > 500, "only {} small-face corners", errs.len());
+    let (mean, median, p95, max) = stats(errs);
+    println!("small faces: mean {mean:.3} px, median {median:.3}, p95 {p95:.3}, max {max:.3}");
+    assert!(median < 0.07 && p95 < 0.4, "median {median}, p95 {p95}");
+}
+
+/// The case that showed it: a steady rotation that turns the +x face away
+/// until it covers about 600 px² (frame 14: 667 px², corners 1.3–2.5 px off).
+#[test]
+fn receding_face_of_a_rotating_cube_keeps_its_corners() {
+    let k = Intrinsics::from_fov_deg(512, 384, 50.0).unwrap();
+    let cube = Cube::for_image(384, k.fy);
+    let p0 = canonical_pose(&k, Vector2::new(225.0, 200.0));
+    let axis = Vector3::new(0.3, 1.0, 0.2).normalize();
+    let mut worst: f64 = 0.0;
+    for n in 0..16 {
+        let s = f64::from(n);
+        let w = axis * (1.5f64.to_radians() * s) + Vector3::new(0.0, 0.0, 0.1 * (s / 5.0).sin());
+        let m = Pose::new(
+            so3_exp(&w),
+            Vector3::new(
+                0.03 * (s / 5.0).sin(),
+                0.02 * (s / 4.0).sin(),
+                0.08 * (s / 9.0).sin(),
+            ),
+        );
+        let pose = Pose::new(m.r * p0.r, p0.t + m.t);
+        let mut errs = Vec::new();
+        small_face_errors(&cube, &pose, &k, (0.0, f64::INFINITY), &mut errs);
+        assert!(errs.len() >= 12, "frame {n}: {} corners", errs.len());
+        worst = errs.iter().copied().fold(worst, f64::max);
+    }
+    println!("worst corner error {worst:.3} px");
+    // 2×2 supersampling quantises coverage to quarters, and a face that
+    // narrow fits its edges on a few dozen scanlines: tenths of a pixel remain.
+    assert!(worst < 0.8, "worst corner error {worst} px");
+}

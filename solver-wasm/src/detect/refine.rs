@@ -65,6 +65,7 @@ const BLACK_LUMA: f64 = 40.0;
 pub struct RefineScratch {
     samples: Vec<Sample>,
     work: Vec<f64>,
+    spread: Vec<f64>,
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -113,27 +114,51 @@ pub fn refine_quad(
     // The coarse corners come from a thresholded mask, which blur shrinks by a
     // pixel or two; windows centred there would clip the outer tail of the edge
     // profile. A second pass centres them on the first pass's lines.
-    let (first, _) = refine_pass(frame, labels, coarse, coarse, window, 0.0, scratch);
-    Some(refine_pass(
+    let (first, _, blur) = refine_pass(
+        frame,
+        labels,
+        coarse,
+        coarse,
+        window,
+        FIRST_PASS_CLEARANCE,
+        0.0,
+        scratch,
+    );
+    // Windows must keep clear of the other edges by the blur's reach, and no
+    // more: on sharp renders a fixed wide clearance leaves a small face's
+    // edges only a few scanlines near their middles, whose line is then
+    // extrapolated to the corners.
+    let clearance = blur.map_or(FIRST_PASS_CLEARANCE, |s| {
+        (0.5 + 2.5 * s).min(FIRST_PASS_CLEARANCE)
+    });
+    let (corners, lines, _) = refine_pass(
         frame,
         labels,
         &first,
         coarse,
         window,
+        clearance,
         silhouette_shift,
         scratch,
-    ))
+    );
+    Some((corners, lines))
 }
 
+/// Clearance (px) between a scanline window and the other edges of the face
+/// while the edge blur is unknown: the reach of a Gaussian blur of σ ≈ 1 px.
+const FIRST_PASS_CLEARANCE: f64 = 3.0;
+
+#[allow(clippy::too_many_arguments)]
 fn refine_pass(
     frame: &FrameRef<'_>,
     labels: &Labels<'_>,
     guide: &[Vector2<f64>; 4],
     coarse: &[Vector2<f64>; 4],
     window: usize,
+    clearance: f64,
     silhouette_shift: f64,
     scratch: &mut RefineScratch,
-) -> ([Vector2<f64>; 4], [EdgeLine; 4]) {
+) -> ([Vector2<f64>; 4], [EdgeLine; 4], Option<f64>) {
     let g = (guide[0] + guide[1] + guide[2] + guide[3]) / 4.0;
     let mut lines = [EdgeLine {
         normal: Vector2::zeros(),
@@ -142,12 +167,24 @@ fn refine_pass(
         rms: 0.0,
         silhouette: false,
     }; 4];
+    // The contour polygon's corners are about a pixel off; the first pass's
+    // lines are far closer.
+    let slack = if std::ptr::eq(guide, coarse) {
+        1.0
+    } else {
+        0.25
+    };
+    let mut blurs = [f64::NAN; 4];
     for (i, line) in lines.iter_mut().enumerate() {
         // Short edges of small or foreshortened faces cannot hold the full
         // window clear of their corners: retry with narrower ones.
         *line = (2..=window.max(2))
             .rev()
-            .find_map(|w| fit_edge(frame, labels, guide, i, &g, w, scratch))
+            .find_map(|w| fit_edge(frame, labels, guide, i, &g, w, clearance + slack, scratch))
+            .map(|(l, b)| {
+                blurs[i] = b;
+                l
+            })
             .unwrap_or_else(|| {
                 // In the second pass the guide holds the first pass's lines,
                 // far better than the contour polygon.
@@ -182,7 +219,14 @@ fn refine_pass(
             out[i] = p;
         }
     }
-    (out, lines)
+    // The edge blur of the face: the largest of its edges' (one soft edge
+    // must not see its neighbour's profile).
+    let blur = blurs
+        .iter()
+        .copied()
+        .filter(|b| b.is_finite())
+        .reduce(f64::max);
+    (out, lines, blur)
 }
 
 fn outward_normal(a: &Vector2<f64>, b: &Vector2<f64>, g: &Vector2<f64>) -> Option<Vector2<f64>> {
@@ -213,6 +257,7 @@ fn fallback_line(q: &[Vector2<f64>; 4], i: usize, g: &Vector2<f64>, outset: f64)
     }
 }
 
+#[allow(clippy::too_many_arguments)]
 fn fit_edge(
     frame: &FrameRef<'_>,
     labels: &Labels<'_>,
@@ -220,35 +265,26 @@ fn fit_edge(
     i: usize,
     g: &Vector2<f64>,
     window: usize,
+    margin: f64,
     scratch: &mut RefineScratch,
-) -> Option<EdgeLine> {
+) -> Option<(EdgeLine, f64)> {
     let (a, b) = (q[i], q[(i + 1) % 4]);
-    let (prev, next) = (q[(i + 3) % 4], q[(i + 2) % 4]);
     let d = b - a;
     let len = d.norm();
     if len < 6.0 {
         return None;
     }
-    let dir = d / len;
     let n = outward_normal(&a, &b, g)?;
     let ax = if d.x.abs() >= d.y.abs() { 0 } else { 1 };
     let mx = 1 - ax;
     let s_in = -n[mx].signum();
     let w = window as f64;
-    // Stay clear of the neighbouring edges: at arclength s from a corner with
-    // interior angle θ the other edge is s·sin θ away.
-    let sin_at = |c: &Vector2<f64>, o: &Vector2<f64>| {
-        let e = (o - c).normalize();
-        dir.perp(&e).abs().max(0.25)
-    };
-    let trim_a = (w + 3.0) / sin_at(&a, &prev) + 1.0;
-    let trim_b = (w + 3.0) / sin_at(&b, &next) + 1.0;
-    if trim_a + trim_b > len - 3.0 {
-        return None;
-    }
-    let m0 = a[ax] + dir[ax] * trim_a;
-    let m1 = a[ax] + dir[ax] * (len - trim_b);
-    let (lo, hi) = (m0.min(m1).ceil() as isize, m0.max(m1).floor() as isize);
+    // Every scanline across the edge is a candidate; the box test below
+    // keeps those whose window stays clear of the other edges.
+    let (lo, hi) = (
+        a[ax].min(b[ax]).ceil() as isize,
+        a[ax].max(b[ax]).floor() as isize,
+    );
     let (wd, ht) = (frame.width as isize, frame.height as isize);
     let dims = [wd, ht];
     let px = |major: isize, minor: isize| -> [f64; 3] {
@@ -268,22 +304,48 @@ fn fit_edge(
         let t = (k as f64 - a[ax]) / d[ax];
         let pm = a[mx] + t * d[mx];
         // How far the face extends inwards along this scanline.
-        let mut ext_in: f64 = 0.0;
+        let mut ext_in: f64 = f64::INFINITY;
         for j in 1..4 {
             let (p0, p1) = (q[(i + j) % 4], q[(i + j + 1) % 4]);
             let (u0, u1) = (p0[ax] - k as f64, p1[ax] - k as f64);
             if u0 * u1 <= 0.0 && (u0 - u1).abs() > 1e-12 {
                 let c = p0[mx] + (p1[mx] - p0[mx]) * (u0 / (u0 - u1));
-                ext_in = ext_in.max((c - pm) * s_in);
+                ext_in = ext_in.min((c - pm) * s_in);
             }
         }
-        let w_in = (ext_in - 3.0).floor().min(w);
-        if w_in < 2.0 {
+        if !ext_in.is_finite() {
             continue;
         }
         let cm = pm.round() as isize;
         let si = s_in as isize;
-        let wi = w_in as isize;
+        // The area sum is exact only while no other edge's profile reaches
+        // the window (its pixels and the two inside-level pixels, grown by
+        // `margin` for blur and the guide's error): a fixed trim along the
+        // edge, sized for the widest window and blur, left the short edges
+        // of small faces a few scanlines near their middles, whose line was
+        // then extrapolated to the corners. Instead each scanline keeps the
+        // widest inward extent whose box meets no other edge.
+        let mut wi = ((ext_in - 2.5).floor().min(w)) as isize;
+        let major = (k as f64 - 0.5 - margin, k as f64 + 0.5 + margin);
+        let outer = cm as f64 - s_in * (w + 2.0);
+        while wi >= 2 {
+            let inner = cm as f64 + s_in * (wi as f64 + 2.0);
+            let minor = (
+                inner.min(outer) - 0.5 - margin,
+                inner.max(outer) + 0.5 + margin,
+            );
+            let hit = (1..4).any(|j| {
+                let (p0, p1) = (q[(i + j) % 4], q[(i + j + 1) % 4]);
+                segment_hits_box((p0[ax], p0[mx]), (p1[ax], p1[mx]), major, minor)
+            });
+            if !hit {
+                break;
+            }
+            wi -= 1;
+        }
+        if wi < 2 {
+            continue;
+        }
         // Outwards the window must cover one neighbouring region only: past a
         // thin neighbour (a sliver of another face, then black) the levels of a
         // third region would bias the area sum.
@@ -426,6 +488,7 @@ fn fit_edge(
     // Edge points (major, minor); scanlines whose window holds a colour that
     // the edge model does not explain cross a third region and are left out.
     let mut pts: Vec<(f64, f64)> = Vec::with_capacity(ns);
+    scratch.spread.clear();
     for smp in &scratch.samples {
         if smp.neighbour != neighbour && !(neighbour == 0 && smp.neighbour == NEIGHBOUR_UNKNOWN) {
             continue;
@@ -438,13 +501,25 @@ fn fit_edge(
         let (k, cm, si) = (smp.major, smp.centre, s_in as isize);
         let mut sum = 0.0;
         let mut ok = true;
+        // Moments of the membership's fall across the window: its spread
+        // measures the edge blur.
+        let (mut prev, mut m0, mut m1, mut m2) = (f64::NAN, 0.0, 0.0, 0.0);
         for o in -smp.w_in..=wo {
             let c = px(k, cm - si * o);
             if !model.explains(&c) {
                 ok = false;
                 break;
             }
-            sum += dot3(&model.functional, &c);
+            let v = dot3(&model.functional, &c);
+            sum += v;
+            let alpha = (v - model.offset) / model.scale;
+            if prev.is_finite() {
+                let (drop, x) = (prev - alpha, o as f64 - 0.5);
+                m0 += drop;
+                m1 += drop * x;
+                m2 += drop * x * x;
+            }
+            prev = alpha;
         }
         if !ok {
             continue;
@@ -453,6 +528,10 @@ fn fit_edge(
         let alpha_sum = (sum - n * model.offset) / model.scale;
         let e = alpha_sum - smp.w_in as f64 - 0.5;
         pts.push((k as f64, cm as f64 - s_in * e));
+        if m0 > 0.5 {
+            let mean = m1 / m0;
+            scratch.spread.push(m2 / m0 - mean * mean);
+        }
     }
     if pts.len() < 3 {
         return None;
@@ -468,13 +547,54 @@ fn fit_edge(
     if normal.dot(&n) < 0.0 {
         normal = -normal;
     }
-    Some(EdgeLine {
-        normal,
-        offset: normal.dot(&p),
-        samples: ns,
-        rms,
-        silhouette: neighbour == 0,
-    })
+    // A sharp edge's fall spreads over the pixel it crosses (variance 1/6 on
+    // average) and, slanted by c1 across a pixel column, by c1²/12 more.
+    let blur = if scratch.spread.is_empty() {
+        f64::NAN
+    } else {
+        (median(&mut scratch.spread) - 1.0 / 6.0 - c1 * c1 / 12.0)
+            .max(0.0)
+            .sqrt()
+    };
+    Some((
+        EdgeLine {
+            normal,
+            offset: normal.dot(&p),
+            samples: ns,
+            rms,
+            silhouette: neighbour == 0,
+        },
+        blur,
+    ))
+}
+
+/// Whether the segment `p0`–`p1` meets the box `x ∈ bx, y ∈ by` (Liang–Barsky).
+fn segment_hits_box(p0: (f64, f64), p1: (f64, f64), bx: (f64, f64), by: (f64, f64)) -> bool {
+    let (dx, dy) = (p1.0 - p0.0, p1.1 - p0.1);
+    let (mut t0, mut t1) = (0.0f64, 1.0f64);
+    for (p, q) in [
+        (-dx, p0.0 - bx.0),
+        (dx, bx.1 - p0.0),
+        (-dy, p0.1 - by.0),
+        (dy, by.1 - p0.1),
+    ] {
+        if p.abs() < 1e-12 {
+            if q < 0.0 {
+                return false;
+            }
+        } else {
+            let r = q / p;
+            if p < 0.0 {
+                t0 = t0.max(r);
+            } else {
+                t1 = t1.min(r);
+            }
+            if t0 > t1 {
+                return false;
+            }
+        }
+    }
+    true
 }
 
 /// Label code for "no stable region found beyond the edge".
