@@ -54,6 +54,7 @@ from diffsynth.models.wan_video_dit import (
 from diffsynth.models.wan_video_vae import VideoVAE_, WanVideoVAE
 
 FORMAT = "proxypose.models/1"
+OPSET = 23
 
 # The released pipeline's prompt (paper, Supp. A.1).
 PROMPT = (
@@ -197,6 +198,22 @@ class TokenConcatDiT(nn.Module):
         return wan.unpatchify(out, self.grid)
 
 
+class CastIO(nn.Module):
+    """Runs `inner` in a narrower float type behind float32 inputs and
+    outputs, so that the manifest and the Rust side stay float32 while the
+    weights (14B parameters: 56 GB in float32) take half the memory."""
+
+    def __init__(self, inner: nn.Module, dtype: torch.dtype):
+        super().__init__()
+        self.inner = inner.to(dtype)
+        self.dtype = dtype
+
+    def forward(self, x, y, timestep, first_timestep, context):
+        d = self.dtype
+        out = self.inner(x.to(d), y.to(d), timestep, first_timestep, context.to(d))
+        return out.float()
+
+
 def check_against_diffsynth(wan: WanModel, latent_shape, text_len):
     """The real-valued RoPE and the segment-wise block equal DiffSynth's own
     complex RoPE and DiTBlock when every token has the same timestep."""
@@ -325,9 +342,13 @@ def spec(name, shape):
 def export(module, args, names, out_names, path, external):
     module = module.eval()
     with torch.no_grad():
+        # Opset 23 turns scaled_dot_product_attention into ONNX's Attention
+        # op, which ONNX Runtime's CUDA provider runs with flash or
+        # memory-efficient kernels: unfused, the 2 x 13,312-token self-attention
+        # of the real model would need a 56 GB score matrix per layer.
         prog = torch.onnx.export(
             module, tuple(args), dynamo=True, input_names=names, output_names=out_names,
-            external_data=external, optimize=True, verbose=False,
+            external_data=external, optimize=True, verbose=False, opset_version=OPSET,
         )
         prog.save(str(path), external_data=external)
     strip_metadata(path)
@@ -365,7 +386,7 @@ def ort_check(path, names, args, want, tol=1e-3):
 
 def build(out: Path, wan: WanModel, vae: VideoVAE_, mean, std, prompt: np.ndarray,
           size: int, frames: int, check: bool, external: bool, notes: dict,
-          reference: bool = False):
+          reference: bool = False, dtype: str = "float32"):
     out.mkdir(parents=True, exist_ok=True)
     lat = (16, (frames - 1) // 4 + 1, size // 8, size // 8)
     c, lf, lh, lw = lat
@@ -379,6 +400,11 @@ def build(out: Path, wan: WanModel, vae: VideoVAE_, mean, std, prompt: np.ndarra
     report = {}
 
     dit = TokenConcatDiT(wan, lat).eval()
+    reference_dit = dit
+    if dtype != "float32":
+        import copy
+
+        dit = CastIO(copy.deepcopy(dit), getattr(torch, dtype)).eval()
     x = torch.randn(x_shape, generator=g)
     y = torch.randn(x_shape, generator=g)
     ts, fts = torch.tensor([700.0]), torch.tensor([200.0])
@@ -388,8 +414,10 @@ def build(out: Path, wan: WanModel, vae: VideoVAE_, mean, std, prompt: np.ndarra
     refs = {}
     if check:
         with torch.no_grad():
-            want = dit(x, y, ts, fts, prompt_t)
-        report["dit"] = ort_check(out / "dit.onnx", names, (x, y, ts, fts, prompt_t), want)
+            want = reference_dit(x, y, ts, fts, prompt_t)
+        # Against the float32 model: what the narrower weights cost.
+        tol = 1e-3 if dtype == "float32" else 3e-2
+        report["dit"] = ort_check(out / "dit.onnx", names, (x, y, ts, fts, prompt_t), want, tol)
         refs.update(dit_x=x, dit_y=y, dit_timestep=ts, dit_first_timestep=fts, dit_velocity=want)
 
     enc, dec = Encode(vae, mean, std), Decode(vae, mean, std)
@@ -486,11 +514,21 @@ def load_safetensors_dir(path: Path) -> dict:
     return sd
 
 
+# What `--config` selects for the real path: DiT config, VAE width and
+# residual blocks, frame side. `tiny` exists to run this path on synthetic
+# checkpoints (smoke_real_path.py); `14b` is the ProxyPose model.
+CONFIGS = {
+    "14b": (WAN_14B, 96, 2, 512),
+    "tiny": (TINY, 4, 1, 64),
+}
+
+
 def real(args):
     from safetensors.torch import load_file
 
     wan_dir = Path(args.wan)
-    wan = WanModel(**WAN_14B)
+    dit_cfg, vae_dim, vae_blocks, size = CONFIGS[args.config]
+    wan = WanModel(**dit_cfg)
     sd = {k.removeprefix("model."): v for k, v in load_safetensors_dir(wan_dir).items()}
     missing, unexpected = wan.load_state_dict(sd, strict=False)
     if missing:
@@ -503,7 +541,13 @@ def real(args):
     if not vae_file.is_file():
         raise SystemExit(f"{vae_file}: missing (the Wan 2.1 VAE weights)")
     ref = WanVideoVAE()
-    ref.model.load_state_dict(torch.load(vae_file, map_location="cpu"))
+    vae = VideoVAE_(dim=vae_dim, z_dim=16, dim_mult=[1, 2, 4, 4], num_res_blocks=vae_blocks,
+                    attn_scales=[], temperal_downsample=[False, True, True])
+    vsd = torch.load(vae_file, map_location="cpu", weights_only=True)
+    # The released checkpoint may wrap the weights in "model_state".
+    vsd = vsd.get("model_state", vsd)
+    vsd = {k.removeprefix("model."): v for k, v in vsd.items()}
+    vae.load_state_dict(vsd)
     if args.prompt_embedding:
         prompt = np.load(args.prompt_embedding).astype(np.float32)
     else:
@@ -511,13 +555,18 @@ def real(args):
     if prompt.ndim == 2:
         prompt = prompt[None]
     notes = {
-        "description": "Wan2.1-T2V-14B with the ProxyPose LoRA merged",
+        "description": ("Wan2.1-T2V-14B with the ProxyPose LoRA merged" if args.config == "14b"
+                        else f"--config {args.config} export of {wan_dir} with {args.lora} merged"),
         "command": " ".join(sys.argv),
         "lora": {"file": os.path.basename(args.lora), "matrices": merged},
         "torch": torch.__version__,
     }
-    build(Path(args.out), wan.eval(), ref.model.eval(), ref.mean, ref.std, prompt,
-          512, 49, args.check, True, notes)
+    want = (1, dit_cfg["text_dim"])
+    if prompt.ndim != 3 or prompt.shape[0] != 1 or prompt.shape[2] != want[1]:
+        raise SystemExit(f"prompt embedding has shape {prompt.shape}, expected [1, L, {want[1]}]")
+    notes["dit_dtype"] = args.dtype
+    build(Path(args.out), wan.eval(), vae.eval(), ref.mean, ref.std, prompt,
+          size, 49, args.check, args.config == "14b", notes, dtype=args.dtype)
 
 
 def t5_embedding(t5_path, tokenizer_dir):
@@ -552,6 +601,10 @@ def main():
     p.add_argument("--t5", help="models_t5_umt5-xxl-enc-bf16.pth, to compute the embedding")
     p.add_argument("--tokenizer", help="the umt5-xxl tokenizer folder")
     p.add_argument("--check", action="store_true", help="also compare ONNX Runtime with PyTorch (real mode)")
+    p.add_argument("--dtype", choices=["float32", "float16", "bfloat16"], default="float16",
+                   help="DiT weights for --wan (inputs and outputs stay float32); default float16")
+    p.add_argument("--config", choices=sorted(CONFIGS), default="14b",
+                   help="model size for --wan (tiny: synthetic checkpoints of smoke_real_path.py)")
     a = p.parse_args()
     torch.set_grad_enabled(False)
     # The VAE keeps its causal-convolution cache in plain attributes; the

@@ -93,9 +93,11 @@ fn eval_json(pred: &Path, gt: &Path) -> Value {
 
 /// The tracking issue's bounds, checked through the command line: mean ARE
 /// ≤ 1.0°, RPE-r ≤ 0.3°, ATE ≤ 5 mm, RPE-t ≤ 3 mm, 2D-dist ≤ 1 px, every
-/// frame below 5°. Known gap: dropout-54 ends with 18 frames that show one
-/// small face of a cube receding to depth 2.2, where depth and rotation are
-/// weakly determined; it is held to ATE ≤ 10 mm and ARE ≤ 1.25° meanwhile.
+/// frame below 5°, on the mean over the six videos (the way the authors'
+/// figures for them are given) and on each video alone, except one known
+/// gap: dropout-54 ends with 18 frames that show one small face of a cube
+/// receding to depth 2.2, where depth and rotation are weakly determined; alone
+/// it is held to ATE ≤ 10 mm and ARE ≤ 1.25°.
 #[test]
 fn sample_cases_track_and_score() {
     let Some(dir) = cases_dir() else { return };
@@ -109,6 +111,7 @@ fn sample_cases_track_and_score() {
     names.sort();
     assert!(!names.is_empty());
     let mut failures = Vec::new();
+    let mut sums = [0.0f64; 5];
     for name in &names {
         let case = dir.join(name);
         let gt_path = case.join("gt.json");
@@ -136,6 +139,9 @@ fn sample_cases_track_and_score() {
             "{name}: ATE {ate:.2} mm, ARE {are:.3} deg, RPE-t {rpe_t:.2} mm, RPE-r {rpe_r:.3} deg, 2D-dist {d2:.3} px, max {max:.2} deg, suspect {}",
             m["suspect_frames"]
         );
+        for (s, v) in sums.iter_mut().zip([ate, are, rpe_t, rpe_r, d2]) {
+            *s += v;
+        }
         let (ate_bound, are_bound) = if name.starts_with("dropout") {
             (10.0, 1.25)
         } else {
@@ -152,6 +158,16 @@ fn sample_cases_track_and_score() {
                 "{name}: ATE {ate:.2}, ARE {are:.3}, RPE-t {rpe_t:.2}, RPE-r {rpe_r:.3}, 2D {d2:.3}, max {max:.2}"
             ));
         }
+    }
+    let [ate, are, rpe_t, rpe_r, d2] = sums.map(|s| s / names.len() as f64);
+    eprintln!(
+        "mean over {} videos: ATE {ate:.2} mm, ARE {are:.3} deg, RPE-t {rpe_t:.2} mm, RPE-r {rpe_r:.3} deg, 2D-dist {d2:.3} px",
+        names.len()
+    );
+    if !(ate <= 5.0 && are <= 1.0 && rpe_t <= 3.0 && rpe_r <= 0.3 && d2 <= 1.0) {
+        failures.push(format!(
+            "mean: ATE {ate:.2}, ARE {are:.3}, RPE-t {rpe_t:.2}, RPE-r {rpe_r:.3}, 2D {d2:.3}"
+        ));
     }
     assert!(failures.is_empty(), "{failures:?}");
 }

@@ -4,9 +4,11 @@
 //! every frame below 5°, smoothing lowers RPE and does not raise ATE, and every
 //! frame with a rotation error above 2° is flagged suspect.
 //!
-//! One known gap: dropout-54 ends with 18 frames that show a single small face
-//! of a cube receding to depth 2.2; its depth there is weakly determined and it
-//! is held to ATE ≤ 10 mm and RPE-t ≤ 3.5 mm instead.
+//! The bounds hold on the mean over the six videos, the way the authors'
+//! figures for the same videos are given, and on every case alone except one:
+//! dropout-54 ends with 18 frames that show a single small face of a cube
+//! receding to depth 2.2, whose depth is weakly determined, and it is held to
+//! ATE ≤ 10 mm and RPE-t ≤ 3.5 mm alone.
 
 mod common;
 
@@ -38,6 +40,7 @@ fn run(
 fn sample_cases_meet_the_tracking_bounds() {
     let cases = common::load_cases();
     let mut failures = Vec::new();
+    let mut sums = [0.0f64; 5];
     for case in &cases {
         let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
         let (r, m) = run(case, &frames, TrackerOptions::default());
@@ -55,6 +58,12 @@ fn sample_cases_meet_the_tracking_bounds() {
             case.name, m.ate_mm, m.are_deg, m.rpe_t_mm, m.rpe_r_deg, m.dist_2d_px, m.max_rot_err_deg,
             raw.ate_mm, raw.rpe_t_mm, raw.rpe_r_deg
         );
+        for (s, v) in
+            sums.iter_mut()
+                .zip([m.are_deg, m.rpe_r_deg, m.ate_mm, m.rpe_t_mm, m.dist_2d_px])
+        {
+            *s += v;
+        }
         let (ate, rpe_t) = if case.name.starts_with("dropout") {
             (10.0, 3.5)
         } else {
@@ -86,6 +95,25 @@ fn sample_cases_meet_the_tracking_bounds() {
             .filter(|(e, f)| e.rot_deg.unwrap_or(0.0) > 2.0 && !f.suspect)
             .count();
         check(unflagged == 0, "frames above 2° not flagged suspect");
+    }
+    if !cases.is_empty() {
+        let n = cases.len() as f64;
+        let [are, rpe_r, ate, rpe_t, d2] = sums.map(|s| s / n);
+        println!(
+            "mean over {} cases: ATE {ate:.2} mm  ARE {are:.3}°  RPE-t {rpe_t:.2} mm  RPE-r {rpe_r:.3}°  2D {d2:.3} px",
+            cases.len()
+        );
+        for (ok, what) in [
+            (are <= 1.0, "mean ARE"),
+            (rpe_r <= 0.3, "mean RPE-r"),
+            (ate <= 5.0, "mean ATE"),
+            (rpe_t <= 3.0, "mean RPE-t"),
+            (d2 <= 1.0, "mean 2D-dist"),
+        ] {
+            if !ok {
+                failures.push(what.to_string());
+            }
+        }
     }
     assert!(failures.is_empty(), "{failures:?}");
 }

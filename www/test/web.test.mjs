@@ -185,6 +185,9 @@ test('bundle adjustment of two tracks of one video', async () => {
 // 18 frames of one small, far face and is held to ARE ≤ 1.25° (a known gap of
 // the solver, the same natively).
 const ARE_BOUND = { 'dropout-54': 1.25 };
+// Per-case results, for the bounds on the mean over the six videos (the way
+// the authors' figures for them are given), checked after the last case.
+const RESULTS = [];
 
 for (const c of CASES) {
   test(`sample case ${c.name}: index.html?src=… solves within the accuracy targets`, async () => {
@@ -197,6 +200,7 @@ for (const c of CASES) {
       const m = await page.evaluate((gt) => document.querySelector('proxypose-viewer').metrics(gt, { exclude_dropped: true }), c.gt);
       console.log(`# ${c.name}: ARE ${m.are_deg.toFixed(3)} deg, 2D ${m.dist_2d_px.toFixed(3)} px, ATE ${m.ate_mm.toFixed(2)} mm ` +
         `(dropped frames excluded: ${c.gt.dropped_frames?.length ?? 0}); file to track ${timing.wall_ms.toFixed(0)} ms`);
+      RESULTS.push(m);
       assert.ok(m.are_deg <= (ARE_BOUND[c.name] ?? 1.0), `ARE ${m.are_deg}`);
       assert.ok(m.dist_2d_px <= 1.0, `2D-dist ${m.dist_2d_px}`);
       assert.deepEqual(page.errors, []);
@@ -205,6 +209,16 @@ for (const c of CASES) {
     }
   });
 }
+
+test('mean over the sample cases within the tracking bounds', { skip: !CASES.length && 'no sample cases' }, () => {
+  assert.equal(RESULTS.length, CASES.length, 'a case did not finish');
+  const mean = (k) => RESULTS.reduce((a, m) => a + m[k], 0) / RESULTS.length;
+  const [are, ate, d2] = [mean('are_deg'), mean('ate_mm'), mean('dist_2d_px')];
+  console.log(`# mean over ${RESULTS.length} cases: ARE ${are.toFixed(3)} deg, ATE ${ate.toFixed(2)} mm, 2D ${d2.toFixed(3)} px`);
+  assert.ok(are <= 1.0, `mean ARE ${are}`);
+  assert.ok(ate <= 5.0, `mean ATE ${ate}`);
+  assert.ok(d2 <= 1.0, `mean 2D-dist ${d2}`);
+});
 
 test('upload through the drop zone, ground truth, settings, downloads, screenshot', { skip: !CASES.length && 'no sample cases' }, async () => {
   const c = CASES.find((x) => x.name.startsWith('clean')) ?? CASES[0];

@@ -1,0 +1,92 @@
+#!/usr/bin/env python3
+"""Runs export_wan.py's real-model path on synthetic checkpoints of tiny size.
+
+The real path (--wan, --lora, --prompt-embedding) cannot be run on a machine
+without the Wan2.1-T2V-14B weights. This script writes checkpoints laid out
+like the released ones, at the tiny size of --config tiny: the DiT split over
+two .safetensors shards with a "model." prefix, Wan2.1_VAE.pth with its
+weights under "model_state", a LoRA in the kohya style ("diffusion_model."
+prefix, lora_down / lora_up, rank 8, alpha 16 so that alpha / rank = 2), and a
+prompt embedding. It exports them, then checks the exported DiT against a
+model built independently here (base weights plus 2 B A added by hand), run
+through ONNX Runtime.
+
+    python generator-native/export/smoke_real_path.py [WORK_DIR]
+"""
+
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import numpy as np
+import torch
+from safetensors.torch import save_file
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import export_wan as ew  # noqa: E402
+
+
+def main():
+    work = Path(sys.argv[1]) if len(sys.argv) > 1 else Path(tempfile.mkdtemp())
+    wan_dir = work / "wan"
+    wan_dir.mkdir(parents=True, exist_ok=True)
+    torch.manual_seed(3)
+    base = ew.WanModel(**ew.TINY)
+    for p in base.parameters():
+        if p.ndim == 1:
+            with torch.no_grad():
+                p.add_(0.05 * torch.randn_like(p))
+    sd = {f"model.{k}": v.contiguous() for k, v in base.state_dict().items()}
+    keys = sorted(sd)
+    half = len(keys) // 2
+    save_file({k: sd[k] for k in keys[:half]}, str(wan_dir / "diffusion_pytorch_model-00001-of-00002.safetensors"))
+    save_file({k: sd[k] for k in keys[half:]}, str(wan_dir / "diffusion_pytorch_model-00002-of-00002.safetensors"))
+    vae = ew.VideoVAE_(dim=4, z_dim=16, dim_mult=[1, 2, 4, 4], num_res_blocks=1,
+                       attn_scales=[], temperal_downsample=[False, True, True])
+    torch.save({"model_state": vae.state_dict()}, wan_dir / "Wan2.1_VAE.pth")
+
+    rank, alpha = 8, 16.0
+    lora = {}
+    g = torch.Generator().manual_seed(4)
+    expected = {k: v.clone() for k, v in base.state_dict().items()}
+    for name, p in base.named_parameters():
+        mod = name[: -len(".weight")]
+        if not name.endswith(".weight") or p.ndim != 2 or not ("attn" in mod or "ffn" in mod):
+            continue
+        a = torch.randn(rank, p.shape[1], generator=g) * 0.02
+        b = torch.randn(p.shape[0], rank, generator=g) * 0.02
+        lora[f"diffusion_model.{mod}.lora_down.weight"] = a
+        lora[f"diffusion_model.{mod}.lora_up.weight"] = b
+        expected[name] = expected[name] + (alpha / rank) * (b @ a)
+    save_file(lora, str(work / "lora.safetensors"))
+    prompt = np.random.default_rng(5).standard_normal((1, 16, ew.TINY["text_dim"])).astype(np.float32)
+    np.save(work / "prompt.npy", prompt)
+
+    out = work / "models"
+    subprocess.run([
+        sys.executable, str(HERE / "export_wan.py"), str(out), "--wan", str(wan_dir),
+        "--lora", str(work / "lora.safetensors"), "--lora-rank", str(rank),
+        "--lora-alpha", str(alpha), "--prompt-embedding", str(work / "prompt.npy"),
+        "--config", "tiny", "--check", "--dtype", "float32",
+    ], check=True)
+
+    # Independent reference: base weights with the LoRA added by hand.
+    ref = ew.WanModel(**ew.TINY).eval()
+    ref.load_state_dict(expected)
+    lat = (16, 13, 8, 8)
+    dit = ew.TokenConcatDiT(ref, lat).eval()
+    gen = torch.Generator().manual_seed(6)
+    x, y = torch.randn((1,) + lat, generator=gen), torch.randn((1,) + lat, generator=gen)
+    ts, fts = torch.tensor([640.0]), torch.tensor([140.0])
+    ctx = torch.from_numpy(prompt)
+    with torch.no_grad():
+        want = dit(x, y, ts, fts, ctx)
+    ew.ort_check(out / "dit.onnx", ["x", "y", "timestep", "first_timestep", "context"],
+                 (x, y, ts, fts, ctx), want, tol=1e-4)
+    print(f"real path: ok ({out})")
+
+
+if __name__ == "__main__":
+    main()
