@@ -176,7 +176,26 @@ impl Graph {
                 path: manifest.path.clone(),
                 msg: format!("graphs: no \"{role}\" graph"),
             })?;
-        let path = manifest.graph_path(spec);
+        Self::from_file(
+            runtime,
+            &manifest.graph_path(spec),
+            &spec.inputs,
+            &spec.outputs,
+            options,
+        )
+    }
+
+    /// Opens the graph file at `path` and checks it against `inputs` and
+    /// `outputs`, as [`Graph::open`] does with a manifest's entry (for graphs
+    /// outside a model folder, such as a timing graph).
+    pub fn from_file(
+        runtime: &Runtime,
+        path: &Path,
+        inputs: &[TensorSpec],
+        outputs: &[TensorSpec],
+        options: SessionOptions,
+    ) -> Result<Self> {
+        let path = path.to_path_buf();
         let gerr = |msg: String| GenerateError::Graph {
             path: path.clone(),
             msg,
@@ -203,13 +222,16 @@ impl Graph {
             .iter()
             .map(|o| (o.name().to_string(), o.dtype().clone()))
             .collect();
-        check_io("input", &spec.inputs, &graph_inputs, true).map_err(&gerr)?;
-        check_io("output", &spec.outputs, &graph_outputs, false).map_err(&gerr)?;
+        check_io("input", inputs, &graph_inputs, true).map_err(&gerr)?;
+        check_io("output", outputs, &graph_outputs, false).map_err(&gerr)?;
+        if outputs.is_empty() {
+            return Err(gerr("no output to read is named".into()));
+        }
         Ok(Graph {
             session,
             path,
-            inputs: spec.inputs.clone(),
-            outputs: spec.outputs.clone(),
+            inputs: inputs.to_vec(),
+            outputs: outputs.to_vec(),
         })
     }
 
