@@ -404,7 +404,10 @@ def build(out: Path, wan: WanModel, vae: VideoVAE_, mean, std, prompt: np.ndarra
     if dtype != "float32":
         import copy
 
-        dit = CastIO(copy.deepcopy(dit), getattr(torch, dtype)).eval()
+        # The float32 model is kept only to check against (for 14B
+        # parameters that is 56 GB more).
+        inner = copy.deepcopy(dit) if check else dit
+        dit = CastIO(inner, getattr(torch, dtype)).eval()
     x = torch.randn(x_shape, generator=g)
     y = torch.randn(x_shape, generator=g)
     ts, fts = torch.tensor([700.0]), torch.tensor([200.0])
