@@ -24,6 +24,17 @@ pub enum CameraSpec {
     FovDeg(f64),
     /// Focal length, px.
     FocalPx(f64),
+    /// Focal length and principal point, px: the camera of a crop whose
+    /// centre is not the image's, such as a proxy that `proxypose generate`
+    /// cut off-centre.
+    FocalCentrePx {
+        /// Focal length, px.
+        focal: f64,
+        /// Principal point, px.
+        cx: f64,
+        /// Principal point, px.
+        cy: f64,
+    },
 }
 
 impl Default for CameraSpec {
@@ -39,6 +50,22 @@ impl CameraSpec {
         match *self {
             CameraSpec::FovDeg(d) => Intrinsics::from_fov_deg(width, height, d),
             CameraSpec::FocalPx(f) => Intrinsics::from_focal(width, height, f),
+            CameraSpec::FocalCentrePx { focal, cx, cy } => {
+                let k = Intrinsics::from_focal(width, height, focal)?;
+                let (w, h) = (f64::from(width), f64::from(height));
+                // Off-centre by up to a frame is what a crop of a wide video
+                // gives; further out is a typing error.
+                if !(cx.is_finite()
+                    && cy.is_finite()
+                    && (-w..=2.0 * w).contains(&cx)
+                    && (-h..=2.0 * h).contains(&cy))
+                {
+                    return Err(SolveError::InvalidInput(format!(
+                        "principal point ({cx}, {cy}) is more than a frame outside the {width}x{height} image"
+                    )));
+                }
+                Ok(Intrinsics { cx, cy, ..k })
+            }
         }
     }
 }

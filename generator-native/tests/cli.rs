@@ -670,3 +670,93 @@ fn memory_does_not_grow_with_the_video() {
     // track itself grows by well under 1 KiB a frame (plus its JSON text).
     assert!(b - a < 12.0, "peak memory grew from {a:.1} to {b:.1} MiB");
 }
+
+/// A proxy cut off-centre from its source (as `proxypose generate` cuts one)
+/// has its principal point away from the frame centre: `--principal-point`
+/// tracks it in the right camera, and leaving it out costs accuracy.
+#[test]
+fn off_centre_principal_point() {
+    let tmp = tempfile::tempdir().unwrap();
+    let k = Intrinsics {
+        cx: 210.0,
+        cy: 100.0,
+        ..Intrinsics::from_fov_deg(256, 256, 45.0).unwrap()
+    };
+    let cube = Cube::for_image(256, k.fy);
+    let q = [150.0, 110.0];
+    let first = canonical_pose(&k, Vector2::new(q[0], q[1]));
+    let poses: Vec<Pose> = (0..30)
+        .map(|n| {
+            let a = n as f64 * 0.03;
+            Pose::new(
+                so3_exp(&Vector3::new(0.3 * a, a, 0.1 * a)) * first.r,
+                first.t + Vector3::new(0.01 * a, 0.0, 0.2 * a),
+            )
+        })
+        .collect();
+    let video = tmp.path().join("proxy.mp4");
+    let mut w = VideoWriter::create(&video, WriterOptions::default()).unwrap();
+    let mut r = Renderer::new();
+    let mut img = RgbImage::new(256, 256);
+    for p in &poses {
+        r.render_into(&cube, p, &k, AntiAlias::Supersample(2), &mut img);
+        w.write_frame(&img).unwrap();
+    }
+    w.finish().unwrap();
+    let gt_path = tmp.path().join("gt.json");
+    let gt = GroundTruth::from_poses(&k, &cube, Some(q), &poses);
+    std::fs::write(&gt_path, serde_json::to_string(&gt).unwrap()).unwrap();
+    let qa = format!("{},{}", q[0], q[1]);
+    let focal = format!("{}", k.fx);
+    let right = tmp.path().join("right.json");
+    ok(&[
+        "track",
+        s(&video),
+        "--query",
+        &qa,
+        "--focal",
+        &focal,
+        "--principal-point",
+        "210,100",
+        "--out",
+        s(&right),
+    ]);
+    let m = eval_json(&right, &gt_path);
+    let are = m["are_deg"].as_f64().unwrap();
+    assert!(are < 0.5, "ARE {are} with the right principal point");
+    let doc: Value = serde_json::from_str(&std::fs::read_to_string(&right).unwrap()).unwrap();
+    assert_eq!(doc["intrinsics"]["cx"].as_f64(), Some(210.0));
+    // Centred instead: frame 1's canonical cube is not where the video has it.
+    let wrong = tmp.path().join("wrong.json");
+    let out = proxypose(&[
+        "track",
+        s(&video),
+        "--query",
+        &qa,
+        "--focal",
+        &focal,
+        "--out",
+        s(&wrong),
+    ]);
+    if out.status.success() {
+        let m = eval_json(&wrong, &gt_path);
+        let bad = m["are_deg"].as_f64().unwrap();
+        eprintln!("ARE: principal point given {are:.3}°, centred {bad:.3}°");
+        assert!(bad > 2.0 * are, "centred {bad} vs right {are}");
+    }
+    fails(
+        &[
+            "track",
+            s(&video),
+            "--query",
+            &qa,
+            "--focal",
+            &focal,
+            "--principal-point",
+            "9000,1",
+            "--out",
+            s(&wrong),
+        ],
+        "principal point",
+    );
+}

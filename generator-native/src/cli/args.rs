@@ -77,13 +77,21 @@ pub struct CameraArgs {
     /// Focal length of the proxy video, pixels (instead of --fov-deg).
     #[arg(long, value_name = "PX", allow_negative_numbers = true)]
     pub focal: Option<f64>,
+    /// Principal point "CX,CY", pixels (with --focal). Default: the frame
+    /// centre. A proxy that `proxypose generate` cut off-centre needs the
+    /// values it prints.
+    #[arg(long, value_name = "CX,CY", requires = "focal", value_parser = parse_pixel, allow_hyphen_values = true)]
+    pub principal_point: Option<[f64; 2]>,
 }
 
 impl CameraArgs {
     /// The camera asked for (45° when neither option is given).
     pub fn spec(&self) -> CameraSpec {
         match (self.fov_deg, self.focal) {
-            (_, Some(f)) => CameraSpec::FocalPx(f),
+            (_, Some(f)) => match self.principal_point {
+                Some([cx, cy]) => CameraSpec::FocalCentrePx { focal: f, cx, cy },
+                None => CameraSpec::FocalPx(f),
+            },
             (Some(d), None) => CameraSpec::FovDeg(d),
             (None, None) => CameraSpec::default(),
         }

@@ -230,6 +230,18 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         t.sample_s / g.steps.max(1) as f64,
         t.decode_s
     );
+    // `proxypose track` assumes a centred principal point; the proxy's follows
+    // the crop, so say how to track it again with the right camera.
+    let k = g.proxy_camera;
+    println!(
+        "  to track it again: proxypose track {} --query {:.4},{:.4} --focal {:.4} --principal-point {:.4},{:.4}",
+        out.display(),
+        g.proxy_query[0],
+        g.proxy_query[1],
+        k.fx,
+        k.cx,
+        k.cy
+    );
     let mut wrote = vec![out.display().to_string()];
     if let (Some(p), Some(detected)) = (&a.track, detected) {
         println!(
