@@ -456,3 +456,42 @@ fn tracks_map_back_to_the_source_camera() {
     // Corners are within a proxy pixel's worth (2.5 source px per proxy px).
     assert!(worst < 2.5, "{worst}");
 }
+
+/// The tiny model's proxies show no cube: `--track` then fails with exit
+/// code 1 and says so, and the proxy video, the expensive part, is kept.
+#[test]
+fn a_track_of_a_proxy_without_a_cube_keeps_the_proxy() {
+    let Some(lib) = ort_lib() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let video = source_video(dir.path(), "v.mp4", 6, 64, 64);
+    let out = dir.path().join("p.mp4");
+    let track = dir.path().join("t.json");
+    let t = tiny();
+    let base = [
+        "generate",
+        s(&video),
+        "--query",
+        "32,32",
+        "--models",
+        s(&t),
+        "--steps",
+        "1",
+        "--out",
+        s(&out),
+    ];
+    let mut args = base.to_vec();
+    args.extend(["--track", s(&track)]);
+    fails(
+        &args,
+        &lib,
+        &["t.json", "no cube face in frame 1", "was written to"],
+    );
+    assert!(out.is_file() && !track.exists());
+    // --vis needs --track: a usage error, before any work.
+    std::fs::remove_file(&out).unwrap();
+    let mut args = base.to_vec();
+    args.extend(["--vis", "o.mp4"]);
+    let o = proxypose(&args, &lib);
+    assert_eq!(o.status.code(), Some(2));
+    assert!(!out.exists());
+}

@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use proxypose_solver::{Cube, SolveError, TrackFile, Tracker, TrackerOptions};
+use proxypose_solver::{Cube, SolveError, TrackFile, TrackResult, Tracker, TrackerOptions};
 
 use super::args::{check_output_file, check_parent, parse_pixel, positive};
 use super::Flat;
@@ -14,6 +14,7 @@ use crate::generate::onnx::{Device, SessionOptions};
 use crate::generate::run::{
     generate, track_in_source, CameraChoice, GenerateRequest, Generated, Stage,
 };
+use crate::overlay::{write_overlay, SourcePanel};
 use crate::video::{write_atomic, OutputKind, Quality, VideoWriter, WriterOptions};
 
 /// Where the graphs run.
@@ -89,6 +90,11 @@ pub struct GenerateArgs {
     /// camera (proxypose.track/1 JSON).
     #[arg(long, value_name = "TRACK.json")]
     pub track: Option<PathBuf>,
+    /// Also write an overlay video (with --track): the proxy frames with the
+    /// detected faces, the reprojected cube and its axes, beside the source
+    /// video with the axes at the tracked point.
+    #[arg(long, value_name = "OVERLAY.mp4", requires = "track")]
+    pub vis: Option<PathBuf>,
     /// H.264/VP9 quality of the proxy video (constant rate factor; lower is
     /// better). Default 18.
     #[arg(long, value_name = "CRF", default_value_t = 18, value_parser = clap::value_parser!(u8).range(0..=51))]
@@ -126,6 +132,10 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     check_parent(&a.out, "proxy video")?;
     if let Some(t) = &a.track {
         check_output_file(t, "track")?;
+    }
+    if let Some(v) = &a.vis {
+        OutputKind::from_path(v).flat()?;
+        check_parent(v, "overlay video")?;
     }
     if !a.video.exists() {
         anyhow::bail!("{}: no such file or folder", a.video.display());
@@ -188,11 +198,24 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     let out = writer.finish().flat()?;
     // The proxy is kept whatever happens to its track: it is the expensive
     // part, and a track can be redone from it.
+    let kept = |e: anyhow::Error| {
+        anyhow::anyhow!("{e} (the proxy video was written to {})", out.display())
+    };
     let detected = match &a.track {
         None => None,
-        Some(path) => Some(track_proxy(&g, path).map_err(|e| {
-            anyhow::anyhow!("{e} (the proxy video was written to {})", out.display())
-        })?),
+        Some(path) => {
+            let (result, detected) = track_proxy(&g, path).map_err(kept)?;
+            if let Some(vis) = &a.vis {
+                let panel = SourcePanel {
+                    path: a.video.clone(),
+                    query: Some(a.query),
+                };
+                write_overlay(&result, &out, Some(&panel), vis, g.fps, |_| {})
+                    .flat()
+                    .map_err(kept)?;
+            }
+            Some(detected)
+        }
     };
     let t = g.timing;
     println!(
@@ -250,13 +273,15 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         );
         wrote.push(p.display().to_string());
     }
+    wrote.extend(a.vis.as_ref().map(|p| p.display().to_string()));
     println!("  wrote: {}", wrote.join(", "));
     Ok(())
 }
 
 /// Tracks the generated frames in the proxy camera and writes the track in
-/// the source camera; returns the number of frames where the cube was found.
-fn track_proxy(g: &Generated, path: &Path) -> anyhow::Result<usize> {
+/// the source camera; returns the track (proxy camera) and the number of
+/// frames where the cube was found.
+fn track_proxy(g: &Generated, path: &Path) -> anyhow::Result<(TrackResult, usize)> {
     let k = g.proxy_camera;
     let cube = Cube::for_image(k.height, k.fy);
     let fail = |e: SolveError| anyhow::anyhow!("{}: tracking the proxy: {e}", path.display());
@@ -275,5 +300,84 @@ fn track_proxy(g: &Generated, path: &Path) -> anyhow::Result<usize> {
     let tf = track_in_source(&TrackFile::from_result(&result), &g.crop, &g.source_camera);
     let json = serde_json::to_string_pretty(&tf).context("serialising the track")? + "\n";
     write_atomic(path, json.as_bytes()).flat()?;
-    Ok(result.frames.iter().filter(|f| !f.faces.is_empty()).count())
+    let detected = result.frames.iter().filter(|f| !f.faces.is_empty()).count();
+    Ok((result, detected))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::generate::run::{cameras, GenerateTiming};
+    use nalgebra::{Vector2, Vector3};
+    use proxypose_solver::pose::so3_exp;
+    use proxypose_solver::{canonical_pose, render, AntiAlias, CropResize, Pose};
+
+    /// A rendered stand-in for a generated proxy, cut off-centre from a
+    /// 640x400 source.
+    fn generated(poses_out: &mut Vec<Pose>) -> Generated {
+        let q = Vector2::new(520.0, 120.0);
+        let crop = CropResize::square_around(640, 400, q, 256).unwrap();
+        let (source, proxy) = cameras(&CameraChoice::CropFovDeg(45.0), 640, 400, &crop).unwrap();
+        let pq = crop.forward(&q);
+        let cube = Cube::for_image(proxy.height, proxy.fy);
+        let p0 = canonical_pose(&proxy, pq);
+        let frames = (0..10)
+            .map(|n| {
+                let w = Vector3::new(0.1, 1.0, 0.2).normalize() * (1.5f64.to_radians() * n as f64);
+                let p = Pose::new(
+                    so3_exp(&w) * p0.r,
+                    p0.t + Vector3::new(0.0, 0.002 * n as f64, 0.01 * n as f64),
+                );
+                poses_out.push(p);
+                render(&cube, &p, &proxy, AntiAlias::Supersample(2))
+            })
+            .collect();
+        Generated {
+            frames,
+            proxy_camera: proxy,
+            source_camera: source,
+            crop,
+            proxy_query: [pq.x, pq.y],
+            fps: 24.0,
+            frames_read: 10,
+            steps: 1,
+            cfg: 3.0,
+            timing: GenerateTiming::default(),
+        }
+    }
+
+    #[test]
+    fn the_proxy_track_is_written_in_the_source_camera() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.json");
+        let mut truth = vec![];
+        let g = generated(&mut truth);
+        let (result, detected) = track_proxy(&g, &path).unwrap();
+        assert_eq!(detected, 10);
+        assert_eq!(result.intrinsics, g.proxy_camera);
+        let tf: TrackFile = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        tf.validate().unwrap();
+        assert_eq!((tf.intrinsics.width, tf.intrinsics.height), (640, 400));
+        assert!((tf.intrinsics.fx - g.source_camera.fx).abs() < 1e-9);
+        let q = tf.query.unwrap();
+        assert!((q[0] - 520.0).abs() < 1e-9 && (q[1] - 120.0).abs() < 1e-9);
+        for (f, p) in tf.poses().iter().zip(&truth) {
+            let e = proxypose_solver::pose::rotation_angle(&f.r, &p.r).to_degrees();
+            assert!(e < 0.5, "{e}");
+        }
+    }
+
+    #[test]
+    fn a_proxy_without_a_cube_is_an_error_and_no_track() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.json");
+        let mut truth = vec![];
+        let mut g = generated(&mut truth);
+        for f in &mut g.frames {
+            f.data.iter_mut().for_each(|v| *v = 0);
+        }
+        let e = track_proxy(&g, &path).unwrap_err().to_string();
+        assert!(e.contains("no cube face in frame 1"), "{e}");
+        assert!(!path.exists());
+    }
 }
