@@ -204,7 +204,7 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
 
     let t = Instant::now();
     let clip = read_clip(source.as_mut(), &crop, spec.frames, |n| {
-        progress(Stage::Reading(n, frames))
+        progress(Stage::Reading(n, spec.frames))
     })?;
     drop(source);
     timing.read_s = t.elapsed().as_secs_f64();
