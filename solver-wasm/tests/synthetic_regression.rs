@@ -1,0 +1,120 @@
+//! A few of the seeded random proxy sequences of `examples/synthetic_report`
+//! (tests/synth_seq), tracked with the default options: the hardest that the
+//! tracker gets right (a lone face receding to depth 2.5, single-face runs
+//! with slivers, fast spin, faded frames) must stay right, with bounds about
+//! 1.5 times what it gets now. The sequences it still gets wrong are kept
+//! below as ignored tests of the target (no frame beyond 5°), to be switched
+//! on by the fix.
+
+mod synth_seq;
+
+use proxypose_solver::metrics::{evaluate, EvalOptions, Metrics};
+use proxypose_solver::track::{Tracker, TrackerOptions};
+use synth_seq::{generate, spec, Kind};
+
+/// The report's default base seed: sequence `index` is the same as there.
+const BASE_SEED: u64 = 1;
+
+fn run(index: usize) -> Metrics {
+    let (kind, seed) = spec(BASE_SEED, index);
+    let s = generate(kind, seed);
+    let mut t = Tracker::new(
+        s.intrinsics,
+        s.cube,
+        Some(s.query),
+        TrackerOptions::default(),
+    )
+    .unwrap();
+    for f in &s.frames {
+        t.push(&f.as_frame()).unwrap();
+    }
+    let r = t.finish().unwrap();
+    let m = evaluate(&r.poses(), &s.truth, &s.intrinsics, &EvalOptions::default()).unwrap();
+    println!(
+        "#{index} {}: ATE {:.2} mm, ARE {:.3} deg, RPE-t {:.2} mm, RPE-r {:.3} deg, 2D {:.3} px, max {:.2} deg",
+        kind.name(),
+        m.ate_mm,
+        m.are_deg,
+        m.rpe_t_mm,
+        m.rpe_r_deg,
+        m.dist_2d_px,
+        m.max_rot_err_deg
+    );
+    m
+}
+
+/// `(index, kind, ATE mm, ARE °, RPE-r °, max °)` bounds.
+fn check(index: usize, kind: Kind, ate_mm: f64, are_deg: f64, rpe_r_deg: f64, max_deg: f64) {
+    assert_eq!(
+        spec(BASE_SEED, index).0,
+        kind,
+        "sequence {index} changed kind"
+    );
+    let m = run(index);
+    assert!(m.max_rot_err_deg < max_deg.min(5.0), "#{index}: {m:?}");
+    assert!(m.ate_mm < ate_mm, "#{index}: ATE {}", m.ate_mm);
+    assert!(m.are_deg < are_deg, "#{index}: ARE {}", m.are_deg);
+    assert!(m.rpe_r_deg < rpe_r_deg, "#{index}: RPE-r {}", m.rpe_r_deg);
+}
+
+#[test]
+fn generator_is_deterministic() {
+    let (kind, seed) = spec(BASE_SEED, 4);
+    let a = generate(kind, seed);
+    let b = generate(kind, seed);
+    assert_eq!(a.frames, b.frames);
+    assert_eq!(a.dropped, b.dropped);
+    assert!(!a.dropped.is_empty(), "dropout sequences fade some frames");
+    assert_eq!(a.frames.len(), synth_seq::FRAMES);
+    // Frame 1 is the canonical pose of the query.
+    let p0 = proxypose_solver::canonical_pose(
+        &a.intrinsics,
+        nalgebra::Vector2::new(a.query[0], a.query[1]),
+    );
+    assert!((a.truth[0].t - p0.t).norm() < 1e-12);
+}
+
+// Measured: the values in each comment; bounds about 1.5 times those, the
+// frame bound below 5° for all.
+
+#[test]
+fn far_lone_face() {
+    // #27 far: ATE 4.00, ARE 0.590, RPE-r 0.232, max 3.75.
+    check(27, Kind::Far, 6.0, 0.9, 0.35, 5.0);
+}
+
+#[test]
+fn clean_single_face_tail() {
+    // #63 clean: ATE 1.05, ARE 0.350, RPE-r 0.113, max 3.10.
+    check(63, Kind::Clean, 1.6, 0.55, 0.17, 4.7);
+}
+
+#[test]
+fn soft_receding() {
+    // #57 soft: ATE 2.92, ARE 0.573, RPE-r 0.154, max 2.56.
+    check(57, Kind::Soft, 4.5, 0.9, 0.23, 3.9);
+}
+
+#[test]
+fn fast_spin() {
+    // #3 fast: ATE 0.76, ARE 0.210, RPE-r 0.105, max 0.95.
+    check(3, Kind::Fast, 1.2, 0.35, 0.16, 1.5);
+}
+
+#[test]
+fn dropout_with_faded_pairs() {
+    // #4 dropout: ATE 2.03, ARE 0.181, RPE-r 0.079, max 1.13.
+    check(4, Kind::Dropout, 3.0, 0.3, 0.12, 1.7);
+}
+
+/// Sequences where the smoothed track drifts by more than 5° over a final
+/// run of single-face frames whose neighbours are slivers (see README,
+/// "Synthetic sequences"). Targets for a fix, not met yet.
+#[test]
+#[ignore = "known failure: single-face tail drift beyond 5 degrees"]
+fn known_failures_single_face_tails() {
+    for i in [52, 53, 34, 13] {
+        let m = run(i);
+        assert!(m.max_rot_err_deg < 5.0, "#{i}: {:.2}", m.max_rot_err_deg);
+    }
+}
