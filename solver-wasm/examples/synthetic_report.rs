@@ -64,6 +64,7 @@ struct Tally {
     above5: usize,
     above2: usize,
     above2_flagged: usize,
+    below1_flagged: usize,
     catastrophic: usize,
     worst: f64,
 }
@@ -87,6 +88,7 @@ impl Tally {
                 self.above2 += 1;
                 self.above2_flagged += usize::from(f.suspect);
             }
+            self.below1_flagged += usize::from(r < 1.0 && f.suspect);
         }
         self.catastrophic += usize::from(m.max_rot_err_deg > 10.0);
         self.worst = self.worst.max(m.max_rot_err_deg);
@@ -96,7 +98,7 @@ impl Tally {
         let n = self.seqs.max(1) as f64;
         let f = self.frames.max(1) as f64;
         println!(
-            "{:10} {:4} {:7.2} {:7.3} {:7.2} {:7.3} {:7.3} {:6.2}% {:6.2}% {:5} {:8.2} {:>9}",
+            "{:10} {:4} {:7.2} {:7.3} {:7.2} {:7.3} {:7.3} {:6.2}% {:6.2}% {:5} {:8.2} {:>9} {:>8}",
             name,
             self.seqs,
             self.means[0] / n,
@@ -109,6 +111,7 @@ impl Tally {
             self.catastrophic,
             self.worst,
             format!("{}/{}", self.above2_flagged, self.above2),
+            self.below1_flagged,
         );
     }
 }
@@ -154,7 +157,7 @@ fn main() {
     outs.sort_by_key(|o| o.index);
 
     println!(
-        "{:10} {:>4} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>5} {:>8} {:>9}",
+        "{:10} {:>4} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>5} {:>8} {:>9} {:>8}",
         "kind",
         "seqs",
         "ATE mm",
@@ -166,7 +169,8 @@ fn main() {
         ">2deg",
         ">10°",
         "max deg",
-        "flag>2deg"
+        "flag>2deg",
+        "flag<1deg"
     );
     let mut all = Tally::default();
     for k in Kind::ALL {
@@ -181,7 +185,7 @@ fn main() {
     }
     all.print("all");
     println!(
-        "({} sequences in {:.1} s; '>10°' counts sequences, 'flag>2deg' frames beyond 2° flagged suspect)",
+        "({} sequences in {:.1} s; '>10°' counts sequences, 'flag>2deg' frames beyond 2° flagged suspect, 'flag<1deg' frames within 1° flagged)",
         outs.len(),
         start.elapsed().as_secs_f64()
     );

@@ -46,6 +46,13 @@ pub struct TrackerOptions {
     /// Frames whose per-frame and smoothed rotations differ by more than this
     /// (degrees) are flagged suspect.
     pub suspect_disagreement_deg: f64,
+    /// Frames of the track's final run of single-face frames (no frame with
+    /// two or more faces after them) are flagged suspect when their rotation
+    /// uncertainty exceeds this (degrees). A lone face's tilt is fixed mostly
+    /// by the motion on both sides of it; at the end of a track there is one
+    /// side only, and the smoothed pose drifts where the uncertainty, which
+    /// assumes unbiased corners, says little.
+    pub suspect_tail_rot_std_deg: f64,
 }
 
 impl Default for TrackerOptions {
@@ -57,6 +64,7 @@ impl Default for TrackerOptions {
             rematch_factor: 3.0,
             suspect_rot_std_deg: 1.5,
             suspect_disagreement_deg: 3.0,
+            suspect_tail_rot_std_deg: 0.5,
         }
     }
 }
@@ -500,7 +508,13 @@ impl TrackResult {
             .iter()
             .map(|f| f.status != FrameStatus::Detected)
             .collect();
+        // Whether a frame with two or more faces comes at or after each index.
+        let mut multi_after = vec![false; n + 1];
+        for i in (0..n).rev() {
+            multi_after[i] = multi_after[i + 1] || self.frames[i].faces.len() >= 2;
+        }
         for i in 1..n {
+            let tail = !multi_after[i] && self.frames[i].rot_std_deg > o.suspect_tail_rot_std_deg;
             let gap =
                 predicted[i] && (predicted[i - 1] || (i + 1 < n && predicted[i + 1]) || i + 1 == n);
             let f = &mut self.frames[i];
@@ -510,6 +524,7 @@ impl TrackResult {
                 && rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees()
                     > o.suspect_disagreement_deg;
             f.suspect = gap
+                || tail
                 || f.rot_std_deg > o.suspect_rot_std_deg
                 || (reproj.is_finite() && reproj > (4.0 * typical).max(2.0))
                 || disagree;

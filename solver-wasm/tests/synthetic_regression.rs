@@ -107,6 +107,36 @@ fn dropout_with_faded_pairs() {
     check(4, Kind::Dropout, 3.0, 0.3, 0.12, 1.7);
 }
 
+/// The frames of those sequences beyond 5° are at least flagged: they
+/// end in a run of single-face frames, which the tracker distrusts.
+#[test]
+fn tail_drift_is_flagged() {
+    for i in [52, 53, 34, 13] {
+        let (kind, seed) = spec(BASE_SEED, i);
+        let s = generate(kind, seed);
+        let mut t = Tracker::new(
+            s.intrinsics,
+            s.cube,
+            Some(s.query),
+            TrackerOptions::default(),
+        )
+        .unwrap();
+        for f in &s.frames {
+            t.push(&f.as_frame()).unwrap();
+        }
+        let r = t.finish().unwrap();
+        let m = evaluate(&r.poses(), &s.truth, &s.intrinsics, &EvalOptions::default()).unwrap();
+        for (e, f) in m.per_frame.iter().zip(&r.frames) {
+            let err = e.rot_deg.unwrap_or(0.0);
+            assert!(
+                err < 5.0 || f.suspect,
+                "#{i} frame {}: {err:.2} deg unflagged",
+                f.index
+            );
+        }
+    }
+}
+
 /// Sequences where the smoothed track drifts by more than 5° over a final
 /// run of single-face frames whose neighbours are slivers (see README,
 /// "Synthetic sequences"). Targets for a fix, not met yet.
