@@ -240,13 +240,18 @@ pub struct DetectArgs {
     #[arg(long, value_name = "X", value_parser = positive)]
     pub rematch_factor: Option<f64>,
     /// Flag frames whose 1-sigma rotation uncertainty exceeds this, degrees.
-    /// Default 2.
+    /// Default 1.5.
     #[arg(long, value_name = "DEG", value_parser = positive)]
     pub suspect_rot_std_deg: Option<f64>,
     /// Flag frames whose per-frame and smoothed rotations differ by more than
     /// this, degrees. Default 3.
     #[arg(long, value_name = "DEG", value_parser = positive)]
     pub suspect_disagreement_deg: Option<f64>,
+    /// Flag the frames of a track's final run of single-face frames whose
+    /// rotation uncertainty exceeds this, degrees (their tilt is only
+    /// extrapolated). Default 0.5.
+    #[arg(long, value_name = "DEG", value_parser = positive)]
+    pub suspect_tail_rot_std_deg: Option<f64>,
 }
 
 impl DetectArgs {
@@ -288,6 +293,9 @@ impl DetectArgs {
         }
         if let Some(v) = self.suspect_rot_std_deg {
             o.suspect_rot_std_deg = v;
+        }
+        if let Some(v) = self.suspect_tail_rot_std_deg {
+            o.suspect_tail_rot_std_deg = v;
         }
         if let Some(v) = self.suspect_disagreement_deg {
             o.suspect_disagreement_deg = v;
