@@ -495,3 +495,55 @@ fn a_track_of_a_proxy_without_a_cube_keeps_the_proxy() {
     assert_eq!(o.status.code(), Some(2));
     assert!(!out.exists());
 }
+
+/// `--start` skips source frames; `--da3` reads the focal length from a Depth
+/// Anything 3 result, rescaled from its processed size to the source's.
+#[test]
+fn start_frame_and_da3_focal() {
+    let Some(lib) = ort_lib() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let video = source_video(dir.path(), "v.mp4", 12, 64, 64);
+    let out = dir.path().join("p.mp4");
+    let t = tiny();
+    let base = [
+        "generate",
+        s(&video),
+        "--query",
+        "32,32",
+        "--models",
+        s(&t),
+        "--steps",
+        "1",
+        "--out",
+        s(&out),
+    ];
+    let mut args = base.to_vec();
+    args.extend(["--start", "8"]);
+    let stdout = ok(&args, &lib);
+    assert!(stdout.contains("4 source frames used"), "{stdout}");
+    assert_eq!(frames_of(&out).len(), 4);
+    std::fs::remove_file(&out).unwrap();
+    let mut args = base.to_vec();
+    args.extend(["--start", "12"]);
+    fails(&args, &lib, &["--start 12", "only 12 frames"]);
+    assert!(!out.exists());
+
+    // DA3 at 32x32 with fx = fy = 100 px: 200 px in the 64x64 source, and
+    // the 64x64 crop keeps it.
+    let npz = dir.path().join("da3.npz");
+    let mut w = ndarray_npy::NpzWriter::new(std::fs::File::create(&npz).unwrap());
+    let mut k = ndarray::Array3::<f32>::zeros((2, 3, 3));
+    for f in 0..2 {
+        k[[f, 0, 0]] = 100.0;
+        k[[f, 1, 1]] = 100.0;
+        k[[f, 2, 2]] = 1.0;
+    }
+    w.add_array("intrinsics", &k).unwrap();
+    w.add_array("depth", &ndarray::Array3::<f32>::ones((2, 32, 32)))
+        .unwrap();
+    w.finish().unwrap();
+    let mut args = base.to_vec();
+    args.extend(["--da3", s(&npz)]);
+    let stdout = ok(&args, &lib);
+    assert!(stdout.contains("proxy camera: focal 200.00 px"), "{stdout}");
+}

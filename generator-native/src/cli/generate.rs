@@ -58,6 +58,10 @@ pub struct GenerateArgs {
     /// its last frame and only its own frames are written.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub frames: Option<u32>,
+    /// Source frames to skip: the clip starts at this frame (0-based), and
+    /// the query pixel is where the surface is in that frame.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub start: usize,
     /// Flow-matching sampling steps. Default: the manifest's (50).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1000))]
     pub steps: Option<u32>,
@@ -146,6 +150,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         models: a.models.clone(),
         camera: a.camera()?,
         frames: a.frames.map(|n| n as usize),
+        start: a.start,
         steps: a.steps.map(|n| n as usize),
         cfg: a.cfg,
         noise_offset: a.noise_offset,

@@ -63,25 +63,37 @@ pub fn frame_tensor(img: &RgbImage) -> Vec<f32> {
     data
 }
 
-/// Reads `frames` frames from `source`, crops and resizes each with `crop`
-/// and stacks them as `[3, frames, H, W]` in [−1, 1]. A video with fewer
-/// frames is padded by repeating its last frame (`frames_read` says how many
-/// are real); one with none is an error. `progress` gets the frames done.
+/// Skips `skip` frames of `source`, then reads `frames` frames, crops and
+/// resizes each with `crop` and stacks them as `[3, frames, H, W]` in
+/// [−1, 1]. A video with fewer frames is padded by repeating its last frame
+/// (`frames_read` says how many are real); one with none left is an error.
+/// `progress` gets the frames done.
 pub fn read_clip(
     source: &mut dyn FrameSource,
     crop: &CropResize,
+    skip: usize,
     frames: usize,
     mut progress: impl FnMut(usize),
 ) -> Result<Clip> {
+    let decode = |source: &mut dyn FrameSource| {
+        source
+            .next_frame()
+            .map_err(|e| GenerateError::Invalid(e.to_string()))
+    };
+    for skipped in 0..skip {
+        if decode(source)?.is_none() {
+            return Err(GenerateError::Invalid(format!(
+                "{}: --start {skip}: the video has only {skipped} frames",
+                source.path().display()
+            )));
+        }
+    }
     let (w, h) = (crop.out_width as usize, crop.out_height as usize);
     let mut data = vec![0.0f32; 3 * frames * w * h];
     let mut last: Option<RgbImage> = None;
     let mut read = 0;
     while read < frames {
-        let frame = source
-            .next_frame()
-            .map_err(|e| GenerateError::Invalid(e.to_string()))?;
-        let Some(frame) = frame else { break };
+        let Some(frame) = decode(source)? else { break };
         let img = crop_resize(&frame, crop)?;
         put_frame(&mut data, frames, read, &img);
         last = Some(img);
@@ -89,10 +101,14 @@ pub fn read_clip(
         progress(read);
     }
     let Some(last) = last else {
-        return Err(GenerateError::Invalid(format!(
-            "{}: the video has no frames",
-            source.path().display()
-        )));
+        return Err(GenerateError::Invalid(if skip > 0 {
+            format!(
+                "{}: --start {skip}: the video has only {skip} frames",
+                source.path().display()
+            )
+        } else {
+            format!("{}: the video has no frames", source.path().display())
+        }));
     };
     for f in read..frames {
         put_frame(&mut data, frames, f, &last);

@@ -50,6 +50,8 @@ pub struct GenerateRequest {
     /// Frames to generate (at most the model's clip length); `None`: the
     /// model's.
     pub frames: Option<usize>,
+    /// Source frames to skip before the clip (0: start at the first).
+    pub start: usize,
     /// Sampling steps; `None`: the manifest's.
     pub steps: Option<usize>,
     /// Guidance scale; `None`: the manifest's.
@@ -203,7 +205,7 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
     };
 
     let t = Instant::now();
-    let clip = read_clip(source.as_mut(), &crop, spec.frames, |n| {
+    let clip = read_clip(source.as_mut(), &crop, req.start, spec.frames, |n| {
         progress(Stage::Reading(n, spec.frames))
     })?;
     drop(source);
