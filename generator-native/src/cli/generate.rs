@@ -53,7 +53,7 @@ pub struct GenerateArgs {
     /// "intrinsics" and "depth"), rescaled to the source video's size.
     #[arg(long, value_name = "FILE.npz")]
     pub da3: Option<PathBuf>,
-    /// Frames to generate, from the start of the video; at most the model's
+    /// Frames to generate, from --start on; at most the model's
     /// clip length (49), which is the default. A shorter video is padded with
     /// its last frame and only its own frames are written.
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
@@ -73,8 +73,9 @@ pub struct GenerateArgs {
     /// manifest's (500).
     #[arg(long, value_name = "T")]
     pub noise_offset: Option<f32>,
-    /// Seed of the initial noise: the same seed, inputs and model give the
-    /// same video.
+    /// Seed of the initial noise: the same seed, inputs, model, device and
+    /// --threads give the same video, byte for byte (ONNX Runtime splits its
+    /// sums by thread count).
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub seed: u64,
     /// Where the graphs run.
