@@ -7,9 +7,10 @@ like the released ones, at the tiny size of --config tiny: the DiT split over
 two .safetensors shards with a "model." prefix, Wan2.1_VAE.pth with its
 weights under "model_state", a LoRA in the kohya style ("diffusion_model."
 prefix, lora_down / lora_up, rank 8, alpha 16 so that alpha / rank = 2), and a
-prompt embedding. It exports them, then checks the exported DiT against a
-model built independently here (base weights plus 2 B A added by hand), run
-through ONNX Runtime.
+prompt embedding. It exports them twice: with the default float16 DiT (the
+exporter checks it against float32) and in float32, whose DiT it then checks
+against a model built independently here (base weights plus 2 B A added by
+hand), run through ONNX Runtime.
 
     python generator-native/export/smoke_real_path.py [WORK_DIR]
 """
@@ -64,13 +65,19 @@ def main():
     prompt = np.random.default_rng(5).standard_normal((1, 16, ew.TINY["text_dim"])).astype(np.float32)
     np.save(work / "prompt.npy", prompt)
 
+    def export(out, dtype):
+        subprocess.run([
+            sys.executable, str(HERE / "export_wan.py"), str(out), "--wan", str(wan_dir),
+            "--lora", str(work / "lora.safetensors"), "--lora-rank", str(rank),
+            "--lora-alpha", str(alpha), "--prompt-embedding", str(work / "prompt.npy"),
+            "--config", "tiny", "--check", "--dtype", dtype,
+        ], check=True)
+
+    # The real path's default, a float16 DiT: the exporter checks it against
+    # the float32 model (its printed dit.onnx error is what float16 costs).
+    export(work / "models-float16", "float16")
     out = work / "models"
-    subprocess.run([
-        sys.executable, str(HERE / "export_wan.py"), str(out), "--wan", str(wan_dir),
-        "--lora", str(work / "lora.safetensors"), "--lora-rank", str(rank),
-        "--lora-alpha", str(alpha), "--prompt-embedding", str(work / "prompt.npy"),
-        "--config", "tiny", "--check", "--dtype", "float32",
-    ], check=True)
+    export(out, "float32")
 
     # Independent reference: base weights with the LoRA added by hand.
     ref = ew.WanModel(**ew.TINY).eval()

@@ -37,6 +37,28 @@ fn s(p: &Path) -> &str {
     p.to_str().expect("test paths are UTF-8")
 }
 
+/// `generate VIDEO --query Q --models MODELS --out OUT` and then `extra`.
+fn generate_args<'a>(
+    video: &'a Path,
+    query: &'a str,
+    models: &'a Path,
+    out: &'a Path,
+    extra: &[&'a str],
+) -> Vec<&'a str> {
+    let mut a = vec![
+        "generate",
+        s(video),
+        "--query",
+        query,
+        "--models",
+        s(models),
+        "--out",
+        s(out),
+    ];
+    a.extend_from_slice(extra);
+    a
+}
+
 fn proxypose(args: &[&str], lib: &Path) -> Output {
     Command::new(BIN)
         .args(args)
@@ -136,24 +158,10 @@ fn generates_a_49_frame_proxy_repeatably() {
     let Some(lib) = ort_lib() else { return };
     let dir = tempfile::tempdir().unwrap();
     let video = source_video(dir.path(), "source.mp4", 55, 120, 96);
+    let t = tiny();
     let run = |seed: &str, out: &Path| {
-        ok(
-            &[
-                "generate",
-                s(&video),
-                "--query",
-                "60,50",
-                "--models",
-                s(&tiny()),
-                "--steps",
-                "3",
-                "--seed",
-                seed,
-                "--out",
-                s(out),
-            ],
-            &lib,
-        )
+        let extra = ["--steps", "3", "--seed", seed];
+        ok(&generate_args(&video, "60,50", &t, out, &extra), &lib)
     };
     let a = dir.path().join("a.mp4");
     let stdout = run("5", &a);
@@ -187,21 +195,17 @@ fn short_videos_and_frame_counts() {
     let video = source_video(dir.path(), "short.mp4", 12, 80, 64);
     let out = dir.path().join("p.mp4");
     let t = tiny();
-    let base = ["generate", s(&video), "--query", "40,30", "--models", s(&t)];
-    let mut args = base.to_vec();
-    args.extend(["--steps", "2", "--cfg", "1", "--out", s(&out)]);
+    let args = generate_args(&video, "40,30", &t, &out, &["--steps", "2", "--cfg", "1"]);
     let stdout = ok(&args, &lib);
     assert!(stdout.contains("12 source frames used"), "{stdout}");
     assert_eq!(frames_of(&out).len(), 12);
     // A PNG folder and --frames.
     let png = dir.path().join("frames");
-    let mut args = base.to_vec();
-    args.extend(["--steps", "1", "--frames", "5", "--out", s(&png)]);
-    ok(&args, &lib);
+    let extra = ["--steps", "1", "--frames", "5"];
+    ok(&generate_args(&video, "40,30", &t, &png, &extra), &lib);
     assert_eq!(std::fs::read_dir(&png).unwrap().count(), 5);
     let bad = dir.path().join("bad.mp4");
-    let mut args = base.to_vec();
-    args.extend(["--frames", "50", "--out", s(&bad)]);
+    let args = generate_args(&video, "40,30", &t, &bad, &["--frames", "50"]);
     fails(&args, &lib, &["--frames 50", "49"]);
     assert!(!bad.exists());
 }
@@ -213,22 +217,8 @@ fn broken_model_folders_are_named() {
     let video = source_video(dir.path(), "v.mp4", 6, 64, 64);
     let out = dir.path().join("p.mp4");
     let run = |models: &Path, needles: &[&str]| {
-        let e = fails(
-            &[
-                "generate",
-                s(&video),
-                "--query",
-                "32,32",
-                "--models",
-                s(models),
-                "--steps",
-                "1",
-                "--out",
-                s(&out),
-            ],
-            &lib,
-            needles,
-        );
+        let args = generate_args(&video, "32,32", models, &out, &["--steps", "1"]);
+        let e = fails(&args, &lib, needles);
         assert!(!out.exists(), "output left after: {e}");
         e
     };
@@ -288,76 +278,47 @@ fn bad_inputs_are_refused_before_work() {
     let t = tiny();
     let npz = dir.path().join("da3.npz");
     std::fs::write(&npz, b"not a zip").unwrap();
-    let args = |q: &str, extra: &[&str]| {
-        let mut a: Vec<String> = ["generate", s(&video), "--query", q, "--models", s(&t)]
-            .iter()
-            .map(|x| x.to_string())
-            .collect();
-        a.extend(extra.iter().map(|x| x.to_string()));
-        a.extend(["--out".to_string(), s(&out).to_string()]);
-        a
-    };
-    let run = |a: Vec<String>, needles: &[&str]| {
-        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+    let run = |a: Vec<&str>, needles: &[&str]| {
         fails(&a, &lib, needles);
         assert!(!out.exists());
     };
+    let at = |q, extra| generate_args(&video, q, &t, &out, extra);
     run(
-        args("70,20", &[]),
+        at("70,20", &[]),
         &["query pixel (70, 20) is outside the 64x48 video"],
     );
-    run(args("20,20", &["--focal", "-5"]), &["focal"]);
-    run(args("20,20", &["--fov-deg", "0"]), &["field of view"]);
+    run(at("20,20", &["--focal", "-5"]), &["--focal -5"]);
     run(
-        args("20,20", &["--device", "cuda"]),
+        at("20,20", &["--fov-deg", "0"]),
+        &["--fov-deg 0", "field of view"],
+    );
+    run(
+        at("20,20", &["--device", "cuda"]),
         &[
             "--device cuda",
             "no CUDA execution provider",
             "onnxruntime-gpu",
         ],
     );
-    run(args("20,20", &["--da3", s(&npz)]), &["da3.npz"]);
+    let da3 = ["--da3", s(&npz)];
+    run(at("20,20", &da3), &["da3.npz"]);
     let text = dir.path().join("notes.txt");
     std::fs::write(&text, "hello").unwrap();
-    let a: Vec<&str> = vec![
-        "generate",
-        s(&text),
-        "--query",
-        "1,1",
-        "--models",
-        s(&t),
-        "--out",
-        s(&out),
-    ];
-    fails(&a, &lib, &["notes.txt"]);
-    let a: Vec<&str> = vec![
-        "generate",
-        "/nonexistent.mp4",
-        "--query",
-        "1,1",
-        "--models",
-        s(&t),
-        "--out",
-        s(&out),
-    ];
-    fails(&a, &lib, &["/nonexistent.mp4"]);
+    run(generate_args(&text, "1,1", &t, &out, &[]), &["notes.txt"]);
+    let missing = Path::new("/nonexistent.mp4");
+    run(
+        generate_args(missing, "1,1", &t, &out, &[]),
+        &["/nonexistent.mp4"],
+    );
     let bad_ext = dir.path().join("p.avi");
-    let a: Vec<&str> = vec![
-        "generate",
-        s(&video),
-        "--query",
-        "1,1",
-        "--models",
-        s(&t),
-        "--out",
-        s(&bad_ext),
-    ];
-    fails(&a, &lib, &["p.avi"]);
-    // No ONNX Runtime library.
-    let a = args("20,20", &[]);
-    let a: Vec<&str> = a.iter().map(String::as_str).collect();
     fails(
-        &a,
+        &generate_args(&video, "1,1", &t, &bad_ext, &[]),
+        &lib,
+        &["p.avi"],
+    );
+    // No ONNX Runtime library.
+    fails(
+        &at("20,20", &[]),
         Path::new("/nonexistent/libonnxruntime.so"),
         &["ONNX Runtime", "/nonexistent"],
     );
@@ -467,19 +428,8 @@ fn a_track_of_a_proxy_without_a_cube_keeps_the_proxy() {
     let out = dir.path().join("p.mp4");
     let track = dir.path().join("t.json");
     let t = tiny();
-    let base = [
-        "generate",
-        s(&video),
-        "--query",
-        "32,32",
-        "--models",
-        s(&t),
-        "--steps",
-        "1",
-        "--out",
-        s(&out),
-    ];
-    let mut args = base.to_vec();
+    let base = generate_args(&video, "32,32", &t, &out, &["--steps", "1"]);
+    let mut args = base.clone();
     args.extend(["--track", s(&track)]);
     fails(
         &args,
@@ -489,7 +439,7 @@ fn a_track_of_a_proxy_without_a_cube_keeps_the_proxy() {
     assert!(out.is_file() && !track.exists());
     // --vis needs --track: a usage error, before any work.
     std::fs::remove_file(&out).unwrap();
-    let mut args = base.to_vec();
+    let mut args = base.clone();
     args.extend(["--vis", "o.mp4"]);
     let o = proxypose(&args, &lib);
     assert_eq!(o.status.code(), Some(2));
@@ -505,25 +455,14 @@ fn start_frame_and_da3_focal() {
     let video = source_video(dir.path(), "v.mp4", 12, 64, 64);
     let out = dir.path().join("p.mp4");
     let t = tiny();
-    let base = [
-        "generate",
-        s(&video),
-        "--query",
-        "32,32",
-        "--models",
-        s(&t),
-        "--steps",
-        "1",
-        "--out",
-        s(&out),
-    ];
-    let mut args = base.to_vec();
+    let base = generate_args(&video, "32,32", &t, &out, &["--steps", "1"]);
+    let mut args = base.clone();
     args.extend(["--start", "8"]);
     let stdout = ok(&args, &lib);
     assert!(stdout.contains("4 source frames used"), "{stdout}");
     assert_eq!(frames_of(&out).len(), 4);
     std::fs::remove_file(&out).unwrap();
-    let mut args = base.to_vec();
+    let mut args = base.clone();
     args.extend(["--start", "12"]);
     fails(&args, &lib, &["--start 12", "only 12 frames"]);
     assert!(!out.exists());
@@ -542,7 +481,7 @@ fn start_frame_and_da3_focal() {
     w.add_array("depth", &ndarray::Array3::<f32>::ones((2, 32, 32)))
         .unwrap();
     w.finish().unwrap();
-    let mut args = base.to_vec();
+    let mut args = base.clone();
     args.extend(["--da3", s(&npz)]);
     let stdout = ok(&args, &lib);
     assert!(stdout.contains("proxy camera: focal 200.00 px"), "{stdout}");

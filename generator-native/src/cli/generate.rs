@@ -8,7 +8,7 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use proxypose_solver::{Cube, SolveError, TrackFile, TrackResult, Tracker, TrackerOptions};
 
-use super::args::{check_output_file, check_parent, parse_pixel, positive};
+use super::args::{check_output_file, check_parent, parse_pixel};
 use super::Flat;
 use crate::generate::onnx::{Device, SessionOptions};
 use crate::generate::run::{
@@ -107,16 +107,14 @@ pub struct GenerateArgs {
 }
 
 impl GenerateArgs {
-    fn camera(&self) -> anyhow::Result<CameraChoice> {
-        Ok(match (&self.da3, self.focal, self.fov_deg) {
+    fn camera(&self) -> CameraChoice {
+        match (&self.da3, self.focal, self.fov_deg) {
             (Some(p), _, _) => CameraChoice::Da3(p.clone()),
-            (None, Some(f), _) => {
-                positive(&f.to_string()).map_err(|e| anyhow::anyhow!("--focal: {e}"))?;
-                CameraChoice::SourceFocalPx(f)
-            }
+            // Intrinsics::from_focal refuses absurd values, naming them.
+            (None, Some(f), _) => CameraChoice::SourceFocalPx(f),
             (None, None, Some(d)) => CameraChoice::CropFovDeg(d),
             (None, None, None) => CameraChoice::default(),
-        })
+        }
     }
 }
 
@@ -149,7 +147,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         video: a.video.clone(),
         query: a.query,
         models: a.models.clone(),
-        camera: a.camera()?,
+        camera: a.camera(),
         frames: a.frames.map(|n| n as usize),
         start: a.start,
         steps: a.steps.map(|n| n as usize),

@@ -470,11 +470,15 @@ impl Velocity for OnnxVelocity {
                 )));
             }
         }
-        // `iter` walks in logical row-major order whatever the memory layout.
-        let xs: Vec<f32> = x.iter().copied().collect();
-        let ys: Vec<f32> = y.iter().copied().collect();
+        // Row-major views; a copy only for latents in another layout.
+        let (xs, ys) = (x.as_standard_layout(), y.as_standard_layout());
         let (t, ft) = ([timestep], [first_timestep]);
-        let mut values: Vec<&[f32]> = vec![&xs, &ys, &t, &ft];
+        let mut values: Vec<&[f32]> = vec![
+            xs.as_slice().expect("standard layout is contiguous"),
+            ys.as_slice().expect("standard layout is contiguous"),
+            &t,
+            &ft,
+        ];
         if let Some(p) = &self.prompt {
             values.push(p);
         }

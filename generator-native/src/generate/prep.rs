@@ -24,15 +24,25 @@ pub struct Clip {
 /// triangle (bilinear) filter, which averages when shrinking as PIL's
 /// bilinear resize does.
 pub fn crop_resize(frame: &RgbImage, crop: &CropResize) -> Result<RgbImage> {
-    let buf = image::RgbImage::from_raw(frame.width, frame.height, frame.data.clone())
-        .ok_or_else(|| GenerateError::Invalid("frame buffer has the wrong size".into()))?;
+    if frame.data.len() != 3 * (frame.width * frame.height) as usize {
+        return Err(GenerateError::Invalid(
+            "frame buffer has the wrong size".into(),
+        ));
+    }
     if crop.x0 + crop.width > frame.width || crop.y0 + crop.height > frame.height {
         return Err(GenerateError::Invalid(format!(
             "crop {crop:?} does not fit a {}x{} frame",
             frame.width, frame.height
         )));
     }
-    let cut = image::imageops::crop_imm(&buf, crop.x0, crop.y0, crop.width, crop.height).to_image();
+    // Only the crop's rows are copied, not the whole frame.
+    let (w, x0) = (frame.width as usize, crop.x0 as usize);
+    let mut cut = Vec::with_capacity(3 * (crop.width * crop.height) as usize);
+    for y in crop.y0..crop.y0 + crop.height {
+        let row = y as usize * w;
+        cut.extend_from_slice(&frame.data[3 * (row + x0)..3 * (row + x0 + crop.width as usize)]);
+    }
+    let cut = image::RgbImage::from_raw(crop.width, crop.height, cut).expect("sized above");
     let out = if (crop.width, crop.height) == (crop.out_width, crop.out_height) {
         cut
     } else {

@@ -130,7 +130,13 @@ pub fn cameras(
     height: u32,
     crop: &CropResize,
 ) -> Result<(Intrinsics, Intrinsics)> {
-    let invalid = |e: proxypose_solver::SolveError| GenerateError::Invalid(e.to_string());
+    // Errors name the option (or file) the camera came from.
+    let what = match choice {
+        CameraChoice::SourceFocalPx(f) => format!("--focal {f}"),
+        CameraChoice::CropFovDeg(d) => format!("--fov-deg {d}"),
+        CameraChoice::Da3(path) => format!("{} (focal length)", path.display()),
+    };
+    let invalid = |e: proxypose_solver::SolveError| GenerateError::Invalid(format!("{what}: {e}"));
     let focal = match choice {
         CameraChoice::SourceFocalPx(f) => *f,
         CameraChoice::Da3(path) => da3::focal_from_da3(path, width, height)?.focal,

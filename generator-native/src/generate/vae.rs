@@ -37,14 +37,20 @@ impl Vae {
         })
     }
 
-    fn normalise(&self, z: &mut [f32], frames: usize) {
+    /// Applies `f(value, mean, std)` to every value of `z`, laid out
+    /// `[C, frames, h, w]`, when the manifest normalises outside the graphs.
+    fn per_channel(&self, z: &mut [f32], frames: usize, f: impl Fn(f32, f32, f32) -> f32) {
         if let Some(n) = &self.norm {
             let per = frames * self.latent.height * self.latent.width;
             for (c, chunk) in z.chunks_exact_mut(per).enumerate() {
                 let (m, s) = (n.mean[c], n.std[c]);
-                chunk.iter_mut().for_each(|v| *v = (*v - m) / s);
+                chunk.iter_mut().for_each(|v| *v = f(*v, m, s));
             }
         }
+    }
+
+    fn normalise(&self, z: &mut [f32], frames: usize) {
+        self.per_channel(z, frames, |v, m, s| (v - m) / s);
     }
 
     /// Source clip `[3, F, H, W]` in [−1, 1] → latents `[C, F', h, w]`.
@@ -73,13 +79,7 @@ impl Vae {
             )));
         }
         let mut flat: Vec<f32> = z.iter().copied().collect();
-        if let Some(n) = &self.norm {
-            let per = self.latent.frames * self.latent.height * self.latent.width;
-            for (c, chunk) in flat.chunks_exact_mut(per).enumerate() {
-                let (m, s) = (n.mean[c], n.std[c]);
-                chunk.iter_mut().for_each(|v| *v = *v * s + m);
-            }
-        }
+        self.per_channel(&mut flat, self.latent.frames, |v, m, s| v * s + m);
         self.decoder.run(&[&flat])
     }
 

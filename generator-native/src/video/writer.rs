@@ -511,17 +511,8 @@ impl EncodedWriter {
             ENCODE_SCALE_FLAGS,
         )
         .map_err(|e| encode_err("setting up the colour conversion", e))?;
-        // FFmpeg leaves the bytes past each row's end uninitialised, and the
-        // colour conversion reads some of them: left as heap garbage, they made
-        // the same frames encode to different files from run to run. Zeroed,
-        // the output depends on the frames alone.
-        let mut rgb = frame::Video::new(Pixel::RGB24, ew, eh);
-        let mut yuv = frame::Video::new(Pixel::YUV420P, ew, eh);
-        for f in [&mut rgb, &mut yuv] {
-            for p in 0..f.planes() {
-                f.data_mut(p).fill(0);
-            }
-        }
+        let rgb = frame::Video::new(Pixel::RGB24, ew, eh);
+        let yuv = frame::Video::new(Pixel::YUV420P, ew, eh);
         Ok(Session {
             octx,
             encoder,
