@@ -25,6 +25,7 @@ pub mod render;
 pub mod synth;
 pub mod track;
 pub mod track_file;
+pub mod yuv;
 #[cfg(target_arch = "wasm32")]
 pub mod wasm;
 
@@ -43,3 +44,4 @@ pub use refine::{
 pub use render::{polygon_coverage, render, visible_faces, AntiAlias, Renderer};
 pub use track::{InitSource, TrackResult, TrackedFrame, Tracker, TrackerOptions};
 pub use track_file::TrackFile;
+pub use yuv::{Yuv420Ref, YuvColour, YuvMatrix};

@@ -1,0 +1,290 @@
+//! How the choice of YUV → RGB conversion moves the tracks: every case under
+//! `../shared/data/{cases,cases-hard,cases-page}` decoded to its yuv420p planes
+//! (the ffmpeg command line), converted by the solver's [`yuv420_to_rgb`] and
+//! by alternatives, tracked and scored.
+//! `cargo run --release -p proxypose-solver --example decode_compare [-- CASE_PREFIX...]`
+#[path = "../tests/common/mod.rs"]
+mod common;
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+use proxypose_solver::metrics::{evaluate, EvalOptions};
+use proxypose_solver::track::{Tracker, TrackerOptions};
+use proxypose_solver::{RgbImage, Yuv420Ref, YuvColour};
+
+fn raw(path: &Path, pix: &str, extra: &[&str]) -> Vec<u8> {
+    let out = Command::new("ffmpeg")
+        .args(["-v", "error"])
+        .args(extra)
+        .arg("-i")
+        .arg(path)
+        .args(["-f", "rawvideo", "-pix_fmt", pix, "-"])
+        .output()
+        .expect("ffmpeg");
+    assert!(out.status.success());
+    out.stdout
+}
+
+fn raw_vf(path: &Path, vf: &str) -> Vec<u8> {
+    let out = Command::new("ffmpeg")
+        .args(["-v", "error", "-i"])
+        .arg(path)
+        .args(["-vf", vf, "-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .output()
+        .expect("ffmpeg");
+    assert!(out.status.success());
+    out.stdout
+}
+
+/// Float bilinear/bicubic/Lanczos reference conversions (BT.601 limited).
+fn convert_kernel(y: &[u8], u: &[u8], v: &[u8], w: usize, h: usize, kernel: &str, centre: bool) -> RgbImage {
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let kf = |x: f64| -> f64 {
+        let a = x.abs();
+        match kernel {
+            "nearest" => {
+                if a < 0.5 || (a == 0.5 && x > 0.0) {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            "bilinear" => (1.0 - a).max(0.0),
+            "bicubic" => {
+                // Catmull-Rom.
+                if a < 1.0 {
+                    1.5 * a * a * a - 2.5 * a * a + 1.0
+                } else if a < 2.0 {
+                    -0.5 * a * a * a + 2.5 * a * a - 4.0 * a + 2.0
+                } else {
+                    0.0
+                }
+            }
+            "lanczos" => {
+                if a < 1e-9 {
+                    1.0
+                } else if a < 3.0 {
+                    let p = std::f64::consts::PI * a;
+                    3.0 * p.sin() * (p / 3.0).sin() / (p * p)
+                } else {
+                    0.0
+                }
+            }
+            _ => panic!(),
+        }
+    };
+    // Taps per output phase: (first chroma index offset, weights). Chroma x of
+    // luma column px is px / 2, chroma y of luma row py is py / 2 - 0.25.
+    let taps = |pos: f64| -> (i64, Vec<f64>) {
+        let base = pos.floor() as i64;
+        let ws: Vec<f64> = (base - 3..=base + 4).map(|i| kf(pos - i as f64)).collect();
+        let s: f64 = ws.iter().sum();
+        (base - 3, ws.iter().map(|w| w / s).collect())
+    };
+    let hoff = if centre { 0.5 } else { 0.0 };
+    let tx: Vec<(i64, Vec<f64>)> = (0..w).map(|x| taps((x as f64 - hoff) / 2.0)).collect();
+    let ty: Vec<(i64, Vec<f64>)> = (0..h).map(|y| taps(y as f64 / 2.0 - 0.25)).collect();
+    let sample = |plane: &[u8], xx: usize, yy: usize| -> f64 {
+        let (x0, wx) = &tx[xx];
+        let (y0, wy) = &ty[yy];
+        let mut s = 0.0;
+        for (dj, wyv) in wy.iter().enumerate() {
+            if *wyv == 0.0 {
+                continue;
+            }
+            let jj = (y0 + dj as i64).clamp(0, ch as i64 - 1) as usize;
+            for (di, wxv) in wx.iter().enumerate() {
+                if *wxv == 0.0 {
+                    continue;
+                }
+                let ii = (x0 + di as i64).clamp(0, cw as i64 - 1) as usize;
+                s += wxv * wyv * f64::from(plane[jj * cw + ii]);
+            }
+        }
+        s
+    };
+    let mut out = RgbImage::new(w as u32, h as u32);
+    for yy in 0..h {
+        for xx in 0..w {
+            let l = (f64::from(y[yy * w + xx]) - 16.0) * 255.0 / 219.0;
+            let cb = (sample(u, xx, yy) - 128.0) * 255.0 / 224.0;
+            let cr = (sample(v, xx, yy) - 128.0) * 255.0 / 224.0;
+            let r = l + 1.402 * cr;
+            let g = l - 0.344136 * cb - 0.714136 * cr;
+            let b = l + 1.772 * cb;
+            let i = (yy * w + xx) * 3;
+            out.data[i] = r.round().clamp(0.0, 255.0) as u8;
+            out.data[i + 1] = g.round().clamp(0.0, 255.0) as u8;
+            out.data[i + 2] = b.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
+}
+
+fn score(case: &common::Case, frames: &[RgbImage]) -> (f64, f64, f64, f64) {
+    let mut t = Tracker::new(
+        case.intrinsics,
+        case.cube,
+        Some(case.query),
+        TrackerOptions::default(),
+    )
+    .unwrap();
+    for f in frames {
+        t.push(&f.as_frame()).unwrap();
+    }
+    let r = t.finish().unwrap();
+    let m = evaluate(&r.poses(), &case.poses, &case.intrinsics, &EvalOptions::default()).unwrap();
+    (m.are_deg, m.max_rot_err_deg, m.ate_mm, m.rpe_r_deg)
+}
+
+fn read_png(p: &Path) -> RgbImage {
+    let dec = png::Decoder::new(std::io::BufReader::new(std::fs::File::open(p).unwrap()));
+    let mut r = dec.read_info().unwrap();
+    let mut buf = vec![0; r.output_buffer_size().unwrap()];
+    let info = r.next_frame(&mut buf).unwrap();
+    let ch = info.color_type.samples();
+    let data: Vec<u8> = buf[..info.buffer_size()]
+        .chunks_exact(ch)
+        .flat_map(|p| [p[0], p[1], p[2]])
+        .collect();
+    RgbImage {
+        width: info.width,
+        height: info.height,
+        data,
+    }
+}
+
+fn main() {
+    let filters: Vec<String> = std::env::args().skip(1).collect();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data");
+    let mut dirs: Vec<PathBuf> = Vec::new();
+    for sub in ["cases", "cases-hard", "cases-page"] {
+        let Ok(rd) = std::fs::read_dir(root.join(sub)) else {
+            continue;
+        };
+        let mut v: Vec<PathBuf> = rd
+            .filter_map(|e| e.ok().map(|e| e.path()))
+            .filter(|p| p.join("gt.json").is_file())
+            .collect();
+        v.sort();
+        dirs.extend(v);
+    }
+    let variants = [
+        "solver",
+        "C-nearest",
+        "C-bilinear",
+        "C-bicubic",
+        "C-lanczos",
+        "ff-rgb24",
+        "ff-lanczos",
+    ];
+    print!("{:14}", "case");
+    for v in &variants {
+        print!(" {:>20}", v);
+    }
+    println!("   (ARE deg / max deg)");
+    let mut sums = vec![(0.0, 0.0); variants.len()];
+    let mut n = 0.0;
+    for dir in &dirs {
+        let name = dir.file_name().unwrap().to_string_lossy().into_owned();
+        if !filters.is_empty() && !filters.iter().any(|f| name.starts_with(f.as_str())) {
+            continue;
+        }
+        let case = common::load_case(dir);
+        let (w, h) = (case.intrinsics.width as usize, case.intrinsics.height as usize);
+        let yuv = raw(&case.video, "yuv420p", &[]);
+        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+        let fsz = w * h + 2 * cw * ch;
+        let mut results = Vec::new();
+        for v in &variants {
+            let frames: Vec<RgbImage> = match *v {
+                "ff-rgb24" => common::decode(&case.video, w as u32, h as u32),
+                "ff-lanczos" => raw_vf(
+                    &case.video,
+                    "scale=flags=lanczos+accurate_rnd+full_chroma_int,format=rgb24",
+                )
+                .chunks_exact(w * h * 3)
+                .map(|c| RgbImage {
+                    width: w as u32,
+                    height: h as u32,
+                    data: c.to_vec(),
+                })
+                .collect(),
+                "solver" => yuv
+                    .chunks_exact(fsz)
+                    .map(|c| {
+                        Yuv420Ref::packed(w as u32, h as u32, c, YuvColour::default())
+                            .unwrap()
+                            .to_rgb()
+                    })
+                    .collect(),
+                k => yuv
+                    .chunks_exact(fsz)
+                    .map(|c| {
+                        let (yy, rest) = c.split_at(w * h);
+                        let (u, vv) = rest.split_at(cw * ch);
+                        convert_kernel(yy, u, vv, w, h, &k[2..], k.starts_with('C'))
+                    })
+                    .collect(),
+            };
+            if name == "clean-50" && dir.join("frames").is_dir() {
+                // Error against the exact renders, on pixels near edges.
+                let mut err = 0.0;
+                let mut cnt = 0.0;
+                for (i, f) in frames.iter().enumerate() {
+                    let p = dir.join("frames").join(format!("{i:03}.png"));
+                    if !p.is_file() {
+                        continue;
+                    }
+                    let gt = read_png(&p);
+                    for yy in 1..h - 1 {
+                        for xx in 1..w - 1 {
+                            let id = |x: usize, y: usize| (y * w + x) * 3;
+                            let edge = (0..3).any(|c| {
+                                let a = gt.data[id(xx, yy) + c] as i32;
+                                [id(xx + 1, yy), id(xx - 1, yy), id(xx, yy + 1), id(xx, yy - 1)]
+                                    .iter()
+                                    .any(|&j| (gt.data[j + c] as i32 - a).abs() > 20)
+                            });
+                            if edge {
+                                for c in 0..3 {
+                                    err += (f.data[id(xx, yy) + c] as f64
+                                        - gt.data[id(xx, yy) + c] as f64)
+                                        .abs();
+                                }
+                                cnt += 1.0;
+                            }
+                        }
+                    }
+                }
+                if cnt > 0.0 {
+                    eprintln!("clean-50 {v}: mean abs error on edge pixels {:.2} (sum of channels)", err / cnt);
+                }
+            }
+            results.push(score(&case, &frames));
+        }
+        if dir.join("frames-page").is_dir() {
+            let frames: Vec<RgbImage> = (0..)
+                .map(|i| dir.join("frames-page").join(format!("{i:03}.png")))
+                .take_while(|p| p.is_file())
+                .map(|p| read_png(&p))
+                .collect();
+            let s = score(&case, &frames);
+            eprintln!("{name} page frames: ARE {:.3} max {:.2}", s.0, s.1);
+        }
+        print!("{name:14}");
+        for (i, r) in results.iter().enumerate() {
+            print!(" {:>12.3} / {:5.2}", r.0, r.1);
+            sums[i].0 += r.0;
+            sums[i].1 = f64::max(sums[i].1, r.1);
+        }
+        println!();
+        n += 1.0;
+    }
+    print!("{:14}", "mean / worst");
+    for s in &sums {
+        print!(" {:>12.3} / {:5.2}", s.0 / n, s.1);
+    }
+    println!();
+}
