@@ -72,6 +72,34 @@ fn cli_rgb(path: &Path, extra: &[&str]) -> Vec<u8> {
     out.stdout
 }
 
+/// All frames of `path` as the `ffmpeg` CLI's raw yuv420p planes (not
+/// rotated), converted by the solver's own YUV conversion and then turned
+/// `rotation` degrees clockwise: what the in-process decoder must give
+/// byte for byte, and what the page gives from WebCodecs' planes.
+fn cli_planes_through_solver(path: &Path, w: u32, h: u32, rotation: u32) -> Vec<u8> {
+    let out = Command::new("ffmpeg")
+        .args(["-v", "error", "-noautorotate", "-i"])
+        .arg(path)
+        .args(["-f", "rawvideo", "-pix_fmt", "yuv420p", "-"])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let n = (w * h) as usize + 2 * (w.div_ceil(2) * h.div_ceil(2)) as usize;
+    out.stdout
+        .chunks_exact(n)
+        .flat_map(|c| {
+            let rgb = proxypose_solver::Yuv420Ref::packed(w, h, c, Default::default())
+                .unwrap()
+                .to_rgb();
+            proxypose_solver::image::rotate_clockwise(rgb, rotation).data
+        })
+        .collect()
+}
+
 fn read_all(path: &Path) -> (Box<dyn FrameSource>, Vec<RgbImage>) {
     let mut src = open_video(path).unwrap_or_else(|e| panic!("{e}"));
     let mut frames = Vec::new();
@@ -472,6 +500,11 @@ fn sample_videos_decode_like_the_ffmpeg_cli() {
         let ours = concat(&frames);
         let mut line = format!("{case}: {ms:.2} ms/frame (open + decode + convert)");
         if cli {
+            // The pixels the page gets from the same planes, exactly.
+            assert!(
+                ours == cli_planes_through_solver(video, 512, 512, 0),
+                "{case}: in-process decoding differs from the solver's conversion of FFmpeg's planes"
+            );
             let default = mean_abs(&ours, &cli_rgb(video, &[]));
             let same = mean_abs(
                 &ours,
@@ -485,8 +518,9 @@ fn sample_videos_decode_like_the_ffmpeg_cli() {
             );
             // The CLI's default conversion takes the nearest chroma sample; ours
             // interpolates, so they differ a little, only near colour edges.
+            // Ours reimplements swscale's Lanczos in integers: within rounding.
             assert!(default < 1.0, "{case}: {default}");
-            assert!(same < 0.01, "{case}: {same}");
+            assert!(same < 0.05, "{case}: {same}");
         }
         let gt_dir = video.parent().unwrap().join("frames");
         if gt_dir.is_dir() {
@@ -533,6 +567,11 @@ fn rotated_gif_and_audio_inputs_match_the_cli() {
         src.info().rotation
     );
     assert_eq!((src.info().width, src.info().height), (64, 96));
+    let rotation = src.info().rotation;
+    assert!(
+        concat(&back) == cli_planes_through_solver(&rotated, 96, 64, rotation),
+        "rotated: not the solver's conversion of FFmpeg's planes, turned upright"
+    );
     let d = mean_abs(
         &concat(&back),
         &cli_rgb(
@@ -540,7 +579,7 @@ fn rotated_gif_and_audio_inputs_match_the_cli() {
             &["-sws_flags", "lanczos+accurate_rnd+full_chroma_int"],
         ),
     );
-    assert!(d < 0.01, "rotated: mean abs vs CLI {d}");
+    assert!(d < 0.05, "rotated: mean abs vs CLI {d}");
 
     let gif = tmp.path().join("anim.gif");
     let status = Command::new("ffmpeg")

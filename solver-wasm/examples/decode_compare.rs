@@ -38,7 +38,15 @@ fn raw_vf(path: &Path, vf: &str) -> Vec<u8> {
 }
 
 /// Float bilinear/bicubic/Lanczos reference conversions (BT.601 limited).
-fn convert_kernel(y: &[u8], u: &[u8], v: &[u8], w: usize, h: usize, kernel: &str, centre: bool) -> RgbImage {
+fn convert_kernel(
+    y: &[u8],
+    u: &[u8],
+    v: &[u8],
+    w: usize,
+    h: usize,
+    kernel: &str,
+    centre: bool,
+) -> RgbImage {
     let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
     let kf = |x: f64| -> f64 {
         let a = x.abs();
@@ -134,7 +142,13 @@ fn score(case: &common::Case, frames: &[RgbImage]) -> (f64, f64, f64, f64) {
         t.push(&f.as_frame()).unwrap();
     }
     let r = t.finish().unwrap();
-    let m = evaluate(&r.poses(), &case.poses, &case.intrinsics, &EvalOptions::default()).unwrap();
+    let m = evaluate(
+        &r.poses(),
+        &case.poses,
+        &case.intrinsics,
+        &EvalOptions::default(),
+    )
+    .unwrap();
     (m.are_deg, m.max_rot_err_deg, m.ate_mm, m.rpe_r_deg)
 }
 
@@ -170,15 +184,23 @@ fn main() {
         v.sort();
         dirs.extend(v);
     }
-    let variants = [
-        "solver",
-        "C-nearest",
-        "C-bilinear",
-        "C-bicubic",
-        "C-lanczos",
-        "ff-rgb24",
-        "ff-lanczos",
-    ];
+    // All variants with ALL=1 (float references of other filters and
+    // sitings, the ffmpeg CLI's default conversion); else the solver's
+    // conversion against swscale's Lanczos, which it reimplements.
+    let variants: Vec<&str> = if std::env::var("ALL").is_ok() {
+        vec![
+            "solver",
+            "L-bilinear",
+            "C-nearest",
+            "C-bilinear",
+            "C-bicubic",
+            "C-lanczos",
+            "ff-rgb24",
+            "ff-lanczos",
+        ]
+    } else {
+        vec!["solver", "ff-lanczos"]
+    };
     print!("{:14}", "case");
     for v in &variants {
         print!(" {:>20}", v);
@@ -192,7 +214,10 @@ fn main() {
             continue;
         }
         let case = common::load_case(dir);
-        let (w, h) = (case.intrinsics.width as usize, case.intrinsics.height as usize);
+        let (w, h) = (
+            case.intrinsics.width as usize,
+            case.intrinsics.height as usize,
+        );
         let yuv = raw(&case.video, "yuv420p", &[]);
         let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
         let fsz = w * h + 2 * cw * ch;
@@ -243,9 +268,14 @@ fn main() {
                             let id = |x: usize, y: usize| (y * w + x) * 3;
                             let edge = (0..3).any(|c| {
                                 let a = gt.data[id(xx, yy) + c] as i32;
-                                [id(xx + 1, yy), id(xx - 1, yy), id(xx, yy + 1), id(xx, yy - 1)]
-                                    .iter()
-                                    .any(|&j| (gt.data[j + c] as i32 - a).abs() > 20)
+                                [
+                                    id(xx + 1, yy),
+                                    id(xx - 1, yy),
+                                    id(xx, yy + 1),
+                                    id(xx, yy - 1),
+                                ]
+                                .iter()
+                                .any(|&j| (gt.data[j + c] as i32 - a).abs() > 20)
                             });
                             if edge {
                                 for c in 0..3 {
@@ -259,7 +289,22 @@ fn main() {
                     }
                 }
                 if cnt > 0.0 {
-                    eprintln!("clean-50 {v}: mean abs error on edge pixels {:.2} (sum of channels)", err / cnt);
+                    eprintln!(
+                        "clean-50 {v}: mean abs error on edge pixels {:.2} (sum of channels)",
+                        err / cnt
+                    );
+                }
+            }
+            // DUMP=DIR writes every variant's frames as PNG folders
+            // DIR/<case>-<variant>/NNN.png, for the CLI to track.
+            if let Ok(d) = std::env::var("DUMP") {
+                let out = Path::new(&d).join(format!("{name}-{v}"));
+                std::fs::create_dir_all(&out).unwrap();
+                for (i, f) in frames.iter().enumerate() {
+                    let file = std::fs::File::create(out.join(format!("{i:03}.png"))).unwrap();
+                    let mut e = png::Encoder::new(std::io::BufWriter::new(file), f.width, f.height);
+                    e.set_color(png::ColorType::Rgb);
+                    e.write_header().unwrap().write_image_data(&f.data).unwrap();
                 }
             }
             results.push(score(&case, &frames));

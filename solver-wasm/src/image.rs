@@ -70,7 +70,7 @@ impl<'a> FrameRef<'a> {
 }
 
 /// An owned RGB8 frame.
-#[derive(Debug, Clone, PartialEq, Eq)]
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
 pub struct RgbImage {
     /// Width, px.
     pub width: u32,
@@ -98,5 +98,86 @@ impl RgbImage {
             data: &self.data,
             format: PixelFormat::Rgb8,
         }
+    }
+}
+
+/// Rotates a packed RGB8 image clockwise by 0, 90, 180 or 270 degrees (any
+/// other angle leaves it as it is): how a shell shows a video upright whose
+/// stream carries a display rotation, the same in every shell.
+pub fn rotate_clockwise(img: RgbImage, clockwise_deg: u32) -> RgbImage {
+    let (w, h) = (img.width as usize, img.height as usize);
+    let src = &img.data;
+    let px = |x: usize, y: usize| &src[(y * w + x) * 3..(y * w + x) * 3 + 3];
+    match clockwise_deg {
+        90 | 270 => {
+            let mut data = Vec::with_capacity(src.len());
+            // Output is h wide and w high; walk it row by row.
+            for oy in 0..w {
+                for ox in 0..h {
+                    let (x, y) = if clockwise_deg == 90 {
+                        (oy, h - 1 - ox)
+                    } else {
+                        (w - 1 - oy, ox)
+                    };
+                    data.extend_from_slice(px(x, y));
+                }
+            }
+            RgbImage {
+                width: img.height,
+                height: img.width,
+                data,
+            }
+        }
+        180 => {
+            let mut data = Vec::with_capacity(src.len());
+            for p in src.chunks_exact(3).rev() {
+                data.extend_from_slice(p);
+            }
+            RgbImage {
+                width: img.width,
+                height: img.height,
+                data,
+            }
+        }
+        _ => img,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn numbered(w: u32, h: u32) -> RgbImage {
+        let data = (0..w * h)
+            .flat_map(|i| [i as u8, (i >> 8) as u8, 7])
+            .collect();
+        RgbImage {
+            width: w,
+            height: h,
+            data,
+        }
+    }
+
+    #[test]
+    fn rotations_move_pixels_where_expected() {
+        let img = numbered(3, 2);
+        let at = |im: &RgbImage, x: u32, y: u32| {
+            let i = ((y * im.width + x) * 3) as usize;
+            [im.data[i], im.data[i + 1]]
+        };
+        let r90 = rotate_clockwise(img.clone(), 90);
+        assert_eq!((r90.width, r90.height), (2, 3));
+        // Clockwise: the bottom-left source pixel lands top-left.
+        assert_eq!(at(&r90, 0, 0), at(&img, 0, 1));
+        assert_eq!(at(&r90, 1, 0), at(&img, 0, 0));
+        let r270 = rotate_clockwise(img.clone(), 270);
+        assert_eq!(at(&r270, 0, 0), at(&img, 2, 0));
+        let r180 = rotate_clockwise(img.clone(), 180);
+        assert_eq!(at(&r180, 0, 0), at(&img, 2, 1));
+        assert_eq!(
+            rotate_clockwise(rotate_clockwise(img.clone(), 90), 270),
+            img
+        );
+        assert_eq!(rotate_clockwise(img.clone(), 0), img);
     }
 }

@@ -25,9 +25,9 @@ pub mod render;
 pub mod synth;
 pub mod track;
 pub mod track_file;
-pub mod yuv;
 #[cfg(target_arch = "wasm32")]
 pub mod wasm;
+pub mod yuv;
 
 pub use camera::{CropResize, Intrinsics};
 pub use canonical::canonical_pose;

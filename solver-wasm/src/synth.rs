@@ -5,6 +5,7 @@
 //! same frame on every run.
 
 use crate::image::RgbImage;
+use crate::yuv::{Yuv420Ref, YuvColour};
 
 /// Small, fast pseudo-random generator: xoshiro256** seeded through splitmix64.
 /// Not for cryptography; meant for reproducible test data.
@@ -174,78 +175,48 @@ fn rgb_to_ycbcr(rgb: &[u8]) -> [f64; 3] {
     ]
 }
 
-/// Inverse of [`rgb_to_ycbcr`], to 8-bit levels, rounded and clamped.
-fn ycbcr_to_rgb(y: f64, cb: f64, cr: f64) -> [u8; 3] {
-    let yl = (y - 16.0) / 219.0;
-    let pb = (cb - 128.0) / 224.0;
-    let pr = (cr - 128.0) / 224.0;
-    let r = yl + 2.0 * (1.0 - KR) * pr;
-    let b = yl + 2.0 * (1.0 - KB) * pb;
-    let g = (yl - KR * r - KB * b) / KG;
-    [r, g, b].map(|v| to_u8(v * 255.0))
-}
-
-/// The colour loss of storing a frame as yuv420p (as H.264 proxy videos are)
-/// and decoding it again:
-///
-/// 1. RGB → Y'CbCr, BT.601 limited range; Y' rounded to 8 bits per pixel.
-/// 2. Cb and Cr averaged over each 2×2 block (blocks cut by an odd edge
-///    average the pixels they have), then rounded to 8 bits.
-/// 3. Chroma upsampled with bilinear interpolation, chroma samples sited at the
-///    centres of their blocks (luma x maps to chroma `x / 2 − 0.25`), edges
-///    replicated.
-/// 4. Back to RGB, rounded and clamped.
-///
-/// No compression noise is added: this is only what the pixel format costs.
-pub fn chroma_420_round_trip(img: &RgbImage) -> RgbImage {
+/// A frame stored as yuv420p the way an encoder's colour conversion stores
+/// it: RGB → Y'CbCr BT.601 limited range, Y' rounded per pixel, Cb and Cr
+/// averaged over each 2×2 block (blocks cut by an odd edge average the pixels
+/// they have; chroma sited at block centres) and rounded. Returns the packed
+/// I420 planes (`Y`, then `U`, then `V`, no row padding), which
+/// [`Yuv420Ref::packed`] reads.
+pub fn rgb_to_i420(img: &RgbImage) -> Vec<u8> {
     let (w, h) = (img.width as usize, img.height as usize);
-    if w == 0 || h == 0 {
-        return img.clone();
-    }
     let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
-    let mut luma = vec![0u8; w * h];
+    let mut out = vec![0u8; w * h + 2 * cw * ch];
     let mut sums = vec![[0.0f64; 3]; cw * ch];
     for y in 0..h {
         for x in 0..w {
             let i = y * w + x;
             let [yy, cb, cr] = rgb_to_ycbcr(&img.data[i * 3..i * 3 + 3]);
-            luma[i] = to_u8(yy);
+            out[i] = to_u8(yy);
             let s = &mut sums[(y / 2) * cw + x / 2];
             s[0] += cb;
             s[1] += cr;
             s[2] += 1.0;
         }
     }
-    let cb: Vec<f64> = sums.iter().map(|s| f64::from(to_u8(s[0] / s[2]))).collect();
-    let cr: Vec<f64> = sums.iter().map(|s| f64::from(to_u8(s[1] / s[2]))).collect();
-
-    // Bilinear taps along one axis: (lower index, upper index, weight of upper).
-    let taps = |n: usize, cn: usize| -> Vec<(usize, usize, f64)> {
-        (0..n)
-            .map(|p| {
-                let c = (p as f64 * 0.5 - 0.25).clamp(0.0, (cn - 1) as f64);
-                let i0 = c.floor() as usize;
-                let i1 = (i0 + 1).min(cn - 1);
-                (i0, i1, c - i0 as f64)
-            })
-            .collect()
-    };
-    let tx = taps(w, cw);
-    let ty = taps(h, ch);
-    let mut out = RgbImage::new(img.width, img.height);
-    for (y, &(y0, y1, fy)) in ty.iter().enumerate() {
-        for (x, &(x0, x1, fx)) in tx.iter().enumerate() {
-            let bil = |p: &[f64]| {
-                let top = p[y0 * cw + x0] * (1.0 - fx) + p[y0 * cw + x1] * fx;
-                let bot = p[y1 * cw + x0] * (1.0 - fx) + p[y1 * cw + x1] * fx;
-                top * (1.0 - fy) + bot * fy
-            };
-            let i = y * w + x;
-            let rgb = ycbcr_to_rgb(f64::from(luma[i]), bil(&cb), bil(&cr));
-            out.data[i * 3..i * 3 + 3].copy_from_slice(&rgb);
-        }
+    for (i, s) in sums.iter().enumerate() {
+        out[w * h + i] = to_u8(s[0] / s[2]);
+        out[w * h + cw * ch + i] = to_u8(s[1] / s[2]);
     }
     out
+}
+
+/// The colour loss of storing a frame as yuv420p (as H.264 proxy videos are)
+/// and decoding it again: [`rgb_to_i420`], then the solver's own conversion
+/// back ([`yuv420_to_rgb`](crate::yuv::yuv420_to_rgb)), the one every shell
+/// decodes real videos with. No compression noise is added: this is only
+/// what the pixel format costs.
+pub fn chroma_420_round_trip(img: &RgbImage) -> RgbImage {
+    if img.width == 0 || img.height == 0 {
+        return img.clone();
+    }
+    let planes = rgb_to_i420(img);
+    Yuv420Ref::packed(img.width, img.height, &planes, YuvColour::default())
+        .expect("rgb_to_i420 gives the packed layout")
+        .to_rgb()
 }
 
 /// Global colour drift: every pixel becomes `m · rgb + offset` (8-bit levels,

@@ -21,13 +21,14 @@ use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
 use crate::error::SolveError;
 use crate::frame::FrameStatus;
-use crate::image::{FrameRef, PixelFormat};
+use crate::image::{rotate_clockwise, FrameRef, PixelFormat, RgbImage};
 use crate::metrics::{evaluate, mask_excluding, EvalOptions};
 use crate::pose::Pose;
 use crate::refine::{bundle_adjust, BundleTrack, SmoothOptions};
 use crate::render::{render, AntiAlias};
 use crate::track::{TrackResult, Tracker, TrackerOptions};
 use crate::track_file::{FileIntrinsics, TrackFile};
+use crate::yuv::{Yuv420Ref, YuvColour};
 
 type JsResult<T> = Result<T, JsError>;
 
@@ -127,6 +128,79 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").into()
 }
 
+/// Where one plane starts in a frame's buffer and how far apart its rows are,
+/// bytes (WebCodecs' `PlaneLayout`).
+#[derive(Debug, Clone, Copy, Deserialize)]
+pub struct PlaneLayout {
+    /// Offset of the plane's first byte.
+    pub offset: usize,
+    /// Bytes from one row to the next.
+    pub stride: usize,
+}
+
+/// How a decoded YUV frame's bytes are laid out and coloured, as the page
+/// reads them off a WebCodecs `VideoFrame` (see [`JsTracker::push_yuv`]).
+#[derive(Debug, Clone, Deserialize)]
+pub struct YuvFrameLayout {
+    /// `"I420"` (three planes) or `"NV12"` (luma, interleaved chroma).
+    pub format: String,
+    /// Width of the planes (the frame's visible rectangle), px.
+    pub width: u32,
+    /// Height of the planes, px.
+    pub height: u32,
+    /// Each plane's offset and stride in the buffer, as `copyTo` returns them.
+    pub planes: Vec<PlaneLayout>,
+    /// The stream's matrix tag (`VideoColorSpace.matrix`, e.g. `"bt709"`);
+    /// `null` for untagged video (BT.601, see [`YuvColour::from_tags`]).
+    #[serde(default)]
+    pub matrix: Option<String>,
+    /// The stream's range tag; `null` for untagged video (limited).
+    #[serde(default)]
+    pub full_range: Option<bool>,
+    /// Clockwise display rotation of the stream, degrees (0, 90, 180, 270).
+    #[serde(default)]
+    pub rotation: u32,
+}
+
+impl YuvFrameLayout {
+    /// The frame in `data`, its planes checked against the buffer.
+    fn frame<'a>(&self, data: &'a [u8]) -> Result<Yuv420Ref<'a>, SolveError> {
+        let colour = YuvColour::from_tags(self.matrix.as_deref(), self.full_range);
+        let plane = |i: usize| -> Result<(&'a [u8], usize), SolveError> {
+            let p = self.planes.get(i).ok_or_else(|| {
+                SolveError::InvalidFrame(format!("{} frame layout lacks plane {i}", self.format))
+            })?;
+            let bytes = data.get(p.offset..).ok_or_else(|| {
+                SolveError::InvalidFrame(format!(
+                    "plane {i} starts at byte {} of a {}-byte frame",
+                    p.offset,
+                    data.len()
+                ))
+            })?;
+            Ok((bytes, p.stride))
+        };
+        let (w, h) = (self.width, self.height);
+        match self.format.as_str() {
+            "I420" => {
+                let ((y, ys), (u, us), (v, vs)) = (plane(0)?, plane(1)?, plane(2)?);
+                if us != vs {
+                    return Err(SolveError::InvalidFrame(format!(
+                        "I420 chroma planes have strides {us} and {vs}"
+                    )));
+                }
+                Yuv420Ref::new(w, h, y, ys, u, v, us, colour)
+            }
+            "NV12" => {
+                let ((y, ys), (uv, uvs)) = (plane(0)?, plane(1)?);
+                Yuv420Ref::nv12(w, h, y, ys, uv, uvs, colour)
+            }
+            other => Err(SolveError::InvalidFrame(format!(
+                "pixel format {other} is not YUV 4:2:0 (I420 or NV12)"
+            ))),
+        }
+    }
+}
+
 /// What [`JsTracker::push`] reports about one frame.
 #[derive(Serialize)]
 struct PushReport {
@@ -148,6 +222,8 @@ struct Solved {
 #[wasm_bindgen(js_name = Tracker)]
 pub struct JsTracker {
     tracker: Option<Tracker>,
+    /// Reused RGB buffer of [`JsTracker::push_yuv`]'s conversion.
+    scratch: RgbImage,
     pushed: usize,
     options: TrackerOptions,
     solved: Option<Solved>,
@@ -165,6 +241,7 @@ impl JsTracker {
         let tracker = Tracker::new(k, cube, c.camera.query, c.tracker).map_err(js_err)?;
         Ok(JsTracker {
             tracker: Some(tracker),
+            scratch: RgbImage::new(0, 0),
             pushed: 0,
             options: c.tracker,
             solved: None,
@@ -178,7 +255,13 @@ impl JsTracker {
             .tracker
             .as_mut()
             .ok_or_else(|| JsError::new("the tracker has finished; create a new one"))?;
-        let frame = FrameRef::new(width, height, rgba, PixelFormat::Rgba8).map_err(js_err)?;
+        // RGBA from the page, RGB from `push_yuv`'s conversion.
+        let format = if rgba.len() == width as usize * height as usize * 3 {
+            PixelFormat::Rgb8
+        } else {
+            PixelFormat::Rgba8
+        };
+        let frame = FrameRef::new(width, height, rgba, format).map_err(js_err)?;
         let f = t.push(&frame).map_err(js_err)?;
         self.pushed += 1;
         to_js(&PushReport {
@@ -187,6 +270,24 @@ impl JsTracker {
             faces: f.faces.len(),
             rms_px: f.rms_px.is_finite().then_some(f.rms_px),
         })
+    }
+
+    /// Tracks one decoded YUV 4:2:0 frame: the bytes of WebCodecs'
+    /// `VideoFrame.copyTo(buffer)` (I420 or NV12) and `layout` as
+    /// [`YuvFrameLayout`]. The solver converts it to RGB itself, with the
+    /// same code the command line runs on FFmpeg's planes of the same file,
+    /// so both track the same pixels. Returns what [`push`](JsTracker::push)
+    /// returns.
+    #[wasm_bindgen(js_name = pushYuv)]
+    pub fn push_yuv(&mut self, data: &[u8], layout: JsValue) -> JsResult<JsValue> {
+        let layout: YuvFrameLayout = from_js_required(layout, "YUV frame layout")?;
+        let frame = layout.frame(data).map_err(js_err)?;
+        let mut rgb = std::mem::take(&mut self.scratch);
+        frame.to_rgb_into(&mut rgb);
+        let rgb = rotate_clockwise(rgb, layout.rotation);
+        let report = self.push(&rgb.data, rgb.width, rgb.height);
+        self.scratch = rgb;
+        report
     }
 
     /// Frames pushed so far.

@@ -87,10 +87,9 @@ impl YuvColour {
     }
 }
 
-/// A borrowed YUV 4:2:0 frame (three planes, chroma at half resolution both
-/// ways, rounded up), as FFmpeg's `yuv420p` and WebCodecs' `I420` hold it.
-/// Chroma samples are sited as H.264 and MPEG-2 define by default ("left"):
-/// horizontally on even luma columns, vertically midway between luma rows.
+/// A borrowed YUV 4:2:0 frame (luma and two chroma planes at half resolution
+/// both ways, rounded up), as FFmpeg's `yuv420p`/`nv12` and WebCodecs'
+/// `I420`/`NV12` hold it.
 #[derive(Debug, Clone, Copy)]
 pub struct Yuv420Ref<'a> {
     /// Width of the picture, px.
@@ -105,14 +104,18 @@ pub struct Yuv420Ref<'a> {
     pub v: &'a [u8],
     /// Bytes from one luma row to the next (≥ width).
     pub y_stride: usize,
-    /// Bytes from one chroma row to the next (≥ ceil(width / 2)).
+    /// Bytes from one chroma row to the next.
     pub uv_stride: usize,
+    /// Bytes from one chroma sample to the next in a row: 1 for planar
+    /// (`I420`), 2 for interleaved (`NV12`, where `u` starts at the first byte
+    /// of the shared plane and `v` at the second).
+    pub uv_step: usize,
     /// Matrix and range.
     pub colour: YuvColour,
 }
 
 impl<'a> Yuv420Ref<'a> {
-    /// Wraps three planes, checking their sizes.
+    /// Wraps three planes (`I420`), checking their sizes.
     #[allow(clippy::too_many_arguments)]
     pub fn new(
         width: u32,
@@ -122,6 +125,36 @@ impl<'a> Yuv420Ref<'a> {
         u: &'a [u8],
         v: &'a [u8],
         uv_stride: usize,
+        colour: YuvColour,
+    ) -> Result<Self, SolveError> {
+        Self::with_step(width, height, y, y_stride, u, v, uv_stride, 1, colour)
+    }
+
+    /// Wraps a luma plane and an interleaved chroma plane (`NV12`: U V U V
+    /// ...), checking their sizes.
+    pub fn nv12(
+        width: u32,
+        height: u32,
+        y: &'a [u8],
+        y_stride: usize,
+        uv: &'a [u8],
+        uv_stride: usize,
+        colour: YuvColour,
+    ) -> Result<Self, SolveError> {
+        let v = uv.get(1..).unwrap_or(&[]);
+        Self::with_step(width, height, y, y_stride, uv, v, uv_stride, 2, colour)
+    }
+
+    #[allow(clippy::too_many_arguments)]
+    fn with_step(
+        width: u32,
+        height: u32,
+        y: &'a [u8],
+        y_stride: usize,
+        u: &'a [u8],
+        v: &'a [u8],
+        uv_stride: usize,
+        uv_step: usize,
         colour: YuvColour,
     ) -> Result<Self, SolveError> {
         let (w, h) = (width as usize, height as usize);
@@ -136,12 +169,15 @@ impl<'a> Yuv420Ref<'a> {
                 .checked_mul(rows - 1)
                 .and_then(|n| n.checked_add(row))
         };
-        if y_stride < w || uv_stride < cw {
+        // The last chroma sample of a row is read at (cw − 1) · step.
+        let crow = (cw - 1) * uv_step + 1;
+        if y_stride < w || uv_stride < crow + (uv_step - 1) {
             return Err(SolveError::InvalidFrame(format!(
-                "a {width}x{height} YUV 4:2:0 frame needs strides of at least {w} and {cw} bytes, got {y_stride} and {uv_stride}"
+                "a {width}x{height} YUV 4:2:0 frame needs strides of at least {w} and {} bytes, got {y_stride} and {uv_stride}",
+                crow + uv_step - 1
             )));
         }
-        let (ny, nc) = match (need(y_stride, w, h), need(uv_stride, cw, ch)) {
+        let (ny, nc) = match (need(y_stride, w, h), need(uv_stride, crow, ch)) {
             (Some(a), Some(b)) => (a, b),
             _ => {
                 return Err(SolveError::InvalidFrame(format!(
@@ -165,6 +201,7 @@ impl<'a> Yuv420Ref<'a> {
             v,
             y_stride,
             uv_stride,
+            uv_step,
             colour,
         })
     }
@@ -248,64 +285,86 @@ impl Coefficients {
     }
 }
 
-/// Bits of the chroma interpolation weights (both axes together).
-const CHROMA_BITS: u32 = 6;
+/// Lanczos-3 weights (×1024, summing to 1024) of the six chroma samples around
+/// a luma sample that sits a quarter of a chroma sample *before* a chroma
+/// sample (`p = i − 0.25`, taps `i − 3 ..= i + 2`); mirrored for a quarter
+/// *after* (`p = i + 0.25`, taps `i − 2 ..= i + 3`).
+///
+/// Chroma sits at the centre of each 2×2 block of luma (the siting swscale
+/// uses when FFmpeg turns RGB into yuv420p, which is how proxies are encoded),
+/// so every luma row and column is a quarter of a chroma sample off its
+/// nearest chroma. Lanczos-3 there reproduced swscale's
+/// `lanczos+accurate_rnd+full_chroma_int` decode, the most accurate of the
+/// filters measured on the clean sample against its exact renders (mean
+/// absolute error on edge pixels 46.6 against 49.1 bicubic, 55.6 bilinear,
+/// 54.5 nearest; `cargo run --release -p proxypose-solver --example
+/// decode_compare`).
+const LANCZOS_BEFORE: [i32; 6] = [8, -70, 278, 913, -136, 31];
+const LANCZOS_AFTER: [i32; 6] = [31, -136, 913, 278, -70, 8];
+
+/// Fractional bits of the interpolated chroma handed to the matrix.
+const CHROMA_BITS: u32 = 4;
 
 /// Converts a YUV 4:2:0 frame to packed RGB8 (rounded, clamped to 0–255).
 ///
-/// Chroma is upsampled bilinearly at its true siting (weights 3/4 and 1/4
-/// vertically, 1 or 1/2 and 1/2 horizontally), which is what the 2×2 area
-/// averaging of an encoder's downsampling inverts best on flat faces; the
-/// arithmetic is integer, so native and WebAssembly builds agree byte for
-/// byte.
+/// Chroma is upsampled with a separable Lanczos-3 filter at its siting (see
+/// [`LANCZOS_BEFORE`]), edges repeated; the arithmetic is integer, so native
+/// and WebAssembly builds give the same bytes.
 pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
     let (w, h) = (f.width as usize, f.height as usize);
     if out.width != f.width || out.height != f.height || out.data.len() != w * h * 3 {
         *out = RgbImage::new(f.width, f.height);
     }
     let cw = w.div_ceil(2);
-    let ch = h.div_ceil(2);
+    let ch = h.div_ceil(2) as isize;
     let k = Coefficients::new(f.colour);
-    // Chroma rows interpolated vertically for one luma row, ×4 (weights 3 and 1).
-    let mut ru = vec![0i32; cw];
-    let mut rv = vec![0i32; cw];
+    // One luma row's chroma after the vertical pass (×1024), with three
+    // repeated samples on each side so the horizontal taps need no clamping.
+    let mut vu = vec![0i32; cw + 6];
+    let mut vv = vec![0i32; cw + 6];
     let round = 1i32 << (COEF_BITS + CHROMA_BITS - 1);
     let shift = COEF_BITS + CHROMA_BITS;
+    let chroma_round = 1i32 << (20 - CHROMA_BITS - 1);
+    let step = f.uv_step;
     for yy in 0..h {
-        // Luma row 2j sits 0.5 above chroma row j and 1.5 below row j − 1;
-        // row 2j + 1 sits 0.5 below row j and 1.5 above row j + 1.
-        let j = yy / 2;
-        let other = if yy % 2 == 0 {
-            j.saturating_sub(1)
+        let j = (yy / 2) as isize;
+        let (first, weights) = if yy % 2 == 0 {
+            (j - 3, &LANCZOS_BEFORE)
         } else {
-            (j + 1).min(ch - 1)
+            (j - 2, &LANCZOS_AFTER)
         };
-        let (near_u, far_u) = (
-            &f.u[j * f.uv_stride..j * f.uv_stride + cw],
-            &f.u[other * f.uv_stride..other * f.uv_stride + cw],
-        );
-        let (near_v, far_v) = (
-            &f.v[j * f.uv_stride..j * f.uv_stride + cw],
-            &f.v[other * f.uv_stride..other * f.uv_stride + cw],
-        );
-        for i in 0..cw {
-            ru[i] = 3 * i32::from(near_u[i]) + i32::from(far_u[i]) - 4 * 128;
-            rv[i] = 3 * i32::from(near_v[i]) + i32::from(far_v[i]) - 4 * 128;
+        for (dst, plane) in [(&mut vu, f.u), (&mut vv, f.v)] {
+            let acc = &mut dst[3..3 + cw];
+            acc.fill(0);
+            for (t, &wt) in weights.iter().enumerate() {
+                let row = (first + t as isize).clamp(0, ch - 1) as usize * f.uv_stride;
+                for (a, i) in acc.iter_mut().zip(0..cw) {
+                    *a += wt * (i32::from(plane[row + i * step]) - 128);
+                }
+            }
+            let (lo, hi) = (dst[3], dst[2 + cw]);
+            dst[..3].fill(lo);
+            dst[3 + cw..].fill(hi);
         }
         let yrow = &f.y[yy * f.y_stride..yy * f.y_stride + w];
         let orow = &mut out.data[yy * w * 3..(yy + 1) * w * 3];
         for (x, (px, &luma)) in orow.chunks_exact_mut(3).zip(yrow).enumerate() {
             let i = x / 2;
-            // ×16 in all: ×4 from the rows, ×2 from the columns, ×2 spare so
-            // that co-sited and midway columns share one shift.
-            let (u, v) = if x % 2 == 0 {
-                (ru[i] * 4, rv[i] * 4)
+            // Padded index of the first tap: i − 3 (before) or i − 2 (after).
+            let (at, weights) = if x % 2 == 0 {
+                (i, &LANCZOS_BEFORE)
             } else {
-                let n = (i + 1).min(cw - 1);
-                ((ru[i] + ru[n]) * 2, (rv[i] + rv[n]) * 2)
+                (i + 1, &LANCZOS_AFTER)
             };
-            // (u, v) are chroma × 2^4; widen to × 2^CHROMA_BITS.
-            let (u, v) = (u << (CHROMA_BITS - 4), v << (CHROMA_BITS - 4));
+            let mut u = 0i32;
+            let mut v = 0i32;
+            for t in 0..6 {
+                u += weights[t] * vu[at + t];
+                v += weights[t] * vv[at + t];
+            }
+            // ×2^20 from the two passes down to ×2^CHROMA_BITS.
+            let u = (u + chroma_round) >> (20 - CHROMA_BITS);
+            let v = (v + chroma_round) >> (20 - CHROMA_BITS);
             let l = ((i32::from(luma) - k.y0) * k.cy) << CHROMA_BITS;
             let r = (l + k.crv * v + round) >> shift;
             let g = (l - k.cgu * u - k.cgv * v + round) >> shift;
@@ -375,27 +434,116 @@ mod tests {
         }
     }
 
-    #[test]
-    fn chroma_is_interpolated_at_its_siting() {
-        // Chroma row 0 says "red", row 1 "blue"; luma is constant. Luma row 1
-        // sits 0.5 from chroma row 0 and 1.5 from row 1: 3/4 red.
-        let c = YuvColour::default();
-        let (w, h) = (4u32, 4u32);
-        let red = yuv_of([255.0, 0.0, 0.0], c).map(|x| x.round() as u8);
-        let blue = yuv_of([0.0, 0.0, 255.0], c).map(|x| x.round() as u8);
-        let mut data = vec![100u8; 16];
-        data.extend([red[1], red[1], blue[1], blue[1]]);
-        data.extend([red[2], red[2], blue[2], blue[2]]);
-        let img = Yuv420Ref::packed(w, h, &data, c).unwrap().to_rgb();
-        let at = |x: usize, y: usize| {
-            let i = (y * 4 + x) * 3;
-            [img.data[i], img.data[i + 1], img.data[i + 2]]
+    /// Float Lanczos-3 at centre siting, BT.601 limited, no intermediate
+    /// rounding: the definition the integer code approximates.
+    fn reference(f: &Yuv420Ref<'_>) -> Vec<f64> {
+        let (w, h) = (f.width as usize, f.height as usize);
+        let (cw, ch) = (w.div_ceil(2) as i64, h.div_ceil(2) as i64);
+        let lanczos = |x: f64| {
+            let a = x.abs();
+            if a < 1e-12 {
+                1.0
+            } else if a < 3.0 {
+                let p = std::f64::consts::PI * a;
+                3.0 * p.sin() * (p / 3.0).sin() / (p * p)
+            } else {
+                0.0
+            }
         };
-        // Rows 0 and 3 sit beyond the outermost chroma rows: pure colours
-        // there (edge samples repeat).
-        assert!(at(0, 0)[0] > at(0, 1)[0] && at(0, 1)[0] > at(0, 2)[0] && at(0, 2)[0] > at(0, 3)[0]);
-        assert_eq!(at(0, 0), at(3, 0));
-        assert_eq!(at(1, 1), at(2, 1));
+        let taps = |p: f64| {
+            let b = p.floor() as i64;
+            let v: Vec<(i64, f64)> = (b - 2..=b + 3)
+                .map(|i| (i, lanczos(p - i as f64)))
+                .collect();
+            let s: f64 = v.iter().map(|t| t.1).sum();
+            v.into_iter().map(|(i, x)| (i, x / s)).collect::<Vec<_>>()
+        };
+        let mut out = Vec::new();
+        for y in 0..h {
+            for x in 0..w {
+                let mut c = [0.0; 2];
+                for (j, wy) in taps(y as f64 / 2.0 - 0.25) {
+                    for (i, wx) in taps((x as f64 - 0.5) / 2.0) {
+                        let (i, j) = (i.clamp(0, cw - 1) as usize, j.clamp(0, ch - 1) as usize);
+                        let at = j * f.uv_stride + i * f.uv_step;
+                        c[0] += wx * wy * (f64::from(f.u[at]) - 128.0);
+                        c[1] += wx * wy * (f64::from(f.v[at]) - 128.0);
+                    }
+                }
+                let l = (f64::from(f.y[y * f.y_stride + x]) - 16.0) * 255.0 / 219.0;
+                let (cb, cr) = (c[0] * 255.0 / 224.0, c[1] * 255.0 / 224.0);
+                out.push(l + 1.402 * cr);
+                out.push(l - 0.344136 * cb - 0.714136 * cr);
+                out.push(l + 1.772 * cb);
+            }
+        }
+        out
+    }
+
+    /// A deterministic pseudo-random byte sequence.
+    fn bytes(n: usize, seed: u32) -> Vec<u8> {
+        let mut x = seed;
+        (0..n)
+            .map(|_| {
+                x = x.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+                (x >> 24) as u8
+            })
+            .collect()
+    }
+
+    #[test]
+    fn integer_conversion_follows_the_float_definition() {
+        let (w, h) = (13u32, 9u32);
+        let (cw, ch) = (7usize, 5usize);
+        let mut data = bytes(13 * 9, 1)
+            .iter()
+            .map(|b| 16 + b % 220)
+            .collect::<Vec<u8>>();
+        // Chroma as a smooth-ish field with edges, within the legal range.
+        data.extend(bytes(cw * ch, 2).iter().map(|b| 16 + b % 225));
+        data.extend(bytes(cw * ch, 3).iter().map(|b| 16 + b % 225));
+        let f = Yuv420Ref::packed(w, h, &data, YuvColour::default()).unwrap();
+        let got = f.to_rgb();
+        for (i, (g, r)) in got.data.iter().zip(reference(&f)).enumerate() {
+            let r = r.round().clamp(0.0, 255.0);
+            assert!((f64::from(*g) - r).abs() <= 1.0, "sample {i}: {g} vs {r}");
+        }
+    }
+
+    #[test]
+    fn nv12_equals_i420() {
+        let (w, h) = (10u32, 6u32);
+        let (cw, ch) = (5usize, 3usize);
+        let y = bytes(60, 4);
+        let u = bytes(cw * ch, 5);
+        let v = bytes(cw * ch, 6);
+        let uv: Vec<u8> = u.iter().zip(&v).flat_map(|(a, b)| [*a, *b]).collect();
+        let c = YuvColour::default();
+        let a = Yuv420Ref::new(w, h, &y, 10, &u, &v, cw, c)
+            .unwrap()
+            .to_rgb();
+        let b = Yuv420Ref::nv12(w, h, &y, 10, &uv, 2 * cw, c)
+            .unwrap()
+            .to_rgb();
+        assert_eq!(a, b);
+        assert!(Yuv420Ref::nv12(w, h, &y, 10, &uv[..uv.len() - 1], 2 * cw, c).is_err());
+    }
+
+    #[test]
+    fn chroma_siting_is_symmetric() {
+        // Chroma columns 0 and 1 hold Cb = 128 ± 30 over flat luma: luma
+        // columns 1 and 2 sit a quarter of a chroma sample either side of the
+        // middle, so their blue departs from grey by equal and opposite amounts.
+        let c = YuvColour::default();
+        let mut data = vec![126u8; 8];
+        data.extend([158, 98]);
+        data.extend([128, 128]);
+        let img = Yuv420Ref::packed(4, 2, &data, c).unwrap().to_rgb();
+        let blue = |x: usize| f64::from(img.data[x * 3 + 2]);
+        let grey = (126.0 - 16.0) * 255.0 / 219.0;
+        assert!(((blue(1) - grey) + (blue(2) - grey)).abs() <= 1.0);
+        assert!(((blue(0) - grey) + (blue(3) - grey)).abs() <= 1.0);
+        assert!(blue(0) > blue(1) && blue(1) > grey && grey > blue(2));
     }
 
     #[test]
@@ -403,12 +551,21 @@ mod tests {
         let c = YuvColour::default();
         let (w, h) = (5u32, 3u32);
         // Padded strides: the padding bytes must not be read.
-        let y: Vec<u8> = (0..8 * 3).map(|i| if i % 8 < 5 { 120 } else { 255 }).collect();
-        let u: Vec<u8> = (0..4 * 2).map(|i| if i % 4 < 3 { 128 } else { 0 }).collect();
+        let y: Vec<u8> = (0..8 * 3)
+            .map(|i| if i % 8 < 5 { 120 } else { 255 })
+            .collect();
+        let u: Vec<u8> = (0..4 * 2)
+            .map(|i| if i % 4 < 3 { 128 } else { 0 })
+            .collect();
+        // (Chroma padding is repeated-edge territory only through clamping,
+        // never read directly.)
         let f = Yuv420Ref::new(w, h, &y, 8, &u, &u, 4, c).unwrap();
         let img = f.to_rgb();
         assert_eq!(img.data.len(), 45);
-        assert!(img.data.chunks_exact(3).all(|p| p == img.data[..3].as_ref()));
+        assert!(img
+            .data
+            .chunks_exact(3)
+            .all(|p| p == img.data[..3].as_ref()));
         // Too-short planes and strides are refused with a message.
         assert!(Yuv420Ref::new(w, h, &y[..20], 8, &u, &u, 4, c).is_err());
         assert!(Yuv420Ref::new(w, h, &y, 4, &u, &u, 4, c).is_err());

@@ -51,23 +51,65 @@ async function openVideo(job) {
   return { input, track };
 }
 
-/** Yields every decoded frame of a video as RGBA bytes, in order. */
-async function* frames(job) {
+// Formats whose planes go to the solver as they are: it converts them to RGB
+// with the same code the command line runs on FFmpeg's planes of the same
+// file, so the page and the CLI track the same pixels. Anything else falls
+// back to the canvas (whose own chroma reconstruction differs by up to ~18
+// levels next to face edges).
+const YUV_FORMATS = new Set(['I420', 'I420A', 'NV12']);
+
+/** The stream's colour tags as its container and bitstream state them, null
+ * where untagged (the solver then assumes BT.601 limited, as FFmpeg does). */
+async function colourTags(track) {
+  try {
+    const c = await track.getColorSpace();
+    return { matrix: c?.matrix ?? null, fullRange: c?.fullRange ?? null };
+  } catch {
+    return { matrix: null, fullRange: null };
+  }
+}
+
+/** Yields every decoded frame of a video, in order: `{width, height, yuv,
+ * layout}` for YUV 4:2:0 frames, else `{width, height, rgba}`; with `draw`,
+ * also `canvas` holding the frame for display. */
+async function* frames(job, { draw = false } = {}) {
   const { track } = await openVideo(job);
+  const tags = await colourTags(track);
   const sink = new VideoSampleSink(track);
   let canvas = null;
   let ctx = null;
+  let buffer = null;
   for await (const sample of sink.samples()) {
     try {
-      const w = sample.displayWidth;
-      const h = sample.displayHeight;
-      if (!canvas || canvas.width !== w || canvas.height !== h) {
-        canvas = new OffscreenCanvas(w, h);
-        ctx = canvas.getContext('2d', { willReadFrequently: true, alpha: false });
+      const width = sample.displayWidth;
+      const height = sample.displayHeight;
+      const out = { width, height };
+      if (YUV_FORMATS.has(sample.format)) {
+        const size = sample.allocationSize();
+        if (!buffer || buffer.byteLength !== size) buffer = new Uint8Array(size);
+        const planes = await sample.copyTo(buffer);
+        const rect = sample.visibleRect;
+        out.yuv = buffer;
+        out.layout = {
+          format: sample.format === 'I420A' ? 'I420' : sample.format,
+          width: rect.width,
+          height: rect.height,
+          planes: planes.map((p) => ({ offset: p.offset, stride: p.stride })),
+          matrix: tags.matrix,
+          full_range: tags.fullRange,
+          rotation: sample.rotation ?? 0,
+        };
       }
-      sample.draw(ctx, 0, 0, w, h);
-      const image = ctx.getImageData(0, 0, w, h);
-      yield { image, timestamp: sample.timestamp, canvas };
+      if (draw || !out.yuv) {
+        if (!canvas || canvas.width !== width || canvas.height !== height) {
+          canvas = new OffscreenCanvas(width, height);
+          ctx = canvas.getContext('2d', { willReadFrequently: true, alpha: false });
+        }
+        sample.draw(ctx, 0, 0, width, height);
+        if (!out.yuv) out.rgba = ctx.getImageData(0, 0, width, height).data;
+        out.canvas = canvas;
+      }
+      yield out;
     } finally {
       sample.close();
     }
@@ -100,10 +142,10 @@ async function solve(msg) {
     let solveMs = 0;
     let n = 0;
     const bitmaps = [];
-    for await (const { image, canvas } of frames(job)) {
+    for await (const frame of frames(job, { draw: sendFrames })) {
       if (!tracker) {
         try {
-          tracker = new solver.Tracker(image.width, image.height, config);
+          tracker = new solver.Tracker(frame.width, frame.height, config);
         } catch (e) {
           throw new ReadError(`${job.name}: ${e.message}`);
         }
@@ -111,7 +153,9 @@ async function solve(msg) {
       const s0 = performance.now();
       let report;
       try {
-        report = tracker.push(image.data, image.width, image.height);
+        report = frame.yuv
+          ? tracker.pushYuv(frame.yuv, frame.layout)
+          : tracker.push(frame.rgba, frame.width, frame.height);
       } catch (e) {
         throw new ReadError(`${job.name}, frame ${n + 1}: ${e.message}`);
       }
@@ -122,7 +166,7 @@ async function solve(msg) {
         tracker.free();
         throw new ReadError(`${job.name}: no cube face found in frame 1 (is this a proxy video?)`);
       }
-      if (sendFrames) bitmaps.push(canvas.transferToImageBitmap());
+      if (sendFrames) bitmaps.push(frame.canvas.transferToImageBitmap());
       n++;
       post({ type: 'progress', id, job: j, jobs: jobs.length, frame: n, total: count, report });
     }
@@ -162,9 +206,9 @@ function resmooth(msg) {
 }
 
 async function firstFrame(msg) {
-  for await (const { canvas, image } of frames(msg)) {
+  for await (const { canvas, width, height } of frames(msg, { draw: true })) {
     const bitmap = canvas.transferToImageBitmap();
-    post({ type: 'result', id: msg.id, width: image.width, height: image.height, bitmap }, [bitmap]);
+    post({ type: 'result', id: msg.id, width, height, bitmap }, [bitmap]);
     return;
   }
   throw new ReadError(`${msg.name}: no frame could be decoded`);

@@ -6,6 +6,9 @@ use ffmpeg_next::codec::packet::side_data::Type as SideDataType;
 use ffmpeg_next::format::Pixel;
 use ffmpeg_next::{codec, decoder, ffi, format, frame, media, Packet};
 
+use proxypose_solver::image::rotate_clockwise;
+use proxypose_solver::Yuv420Ref;
+
 use super::scaler::{Plane, Scaler, YuvColour, DECODE_SCALE_FLAGS};
 use super::{
     ffmpeg_url, init_ffmpeg, rgb_len, FrameSource, Result, RgbImage, VideoError, VideoInfo,
@@ -194,6 +197,11 @@ impl FfmpegSource {
     }
 
     /// Converts the frame in `self.decoded` to a packed RGB8 image.
+    ///
+    /// 4:2:0 frames (nearly every proxy: H.264 yuv420p) go through the
+    /// solver's own conversion, the one the page uses on WebCodecs' planes of
+    /// the same file, so both shells hand the tracker the same pixels; other
+    /// formats through swscale.
     fn convert(&mut self) -> Result<RgbImage> {
         let (w, h) = (self.decoded.width(), self.decoded.height());
         if w == 0 || h == 0 || self.decoded.format() == Pixel::None {
@@ -203,6 +211,11 @@ impl FfmpegSource {
             self.coded_size = (w, h);
         }
         let colour = YuvColour::of_frame(&self.decoded);
+        if (w, h) == self.coded_size {
+            if let Some(img) = self.convert_420(colour)? {
+                return Ok(rotate_clockwise(img, self.info.rotation));
+            }
+        }
         if !self
             .scaler
             .as_ref()
@@ -241,7 +254,39 @@ impl FfmpegSource {
         let packed = copy_packed_rgb(&self.rgb, ow, oh).ok_or_else(|| {
             self.decode_error("converting to RGB", ffmpeg_next::Error::InvalidData)
         })?;
-        Ok(rotate(packed, self.info.rotation))
+        Ok(rotate_clockwise(packed, self.info.rotation))
+    }
+
+    /// The solver's conversion of a `yuv420p`/`yuvj420p`/`nv12` frame, or
+    /// `None` for any other format (or a matrix the solver does not know).
+    fn convert_420(&self, colour: YuvColour) -> Result<Option<RgbImage>> {
+        let f = &self.decoded;
+        let Some(colour) = colour.solver() else {
+            return Ok(None);
+        };
+        let (w, h) = (f.width(), f.height());
+        let frame = match f.format() {
+            Pixel::YUV420P | Pixel::YUVJ420P => Yuv420Ref::new(
+                w,
+                h,
+                f.data(0),
+                f.stride(0),
+                f.data(1),
+                f.data(2),
+                f.stride(1),
+                colour,
+            ),
+            Pixel::NV12 => {
+                Yuv420Ref::nv12(w, h, f.data(0), f.stride(0), f.data(1), f.stride(1), colour)
+            }
+            _ => return Ok(None),
+        };
+        let frame = frame.map_err(|e| VideoError::Decode {
+            path: self.path.clone(),
+            frame: self.frames_read + u64::from(self.pending.is_some()),
+            reason: format!("converting to RGB: {e}"),
+        })?;
+        Ok(Some(frame.to_rgb()))
     }
 }
 
@@ -294,46 +339,6 @@ fn copy_packed_rgb(rgb: &frame::Video, width: u32, height: u32) -> Option<RgbIma
     })
 }
 
-/// Rotates a packed RGB8 image clockwise by 0, 90, 180 or 270 degrees.
-pub(crate) fn rotate(img: RgbImage, clockwise_deg: u32) -> RgbImage {
-    let (w, h) = (img.width as usize, img.height as usize);
-    let src = &img.data;
-    let px = |x: usize, y: usize| &src[(y * w + x) * 3..(y * w + x) * 3 + 3];
-    match clockwise_deg {
-        90 | 270 => {
-            let mut data = Vec::with_capacity(src.len());
-            // Output is h wide and w high; walk it row by row.
-            for oy in 0..w {
-                for ox in 0..h {
-                    let (x, y) = if clockwise_deg == 90 {
-                        (oy, h - 1 - ox)
-                    } else {
-                        (w - 1 - oy, ox)
-                    };
-                    data.extend_from_slice(px(x, y));
-                }
-            }
-            RgbImage {
-                width: img.height,
-                height: img.width,
-                data,
-            }
-        }
-        180 => {
-            let mut data = Vec::with_capacity(src.len());
-            for p in src.chunks_exact(3).rev() {
-                data.extend_from_slice(p);
-            }
-            RgbImage {
-                width: img.width,
-                height: img.height,
-                data,
-            }
-        }
-        _ => img,
-    }
-}
-
 /// The clockwise rotation, in whole quarter turns, that shows the stream upright,
 /// read from its display matrix as the `ffmpeg` CLI's autorotation reads it.
 fn stream_rotation(stream: &format::stream::Stream) -> u32 {
@@ -376,40 +381,4 @@ fn frame_count_hint(
     };
     let n = (seconds * fps).round();
     (n.is_finite() && n >= 1.0).then_some(n as u64)
-}
-
-#[cfg(test)]
-mod tests {
-    use super::*;
-
-    fn numbered(w: u32, h: u32) -> RgbImage {
-        let data = (0..w * h)
-            .flat_map(|i| [i as u8, (i >> 8) as u8, 7])
-            .collect();
-        RgbImage {
-            width: w,
-            height: h,
-            data,
-        }
-    }
-
-    #[test]
-    fn rotations_move_pixels_where_expected() {
-        let img = numbered(3, 2);
-        let at = |im: &RgbImage, x: u32, y: u32| {
-            let i = ((y * im.width + x) * 3) as usize;
-            [im.data[i], im.data[i + 1]]
-        };
-        let r90 = rotate(img.clone(), 90);
-        assert_eq!((r90.width, r90.height), (2, 3));
-        // Clockwise: the bottom-left source pixel lands top-left.
-        assert_eq!(at(&r90, 0, 0), at(&img, 0, 1));
-        assert_eq!(at(&r90, 1, 0), at(&img, 0, 0));
-        let r270 = rotate(img.clone(), 270);
-        assert_eq!(at(&r270, 0, 0), at(&img, 2, 0));
-        let r180 = rotate(img.clone(), 180);
-        assert_eq!(at(&r180, 0, 0), at(&img, 2, 1));
-        assert_eq!(rotate(rotate(img.clone(), 90), 270), img);
-        assert_eq!(rotate(img.clone(), 0), img);
-    }
 }

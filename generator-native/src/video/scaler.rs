@@ -57,6 +57,29 @@ impl YuvColour {
     }
 }
 
+impl YuvColour {
+    /// The same colour for the solver's YUV conversion, which knows the
+    /// BT.601, BT.709 and BT.2020 matrices; `None` for others (they go
+    /// through swscale). Untagged video is BT.601, as FFmpeg assumes and as
+    /// [`proxypose_solver::YuvColour::from_tags`] rules for the page too.
+    pub fn solver(&self) -> Option<proxypose_solver::YuvColour> {
+        use proxypose_solver::YuvMatrix;
+        let matrix = match self.matrix {
+            color::Space::Unspecified
+            | color::Space::BT470BG
+            | color::Space::SMPTE170M
+            | color::Space::FCC => YuvMatrix::Bt601,
+            color::Space::BT709 => YuvMatrix::Bt709,
+            color::Space::BT2020NCL => YuvMatrix::Bt2020,
+            _ => return None,
+        };
+        Some(proxypose_solver::YuvColour {
+            matrix,
+            full_range: self.full_range,
+        })
+    }
+}
+
 /// One endpoint of a conversion.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub(crate) struct Plane {
