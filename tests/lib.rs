@@ -1,5 +1,9 @@
 //! Fixtures shared by the cross-crate end-to-end tests: synthetic proxy videos
-//! made with the solver's renderer and written with the native video writer.
+//! made with the solver's renderer and written with the native video writer,
+//! and the generated proxy cases of the browser tests ([`cases`], written by
+//! the `make_cases` binary).
+
+pub mod cases;
 
 use std::path::Path;
 
