@@ -2,10 +2,12 @@
 # Browser tests of the site (CI entry point): installs what is missing
 # (Debian's Chromium, wasm-bindgen-cli at the pinned version, the npm
 # packages), runs the wasm-bindgen tests of the solver's bindings in Node
-# (solver-wasm/tests/wasm_bindings.rs), builds www/dist and the native
-# comparison tool, then runs the Playwright tests with node's test runner.
-# Sample cases in ../shared/data/cases are used when present and skipped with
-# a message when not.
+# (solver-wasm/tests/wasm_bindings.rs), builds www/dist and the native tools
+# the tests run (the comparison tracker, the command line, the case generator
+# tests/make_cases.rs), then runs the Playwright tests with node's test
+# runner. Sample cases in ../shared/data/cases are used when present; without
+# them the tests use proxies the project renders and encodes itself (cached
+# in www/test-output/work), so every test runs in a clone.
 set -euo pipefail
 root="$(cd "$(dirname "$0")/.." && pwd)"
 cd "$root"
@@ -46,4 +48,5 @@ CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
 
 npm --prefix www run build
 cargo build --release -p proxypose-web --example track_frames
+cargo build --release -p proxypose --bin proxypose -p proxypose-e2e --bin make_cases
 npm --prefix www test

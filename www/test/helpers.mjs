@@ -1,6 +1,7 @@
 // Shared set-up of the browser tests: the built site behind a local static
-// server, Debian's Chromium through playwright-core, the native tracker for
-// comparisons, and the sample cases when they are present.
+// server, Debian's Chromium through playwright-core, the native tracker and
+// the command line for comparisons, and the proxy cases: the sample cases
+// when they are present, else the project's own generated ones (make_cases).
 import fs from 'node:fs';
 import path from 'node:path';
 import { execFileSync, spawnSync } from 'node:child_process';
@@ -20,19 +21,74 @@ const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
 
 fs.mkdirSync(WORK, { recursive: true });
 
-/** The sample cases (name, video, gt), or [] with a message when absent. */
-export function cases() {
-  if (!fs.existsSync(CASES)) {
-    console.log(`# skipped sample cases: ${CASES} not found (they live beside the project, not in a clone)`);
-    return [];
+/** Builds a native tool of the workspace when it is missing (or always with
+ * PROXYPOSE_REBUILD_NATIVE); scripts/test-web.sh builds them up front. */
+function cargoTool(exe, args) {
+  if (!fs.existsSync(exe) || process.env.PROXYPOSE_REBUILD_NATIVE) {
+    execFileSync('cargo', ['build', '--release', ...args], { cwd: ROOT, stdio: 'inherit' });
   }
-  return fs.readdirSync(CASES).sort()
-    .filter((n) => fs.existsSync(path.join(CASES, n, 'gt.json')) && fs.existsSync(path.join(CASES, n, 'video.mp4')))
+  return exe;
+}
+
+/** The command line, `proxypose`. */
+export const cliTool = () => cargoTool(path.join(TARGET, 'release', 'proxypose'), ['-p', 'proxypose', '--bin', 'proxypose']);
+
+/** The case generator, `make_cases` (tests/make_cases.rs). */
+const casesTool = () => cargoTool(path.join(TARGET, 'release', 'make_cases'), ['-p', 'proxypose-e2e', '--bin', 'make_cases']);
+
+let version = null;
+/** The generator's version string, which names its cache folder. */
+export function generatorVersion() {
+  version ??= execFileSync(casesTool(), ['--version']).toString().trim();
+  return version;
+}
+
+/** Where the generated cases of this generator version live (under WORK, so
+ * the server has them at /work/...). */
+export const generatedDir = () => path.join(WORK, `cases-${generatorVersion().replace(/[^\w.-]+/g, '_')}`);
+
+/** Reads the cases in `dir` (folders with gt.json and video.mp4), in `names`
+ * order when given: {name, id, video, url, gt}. `id` is unique across the
+ * sample and generated cases (for cache files); `url` is the video's address
+ * on the test server. */
+function readCases(dir, urlBase, idPrefix, names) {
+  const all = names ?? fs.readdirSync(dir).sort();
+  return all
+    .filter((n) => fs.existsSync(path.join(dir, n, 'gt.json')) && fs.existsSync(path.join(dir, n, 'video.mp4')))
     .map((name) => ({
       name,
-      video: path.join(CASES, name, 'video.mp4'),
-      gt: JSON.parse(fs.readFileSync(path.join(CASES, name, 'gt.json'), 'utf8')),
+      id: `${idPrefix}${name}`,
+      video: path.join(dir, name, 'video.mp4'),
+      url: `${urlBase}/${name}/video.mp4`,
+      gt: JSON.parse(fs.readFileSync(path.join(dir, name, 'gt.json'), 'utf8')),
     }));
+}
+
+/** Makes (or finds cached) generated cases: the six sample-like ones with
+ * `samples`, else all of them; returns them in the generator's order. */
+export function generatedCases({ samples = false } = {}) {
+  const dir = generatedDir();
+  const opt = samples ? ['--samples'] : [];
+  execFileSync(casesTool(), ['gen', dir, ...opt], { stdio: ['ignore', 'inherit', 'inherit'] });
+  const specs = JSON.parse(execFileSync(casesTool(), ['list', ...opt], { maxBuffer: 1 << 24 }).toString());
+  const list = readCases(dir, `/work/${path.basename(dir)}`, `${path.basename(dir)}-`, specs.map((s) => s.name));
+  if (list.length !== specs.length) throw new Error(`${dir}: ${specs.length - list.length} generated cases missing`);
+  list.forEach((c, i) => { c.spec = specs[i]; });
+  return list;
+}
+
+/** The sample cases when ../shared/data/cases (or PROXYPOSE_CASES) is there,
+ * else the six generated sample-like cases; says which with a '#' line. */
+export function cases() {
+  if (fs.existsSync(CASES)) {
+    const list = readCases(CASES, '/cases', '', null);
+    console.log(`# using the sample cases in ${CASES} (${list.length})`);
+    return list;
+  }
+  const list = generatedCases({ samples: true });
+  console.log(`# using generated cases (${generatorVersion()}, ${list.map((c) => c.name).join(', ')}) in ${generatedDir()}: ` +
+    `${CASES} not found (the sample cases live beside the project, not in a clone)`);
+  return list;
 }
 
 export const hasFfmpeg = () => spawnSync('ffmpeg', ['-version']).status === 0;
@@ -46,13 +102,7 @@ export function decodeRgba(video, name) {
   return out;
 }
 
-function nativeTool() {
-  const exe = path.join(TARGET, 'release', 'examples', 'track_frames');
-  if (!fs.existsSync(exe) || process.env.PROXYPOSE_REBUILD_NATIVE) {
-    execFileSync('cargo', ['build', '--release', '-p', 'proxypose-web', '--example', 'track_frames'], { cwd: ROOT, stdio: 'inherit' });
-  }
-  return exe;
-}
+const nativeTool = () => cargoTool(path.join(TARGET, 'release', 'examples', 'track_frames'), ['-p', 'proxypose-web', '--example', 'track_frames']);
 
 /** The degraded synthetic sequence of the native tool (cached). */
 export function synthFrames() {

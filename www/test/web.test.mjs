@@ -1,7 +1,9 @@
 // Browser tests of the site: the solver's wasm bindings, agreement with the
 // native tracker on identical frames, the sample cases end to end, upload,
 // settings, downloads, embedding and offline use. Benchmarks are printed as
-// '# bench:' lines.
+// '# bench:' lines. The sample cases are ../shared/data/cases when present,
+// else six proxies the project renders and encodes itself (helpers.mjs,
+// cases()), so a clone runs every test.
 import { test, before, after } from 'node:test';
 import assert from 'node:assert/strict';
 import fs from 'node:fs';
@@ -114,10 +116,10 @@ test('native and wasm give the same track on identical frames (synthetic, degrad
     `${median(wasm.perFrame).toFixed(2)} ms / ${median(native.per_frame_ms).toFixed(2)} ms = ${ratio.toFixed(2)}`);
 });
 
-test('native and wasm agree on ffmpeg-decoded sample frames; per-frame time', { skip: !CASES.length || !hasFfmpeg() }, async () => {
+test('native and wasm agree on ffmpeg-decoded sample frames; per-frame time', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
   const ratios = [];
   for (const c of CASES) {
-    const raw = decodeRgba(c.video, c.name);
+    const raw = decodeRgba(c.video, c.id);
     const k = c.gt.intrinsics;
     const config = { fov_deg: 45, query: c.gt.query };
     const native = nativeTrack(raw, k.width, k.height, config);
@@ -194,7 +196,7 @@ for (const c of CASES) {
     const { context, page } = await newPage(env.browser);
     try {
       const q = c.gt.query.map((x) => x.toFixed(3)).join(',');
-      await page.goto(`${env.url}/index.html?src=/cases/${c.name}/video.mp4&query=${q}&fov-deg=45&no-sw`);
+      await page.goto(`${env.url}/index.html?src=${c.url}&query=${q}&fov-deg=45&no-sw`);
       const { track, timing } = await waitTrack(page);
       assert.equal(track.frames.length, c.gt.frames.length);
       const m = await page.evaluate((gt) => document.querySelector('proxypose-viewer').metrics(gt, { exclude_dropped: true }), c.gt);
@@ -210,7 +212,7 @@ for (const c of CASES) {
   });
 }
 
-test('mean over the sample cases within the tracking bounds', { skip: !CASES.length && 'no sample cases' }, () => {
+test('mean over the sample cases within the tracking bounds', () => {
   assert.equal(RESULTS.length, CASES.length, 'a case did not finish');
   const mean = (k) => RESULTS.reduce((a, m) => a + m[k], 0) / RESULTS.length;
   const [are, ate, d2] = [mean('are_deg'), mean('ate_mm'), mean('dist_2d_px')];
@@ -220,14 +222,14 @@ test('mean over the sample cases within the tracking bounds', { skip: !CASES.len
   assert.ok(d2 <= 1.0, `mean 2D-dist ${d2}`);
 });
 
-test('upload through the drop zone, ground truth, settings, downloads, screenshot', { skip: !CASES.length && 'no sample cases' }, async () => {
+test('upload through the drop zone, ground truth, settings, downloads, screenshot', async () => {
   const c = CASES.find((x) => x.name.startsWith('clean')) ?? CASES[0];
   const { context, page } = await newPage(env.browser);
   try {
     await page.goto(`${env.url}/index.html?no-sw`);
     await page.waitForFunction(() => customElements.get('proxypose-viewer'));
     // Warm up once (wasm compile, worker start), then time file → track.
-    const gtFile = path.join(WORK, `${c.name}-gt.json`);
+    const gtFile = path.join(WORK, `${c.id}-gt.json`);
     fs.writeFileSync(gtFile, JSON.stringify(c.gt));
     const times = [];
     for (let i = 0; i < 3; i++) {
@@ -297,9 +299,9 @@ test('upload through the drop zone, ground truth, settings, downloads, screensho
   }
 });
 
-test('several proxies dropped at once are bundle-adjusted', { skip: CASES.length < 1 && 'no sample cases' }, async () => {
+test('several proxies dropped at once are bundle-adjusted', async () => {
   const c = CASES.find((x) => x.name.startsWith('clean')) ?? CASES[0];
-  const copy = path.join(WORK, `${c.name}-second.mp4`);
+  const copy = path.join(WORK, `${c.id}-second.mp4`);
   fs.copyFileSync(c.video, copy);
   const { context, page } = await newPage(env.browser);
   try {
@@ -393,9 +395,9 @@ test('bad inputs: an empty file, an image, a video without a cube, malformed vie
   }
 });
 
-test('WebM/VP9 proxy video decodes and solves', { skip: (!CASES.length || !hasFfmpeg()) && 'needs sample cases and ffmpeg' }, async () => {
+test('WebM/VP9 proxy video decodes and solves', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
   const c = CASES.find((x) => x.name.startsWith('clean')) ?? CASES[0];
-  const webm = path.join(WORK, `${c.name}.webm`);
+  const webm = path.join(WORK, `${c.id}.webm`);
   if (!fs.existsSync(webm)) {
     execFileSync('ffmpeg', ['-v', 'error', '-y', '-i', c.video, '-c:v', 'libvpx-vp9', '-b:v', '0', '-crf', '20', '-deadline', 'realtime', '-cpu-used', '8', '-pix_fmt', 'yuv420p', webm]);
   }
