@@ -47,6 +47,8 @@ CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
 [ -d www/node_modules/playwright-core ] || npm --prefix www ci --no-audit --no-fund
 
 npm --prefix www run build
-cargo build --release -p proxypose-web --example track_frames
-cargo build --release -p proxypose --bin proxypose -p proxypose-e2e --bin make_cases
+# The native tools the tests run, in one build (so the crates they share are
+# compiled once): the comparison tracker, the command line (parity test) and
+# the case generator.
+cargo build --release -p proxypose-web --example track_frames -p proxypose --bin proxypose -p proxypose-e2e --bin make_cases
 npm --prefix www test
