@@ -29,7 +29,7 @@ use serde::Serialize;
 
 /// Names what [`write_case`] produces; part of every `gt.json` and of the
 /// browser tests' cache key.
-pub const GENERATOR_VERSION: &str = "proxypose-cases/1";
+pub const GENERATOR_VERSION: &str = "proxypose-cases/2";
 
 /// Horizontal field of view of every case, degrees (the trackers' default).
 pub const FOV_DEG: f64 = 45.0;

@@ -1,6 +1,6 @@
 //! Helpers shared by the solver's integration tests: the sample cases in
 //! `../shared/data/cases` (present on developer machines and in CI, absent in a
-//! user's clone) and decoding through the ffmpeg command line.
+//! user's clone) and decoding through the ffmpeg command line and the solver's YUV conversion.
 #![allow(dead_code)]
 
 use std::path::{Path, PathBuf};
@@ -95,15 +95,34 @@ pub fn load_case(dir: &Path) -> Case {
     }
 }
 
-/// Decodes every frame of a video or image file to RGB8 with the ffmpeg CLI.
+/// Decodes every frame of a video or image file to RGB8: a video's yuv420p
+/// planes from the ffmpeg CLI through the solver's own conversion (the
+/// pixels the `proxypose` CLI and the page track), an image through
+/// ffmpeg's RGB output.
 pub fn decode(path: &Path, width: u32, height: u32) -> Vec<RgbImage> {
+    let video = path
+        .extension()
+        .is_some_and(|e| ["mp4", "webm", "mkv", "mov"].contains(&&*e.to_string_lossy()));
+    let pix = if video { "yuv420p" } else { "rgb24" };
     let out = Command::new("ffmpeg")
         .args(["-v", "error", "-i"])
         .arg(path)
-        .args(["-f", "rawvideo", "-pix_fmt", "rgb24", "-"])
+        .args(["-f", "rawvideo", "-pix_fmt", pix, "-"])
         .output()
         .expect("ffmpeg must be installed to decode the sample cases");
     assert!(out.status.success(), "ffmpeg failed on {}", path.display());
+    if video {
+        let n = (width * height) as usize + 2 * (width.div_ceil(2) * height.div_ceil(2)) as usize;
+        return out
+            .stdout
+            .chunks_exact(n)
+            .map(|c| {
+                proxypose_solver::Yuv420Ref::packed(width, height, c, Default::default())
+                    .unwrap()
+                    .to_rgb()
+            })
+            .collect();
+    }
     let n = (width * height * 3) as usize;
     out.stdout
         .chunks_exact(n)
