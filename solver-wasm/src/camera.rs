@@ -4,6 +4,7 @@
 use nalgebra::{Vector2, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::cube::Cube;
 use crate::error::SolveError;
 
 /// Pinhole intrinsics, all in pixels; `width` and `height` are the image size.
@@ -26,6 +27,11 @@ pub struct Intrinsics {
 /// Default horizontal field of view, degrees.
 pub const DEFAULT_FOV_DEG: f64 = 45.0;
 
+/// Narrowest horizontal field of view accepted, degrees: below it the focal
+/// length exceeds the 1000 image widths [`Intrinsics::validate`] allows for
+/// the widest images, and no proxy is rendered that way.
+pub const MIN_FOV_DEG: f64 = 0.5;
+
 /// Widest horizontal field of view accepted, degrees: a wider pinhole puts
 /// the focal length below the 0.05 image widths [`Intrinsics::validate`]
 /// allows, and no proxy is rendered that way.
@@ -47,13 +53,13 @@ impl Intrinsics {
         Ok(k)
     }
 
-    /// Square pixels from a horizontal field of view in degrees (0.5 to
-    /// [`MAX_FOV_DEG`]):
+    /// Square pixels from a horizontal field of view in degrees
+    /// ([`MIN_FOV_DEG`] to [`MAX_FOV_DEG`]):
     /// `f = 0.5 * width / tan(fov / 2)`.
     pub fn from_fov_deg(width: u32, height: u32, fov_deg: f64) -> Result<Self, SolveError> {
-        if !(fov_deg.is_finite() && (0.5..=MAX_FOV_DEG).contains(&fov_deg)) {
+        if !(fov_deg.is_finite() && (MIN_FOV_DEG..=MAX_FOV_DEG).contains(&fov_deg)) {
             return Err(SolveError::InvalidIntrinsics(format!(
-                "horizontal field of view must be between 0.5 and {MAX_FOV_DEG} degrees, got {fov_deg}"
+                "horizontal field of view must be between {MIN_FOV_DEG} and {MAX_FOV_DEG} degrees, got {fov_deg}"
             )));
         }
         let f = 0.5 * f64::from(width) / (0.5 * fov_deg.to_radians()).tan();
@@ -128,6 +134,165 @@ impl Intrinsics {
             cy: c.y,
             width: map.out_width,
             height: map.out_height,
+        }
+    }
+}
+
+/// How a user gives the proxy camera: a horizontal field of view, a focal
+/// length, or a focal length and principal point; plus the cube's edge.
+/// Every field is optional (`None`: the default). It is the one camera
+/// description of every shell (the command line's `--fov-deg`, `--focal`,
+/// `--principal-point`; the page's `fov_deg`, `focal_px`, `principal_point`
+/// keys and the viewer's `fov-deg`, `focal-px` attributes), checked by one
+/// set of rules in [`CameraSpec::intrinsics`] and [`CameraSpec::cube`], so
+/// that a camera one shell accepts the others accept too.
+///
+/// Serialised as a flat object of the fields that are set, e.g.
+/// `{"fov_deg": 45.0}` (see [`CameraSpec::normalized`] for the form written
+/// into track files).
+#[derive(Debug, Clone, Copy, PartialEq, Default, Serialize, Deserialize)]
+#[serde(default)]
+pub struct CameraSpec {
+    /// Horizontal field of view, degrees ([`MIN_FOV_DEG`] to
+    /// [`MAX_FOV_DEG`]). Default [`DEFAULT_FOV_DEG`] when `focal_px` is not
+    /// given either. Not together with `focal_px`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub fov_deg: Option<f64>,
+    /// Focal length, px (square pixels): finite, positive, and between 0.05
+    /// and 1000 times the image's larger side.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub focal_px: Option<f64>,
+    /// Principal point `[cx, cy]`, px; needs `focal_px`. Default: the image
+    /// centre. At most one image width (height) outside the image: a crop
+    /// of a wide video puts it there, further out is a typing error. A proxy
+    /// cropped off-centre from its source has it where the crop put the
+    /// source's centre.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub principal_point: Option<[f64; 2]>,
+    /// Cube edge, scene units (finite, > 0). Default `0.15 h / f`
+    /// (DESIGN.md: frame 1's cube centre at depth 1 covers the same fraction
+    /// of the image at any resolution and focal length).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub cube_edge: Option<f64>,
+}
+
+impl CameraSpec {
+    /// A horizontal field of view, degrees.
+    pub fn fov(fov_deg: f64) -> Self {
+        CameraSpec {
+            fov_deg: Some(fov_deg),
+            ..CameraSpec::default()
+        }
+    }
+
+    /// A focal length, px, with the principal point at the image centre.
+    pub fn focal(focal_px: f64) -> Self {
+        CameraSpec {
+            focal_px: Some(focal_px),
+            ..CameraSpec::default()
+        }
+    }
+
+    /// A focal length and a principal point, px.
+    pub fn focal_centre(focal_px: f64, cx: f64, cy: f64) -> Self {
+        CameraSpec {
+            focal_px: Some(focal_px),
+            principal_point: Some([cx, cy]),
+            ..CameraSpec::default()
+        }
+    }
+
+    /// The same camera with the default made explicit: `fov_deg` =
+    /// [`DEFAULT_FOV_DEG`] when neither `fov_deg` nor `focal_px` is set.
+    /// Track files record this form, so that "no camera option" and
+    /// "45 degrees" write the same settings from every shell.
+    pub fn normalized(&self) -> Self {
+        let mut c = *self;
+        if c.fov_deg.is_none() && c.focal_px.is_none() {
+            c.fov_deg = Some(DEFAULT_FOV_DEG);
+        }
+        c
+    }
+
+    /// The intrinsics of a `width × height` proxy video under this spec.
+    ///
+    /// Errors are [`SolveError::InvalidSetting`] naming the field at fault
+    /// (`fov_deg`, `focal_px`, `principal_point`), except an empty image
+    /// ([`SolveError::InvalidInput`]).
+    pub fn intrinsics(&self, width: u32, height: u32) -> Result<Intrinsics, SolveError> {
+        if width == 0 || height == 0 {
+            return Err(SolveError::InvalidInput(format!(
+                "image size {width}x{height} is empty"
+            )));
+        }
+        let setting =
+            |field: &'static str, reason: String| SolveError::InvalidSetting { field, reason };
+        if self.principal_point.is_some() && self.focal_px.is_none() {
+            return Err(setting(
+                "principal_point",
+                "a principal point needs a focal length (focal_px) too".into(),
+            ));
+        }
+        match (self.fov_deg, self.focal_px) {
+            (Some(d), Some(f)) => Err(setting(
+                "focal_px",
+                format!(
+                    "give a field of view or a focal length, not both (fov_deg {d}, focal_px {f})"
+                ),
+            )),
+            (Some(d), None) => Intrinsics::from_fov_deg(width, height, d)
+                .map_err(|e| setting("fov_deg", e.reason())),
+            (None, None) => Intrinsics::from_fov_deg(width, height, DEFAULT_FOV_DEG)
+                .map_err(|e| setting("fov_deg", e.reason())),
+            (None, Some(f)) => {
+                if !(f.is_finite() && f > 0.0) {
+                    return Err(setting(
+                        "focal_px",
+                        format!("focal length must be a finite number of pixels > 0, got {f}"),
+                    ));
+                }
+                let k = Intrinsics::from_focal(width, height, f).map_err(|_| {
+                    setting(
+                        "focal_px",
+                        format!(
+                            "focal length {f} px is implausible for a {width}x{height} image \
+                             (0.05 to 1000 times its larger side)"
+                        ),
+                    )
+                })?;
+                let Some([cx, cy]) = self.principal_point else {
+                    return Ok(k);
+                };
+                let (w, h) = (f64::from(width), f64::from(height));
+                if !(cx.is_finite()
+                    && cy.is_finite()
+                    && (-w..=2.0 * w).contains(&cx)
+                    && (-h..=2.0 * h).contains(&cy))
+                {
+                    return Err(setting(
+                        "principal_point",
+                        format!(
+                            "principal point ({cx}, {cy}) is more than a frame outside the \
+                             {width}x{height} image"
+                        ),
+                    ));
+                }
+                Ok(Intrinsics { cx, cy, ..k })
+            }
+        }
+    }
+
+    /// The cube for camera `k` (from [`Self::intrinsics`]): `cube_edge`, or
+    /// `0.15 h / f`. Error: a `cube_edge` that is not finite and positive
+    /// ([`SolveError::InvalidSetting`] naming `cube_edge`).
+    pub fn cube(&self, k: &Intrinsics) -> Result<Cube, SolveError> {
+        match self.cube_edge {
+            Some(e) if !(e.is_finite() && e > 0.0) => Err(SolveError::InvalidSetting {
+                field: "cube_edge",
+                reason: format!("cube edge must be a finite number > 0, got {e}"),
+            }),
+            Some(e) => Ok(Cube::new(e)),
+            None => Ok(Cube::for_image(k.height, k.fy)),
         }
     }
 }
@@ -241,6 +406,86 @@ mod tests {
         assert_eq!(m.x0, 0);
         let m = CropResize::square_around(1920, 1080, Vector2::new(1919.0, 500.0), 512).unwrap();
         assert_eq!(m.x0, 840);
+    }
+
+    /// One set of rules whatever the shell: each refusal names its field.
+    #[test]
+    fn camera_spec_validates_and_names_the_field() {
+        let field = |c: CameraSpec| match c.intrinsics(512, 384) {
+            Err(SolveError::InvalidSetting { field, reason }) => {
+                assert!(!reason.is_empty() && !reason.contains('\n'));
+                field
+            }
+            other => panic!("{c:?}: {other:?}"),
+        };
+        assert_eq!(field(CameraSpec::fov(0.4)), "fov_deg");
+        assert_eq!(field(CameraSpec::fov(160.1)), "fov_deg");
+        assert_eq!(field(CameraSpec::fov(f64::NAN)), "fov_deg");
+        assert_eq!(field(CameraSpec::focal(-1.0)), "focal_px");
+        assert_eq!(field(CameraSpec::focal(f64::INFINITY)), "focal_px");
+        assert_eq!(field(CameraSpec::focal(1e9)), "focal_px");
+        assert_eq!(
+            field(CameraSpec::focal_centre(500.0, 9000.0, 1.0)),
+            "principal_point"
+        );
+        assert_eq!(
+            field(CameraSpec::focal_centre(500.0, 1.0, f64::NAN)),
+            "principal_point"
+        );
+        let both = CameraSpec {
+            fov_deg: Some(45.0),
+            focal_px: Some(500.0),
+            ..CameraSpec::default()
+        };
+        assert_eq!(field(both), "focal_px");
+        let pp_alone = CameraSpec {
+            principal_point: Some([1.0, 2.0]),
+            ..CameraSpec::default()
+        };
+        assert_eq!(field(pp_alone), "principal_point");
+        // The bounds themselves are accepted; a frame outside is too.
+        for ok in [
+            CameraSpec::fov(MIN_FOV_DEG),
+            CameraSpec::fov(MAX_FOV_DEG),
+            CameraSpec::focal_centre(500.0, -512.0, 768.0),
+        ] {
+            ok.intrinsics(512, 384).unwrap();
+        }
+        let k = CameraSpec::default().intrinsics(512, 384).unwrap();
+        assert_eq!(
+            k,
+            Intrinsics::from_fov_deg(512, 384, DEFAULT_FOV_DEG).unwrap()
+        );
+        let k = CameraSpec::focal_centre(500.0, 100.0, 50.0)
+            .intrinsics(512, 384)
+            .unwrap();
+        assert_eq!((k.fx, k.fy, k.cx, k.cy), (500.0, 500.0, 100.0, 50.0));
+        assert!(CameraSpec::default().intrinsics(0, 10).is_err());
+        // The cube: the default edge, or a positive one.
+        assert!(
+            (CameraSpec::default().cube(&k).unwrap().edge - 0.15 * 384.0 / 500.0).abs() < 1e-15
+        );
+        let bad = CameraSpec {
+            cube_edge: Some(0.0),
+            ..CameraSpec::default()
+        };
+        assert!(matches!(
+            bad.cube(&k),
+            Err(SolveError::InvalidSetting {
+                field: "cube_edge",
+                ..
+            })
+        ));
+    }
+
+    #[test]
+    fn camera_spec_serialises_the_fields_that_are_set() {
+        let text = serde_json::to_string(&CameraSpec::default().normalized()).unwrap();
+        assert_eq!(text, r#"{"fov_deg":45.0}"#);
+        let c: CameraSpec =
+            serde_json::from_str(r#"{"focal_px": 600, "principal_point": [1, 2]}"#).unwrap();
+        assert_eq!(c, CameraSpec::focal_centre(600.0, 1.0, 2.0));
+        assert_eq!(c.normalized(), c);
     }
 
     proptest! {

@@ -43,3 +43,15 @@ pub use refine::{
 pub use render::{polygon_coverage, render, visible_faces, AntiAlias, Renderer};
 pub use track::{InitSource, TrackResult, TrackedFrame, Tracker, TrackerOptions};
 pub use track_file::TrackFile;
+
+// One implementation of each track-level operation, behind every shell.
+pub mod options;
+pub mod session;
+pub mod track_bundle;
+pub mod track_text;
+
+pub use camera::CameraSpec;
+pub use options::{option_table, OptionInfo};
+pub use session::{FrameReport, TrackSession, TrackSettings};
+pub use track_bundle::{bundle_tracks, BundleMembership, BundledTracks};
+pub use track_text::{track_csv, track_json, track_tum, FrameRate};

@@ -553,6 +553,18 @@ impl TrackResult {
         opts
     }
 
+    /// `opts` with the acceleration weights scaled to this track's corner
+    /// noise exactly as [`Self::resmooth`] scales them, for refinements run
+    /// outside this module (multi-query bundle adjustment), so that they
+    /// assume the same motion prior a single track gets.
+    pub fn noise_scaled_smooth_options(
+        &self,
+        opts: SmoothOptions,
+        tracker_opts: &TrackerOptions,
+    ) -> SmoothOptions {
+        self.noise_scaled(opts, tracker_opts)
+    }
+
     /// The factor on the acceleration weights for this track's corner
     /// noise (see [`TrackerOptions::clean_prior_reference_px`]); 1 when the
     /// scaling is off or no frame after the first was detected.

@@ -10,6 +10,7 @@ use crate::error::SolveError;
 use crate::frame::{FaceObservation, FrameStatus};
 use crate::pose::Pose;
 use crate::track::{InitSource, TrackResult, TrackedFrame};
+use crate::track_bundle::BundleMembership;
 
 /// Format tag of a track document.
 pub const TRACK_FORMAT: &str = "proxypose.track/1";
@@ -110,7 +111,8 @@ pub struct FileFrame {
 }
 
 /// A whole `proxypose.track/1` document. Unknown fields are accepted and
-/// dropped; producers may add more (settings, timing) beside these.
+/// dropped; producers may add more beside these (the writer of
+/// [`crate::track_text::track_json`] adds `generator` and `settings`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrackFile {
     /// Always [`TRACK_FORMAT`].
@@ -133,6 +135,11 @@ pub struct TrackFile {
     /// Whether temporal smoothing ran.
     #[serde(default)]
     pub smoothed: bool,
+    /// Present when the poses come from multi-query bundle adjustment
+    /// ([`crate::track_bundle::bundle_tracks`]): the track's place among the
+    /// bundled ones and its depth scale.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bundle: Option<BundleMembership>,
     /// Per-frame poses.
     pub frames: Vec<FileFrame>,
 }
@@ -165,6 +172,7 @@ impl TrackFile {
             registration_px: r.registration_px,
             silhouette_shift_px: r.silhouette_shift_px,
             smoothed: r.smoothed,
+            bundle: None,
             frames: r
                 .frames
                 .iter()
