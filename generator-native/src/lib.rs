@@ -2,7 +2,8 @@
 //!
 //! This crate holds what needs a file system or native libraries: reading and
 //! writing videos and frame folders ([`video`]), tracking a video file
-//! ([`pipeline`]), track outputs ([`export`]), ground-truth files ([`gt`]),
+//! ([`pipeline`]; the track files themselves are written by the solver's
+//! `track_text`, as in the page), ground-truth files ([`gt`]),
 //! overlay videos ([`overlay`], drawn with [`draw`]) and the `proxypose`
 //! command line ([`cli`]); the core of the proxy generator ([`generate`]: sampler,
 //! manifest, ONNX Runtime model). The geometry lives in
@@ -19,7 +20,6 @@
 
 pub mod cli;
 pub mod draw;
-pub mod export;
 pub mod generate;
 pub mod gt;
 pub mod overlay;

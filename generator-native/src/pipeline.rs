@@ -1,14 +1,13 @@
 //! Tracking a proxy video from a file: decode one frame, push it to the
-//! solver's streaming [`Tracker`], drop it, repeat; then smooth. Memory is the
+//! solver's streaming [`TrackSession`], drop it, repeat; then smooth. Memory is the
 //! decoder's plus a few hundred bytes a frame of the track itself, whatever
 //! the video's length.
 
 use std::path::{Path, PathBuf};
 use std::time::{Duration, Instant};
 
-use proxypose_solver::{
-    Cube, Detector, Intrinsics, SolveError, TrackResult, Tracker, TrackerOptions,
-};
+pub use proxypose_solver::{CameraSpec, FrameRate, TrackSettings};
+use proxypose_solver::{SolveError, TrackResult, TrackSession};
 use serde::Serialize;
 
 use crate::video::{open_video, FrameSource, VideoError, VideoInfo};
@@ -16,81 +15,64 @@ use crate::video::{open_video, FrameSource, VideoError, VideoInfo};
 /// Frame rate assumed where the input does not tell (a frame folder).
 pub const DEFAULT_FPS: f64 = 24.0;
 
-/// How the proxy camera's focal length is given.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-#[serde(rename_all = "snake_case")]
-pub enum CameraSpec {
-    /// Horizontal field of view, degrees (DESIGN.md's default: 45).
-    FovDeg(f64),
-    /// Focal length, px.
-    FocalPx(f64),
-    /// Focal length and principal point, px: the camera of a crop whose
-    /// centre is not the image's, such as a proxy that `proxypose generate`
-    /// cut off-centre.
-    FocalCentrePx {
-        /// Focal length, px.
-        focal: f64,
-        /// Principal point, px.
-        cx: f64,
-        /// Principal point, px.
-        cy: f64,
-    },
-}
-
-impl Default for CameraSpec {
-    fn default() -> Self {
-        CameraSpec::FovDeg(proxypose_solver::camera::DEFAULT_FOV_DEG)
+/// The command-line option that sets the camera `c` asks for, for messages:
+/// `--fov-deg 45`, `--focal 600`, `--focal 600 --principal-point 300,200`.
+pub fn camera_option(c: &CameraSpec) -> String {
+    let c = c.normalized();
+    match (c.fov_deg, c.focal_px, c.principal_point) {
+        (_, Some(f), Some([cx, cy])) => format!("--focal {f} --principal-point {cx},{cy}"),
+        (_, Some(f), None) => format!("--focal {f}"),
+        (Some(d), None, _) => format!("--fov-deg {d}"),
+        (None, None, _) => "--fov-deg".into(),
     }
 }
 
-impl CameraSpec {
-    /// The command-line options that ask for this camera, for error messages.
-    pub fn option(&self) -> String {
-        match *self {
-            CameraSpec::FovDeg(d) => format!("--fov-deg {d}"),
-            CameraSpec::FocalPx(f) => format!("--focal {f}"),
-            CameraSpec::FocalCentrePx { focal, cx, cy } => {
-                format!("--focal {focal} --principal-point {cx},{cy}")
+/// The command-line option behind a solver setting key
+/// ([`SolveError::InvalidSetting`]'s `field`), with the value `settings`
+/// gave it.
+pub fn setting_option(field: &str, settings: &TrackSettings) -> String {
+    let c = settings.camera;
+    let pair = |p: Option<[f64; 2]>| p.map(|[a, b]| format!(" {a},{b}")).unwrap_or_default();
+    let num = |v: Option<f64>| v.map(|v| format!(" {v}")).unwrap_or_default();
+    match field {
+        "fov_deg" => format!("--fov-deg{}", num(c.normalized().fov_deg)),
+        "focal_px" => format!("--focal{}", num(c.focal_px)),
+        "principal_point" => format!("--principal-point{}", pair(c.principal_point)),
+        "query" => format!("--query{}", pair(settings.query)),
+        other => other.to_string(),
+    }
+}
+
+/// A solver error in the command line's terms: a setting named by its
+/// option (`--fov-deg 200: ...`), frame-1 refusals with the options to check,
+/// anything else as the solver's reason.
+pub fn cli_reason(e: &SolveError, settings: &TrackSettings) -> String {
+    match e {
+        SolveError::InvalidSetting { field, reason } => {
+            format!("{}: {reason}", setting_option(field, settings))
+        }
+        SolveError::FirstFrame {
+            faces,
+            query,
+            query_given,
+        } if *faces > 0 => {
+            let camera = camera_option(&settings.camera);
+            match (query, query_given) {
+                (Some(q), true) => format!(
+                    "the {faces} face(s) found in frame 1 do not match the canonical cube of \
+                     query ({}, {}); check --query and the camera ({camera})",
+                    q[0], q[1]
+                ),
+                (q, _) => format!(
+                    "the {faces} face(s) found in frame 1 do not match the canonical cube{}; \
+                     give --query and check the camera ({camera})",
+                    q.map(|q| format!(" of the corner found at ({:.2}, {:.2})", q[0], q[1]))
+                        .unwrap_or_default()
+                ),
             }
         }
+        e => solve_reason(e),
     }
-
-    /// Square-pixel intrinsics for a `width × height` image, principal point at
-    /// the centre; absurd values are refused.
-    pub fn intrinsics(&self, width: u32, height: u32) -> Result<Intrinsics, SolveError> {
-        match *self {
-            CameraSpec::FovDeg(d) => Intrinsics::from_fov_deg(width, height, d),
-            CameraSpec::FocalPx(f) => Intrinsics::from_focal(width, height, f),
-            CameraSpec::FocalCentrePx { focal, cx, cy } => {
-                let k = Intrinsics::from_focal(width, height, focal)?;
-                let (w, h) = (f64::from(width), f64::from(height));
-                // Off-centre by up to a frame is what a crop of a wide video
-                // gives; further out is a typing error.
-                if !(cx.is_finite()
-                    && cy.is_finite()
-                    && (-w..=2.0 * w).contains(&cx)
-                    && (-h..=2.0 * h).contains(&cy))
-                {
-                    return Err(SolveError::InvalidInput(format!(
-                        "principal point ({cx}, {cy}) is more than a frame outside the {width}x{height} image"
-                    )));
-                }
-                Ok(Intrinsics { cx, cy, ..k })
-            }
-        }
-    }
-}
-
-/// Everything a tracking run needs besides the input.
-#[derive(Debug, Clone, Copy, PartialEq, Serialize)]
-pub struct TrackSettings {
-    /// The proxy camera.
-    pub camera: CameraSpec,
-    /// The marked pixel the proxy was generated for, px; `None` finds it in
-    /// frame 1.
-    pub query: Option<[f64; 2]>,
-    /// Detector, solver, smoothing and suspect-flag settings.
-    pub tracker: TrackerOptions,
 }
 
 /// Why a video could not be tracked. `Display` is one line naming the file.
@@ -100,30 +82,30 @@ pub enum TrackError {
     #[error(transparent)]
     Video(#[from] VideoError),
     /// The solver refused the settings or a frame.
-    #[error("{}: {}", path.display(), solve_reason(source))]
+    #[error("{}: {reason}", path.display())]
     Solve {
         /// The video.
         path: PathBuf,
-        /// The solver's reason.
+        /// The solver's error.
         source: SolveError,
-    },
-    /// Frame 1 does not show the cube the way tracking needs.
-    #[error("{}: {reason}", path.display())]
-    FirstFrame {
-        /// The video.
-        path: PathBuf,
-        /// What is wrong with it.
+        /// Its message in the command line's terms ([`cli_reason`]).
         reason: String,
     },
 }
 
-/// The message inside a [`SolveError`], without its category prefix.
-pub fn solve_reason(e: &SolveError) -> &str {
-    match e {
-        SolveError::InvalidFrame(m)
-        | SolveError::InvalidIntrinsics(m)
-        | SolveError::InvalidInput(m) => m,
+impl TrackError {
+    fn solve(path: &Path, settings: &TrackSettings, source: SolveError) -> TrackError {
+        TrackError::Solve {
+            path: path.to_path_buf(),
+            reason: cli_reason(&source, settings),
+            source,
+        }
     }
+}
+
+/// The message inside a [`SolveError`], without its category prefix.
+pub fn solve_reason(e: &SolveError) -> String {
+    e.reason()
 }
 
 /// Wall-clock time of a run, by stage.
@@ -135,7 +117,7 @@ pub struct Timing {
     pub decode_s: f64,
     /// Detection, matching and per-frame PnP, seconds.
     pub track_s: f64,
-    /// Temporal smoothing and suspect flags ([`Tracker::finish`]), seconds.
+    /// Temporal smoothing and suspect flags ([`TrackSession::finish`]), seconds.
     pub smooth_s: f64,
     /// The whole run, seconds.
     pub total_s: f64,
@@ -150,19 +132,21 @@ pub struct Timing {
 pub struct TrackRun {
     /// The track.
     pub result: TrackResult,
+    /// The settings it was made with (camera default explicit).
+    pub settings: TrackSettings,
     /// What the decoder said about the input.
     pub info: VideoInfo,
-    /// Frame rate for timestamps: the input's, or [`DEFAULT_FPS`].
-    pub fps: f64,
+    /// Frame rate for timestamps: the input's, normalised
+    /// ([`FrameRate::from_estimate`]), or 24 where the input does not tell.
+    pub fps: FrameRate,
     /// Stage times.
     pub timing: Timing,
 }
 
-/// The input's frame rate when it is plausible, else [`DEFAULT_FPS`].
-pub fn frame_rate(info: &VideoInfo) -> f64 {
-    info.fps
-        .filter(|f| f.is_finite() && *f > 0.0 && *f <= 1000.0)
-        .unwrap_or(DEFAULT_FPS)
+/// The input's frame rate, normalised as every shell normalises it
+/// ([`FrameRate::from_estimate`]), or [`DEFAULT_FPS`] where it does not tell.
+pub fn frame_rate(info: &VideoInfo) -> FrameRate {
+    FrameRate::from_estimate_or_default(info.fps)
 }
 
 /// Peak resident set size of this process, bytes (`VmHWM`; Linux only).
@@ -178,44 +162,29 @@ pub fn peak_rss_bytes() -> Option<u64> {
 pub fn prepare(
     path: &Path,
     settings: &TrackSettings,
-) -> Result<(Box<dyn FrameSource>, Tracker), TrackError> {
+) -> Result<(Box<dyn FrameSource>, TrackSession), TrackError> {
     let source = open_video(path)?;
     let info = source.info();
-    let solve = |source| TrackError::Solve {
-        path: path.to_path_buf(),
-        source,
-    };
-    let k = settings
-        .camera
-        .intrinsics(info.width, info.height)
-        .map_err(|e| {
-            solve(SolveError::InvalidIntrinsics(format!(
-                "{}: {}",
-                settings.camera.option(),
-                solve_reason(&e)
-            )))
-        })?;
-    let cube = Cube::for_image(k.height, k.fy);
-    let tracker = Tracker::new(k, cube, settings.query, settings.tracker).map_err(solve)?;
-    Ok((source, tracker))
+    let session = TrackSession::new(info.width, info.height, settings)
+        .map_err(|e| TrackError::solve(path, settings, e))?;
+    Ok((source, session))
 }
 
-/// Tracks the video or frame folder at `path`. `progress` is called after every
-/// frame with the number of frames done and the input's description.
+/// Tracks the video or frame folder at `path` with the solver's
+/// [`TrackSession`] (the frame loop every shell shares): decode a frame, push
+/// it, drop it. `progress` is called after every frame with the number of
+/// frames done and the input's description.
 pub fn track_video(
     path: &Path,
     settings: &TrackSettings,
     mut progress: impl FnMut(u64, &VideoInfo),
 ) -> Result<TrackRun, TrackError> {
     let start = Instant::now();
-    let (mut source, mut tracker) = prepare(path, settings)?;
+    let (mut source, mut session) = prepare(path, settings)?;
     let info = source.info().clone();
     let mut decode = start.elapsed();
     let mut track = Duration::ZERO;
-    let solve = |source| TrackError::Solve {
-        path: path.to_path_buf(),
-        source,
-    };
+    let solve = |e| TrackError::solve(path, settings, e);
     loop {
         let t0 = Instant::now();
         let Some(frame) = source.next_frame()? else {
@@ -223,14 +192,11 @@ pub fn track_video(
         };
         let t1 = Instant::now();
         decode += t1 - t0;
-        let tracked = tracker.push(&frame.as_frame()).map_err(solve)?;
-        if tracked.index == 0 && tracked.faces.is_empty() {
-            return Err(first_frame_error(path, &frame, settings, tracker.query()));
-        }
+        session.push(&frame.as_frame()).map_err(solve)?;
         track += t1.elapsed();
-        progress(tracker.frames().len() as u64, &info);
+        progress(session.frames() as u64, &info);
     }
-    let frames = tracker.frames().len() as u64;
+    let frames = session.frames() as u64;
     if frames == 0 {
         return Err(VideoError::NoFrames {
             path: path.to_path_buf(),
@@ -238,7 +204,7 @@ pub fn track_video(
         .into());
     }
     let t2 = Instant::now();
-    let result = tracker.finish().map_err(solve)?;
+    session.finish().map_err(solve)?;
     let smooth = t2.elapsed();
     let total = start.elapsed();
     let timing = Timing {
@@ -250,51 +216,14 @@ pub fn track_video(
         ms_per_frame: total.as_secs_f64() * 1e3 / frames as f64,
         peak_rss_mib: peak_rss_bytes().map(|b| b as f64 / (1024.0 * 1024.0)),
     };
+    let settings = *session.settings();
     Ok(TrackRun {
         fps: frame_rate(&info),
-        result,
+        result: session.into_result().map_err(solve)?,
+        settings,
         info,
         timing,
     })
-}
-
-/// Tells apart "no cube at all" from "a cube that does not sit where the query
-/// says" for a first frame the tracker could not use.
-fn first_frame_error(
-    path: &Path,
-    frame: &crate::RgbImage,
-    settings: &TrackSettings,
-    found_query: Option<[f64; 2]>,
-) -> TrackError {
-    let quads = Detector::new(settings.tracker.solve.detect)
-        .map(|mut d| d.detect(&frame.as_frame()))
-        .unwrap_or_default();
-    let reason = if quads.is_empty() {
-        "no cube face found in frame 1 (is this a proxy video?)".to_string()
-    } else {
-        match (settings.query, found_query) {
-            (Some(q), _) => format!(
-                "the {} face(s) found in frame 1 do not match the canonical cube of query ({}, {}); \
-                 check --query and the camera ({})",
-                quads.len(),
-                q[0],
-                q[1],
-                settings.camera.option()
-            ),
-            (None, q) => format!(
-                "the {} face(s) found in frame 1 do not match the canonical cube{}; \
-                 give --query and check the camera ({})",
-                quads.len(),
-                q.map(|q| format!(" of the corner found at ({:.2}, {:.2})", q[0], q[1]))
-                    .unwrap_or_default(),
-                settings.camera.option()
-            ),
-        }
-    };
-    TrackError::FirstFrame {
-        path: path.to_path_buf(),
-        reason,
-    }
 }
 
 #[cfg(test)]
@@ -305,19 +234,53 @@ mod tests {
     /// reported with the corner that was found, never as "(NaN, NaN)".
     #[test]
     fn a_first_frame_error_without_a_query_names_the_found_corner() {
-        let dir = tempfile::tempdir().unwrap();
-        let video = dir.path().join("proxy.mp4");
-        std::fs::write(&video, crate::cli::demo::DEMO_VIDEO).unwrap();
-        let frame = open_video(&video).unwrap().next_frame().unwrap().unwrap();
-        let settings = TrackSettings {
-            camera: CameraSpec::default(),
-            query: None,
-            tracker: TrackerOptions::default(),
+        let settings = TrackSettings::default();
+        let e = SolveError::FirstFrame {
+            faces: 2,
+            query: Some([38.5, 47.0]),
+            query_given: false,
         };
-        let e = first_frame_error(&video, &frame, &settings, Some([38.5, 47.0])).to_string();
-        assert!(e.contains("(38.50, 47.00)") && !e.contains("NaN"), "{e}");
-        assert!(e.contains("--query") && e.contains("--fov-deg 45"), "{e}");
-        let e = first_frame_error(&video, &frame, &settings, None).to_string();
-        assert!(!e.contains("NaN"), "{e}");
+        let m = cli_reason(&e, &settings);
+        assert!(m.contains("(38.50, 47.00)") && !m.contains("NaN"), "{m}");
+        assert!(m.contains("--query") && m.contains("--fov-deg 45"), "{m}");
+        let e = SolveError::FirstFrame {
+            faces: 2,
+            query: None,
+            query_given: false,
+        };
+        assert!(!cli_reason(&e, &settings).contains("NaN"));
+        let e = SolveError::FirstFrame {
+            faces: 0,
+            query: None,
+            query_given: false,
+        };
+        assert_eq!(
+            cli_reason(&e, &settings),
+            "no cube face found in frame 1 (is this a proxy video?)"
+        );
+    }
+
+    /// Settings the solver refuses are named by the options that set them.
+    #[test]
+    fn refused_settings_name_their_option() {
+        let settings = TrackSettings {
+            camera: CameraSpec::focal_centre(600.0, 9000.0, 1.0),
+            query: Some([1.0, 2.0]),
+            ..TrackSettings::default()
+        };
+        let e = settings.camera.intrinsics(512, 512).unwrap_err();
+        let m = cli_reason(&e, &settings);
+        assert!(
+            m.starts_with("--principal-point 9000,1: principal point"),
+            "{m}"
+        );
+        let fov = TrackSettings {
+            camera: CameraSpec::fov(200.0),
+            ..TrackSettings::default()
+        };
+        let e = fov.camera.intrinsics(512, 512).unwrap_err();
+        assert!(cli_reason(&e, &fov).starts_with("--fov-deg 200: "));
+        assert_eq!(camera_option(&CameraSpec::default()), "--fov-deg 45");
+        assert_eq!(setting_option("query", &settings), "--query 1,2");
     }
 }

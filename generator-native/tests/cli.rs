@@ -182,6 +182,7 @@ fn render_then_track_round_trip() {
     let track = tmp.path().join("track.json");
     let csv = tmp.path().join("track.csv");
     let tum = tmp.path().join("track.tum");
+    let timing = tmp.path().join("timing.json");
     let stdout = ok(&[
         "track",
         s(&video),
@@ -193,6 +194,8 @@ fn render_then_track_round_trip() {
         s(&csv),
         "--tum",
         s(&tum),
+        "--timing",
+        s(&timing),
     ]);
     assert!(stdout.contains("49 detected"), "{stdout}");
     let m = eval_json(&track, &gt_path);
@@ -203,6 +206,7 @@ fn render_then_track_round_trip() {
     // The side outputs: one row a frame, TUM timestamps at the video's 24 fps.
     let csv = std::fs::read_to_string(csv).unwrap();
     assert_eq!(csv.lines().count(), 50);
+    assert!(csv.starts_with(proxypose_solver::track_text::CSV_HEADER));
     assert!(csv.starts_with("index,status,suspect,faces,rms_px,tx,ty,tz,qx,qy,qz,qw,rx,ry,rz"));
     let tum = std::fs::read_to_string(tum).unwrap();
     let rows: Vec<&str> = tum.lines().filter(|l| !l.starts_with('#')).collect();
@@ -210,8 +214,10 @@ fn render_then_track_round_trip() {
     let t1: f64 = rows[1].split(' ').next().unwrap().parse().unwrap();
     assert!((t1 - 1.0 / 24.0).abs() < 1e-6);
 
-    // The document: TrackFile fields plus settings and timing.
-    let doc: Value = serde_json::from_str(&std::fs::read_to_string(&track).unwrap()).unwrap();
+    // The document: TrackFile fields plus generator and settings; the
+    // timing, which varies from run to run, in its own file.
+    let text = std::fs::read_to_string(&track).unwrap();
+    let doc: Value = serde_json::from_str(&text).unwrap();
     assert_eq!(doc["format"], "proxypose.track/1");
     assert_eq!(doc["frames"].as_array().unwrap().len(), 49);
     assert!(
@@ -219,8 +225,33 @@ fn render_then_track_round_trip() {
         "{}",
         doc["settings"]
     );
-    assert_eq!(doc["settings"]["fps"], 24.0);
-    assert!(doc["timing"]["ms_per_frame"].as_f64().unwrap() > 0.0);
+    assert_eq!(doc["settings"]["fov_deg"], 45.0);
+    assert!(doc.get("timing").is_none());
+    let t: Value = serde_json::from_str(&std::fs::read_to_string(&timing).unwrap()).unwrap();
+    assert!(t["ms_per_frame"].as_f64().unwrap() > 0.0);
+    // The files are the solver's writers' text for the document read back,
+    // byte for byte: what the page writes for the same track.
+    let tf: proxypose_solver::TrackFile = serde_json::from_str(&text).unwrap();
+    let settings: proxypose_solver::TrackSettings =
+        serde_json::from_value(doc["settings"].clone()).unwrap();
+    assert_eq!(
+        proxypose_solver::track_json(&tf, Some(&settings)).unwrap(),
+        text
+    );
+    assert_eq!(proxypose_solver::track_csv(&tf), csv);
+    let rate = proxypose_solver::FrameRate::from_estimate(24.0).unwrap();
+    assert_eq!(proxypose_solver::track_tum(&tf, rate), tum);
+    // A second run writes the same track file.
+    let again = tmp.path().join("again.json");
+    ok(&[
+        "track",
+        s(&video),
+        "--query",
+        &query_arg(&gt),
+        "--out",
+        s(&again),
+    ]);
+    assert_eq!(std::fs::read_to_string(&again).unwrap(), text);
 
     // A track renders back to a proxy video of its length.
     let again = tmp.path().join("again.webm");
@@ -610,9 +641,10 @@ fn bundle_recovers_the_depth_scalar_of_a_second_proxy() {
     let out = t.join("ba");
     let stdout = ok(&["bundle", s(&a), s(&b), "--out", s(&out)]);
     assert!(stdout.contains("depth scalars"), "{stdout}");
-    let doc: Value =
-        serde_json::from_str(&std::fs::read_to_string(out.join("b.json")).unwrap()).unwrap();
-    let s2 = doc["settings"]["depth_scale"].as_f64().unwrap();
+    let text = std::fs::read_to_string(out.join("b.json")).unwrap();
+    let doc: Value = serde_json::from_str(&text).unwrap();
+    let s2 = doc["bundle"]["depth_scale"].as_f64().unwrap();
+    assert_eq!(doc["bundle"]["track"], 1);
     eprintln!("depth scalar {s2:.4} (true {scale})");
     assert!(
         (s2 - scale).abs() < 0.1 * scale,
@@ -622,6 +654,25 @@ fn bundle_recovers_the_depth_scalar_of_a_second_proxy() {
     // The refined tracks are valid track documents that eval reads.
     let m = eval_json(&out.join("a.json"), &demo_dir().join("gt.json"));
     assert!(m["are_deg"].as_f64().unwrap() < 0.5, "{m}");
+    // The command is the solver's bundle of tracks: the same inputs give
+    // the same files, byte for byte (the page calls the same function).
+    let tracks: Vec<proxypose_solver::TrackResult> = [&a, &b]
+        .iter()
+        .map(|p| {
+            let tf: proxypose_solver::TrackFile =
+                serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap();
+            tf.to_result()
+        })
+        .collect();
+    let native =
+        proxypose_solver::bundle_tracks(&tracks, &proxypose_solver::TrackerOptions::default())
+            .unwrap();
+    let docs = native.documents();
+    assert_eq!(proxypose_solver::track_json(&docs[1], None).unwrap(), text);
+    assert_eq!(
+        proxypose_solver::track_json(&docs[0], None).unwrap(),
+        std::fs::read_to_string(out.join("a.json")).unwrap()
+    );
 }
 
 /// A `frames`-frame 256x256 proxy video of a cube on a slow periodic path.
@@ -647,11 +698,19 @@ fn long_video(path: &Path, frames: usize) {
 
 /// Peak memory (MiB) of `proxypose track` on `video`, as it records it.
 fn peak_mib(video: &Path, out: &Path) -> f64 {
-    ok(&["track", s(video), "--query", "130,124", "--out", s(out)]);
-    let doc: Value = serde_json::from_str(&std::fs::read_to_string(out).unwrap()).unwrap();
-    doc["timing"]["peak_rss_mib"]
-        .as_f64()
-        .expect("peak memory on Linux")
+    let timing = out.with_extension("timing.json");
+    ok(&[
+        "track",
+        s(video),
+        "--query",
+        "130,124",
+        "--out",
+        s(out),
+        "--timing",
+        s(&timing),
+    ]);
+    let doc: Value = serde_json::from_str(&std::fs::read_to_string(timing).unwrap()).unwrap();
+    doc["peak_rss_mib"].as_f64().expect("peak memory on Linux")
 }
 
 #[test]

@@ -104,10 +104,10 @@ impl OptionInfo {
     pub fn check(&self, v: f64) -> Result<(), String> {
         let low = self
             .min
-            .map_or(true, |m| if self.min_exclusive { v > m } else { v >= m });
+            .is_none_or(|m| if self.min_exclusive { v > m } else { v >= m });
         let high = self
             .max
-            .map_or(true, |m| if self.max_exclusive { v < m } else { v <= m });
+            .is_none_or(|m| if self.max_exclusive { v < m } else { v <= m });
         let whole = self.kind != OptionKind::Integer || v.fract() == 0.0;
         if v.is_finite() && low && high && whole {
             return Ok(());

@@ -424,7 +424,7 @@ mod tests {
             Err(SolveError::Track { index, error }) => (index, error.reason()),
             other => panic!("{other:?}"),
         };
-        assert!(bundle_tracks(&[ta.clone()], &o).is_err());
+        assert!(bundle_tracks(std::slice::from_ref(&ta), &o).is_err());
         assert!(bundle_tracks(&[], &o).is_err());
         let mut short = tb.clone();
         short.frames.pop();

@@ -73,7 +73,9 @@ struct TrackDocument<'a> {
 /// The JSON text of a track document: pretty-printed (two-space indent),
 /// newline-terminated; `settings` ([`TrackSettings::normalized`] is written)
 /// are the ones the track was made with, `None` where they are not known
-/// (e.g. a bundled or converted track).
+/// (e.g. a converted track). A bundled track ([`TrackFile::bundle`] set) is
+/// written without them: its poses come from several runs, whose settings
+/// may differ, and its `bundle` block holds the adjustment's.
 ///
 /// Serialised straight from the structs, not through a `serde_json::Value`,
 /// whose per-number allocations would make a long video's document several
@@ -85,7 +87,9 @@ pub fn track_json(
     let doc = TrackDocument {
         track,
         generator: Generator::default(),
-        settings: settings.map(TrackSettings::normalized),
+        settings: settings
+            .filter(|_| track.bundle.is_none())
+            .map(TrackSettings::normalized),
     };
     let mut s = serde_json::to_string_pretty(&doc)
         .map_err(|e| SolveError::InvalidInput(format!("cannot write the track as JSON: {e}")))?;

@@ -5,9 +5,11 @@
 //! types (every field optional, defaults from the Rust side), results are the
 //! same documents the native command line writes (`proxypose.track/1`, the
 //! metrics of [`crate::metrics::evaluate`]). Nothing here decides anything the
-//! native path does not: the tracker, smoothing, bundle adjustment and metrics
-//! are the crate's public entry points, so a track solved here matches the
-//! native one on the same decoded frames.
+//! native path does not: the frame loop ([`TrackSession`]), smoothing, bundle
+//! adjustment ([`bundle_tracks`]), metrics and the file writers
+//! ([`crate::track_text`]) are the crate's public entry points, so a track
+//! solved here matches the native one on the same decoded frames and its
+//! JSON, CSV and TUM files are the command line's, byte for byte.
 //!
 //! Objects are serialised "JSON compatible" (maps as plain objects, `None` as
 //! `null`) so that `JSON.stringify` of a result is the native file.
@@ -16,21 +18,27 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use wasm_bindgen::prelude::*;
 
-use crate::camera::{CropResize, Intrinsics};
+use crate::camera::{CameraSpec, CropResize};
 use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
 use crate::error::SolveError;
-use crate::frame::FrameStatus;
 use crate::image::{FrameRef, PixelFormat};
 use crate::metrics::{evaluate, mask_excluding, EvalOptions};
+use crate::options::option_table;
 use crate::pose::Pose;
-use crate::refine::{bundle_adjust, BundleTrack, SmoothOptions};
+use crate::refine::SmoothOptions;
 use crate::render::{render, AntiAlias};
-use crate::track::{TrackResult, Tracker, TrackerOptions};
+use crate::session::{TrackSession, TrackSettings};
+use crate::track::{TrackResult, TrackerOptions};
+use crate::track_bundle::bundle_tracks;
 use crate::track_file::{FileIntrinsics, TrackFile};
+use crate::track_text::{track_csv, track_json, track_tum, FrameRate};
 
 type JsResult<T> = Result<T, JsError>;
 
+/// The error as JS sees it: `Error(message)`. A setting's error starts with
+/// its key (`"fov_deg: ..."`, see [`SolveError::InvalidSetting`]) and a
+/// track's with `"track i: "`, so a page can name them its own way.
 fn js_err(e: SolveError) -> JsError {
     JsError::new(&e.to_string())
 }
@@ -52,73 +60,28 @@ fn from_js_required<T: for<'de> Deserialize<'de>>(v: JsValue, what: &str) -> JsR
     serde_wasm_bindgen::from_value(v).map_err(|e| JsError::new(&format!("{what}: {e}")))
 }
 
-/// Camera and query settings shared by the tracker and the renderer.
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-#[serde(default)]
-pub struct CameraConfig {
-    /// Horizontal field of view, degrees (45 when neither this nor
-    /// `focal_px` is given).
-    pub fov_deg: Option<f64>,
-    /// Focal length, px; wins over `fov_deg`.
-    pub focal_px: Option<f64>,
-    /// Principal point `[cx, cy]`, px (with `focal_px`; the image centre
-    /// otherwise). A proxy cropped off-centre from its source has its
-    /// principal point where the crop put the source's.
-    pub principal_point: Option<[f64; 2]>,
-    /// Query pixel `[u, v]` the proxy was generated for; `null` lets the
-    /// tracker find it in frame 1.
-    pub query: Option<[f64; 2]>,
-    /// Cube edge, scene units; default `0.15 h / f` (DESIGN.md).
-    pub cube_edge: Option<f64>,
+/// A track document from JS, checked.
+fn doc_from_js(doc: JsValue) -> JsResult<TrackFile> {
+    let d: TrackFile = from_js_required(doc, "track")?;
+    d.validate().map_err(js_err)?;
+    Ok(d)
 }
 
-impl CameraConfig {
-    fn intrinsics(&self, width: u32, height: u32) -> Result<Intrinsics, SolveError> {
-        match (self.focal_px, self.fov_deg) {
-            (Some(f), _) => {
-                let mut k = Intrinsics::from_focal(width, height, f)?;
-                if let Some([cx, cy]) = self.principal_point {
-                    k.cx = cx;
-                    k.cy = cy;
-                    k.validate()?;
-                }
-                Ok(k)
-            }
-            (None, Some(fov)) => Intrinsics::from_fov_deg(width, height, fov),
-            (None, None) => Intrinsics::from_fov_deg(width, height, crate::camera::DEFAULT_FOV_DEG),
-        }
-    }
-
-    fn cube(&self, k: &Intrinsics) -> Result<Cube, SolveError> {
-        match self.cube_edge {
-            Some(e) if !(e.is_finite() && e > 0.0) => Err(SolveError::InvalidInput(format!(
-                "cube_edge must be positive, got {e}"
-            ))),
-            Some(e) => Ok(Cube::new(e)),
-            None => Ok(Cube::for_image(k.height, k.fy)),
-        }
-    }
-}
-
-/// Everything a tracker is created with: the camera, the query and the
-/// [`TrackerOptions`] (detector thresholds under `tracker.solve.detect`,
-/// smoothing weights under `tracker.smooth`, `null` there for none).
-#[derive(Debug, Clone, Default, Serialize, Deserialize)]
-#[serde(default)]
-pub struct TrackConfig {
-    /// Camera, query and cube.
-    #[serde(flatten)]
-    pub camera: CameraConfig,
-    /// Tracker settings; missing fields take their defaults.
-    pub tracker: TrackerOptions,
-}
-
-/// The default [`TrackConfig`], for a settings panel to start from.
+/// The default [`TrackSettings`] (the camera's default explicit), for a
+/// settings object to start from.
 #[wasm_bindgen(js_name = defaultConfig)]
 pub fn default_config() -> JsResult<JsValue> {
-    let mut c = TrackConfig::default();
-    c.camera.fov_deg = Some(crate::camera::DEFAULT_FOV_DEG);
-    to_js(&c)
+    to_js(&TrackSettings::default().normalized())
+}
+
+/// The user-facing settings, one entry each (see
+/// [`crate::options::OptionInfo`]): `{id, key, cli, group, label, kind,
+/// default, unit, min, min_exclusive, max, max_exclusive, help, advanced}`.
+/// A settings panel is built from it; `key` is the dotted path of the value
+/// in the settings object the [`JsTracker`] constructor takes.
+#[wasm_bindgen(js_name = optionTable)]
+pub fn option_table_js() -> JsResult<JsValue> {
+    to_js(&option_table())
 }
 
 /// The solver crate's version.
@@ -127,94 +90,63 @@ pub fn version() -> String {
     env!("CARGO_PKG_VERSION").into()
 }
 
-/// What [`JsTracker::push`] reports about one frame.
-#[derive(Serialize)]
-struct PushReport {
-    index: usize,
-    status: FrameStatus,
-    faces: usize,
-    rms_px: Option<f64>,
-}
-
-/// A finished track and what re-smoothing it needs.
-struct Solved {
-    result: TrackResult,
-    options: TrackerOptions,
-}
-
-/// Streaming tracker: `new Tracker(w, h, config)`, `push(rgba, w, h)` per
+/// Streaming tracker: `new Tracker(w, h, settings)`, `push(rgba, w, h)` per
 /// frame, `finish()` for the track, then `resmooth(weights)` as often as
-/// wanted.
+/// wanted. A thin binding of [`TrackSession`], the frame loop the command
+/// line runs too.
 #[wasm_bindgen(js_name = Tracker)]
 pub struct JsTracker {
-    tracker: Option<Tracker>,
-    pushed: usize,
-    options: TrackerOptions,
-    solved: Option<Solved>,
+    session: TrackSession,
 }
 
 #[wasm_bindgen(js_class = Tracker)]
 impl JsTracker {
-    /// A tracker for a `width × height` proxy video; `config` as
-    /// [`TrackConfig`] (any field may be left out).
+    /// A tracker for a `width × height` proxy video; `settings` as
+    /// [`TrackSettings`] (`{fov_deg | focal_px [, principal_point], query,
+    /// cube_edge, tracker}`, any field may be left out).
     #[wasm_bindgen(constructor)]
-    pub fn new(width: u32, height: u32, config: JsValue) -> JsResult<JsTracker> {
-        let c: TrackConfig = from_js(config, "tracker settings")?;
-        let k = c.camera.intrinsics(width, height).map_err(js_err)?;
-        let cube = c.camera.cube(&k).map_err(js_err)?;
-        let tracker = Tracker::new(k, cube, c.camera.query, c.tracker).map_err(js_err)?;
+    pub fn new(width: u32, height: u32, settings: JsValue) -> JsResult<JsTracker> {
+        let s: TrackSettings = from_js(settings, "tracker settings")?;
         Ok(JsTracker {
-            tracker: Some(tracker),
-            pushed: 0,
-            options: c.tracker,
-            solved: None,
+            session: TrackSession::new(width, height, &s).map_err(js_err)?,
         })
     }
 
     /// Tracks one frame of RGBA bytes (rows top to bottom, no padding), e.g.
-    /// `ImageData.data`. Returns `{index, status, faces, rms_px}`.
+    /// `ImageData.data`. Returns `{index, status, faces, rms_px}`. Frame 1
+    /// without a usable cube throws ("no cube face found in frame 1 (is this
+    /// a proxy video?)" when it shows none) and the tracker takes no more.
     pub fn push(&mut self, rgba: &[u8], width: u32, height: u32) -> JsResult<JsValue> {
-        let t = self
-            .tracker
-            .as_mut()
-            .ok_or_else(|| JsError::new("the tracker has finished; create a new one"))?;
         let frame = FrameRef::new(width, height, rgba, PixelFormat::Rgba8).map_err(js_err)?;
-        let f = t.push(&frame).map_err(js_err)?;
-        self.pushed += 1;
-        to_js(&PushReport {
-            index: f.index,
-            status: f.status,
-            faces: f.faces.len(),
-            rms_px: f.rms_px.is_finite().then_some(f.rms_px),
-        })
+        to_js(&self.session.push(&frame).map_err(js_err)?)
     }
 
     /// Frames pushed so far.
     #[wasm_bindgen(getter)]
     pub fn frames(&self) -> usize {
-        self.pushed
+        self.session.frames()
+    }
+
+    /// The settings in use (the camera's default explicit, the smoothing of
+    /// the last [`resmooth`](JsTracker::resmooth)): what [`track_json_js`]
+    /// records.
+    pub fn settings(&self) -> JsResult<JsValue> {
+        to_js(self.session.settings())
     }
 
     /// Smooths (as configured), flags suspect frames and returns the
     /// `proxypose.track/1` document. The tracker keeps the result for
     /// [`resmooth`](JsTracker::resmooth) and [`track`](JsTracker::track).
     pub fn finish(&mut self) -> JsResult<JsValue> {
-        let t = self
-            .tracker
-            .take()
-            .ok_or_else(|| JsError::new("the tracker has already finished"))?;
-        let result = t.finish().map_err(js_err)?;
-        let doc = TrackFile::from_result(&result);
-        self.solved = Some(Solved {
-            result,
-            options: self.options,
-        });
-        to_js(&doc)
+        let r = self.session.finish().map_err(js_err)?;
+        to_js(&TrackFile::from_result(r))
     }
 
     /// The current track document (after [`finish`](JsTracker::finish)).
     pub fn track(&self) -> JsResult<JsValue> {
-        to_js(&TrackFile::from_result(&self.solved()?.result))
+        to_js(&TrackFile::from_result(
+            self.session.result().map_err(js_err)?,
+        ))
     }
 
     /// Re-runs the temporal smoothing with new weights on the kept
@@ -227,28 +159,16 @@ impl JsTracker {
         } else {
             Some(from_js_required(smooth, "smoothing settings")?)
         };
-        let s = self
-            .solved
-            .as_mut()
-            .ok_or_else(|| JsError::new("finish the track before re-smoothing it"))?;
-        s.options.smooth = opts;
-        s.result.resmooth(&s.options).map_err(js_err)?;
-        to_js(&TrackFile::from_result(&s.result))
-    }
-}
-
-impl JsTracker {
-    fn solved(&self) -> JsResult<&Solved> {
-        self.solved
-            .as_ref()
-            .ok_or_else(|| JsError::new("the track is not finished"))
+        let r = self.session.resmooth(opts).map_err(js_err)?;
+        to_js(&TrackFile::from_result(r))
     }
 }
 
 /// Outcome of [`bundle`] as JS sees it.
 #[derive(Serialize)]
 struct BundleReport {
-    /// One document per input track, with the bundled poses.
+    /// One document per input track, with the bundled poses and its
+    /// `bundle` block.
     tracks: Vec<TrackFile>,
     scales: Vec<f64>,
     scale_std: Vec<f64>,
@@ -260,61 +180,30 @@ struct BundleReport {
 }
 
 /// Multi-query bundle adjustment of several tracks of one rigid surface
-/// (the same source video, different query pixels). `tracks` is an array of
-/// `proxypose.track/1` documents with per-frame corners (as
-/// [`JsTracker::finish`] returns), `smooth` a [`SmoothOptions`] object.
-/// Returns `{tracks, scales, scale_std, iterations, initial_cost,
-/// final_cost, converged, sigma_px}`.
+/// (the same source video, different query pixels): [`bundle_tracks`].
+/// `tracks` is an array of two or more `proxypose.track/1` documents with
+/// per-frame corners (as [`JsTracker::finish`] returns), `tracker` a
+/// [`TrackerOptions`] object (its `smooth` gives the prior; `null`: all
+/// defaults). Returns `{tracks, scales, scale_std, iterations,
+/// initial_cost, final_cost, converged, sigma_px}`. Errors about one track
+/// start with `"track i: "` (0-based).
 #[wasm_bindgen]
-pub fn bundle(tracks: JsValue, smooth: JsValue) -> JsResult<JsValue> {
+pub fn bundle(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
     let docs: Vec<TrackFile> = from_js_required(tracks, "tracks")?;
-    let opts: SmoothOptions = from_js(smooth, "smoothing settings")?;
+    let opts: TrackerOptions = from_js(tracker, "tracker settings")?;
     let results: Vec<TrackResult> = docs
         .iter()
-        .map(|d| d.validate().map(|_| d.to_result()))
+        .enumerate()
+        .map(|(i, d)| {
+            d.validate()
+                .map(|_| d.to_result())
+                .map_err(|e| e.in_track(i))
+        })
         .collect::<Result<_, _>>()
         .map_err(js_err)?;
-    let first = results
-        .first()
-        .ok_or_else(|| JsError::new("bundle adjustment needs at least one track"))?;
-    let k = first.video_intrinsics();
-    let bt: Vec<BundleTrack> = results
-        .iter()
-        .map(|r| {
-            // Each proxy video has its own pixel registration; moving its
-            // observations by the difference puts every track in the first
-            // track's camera, the one camera the adjustment takes.
-            let shift = Vector2::new(
-                first.registration_px[0] - r.registration_px[0],
-                first.registration_px[1] - r.registration_px[1],
-            );
-            let mut corr = r.correspondences();
-            for c in corr.iter_mut().flatten() {
-                c.image += shift;
-            }
-            BundleTrack {
-                correspondences: corr,
-                init: r.frames.iter().map(|f| f.frame_pose).collect(),
-            }
-        })
-        .collect();
-    let out = bundle_adjust(&bt, &k, &opts).map_err(js_err)?;
-    let tracks = results
-        .iter()
-        .zip(&out.poses)
-        .map(|(r, poses)| {
-            let mut r = r.clone();
-            for (i, (f, p)) in r.frames.iter_mut().zip(poses).enumerate() {
-                f.pose = *p;
-                f.rot_std_deg = out.rot_std_deg[i];
-                f.trans_std = out.trans_std[i];
-            }
-            r.smoothed = true;
-            TrackFile::from_result(&r)
-        })
-        .collect();
+    let out = bundle_tracks(&results, &opts).map_err(js_err)?;
     to_js(&BundleReport {
-        tracks,
+        tracks: out.documents(),
         scales: out.scales,
         scale_std: out.scale_std,
         iterations: out.iterations,
@@ -325,14 +214,66 @@ pub fn bundle(tracks: JsValue, smooth: JsValue) -> JsResult<JsValue> {
     })
 }
 
+/// The JSON file of a track document, as the command line writes it
+/// ([`track_json`]): `doc` a `proxypose.track/1` object, `settings` the
+/// [`TrackSettings`] it was made with (e.g. [`JsTracker::settings`]) or
+/// `null`.
+#[wasm_bindgen(js_name = trackJson)]
+pub fn track_json_js(doc: JsValue, settings: JsValue) -> JsResult<String> {
+    let d = doc_from_js(doc)?;
+    let s: Option<TrackSettings> = if settings.is_null() || settings.is_undefined() {
+        None
+    } else {
+        Some(from_js_required(settings, "tracker settings")?)
+    };
+    track_json(&d, s.as_ref()).map_err(js_err)
+}
+
+/// The CSV file of a track document ([`track_csv`]; columns in
+/// [`crate::track_text::CSV_HEADER`]).
+#[wasm_bindgen(js_name = trackCsv)]
+pub fn track_csv_js(doc: JsValue) -> JsResult<String> {
+    Ok(track_csv(&doc_from_js(doc)?))
+}
+
+/// The TUM trajectory file of a track document ([`track_tum`]); `fps` is the
+/// video's frame rate estimate (normalised by [`FrameRate::from_estimate`];
+/// 24 when `undefined` or unusable).
+#[wasm_bindgen(js_name = trackTum)]
+pub fn track_tum_js(doc: JsValue, fps: Option<f64>) -> JsResult<String> {
+    Ok(track_tum(
+        &doc_from_js(doc)?,
+        FrameRate::from_estimate_or_default(fps),
+    ))
+}
+
+/// The frame rate a track's timestamps use for a rate estimate (frames per
+/// second; `undefined` or unusable: 24): `{num, den, fps}`, the estimate
+/// snapped to the stream's nominal rate ([`FrameRate::from_estimate`]).
+#[wasm_bindgen(js_name = frameRate)]
+pub fn frame_rate_js(estimate: Option<f64>) -> JsResult<JsValue> {
+    #[derive(Serialize)]
+    struct Rate {
+        num: u32,
+        den: u32,
+        fps: f64,
+    }
+    let r = FrameRate::from_estimate_or_default(estimate);
+    to_js(&Rate {
+        num: r.num,
+        den: r.den,
+        fps: r.fps(),
+    })
+}
+
 /// The canonical first frame (paper Sec. 3.1) of `config.query` (image
 /// centre when `null`) as `width × height` RGBA bytes, anti-aliased as the
 /// released renderer (2× supersampling).
 #[wasm_bindgen(js_name = renderCanonical)]
 pub fn render_canonical(width: u32, height: u32, config: JsValue) -> JsResult<Vec<u8>> {
-    let c: CameraConfig = from_js(config, "camera settings")?;
-    let k = c.intrinsics(width, height).map_err(js_err)?;
-    let cube = c.cube(&k).map_err(js_err)?;
+    let c: TrackSettings = from_js(config, "camera settings")?;
+    let k = c.camera.intrinsics(width, height).map_err(js_err)?;
+    let cube = c.camera.cube(&k).map_err(js_err)?;
     let q = c.query.unwrap_or([k.cx, k.cy]);
     let pose = canonical_pose(&k, Vector2::new(q[0], q[1]));
     let rgb = render(&cube, &pose, &k, AntiAlias::Supersample(2));
@@ -427,7 +368,8 @@ struct ProxyCamera {
 
 /// Maps a query pixel clicked on a `width × height` source video to the
 /// `out × out` proxy generated from it: `{crop, query, intrinsics, fov_deg}`.
-/// `config` gives the source camera (`fov_deg` or `focal_px`).
+/// `config` gives the source camera as a [`CameraSpec`] (`fov_deg` or
+/// `focal_px`).
 #[wasm_bindgen(js_name = proxyCamera)]
 pub fn proxy_camera(
     width: u32,
@@ -437,7 +379,7 @@ pub fn proxy_camera(
     out: u32,
     config: JsValue,
 ) -> JsResult<JsValue> {
-    let c: CameraConfig = from_js(config, "camera settings")?;
+    let c: CameraSpec = from_js(config, "camera settings")?;
     let k = c.intrinsics(width, height).map_err(js_err)?;
     let q = Vector2::new(u, v);
     if !k.contains(&q) {

@@ -19,12 +19,13 @@ use wasm_bindgen_test::wasm_bindgen_test;
 
 use proxypose_solver::metrics::{evaluate, mask_excluding, EvalOptions, Metrics};
 use proxypose_solver::pose::{rotation_angle, so3_exp};
-use proxypose_solver::refine::{bundle_adjust, BundleTrack, SmoothOptions};
+use proxypose_solver::refine::SmoothOptions;
 use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
-use proxypose_solver::wasm::{self as api, JsTracker, TrackConfig};
+use proxypose_solver::wasm::{self as api, JsTracker};
 use proxypose_solver::{
-    canonical_pose, render, AntiAlias, CropResize, Cube, Face, Intrinsics, Pose, RgbImage,
-    TrackFile,
+    bundle_tracks, canonical_pose, option_table, render, track_csv, track_json, track_tum,
+    AntiAlias, CropResize, Cube, Face, FrameRate, Intrinsics, Pose, RgbImage, TrackFile,
+    TrackSettings,
 };
 
 // ---------------------------------------------------------------- helpers
@@ -447,10 +448,35 @@ fn bad_options_and_inputs_are_errors_not_panics() {
     let e = err(api::bundle(js(json!({ "not": "a list" })), JsValue::NULL));
     assert!(e.contains("tracks"), "{e}");
     let e = err(api::bundle(
-        js_sys::Array::of1(&doc).into(),
-        js(json!({ "w_t": "x" })),
+        js_sys::Array::of2(&doc, &doc).into(),
+        js(json!({ "smooth": { "w_t": "x" } })),
     ));
-    assert!(e.contains("smoothing settings"), "{e}");
+    assert!(e.contains("tracker settings"), "{e}");
+    let e = err(api::bundle(js_sys::Array::of1(&doc).into(), JsValue::NULL));
+    assert!(e.contains("two or more"), "{e}");
+    // A track that cannot be bundled is named by its index.
+    let mut bare = stringify(&doc);
+    for f in bare["frames"].as_array_mut().unwrap() {
+        f["corners"] = json!([]);
+    }
+    let e = err(api::bundle(
+        js_sys::Array::of2(&doc, &js(bare)).into(),
+        JsValue::NULL,
+    ));
+    assert!(e.starts_with("track 1: ") && e.contains("corners"), "{e}");
+    // The text writers refuse what is not a track document.
+    for e in [
+        err(api::track_csv_js(js(json!({ "format": "x" })))),
+        err(api::track_tum_js(js(json!([])), Some(24.0))),
+        err(api::track_json_js(js(json!(null)), JsValue::NULL)),
+    ] {
+        assert!(e.contains("track"), "{e}");
+    }
+    let e = err(api::track_json_js(
+        doc.clone(),
+        js(json!({ "fov_deg": "wide" })),
+    ));
+    assert!(e.contains("tracker settings"), "{e}");
     let e = err(api::render_canonical(W, H, js(json!({ "fov_deg": 400.0 }))));
     assert!(e.contains("field of view"), "{e}");
     let e = err(api::metrics(
@@ -579,40 +605,101 @@ fn bundle_of_two_tracks_recovers_the_depth_scale() {
         );
     }
 
-    // Natively: the two documents' per-frame poses and corners, each
-    // track's observations moved into the first track's pixel registration.
+    // Natively: the solver's one bundle function on the same documents, in
+    // the same wasm instance.
     let docs: [TrackFile; 2] = [from_js(&d1), from_js(&d2)];
     let results: Vec<TrackResult> = docs.iter().map(TrackFile::to_result).collect();
-    let reg = results[0].registration_px;
-    let bt: Vec<BundleTrack> = results
-        .iter()
-        .map(|r| {
-            let shift = Vector2::new(reg[0] - r.registration_px[0], reg[1] - r.registration_px[1]);
-            let mut correspondences = r.correspondences();
-            for c in correspondences.iter_mut().flatten() {
-                c.image += shift;
-            }
-            BundleTrack {
-                correspondences,
-                init: r.frames.iter().map(|f| f.frame_pose).collect(),
-            }
-        })
-        .collect();
-    let native = bundle_adjust(
-        &bt,
-        &results[0].video_intrinsics(),
-        &SmoothOptions::default(),
-    )
-    .unwrap();
+    let native = bundle_tracks(&results, &TrackerOptions::default()).unwrap();
     assert!(max_abs_diff(&out.scales, &native.scales) <= NATIVE_TOL);
     assert!(max_abs_diff(&out.scale_std, &native.scale_std) <= NATIVE_TOL);
     assert_eq!(out.iterations, native.iterations);
-    for (doc, poses) in out.tracks.iter().zip(&native.poses) {
-        for (f, p) in doc.frames.iter().zip(poses) {
-            let q = Pose::from_rows(f.r, f.t);
-            assert!((q.r - p.r).amax() <= NATIVE_TOL && (q.t - p.t).amax() <= NATIVE_TOL);
-        }
+    for (doc, want) in out.tracks.iter().zip(native.documents()) {
+        assert_docs_close(doc, &want, NATIVE_TOL);
+        assert_eq!(doc.bundle, want.bundle);
     }
+    let b = out.tracks[1].bundle.expect("a bundled document says so");
+    assert_eq!((b.track, b.tracks), (1, 2));
+    assert!((b.depth_scale - out.scales[1]).abs() <= NATIVE_TOL);
+    // The tracker options reach the adjustment: another prior, another result.
+    let stiff: Report = from_js(&ok(api::bundle(
+        js_sys::Array::of2(&d1, &d2).into(),
+        js(json!({ "smooth": { "w_at": 1e9 } })),
+    )));
+    assert!((stiff.scales[1] - out.scales[1]).abs() > 1e-9);
+}
+
+/// The page's downloads are the command line's files: the wasm writers give
+/// the native writers' text, byte for byte, for the same track, settings and
+/// frame rate, and the option table is the native one.
+#[wasm_bindgen_test]
+fn text_files_and_tables_are_the_native_ones() {
+    let video = Video::new(main_video().poses[..6].to_vec());
+    let cfg =
+        json!({ "fov_deg": FOV_DEG, "query": QUERY, "tracker": { "smooth": { "w_at": 2e5 } } });
+    let (t, doc_js) = track_js(&video, js(cfg.clone()));
+    let settings_js = ok(t.settings());
+    let settings: TrackSettings = from_js(&settings_js);
+    let given: TrackSettings = serde_json::from_value(cfg).unwrap();
+    assert_eq!(settings, given.normalized());
+    let doc: TrackFile = from_js(&doc_js);
+
+    let json_text = ok(api::track_json_js(doc_js.clone(), settings_js.clone()));
+    assert_eq!(json_text, track_json(&doc, Some(&settings)).unwrap());
+    let v: serde_json::Value = serde_json::from_str(&json_text).unwrap();
+    assert_eq!(v["settings"]["tracker"]["smooth"]["w_at"], 2e5);
+    assert_eq!(v["generator"]["name"], "proxypose");
+    assert_eq!(
+        ok(api::track_json_js(doc_js.clone(), JsValue::NULL)),
+        track_json(&doc, None).unwrap()
+    );
+    assert_eq!(ok(api::track_csv_js(doc_js.clone())), track_csv(&doc));
+    for fps in [
+        Some(24.0),
+        Some(29.97002997002997),
+        Some(12.5),
+        None,
+        Some(-1.0),
+    ] {
+        let rate = FrameRate::from_estimate_or_default(fps);
+        assert_eq!(
+            ok(api::track_tum_js(doc_js.clone(), fps)),
+            track_tum(&doc, rate)
+        );
+        let r = stringify(&ok(api::frame_rate_js(fps)));
+        assert_eq!(
+            (r["num"].as_u64(), r["den"].as_u64()),
+            (Some(u64::from(rate.num)), Some(u64::from(rate.den)))
+        );
+    }
+    // The same text from the native result the document came from.
+    let native = track_native(
+        &video,
+        QUERY,
+        TrackerOptions {
+            smooth: Some(SmoothOptions {
+                w_at: 2e5,
+                ..Default::default()
+            }),
+            ..Default::default()
+        },
+    );
+    let native_doc = TrackFile::from_result(&native);
+    assert_docs_close(&doc, &native_doc, NATIVE_TOL);
+    if doc == native_doc {
+        assert_eq!(track_json(&native_doc, Some(&settings)).unwrap(), json_text);
+    }
+
+    // optionTable: the native table, as JSON.
+    let table = stringify(&ok(api::option_table_js()));
+    assert_eq!(table, serde_json::to_value(option_table()).unwrap());
+    let w_at = table
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|o| o["id"] == "w_at")
+        .unwrap();
+    assert_eq!(w_at["key"], "tracker.smooth.w_at");
+    assert_eq!(w_at["default"], SmoothOptions::default().w_at);
 }
 
 #[wasm_bindgen_test]
@@ -748,7 +835,7 @@ fn small_bindings_describe_the_solver() {
 
     // defaultConfig: the Rust defaults, and a tracker accepts it as is.
     let dc = ok(api::default_config());
-    let c: TrackConfig = from_js(&dc);
+    let c: TrackSettings = from_js(&dc);
     assert_eq!(c.camera.fov_deg, Some(45.0));
     assert_eq!(c.tracker, TrackerOptions::default());
     assert_eq!(stringify(&dc)["query"], serde_json::Value::Null);

@@ -6,7 +6,10 @@
 //! `DIR/meta.json`); `... -- track FRAMES.rgba WIDTH HEIGHT CONFIG.json`
 //! tracks raw RGBA frames and prints `{"track": <proxypose.track/1>,
 //! "per_frame_ms": [...], "total_ms": t}`. CONFIG is the page's tracker
-//! configuration (`fov_deg` or `focal_px`, `query`, `cube_edge`, `tracker`).
+//! settings (the solver's `TrackSettings`: `fov_deg` or `focal_px`, `query`,
+//! `cube_edge`, `tracker`), read and checked by the solver as the page's are,
+//! and the frames go through the same `TrackSession` the page's `Tracker`
+//! wraps.
 
 use std::time::Instant;
 
@@ -15,9 +18,9 @@ use proxypose_solver::pose::so3_exp;
 use proxypose_solver::synth::{add_gaussian_noise, chroma_420_round_trip, gaussian_blur};
 use proxypose_solver::{
     canonical_pose, AntiAlias, Cube, FrameRef, Intrinsics, PixelFormat, Pose, Renderer, TrackFile,
-    Tracker, TrackerOptions,
+    TrackSession, TrackSettings,
 };
-use serde_json::{json, Value};
+use serde_json::json;
 
 fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
@@ -65,24 +68,8 @@ fn synth(dir: &str) {
 
 fn track(frames: &str, width: &str, height: &str, config: &str) {
     let (w, h): (u32, u32) = (width.parse().unwrap(), height.parse().unwrap());
-    let c: Value = serde_json::from_str(&std::fs::read_to_string(config).unwrap()).unwrap();
-    let k = match (c["focal_px"].as_f64(), c["fov_deg"].as_f64()) {
-        (Some(f), _) => Intrinsics::from_focal(w, h, f),
-        (None, Some(fov)) => Intrinsics::from_fov_deg(w, h, fov),
-        (None, None) => Intrinsics::from_fov_deg(w, h, 45.0),
-    }
-    .unwrap();
-    let cube = c["cube_edge"]
-        .as_f64()
-        .map(Cube::new)
-        .unwrap_or_else(|| Cube::for_image(h, k.fy));
-    let query = c["query"]
-        .as_array()
-        .map(|q| [q[0].as_f64().unwrap(), q[1].as_f64().unwrap()]);
-    let opts: TrackerOptions = match c.get("tracker") {
-        Some(t) if !t.is_null() => serde_json::from_value(t.clone()).unwrap(),
-        _ => TrackerOptions::default(),
-    };
+    let settings: TrackSettings =
+        serde_json::from_str(&std::fs::read_to_string(config).unwrap()).unwrap();
     let data = std::fs::read(frames).unwrap();
     let size = w as usize * h as usize * 4;
     assert_eq!(
@@ -91,7 +78,7 @@ fn track(frames: &str, width: &str, height: &str, config: &str) {
         "{frames} is not a whole number of frames"
     );
     let start = Instant::now();
-    let mut t = Tracker::new(k, cube, query, opts).unwrap();
+    let mut t = TrackSession::new(w, h, &settings).unwrap();
     let mut per_frame_ms = Vec::new();
     for chunk in data.chunks_exact(size) {
         let t0 = Instant::now();
@@ -102,7 +89,7 @@ fn track(frames: &str, width: &str, height: &str, config: &str) {
     let result = t.finish().unwrap();
     let total_ms = start.elapsed().as_secs_f64() * 1e3;
     let out = json!({
-        "track": TrackFile::from_result(&result),
+        "track": TrackFile::from_result(result),
         "per_frame_ms": per_frame_ms,
         "total_ms": total_ms,
     });

@@ -4,10 +4,9 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use clap::Args;
+use proxypose_solver::options::option_info;
 use proxypose_solver::pnp::RobustLoss;
-use proxypose_solver::{SmoothOptions, TrackerOptions};
-
-use crate::pipeline::CameraSpec;
+use proxypose_solver::{CameraSpec, SmoothOptions, TrackerOptions};
 
 /// Largest pixel coordinate accepted, px: far beyond any video, small enough
 /// to print.
@@ -74,98 +73,120 @@ pub fn positive(s: &str) -> Result<f64, String> {
     }
 }
 
-/// A finite number > 1.
-pub fn above_one(s: &str) -> Result<f64, String> {
-    let v = parse_f64(s)?;
-    if v.is_finite() && v > 1.0 {
-        Ok(v)
-    } else {
-        Err(format!("must be a finite number > 1, got {s}"))
+/// The `--help` text of the tracking setting `id`: the solver's option table
+/// ([`proxypose_solver::option_table`]) with its default, the same text and
+/// default the page's settings panel shows.
+pub fn table_help(id: &str) -> String {
+    option_info(id)
+        .map(|o| o.help_line())
+        .unwrap_or_else(|| panic!("no setting {id:?} in the solver's option table"))
+}
+
+/// A value parser for the tracking setting `id`: a number in the range the
+/// solver's option table gives it.
+pub fn table_value(
+    id: &'static str,
+) -> impl Fn(&str) -> Result<f64, String> + Clone + Send + Sync + 'static {
+    move |s: &str| {
+        let v = parse_f64(s)?;
+        match option_info(id) {
+            Some(o) => o.check(v).map(|()| v),
+            None => Ok(v),
+        }
     }
 }
 
 /// Focal length of the proxy camera.
 #[derive(Debug, Clone, Args)]
 pub struct CameraArgs {
-    /// Horizontal field of view of the proxy video, degrees (0.5 to 160).
-    /// Default 45, the project's proxy camera.
+    // The help texts of the settings below come from the solver's option
+    // table (`table_help`); the solver checks the values (`CameraSpec`), so
+    // that a bad one is an error naming the input file, as in the page.
+    /// Horizontal field of view, degrees.
     #[arg(
         long,
         value_name = "DEG",
         conflicts_with = "focal",
-        allow_negative_numbers = true
+        allow_negative_numbers = true,
+        help = table_help("fov_deg")
     )]
     pub fov_deg: Option<f64>,
-    /// Focal length of the proxy video, pixels (instead of --fov-deg).
-    #[arg(long, value_name = "PX", allow_negative_numbers = true)]
+    /// Focal length, px.
+    #[arg(long, value_name = "PX", allow_negative_numbers = true, help = table_help("focal_px"))]
     pub focal: Option<f64>,
-    /// Principal point "CX,CY", pixels (with --focal). Default: the frame
-    /// centre. A proxy that `proxypose generate` cut off-centre needs the
-    /// values it prints.
-    #[arg(long, value_name = "CX,CY", requires = "focal", value_parser = parse_pixel, allow_hyphen_values = true)]
+    /// Principal point, px.
+    #[arg(long, value_name = "CX,CY", requires = "focal", value_parser = parse_pixel,
+          allow_hyphen_values = true, help = table_help("principal_point"))]
     pub principal_point: Option<[f64; 2]>,
 }
 
 impl CameraArgs {
-    /// The camera asked for (45° when neither option is given).
+    /// The camera asked for (the solver's default, 45°, when neither
+    /// option is given).
     pub fn spec(&self) -> CameraSpec {
-        match (self.fov_deg, self.focal) {
-            (_, Some(f)) => match self.principal_point {
-                Some([cx, cy]) => CameraSpec::FocalCentrePx { focal: f, cx, cy },
-                None => CameraSpec::FocalPx(f),
-            },
-            (Some(d), None) => CameraSpec::FovDeg(d),
-            (None, None) => CameraSpec::default(),
+        CameraSpec {
+            fov_deg: self.fov_deg,
+            focal_px: self.focal,
+            principal_point: self.principal_point,
+            cube_edge: None,
         }
     }
 }
 
-/// Settings of temporal smoothing and bundle adjustment.
+/// Settings of temporal smoothing and bundle adjustment. Help texts,
+/// defaults and ranges come from the solver's option table ([`table_help`],
+/// [`table_value`]), as the page's settings panel does.
 #[derive(Debug, Clone, Args)]
 #[command(next_help_heading = "Smoothing (temporal Levenberg-Marquardt)")]
 pub struct SmoothArgs {
-    /// Weight of the translation velocity term |t(n+1) - t(n)|², px² per
-    /// scene unit² (scene unit: frame-1 depth). Default 0: it pulls towards
-    /// standing still; --w-at does the smoothing.
-    #[arg(long = "w-t", value_name = "W", value_parser = non_negative)]
+    /// `w_t`.
+    #[arg(long = "w-t", value_name = "W", value_parser = table_value("w_t"), help = table_help("w_t"))]
     pub w_t: Option<f64>,
-    /// Weight of the angular velocity term |log(R(n+1) R(n)ᵀ)|², px² per
-    /// rad². Default 0, as --w-t.
-    #[arg(long = "w-r", value_name = "W", value_parser = non_negative)]
+    /// `w_r`.
+    #[arg(long = "w-r", value_name = "W", value_parser = table_value("w_r"), help = table_help("w_r"))]
     pub w_r: Option<f64>,
-    /// Weight of the (robust) translation acceleration term
-    /// |t(n+1) - 2 t(n) + t(n-1)|², px² per (scene unit / frame²)². Default 150000.
-    #[arg(long = "w-at", value_name = "W", value_parser = non_negative)]
+    /// `w_at`.
+    #[arg(long = "w-at", value_name = "W", value_parser = table_value("w_at"), help = table_help("w_at"))]
     pub w_at: Option<f64>,
-    /// Weight of the (robust) rotation acceleration term, the change of
-    /// log(R(n+1) R(n)ᵀ) from frame to frame, px² per (rad / frame²)². Default 30000.
-    #[arg(long = "w-ar", value_name = "W", value_parser = non_negative)]
+    /// `w_ar`.
+    #[arg(long = "w-ar", value_name = "W", value_parser = table_value("w_ar"), help = table_help("w_ar"))]
     pub w_ar: Option<f64>,
     /// Loss on corner reprojection errors during smoothing.
     /// Default huber (with --huber-px).
     #[arg(long, value_name = "LOSS", value_enum)]
     pub smooth_loss: Option<LossKind>,
-    /// Most Levenberg-Marquardt iterations of the smoothing. Default 100.
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    /// Most iterations.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100_000),
+          help = table_help("smooth_iterations"))]
     pub smooth_iterations: Option<u32>,
     /// Let frame 1's pose move too (by default it stays the canonical pose the
     /// proxy was generated from).
     #[arg(long)]
     pub free_first: bool,
-    /// Stop when every step is below this (rotation: rad; translation:
-    /// fraction of |t|). Default 1e-10.
-    #[arg(long, value_name = "TOL", value_parser = non_negative)]
+    /// Step tolerance.
+    #[arg(long, value_name = "TOL", value_parser = table_value("step_tolerance"),
+          help = table_help("step_tolerance"))]
     pub step_tolerance: Option<f64>,
-    /// Stop when a step lowers the cost by less than this fraction. Default 1e-8.
-    #[arg(long, value_name = "TOL", value_parser = non_negative)]
+    /// Cost tolerance.
+    #[arg(long, value_name = "TOL", value_parser = table_value("cost_tolerance"),
+          help = table_help("cost_tolerance"))]
     pub cost_tolerance: Option<f64>,
-    /// Initial damping, relative to the normal matrix's diagonal. Default 1e-3.
-    #[arg(long, value_name = "LAMBDA", value_parser = positive)]
+    /// Initial damping.
+    #[arg(long, value_name = "LAMBDA", value_parser = table_value("initial_damping"),
+          help = table_help("initial_damping"))]
     pub initial_damping: Option<f64>,
-    /// Floor on the pixel noise behind the reported uncertainties, px
-    /// (1-sigma per coordinate). Default 0.1.
-    #[arg(long, value_name = "PX", value_parser = non_negative)]
+    /// Noise floor, px.
+    #[arg(long, value_name = "PX", value_parser = table_value("min_pixel_sigma"),
+          help = table_help("min_pixel_sigma"))]
     pub min_pixel_sigma: Option<f64>,
+    /// Clean-video corner RMS, px.
+    #[arg(long, value_name = "PX", value_parser = table_value("clean_prior_reference_px"),
+          help = table_help("clean_prior_reference_px"))]
+    pub clean_prior_reference_px: Option<f64>,
+    /// Floor of the clean-video scale.
+    #[arg(long, value_name = "S", value_parser = table_value("clean_prior_min_scale"),
+          help = table_help("clean_prior_min_scale"))]
+    pub clean_prior_min_scale: Option<f64>,
 }
 
 /// A robust loss on reprojection errors.
@@ -229,28 +250,40 @@ impl SmoothArgs {
         }
         o
     }
+
+    /// `o` with the noise scaling of the acceleration weights applied (the
+    /// tracker options that smoothing and bundle adjustment share).
+    pub fn apply_prior_scale(&self, mut o: TrackerOptions) -> TrackerOptions {
+        if let Some(v) = self.clean_prior_reference_px {
+            o.clean_prior_reference_px = v;
+        }
+        if let Some(v) = self.clean_prior_min_scale {
+            o.clean_prior_min_scale = v;
+        }
+        o
+    }
 }
 
-/// Settings of the per-frame detector and solver.
+/// Settings of the per-frame detector and solver; help texts, defaults and
+/// ranges from the solver's option table, as [`SmoothArgs`].
 #[derive(Debug, Clone, Args)]
 #[command(next_help_heading = "Detection and per-frame solving")]
 pub struct DetectArgs {
-    /// Largest Euclidean RGB distance (0-441, 8-bit levels) from a face colour
-    /// for a pixel to count as that face. Default 70.
-    #[arg(long, value_name = "DIST", value_parser = positive)]
+    /// Colour threshold.
+    #[arg(long, value_name = "DIST", value_parser = table_value("color_threshold"),
+          help = table_help("color_threshold"))]
     pub color_threshold: Option<f64>,
-    /// Smallest face quadrilateral kept, px² at 512 px image height (scaled by
-    /// (height/512)² for other sizes), measured on its refined corners.
-    /// Default 500.
-    #[arg(long, value_name = "PX2", value_parser = non_negative)]
+    /// Smallest face area.
+    #[arg(long, value_name = "PX2", value_parser = table_value("min_area"),
+          help = table_help("min_area"))]
     pub min_area: Option<f64>,
-    /// Polygon approximation tolerance, fraction of the contour's perimeter.
-    /// Default 0.02.
-    #[arg(long, value_name = "FRAC", value_parser = positive)]
+    /// Polygon tolerance.
+    #[arg(long, value_name = "FRAC", value_parser = table_value("approx_epsilon"),
+          help = table_help("approx_epsilon"))]
     pub approx_epsilon: Option<f64>,
-    /// Half-width of the scanline window across an edge for sub-pixel corners,
-    /// px (1-32; larger tolerates more blur, smaller thinner faces). Default 4.
-    #[arg(long, value_name = "PX", value_parser = clap::value_parser!(u32).range(1..=32))]
+    /// Edge window, px.
+    #[arg(long, value_name = "PX", value_parser = clap::value_parser!(u32).range(1..=32),
+          help = table_help("edge_window"))]
     pub edge_window: Option<u32>,
     /// Keep faces that touch the image border (their corners may be cut off).
     #[arg(long)]
@@ -260,35 +293,34 @@ pub struct DetectArgs {
     pub no_refine: bool,
     /// Transition of the Huber loss on corner errors, px, in per-frame PnP and
     /// (unless --smooth-loss l2) smoothing. Default 1.5.
-    #[arg(long, value_name = "PX", value_parser = positive)]
+    #[arg(long, value_name = "PX", value_parser = table_value("huber_px"))]
     pub huber_px: Option<f64>,
-    /// A frame whose reprojection RMS exceeds this is not trusted and gets the
-    /// constant-velocity prediction, px. Default 4.
-    #[arg(long, value_name = "PX", value_parser = positive)]
+    /// Largest frame RMS, px.
+    #[arg(long, value_name = "PX", value_parser = table_value("max_rms_px"),
+          help = table_help("max_rms_px"))]
     pub max_rms_px: Option<f64>,
-    /// A face whose own RMS exceeds this and 3x every other face's is dropped, px.
-    /// Default 2.
-    #[arg(long, value_name = "PX", value_parser = positive)]
+    /// Outlier face RMS, px.
+    #[arg(long, value_name = "PX", value_parser = table_value("outlier_face_px"),
+          help = table_help("outlier_face_px"))]
     pub outlier_face_px: Option<f64>,
     /// Do not estimate the proxy's sub-pixel registration from frame 1.
     #[arg(long)]
     pub no_register: bool,
-    /// Re-solve a frame against all face assignments when its RMS exceeds this
-    /// multiple of the recent median (> 1). Default 3.
-    #[arg(long, value_name = "X", value_parser = above_one)]
+    /// Re-match factor.
+    #[arg(long, value_name = "X", value_parser = table_value("rematch_factor"),
+          help = table_help("rematch_factor"))]
     pub rematch_factor: Option<f64>,
-    /// Flag frames whose 1-sigma rotation uncertainty exceeds this, degrees.
-    /// Default 1.5.
-    #[arg(long, value_name = "DEG", value_parser = positive)]
+    /// Suspect rotation uncertainty, degrees.
+    #[arg(long, value_name = "DEG", value_parser = table_value("suspect_rot_std_deg"),
+          help = table_help("suspect_rot_std_deg"))]
     pub suspect_rot_std_deg: Option<f64>,
-    /// Flag frames whose per-frame and smoothed rotations differ by more than
-    /// this, degrees. Default 3.
-    #[arg(long, value_name = "DEG", value_parser = positive)]
+    /// Suspect disagreement, degrees.
+    #[arg(long, value_name = "DEG", value_parser = table_value("suspect_disagreement_deg"),
+          help = table_help("suspect_disagreement_deg"))]
     pub suspect_disagreement_deg: Option<f64>,
-    /// Flag the frames of a track's final run of single-face frames whose
-    /// rotation uncertainty exceeds this, degrees (their tilt is only
-    /// extrapolated). Default 0.5.
-    #[arg(long, value_name = "DEG", value_parser = positive)]
+    /// Suspect tail uncertainty, degrees.
+    #[arg(long, value_name = "DEG", value_parser = table_value("suspect_tail_rot_std_deg"),
+          help = table_help("suspect_tail_rot_std_deg"))]
     pub suspect_tail_rot_std_deg: Option<f64>,
 }
 
@@ -522,5 +554,47 @@ mod tests {
             help_default("track", "fov_deg"),
             proxypose_solver::camera::DEFAULT_FOV_DEG
         );
+    }
+
+    /// The help of every numeric tracking setting is the solver's option
+    /// table's line, the text the page's settings panel shows; and the
+    /// parsers refuse what the table's range refuses.
+    #[test]
+    fn help_and_ranges_come_from_the_solvers_option_table() {
+        use proxypose_solver::options::OptionKind;
+        let cli = crate::cli::Cli::command();
+        let track = cli.find_subcommand("track").unwrap();
+        let mut checked = 0;
+        for o in proxypose_solver::option_table() {
+            // --huber-px and --query say more than the table: the first also
+            // sets the smoothing loss's scale, the second the pixel's frame.
+            if matches!(o.kind, OptionKind::Bool | OptionKind::Switch)
+                || ["huber_px", "query"].contains(&o.id)
+            {
+                continue;
+            }
+            let id = o
+                .cli
+                .map(|c| c.trim_start_matches("--").replace('-', "_"))
+                .unwrap_or_else(|| o.id.to_string());
+            let arg = track
+                .get_arguments()
+                .find(|a| a.get_id() == id.as_str())
+                .unwrap_or_else(|| panic!("track has no argument for {}", o.id));
+            assert_eq!(
+                arg.get_help().unwrap().to_string(),
+                o.help_line(),
+                "{}",
+                o.id
+            );
+            if o.kind == OptionKind::Number {
+                if let Some(m) = o.min {
+                    let below = if o.min_exclusive { m } else { m - 1.0 };
+                    assert!(table_value(o.id)(&below.to_string()).is_err(), "{}", o.id);
+                }
+            }
+            checked += 1;
+        }
+        assert!(checked >= 20, "{checked}");
     }
 }

@@ -5,15 +5,14 @@ use std::collections::HashSet;
 use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{bail, Context};
+use anyhow::bail;
 use clap::Args;
-use nalgebra::Vector2;
-use proxypose_solver::{bundle_adjust, BundleTrack, SmoothOptions, TrackFile, TrackResult};
-use serde::Serialize;
+use proxypose_solver::{
+    bundle_tracks, track_json, SolveError, TrackFile, TrackResult, TrackerOptions,
+};
 
 use super::args::{positive, same_path, SmoothArgs};
 use super::{load_track, Flat};
-use crate::export;
 use crate::video::write_atomic;
 
 /// Arguments of `proxypose bundle`.
@@ -25,7 +24,7 @@ pub struct BundleArgs {
     #[arg(value_name = "TRACK.json", num_args = 2.., required = true)]
     pub inputs: Vec<PathBuf>,
     /// Folder for the refined tracks, one per input under its file name
-    /// (created if missing).
+    /// (created if missing). Each has a "bundle" block with its depth scale.
     #[arg(long, value_name = "DIR")]
     pub out: PathBuf,
     /// Transition of the Huber loss on corner reprojection errors, px. Default 1.5.
@@ -34,24 +33,6 @@ pub struct BundleArgs {
     /// Smoothing settings.
     #[command(flatten)]
     pub smooth: SmoothArgs,
-}
-
-#[derive(Serialize)]
-struct BundleSettings<'a> {
-    bundle_of: Vec<String>,
-    this_track: usize,
-    depth_scale: f64,
-    depth_scale_std: f64,
-    options: &'a SmoothOptions,
-}
-
-#[derive(Serialize)]
-struct BundleTiming {
-    total_s: f64,
-    iterations: usize,
-    converged: bool,
-    initial_cost_px2: f64,
-    final_cost_px2: f64,
 }
 
 /// Output file names: each input's own, made unique when two collide.
@@ -74,15 +55,28 @@ fn output_names(inputs: &[PathBuf]) -> Vec<String> {
         .collect()
 }
 
-fn same_camera(a: &TrackFile, b: &TrackFile) -> bool {
-    let (x, y) = (a.intrinsics, b.intrinsics);
-    let close = |p: f64, q: f64| (p - q).abs() <= 1e-6 * p.abs().max(1.0);
-    x.width == y.width
-        && x.height == y.height
-        && close(x.fx, y.fx)
-        && close(x.fy, y.fy)
-        && close(x.cx, y.cx)
-        && close(x.cy, y.cy)
+/// The tracker options of the adjustment: the smoothing asked for, and the
+/// prior's noise scaling.
+pub fn options(a: &BundleArgs) -> TrackerOptions {
+    let t = a.smooth.apply_prior_scale(TrackerOptions::default());
+    TrackerOptions {
+        smooth: Some(a.smooth.apply(t.smooth.unwrap_or_default(), a.huber_px)),
+        ..t
+    }
+}
+
+/// A solver error of the adjustment, the track at fault named by its file.
+fn explain(e: &SolveError, inputs: &[PathBuf]) -> String {
+    match e {
+        SolveError::Track { index, error } if *index < inputs.len() => {
+            format!("{}: {}", inputs[*index].display(), error.reason())
+        }
+        e => format!(
+            "{}: bundle adjustment failed: {}",
+            inputs[0].display(),
+            e.reason()
+        ),
+    }
 }
 
 pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
@@ -101,49 +95,6 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| load_track(p))
         .collect::<anyhow::Result<_>>()?;
-    let first = &files[0];
-    for (f, p) in files.iter().zip(&a.inputs).skip(1) {
-        if !same_camera(first, f) {
-            bail!(
-                "{}: its camera differs from that of {}; bundle adjustment needs tracks of one video",
-                p.display(),
-                a.inputs[0].display()
-            );
-        }
-        if f.frames.len() != first.frames.len() {
-            bail!(
-                "{}: {} frames, but {} has {}",
-                p.display(),
-                f.frames.len(),
-                a.inputs[0].display(),
-                first.frames.len()
-            );
-        }
-    }
-    for (f, p) in files.iter().zip(&a.inputs) {
-        if f.frames.iter().all(|fr| fr.corners.is_empty()) {
-            bail!(
-                "{}: the track has no face corners (write it with `proxypose track`)",
-                p.display()
-            );
-        }
-        // The solver would refuse these too, but could not say which file.
-        if let Some((i, fr)) = f
-            .frames
-            .iter()
-            .enumerate()
-            .find(|(_, fr)| !fr.corners.is_empty() && fr.t[2] <= 0.0)
-        {
-            bail!(
-                "{}: frame {i}: the cube is at or behind the camera (t = [{}, {}, {}]); \
-                 a track with face corners has it in front",
-                p.display(),
-                fr.t[0],
-                fr.t[1],
-                fr.t[2]
-            );
-        }
-    }
     if a.out.exists() && !a.out.is_dir() {
         bail!("{}: exists and is not a folder", a.out.display());
     }
@@ -160,72 +111,29 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
         }
     }
 
+    // The checks (one camera, frame counts, corners, cube in front), the
+    // registration shift, the start and the noise-scaled prior are the
+    // solver's, shared with the page.
     let results: Vec<TrackResult> = files.iter().map(TrackFile::to_result).collect();
-    let k = results[0].video_intrinsics();
-    let reg0 = results[0].registration_px;
-    let tracks: Vec<BundleTrack> = results
+    let ba = bundle_tracks(&results, &options(a))
+        .map_err(|e| anyhow::anyhow!("{}", explain(&e, &a.inputs)))?;
+    let docs = ba
+        .documents()
         .iter()
-        .map(|r| {
-            // Each proxy has its own pixel registration; move its corners onto
-            // the first's so that one camera projects them all.
-            let shift = Vector2::new(
-                reg0[0] - r.registration_px[0],
-                reg0[1] - r.registration_px[1],
-            );
-            let mut corr = r.correspondences();
-            for c in corr.iter_mut().flatten() {
-                c.image += shift;
-            }
-            BundleTrack {
-                correspondences: corr,
-                init: r.poses(),
-            }
-        })
-        .collect();
-    let opts = a.smooth.apply(SmoothOptions::default(), a.huber_px);
-    let ba = bundle_adjust(&tracks, &k, &opts).map_err(|e| {
-        anyhow::anyhow!(
-            "{}: bundle adjustment failed: {}",
-            a.inputs[0].display(),
-            crate::pipeline::solve_reason(&e)
-        )
-    })?;
-
-    let mut docs = Vec::with_capacity(results.len());
-    for (q, mut r) in results.into_iter().enumerate() {
-        for (n, f) in r.frames.iter_mut().enumerate() {
-            f.pose = ba.poses[q][n];
-            f.rot_std_deg = ba.rot_std_deg[n];
-        }
-        r.smoothed = true;
-        let settings = BundleSettings {
-            bundle_of: a.inputs.iter().map(|p| p.display().to_string()).collect(),
-            this_track: q,
-            depth_scale: ba.scales[q],
-            depth_scale_std: ba.scale_std[q],
-            options: &opts,
-        };
-        let timing = BundleTiming {
-            total_s: t0.elapsed().as_secs_f64(),
-            iterations: ba.iterations,
-            converged: ba.converged,
-            initial_cost_px2: ba.initial_cost,
-            final_cost_px2: ba.final_cost,
-        };
-        let text = export::track_json(&TrackFile::from_result(&r), settings, timing)
-            .context("serialising a track")?;
-        docs.push(text);
-    }
+        .map(|d| track_json(d, None))
+        .collect::<Result<Vec<_>, _>>()
+        .flat()?;
     std::fs::create_dir_all(&a.out)
-        .with_context(|| format!("{}: cannot create the folder", a.out.display()))?;
+        .map_err(|e| anyhow::anyhow!("{}: cannot create the folder ({e})", a.out.display()))?;
     for (name, text) in names.iter().zip(&docs) {
         write_atomic(a.out.join(name), text.as_bytes()).flat()?;
     }
 
     println!(
-        "bundle adjustment of {} tracks, {} frames: {} iterations, {}, cost {:.1} -> {:.1} px²",
+        "bundle adjustment of {} tracks, {} frames: {} iterations, {}, cost {:.1} -> {:.1} px² \
+         ({:.2} s)",
         files.len(),
-        first.frames.len(),
+        files[0].frames.len(),
         ba.iterations,
         if ba.converged {
             "converged"
@@ -233,7 +141,8 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
             "not converged"
         },
         ba.initial_cost,
-        ba.final_cost
+        ba.final_cost,
+        t0.elapsed().as_secs_f64()
     );
     println!("depth scalars (relative to the first track):");
     for (q, p) in a.inputs.iter().enumerate() {
@@ -246,4 +155,37 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
     }
     println!("wrote {} tracks to {}", docs.len(), a.out.display());
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::Parser;
+
+    /// The command's adjustment is the solver's function with the options
+    /// the arguments ask for: the same tracks give the same documents.
+    #[test]
+    fn bundle_is_the_solvers_bundle_of_tracks() {
+        let cli = crate::cli::Cli::try_parse_from([
+            "proxypose",
+            "bundle",
+            "a.json",
+            "b.json",
+            "--out",
+            "d",
+            "--w-at",
+            "2e5",
+            "--clean-prior-reference-px",
+            "0",
+        ])
+        .unwrap();
+        let crate::cli::Command::Bundle(a) = cli.command else {
+            panic!("not bundle")
+        };
+        let o = options(&a);
+        assert_eq!(o.smooth.unwrap().w_at, 2e5);
+        assert_eq!(o.clean_prior_reference_px, 0.0);
+        let e = SolveError::InvalidInput("no corners".into()).in_track(1);
+        assert_eq!(explain(&e, &a.inputs), "b.json: no corners");
+    }
 }

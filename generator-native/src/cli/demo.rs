@@ -47,7 +47,7 @@ pub(super) fn run(a: &DemoArgs) -> anyhow::Result<()> {
     write_atomic(&gt_path, DEMO_GT.as_bytes()).flat()?;
 
     let settings = TrackSettings {
-        camera: CameraSpec::FocalPx(gt.intrinsics.fx),
+        camera: CameraSpec::focal(gt.intrinsics.fx),
         query: gt.query,
         tracker: TrackerOptions::default(),
     };
@@ -62,6 +62,7 @@ pub(super) fn run(a: &DemoArgs) -> anyhow::Result<()> {
         csv: Some(&csv),
         tum: Some(&tum),
         vis: Some(&vis),
+        timing: None,
     };
     let run = track_and_write(&video, &settings, &outputs, None, None)?;
     print_summary(&run, &video);

@@ -3,10 +3,11 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::Context;
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use proxypose_solver::{Cube, SolveError, TrackFile, TrackResult, Tracker, TrackerOptions};
+use proxypose_solver::{
+    track_json, CameraSpec, SolveError, TrackFile, TrackResult, TrackSession, TrackSettings,
+};
 
 use super::args::{check_distinct, check_output_file, check_parent, is_inside, parse_pixel};
 use super::Flat;
@@ -332,22 +333,30 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
 /// frames where the cube was found.
 fn track_proxy(g: &Generated, path: &Path) -> anyhow::Result<(TrackResult, usize)> {
     let k = g.proxy_camera;
-    let cube = Cube::for_image(k.height, k.fy);
-    let fail = |e: SolveError| anyhow::anyhow!("{}: tracking the proxy: {e}", path.display());
-    let mut tracker =
-        Tracker::new(k, cube, Some(g.proxy_query), TrackerOptions::default()).map_err(fail)?;
+    // The solver's frame loop, as `proxypose track` and the page run it; the
+    // camera is the crop's, computed here rather than typed by a user.
+    let settings = TrackSettings {
+        camera: CameraSpec::focal_centre(k.fx, k.cx, k.cy),
+        query: Some(g.proxy_query),
+        ..TrackSettings::default()
+    };
+    let fail = |e: SolveError| match e {
+        SolveError::FirstFrame { faces: 0, .. } => anyhow::anyhow!(
+            "{}: the generated proxy shows no cube face in frame 1, so it cannot be tracked",
+            path.display()
+        ),
+        e => anyhow::anyhow!("{}: tracking the proxy: {e}", path.display()),
+    };
+    let mut session = TrackSession::with_intrinsics(k, &settings).map_err(fail)?;
     for f in &g.frames {
-        let r = tracker.push(&f.as_frame()).map_err(fail)?;
-        if r.index == 0 && r.faces.is_empty() {
-            anyhow::bail!(
-                "{}: the generated proxy shows no cube face in frame 1, so it cannot be tracked",
-                path.display()
-            );
-        }
+        session.push(&f.as_frame()).map_err(fail)?;
     }
-    let result = tracker.finish().map_err(fail)?;
+    session.finish().map_err(fail)?;
+    let result = session.into_result().map_err(fail)?;
     let tf = track_in_source(&TrackFile::from_result(&result), &g.crop, &g.source_camera);
-    let json = serde_json::to_string_pretty(&tf).context("serialising the track")? + "\n";
+    // In the source camera the proxy's settings no longer describe the
+    // numbers, so none are recorded.
+    let json = track_json(&tf, None).map_err(fail)?;
     write_atomic(path, json.as_bytes()).flat()?;
     let detected = result.frames.iter().filter(|f| !f.faces.is_empty()).count();
     Ok((result, detected))
@@ -359,7 +368,7 @@ mod tests {
     use crate::generate::run::{cameras, GenerateTiming};
     use nalgebra::{Vector2, Vector3};
     use proxypose_solver::pose::so3_exp;
-    use proxypose_solver::{canonical_pose, render, AntiAlias, CropResize, Pose};
+    use proxypose_solver::{canonical_pose, render, AntiAlias, CropResize, Cube, Pose};
 
     /// A rendered stand-in for a generated proxy, cut off-centre from a
     /// 640x400 source.

@@ -64,13 +64,16 @@ pub(super) fn run(a: &InitArgs) -> anyhow::Result<()> {
             out.display()
         );
     }
-    let spec = a.camera.spec();
-    let k = spec.intrinsics(w, h).map_err(|e| {
+    let settings = crate::pipeline::TrackSettings {
+        camera: a.camera.spec(),
+        query: Some(a.query),
+        ..Default::default()
+    };
+    let k = settings.camera.intrinsics(w, h).map_err(|e| {
         anyhow::anyhow!(
-            "{}: {}: {}",
+            "{}: {}",
             out.display(),
-            spec.option(),
-            crate::pipeline::solve_reason(&e)
+            crate::pipeline::cli_reason(&e, &settings)
         )
     })?;
     if !k.contains(&Vector2::new(a.query[0], a.query[1])) {

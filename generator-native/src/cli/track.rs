@@ -6,17 +6,17 @@ use anyhow::Context;
 use clap::Args;
 use proxypose_solver::frame::FrameStatus;
 use proxypose_solver::track::InitSource;
-use proxypose_solver::{TrackFile, TrackResult, TrackerOptions};
-use serde::Serialize;
+use proxypose_solver::{
+    track_csv, track_json, track_tum, FrameRate, TrackFile, TrackResult, TrackerOptions,
+};
 
 use super::args::{
     check_distinct, check_output_file, check_parent, parse_pixel, CameraArgs, DetectArgs,
     SmoothArgs,
 };
 use super::{progress_bar, Flat};
-use crate::export;
 use crate::overlay::{write_overlay, SourcePanel};
-use crate::pipeline::{track_video, CameraSpec, TrackRun, TrackSettings};
+use crate::pipeline::{track_video, TrackRun, TrackSettings};
 use crate::video::{write_atomic, OutputKind};
 
 /// Arguments of `proxypose track`.
@@ -35,11 +35,13 @@ pub struct TrackArgs {
     /// Focal length.
     #[command(flatten)]
     pub camera: CameraArgs,
-    /// The track, as proxypose.track/1 JSON.
+    /// The track, as proxypose.track/1 JSON (with the settings it was made
+    /// with; the same bytes as the page's download of the same track).
     #[arg(long, value_name = "FILE", default_value = "track.json")]
     pub out: PathBuf,
-    /// Also write the poses as CSV, one row a frame (translation in scene units,
-    /// quaternion x,y,z,w, axis-angle in radians).
+    /// Also write the poses as CSV, one row a frame: index, status, suspect,
+    /// faces, rms_px, tx, ty, tz (scene units), qx, qy, qz, qw, rx, ry, rz
+    /// (axis-angle, radians), rot_std_deg.
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
     /// Also write the poses in the TUM trajectory format
@@ -47,9 +49,15 @@ pub struct TrackArgs {
     #[arg(long, value_name = "FILE")]
     pub tum: Option<PathBuf>,
     /// Frame rate for the TUM timestamps and the overlay video, frames per
-    /// second. Default: the video's, or 24 for a frame folder.
-    #[arg(long, value_name = "FPS", value_parser = super::args::positive)]
-    pub fps: Option<f64>,
+    /// second, snapped to a nominal rate as the video's is (29.97 is
+    /// 30000/1001). Default: the video's, or 24 for a frame folder.
+    #[arg(long, value_name = "FPS", value_parser = fps_value)]
+    pub fps: Option<FrameRate>,
+    /// Also write the run's timing (seconds per stage, ms per frame, peak
+    /// memory) as JSON: it varies from run to run, so it is not part of the
+    /// track file.
+    #[arg(long, value_name = "FILE.json")]
+    pub timing: Option<PathBuf>,
     /// Also write an overlay video: the proxy frames with the detected faces
     /// (white), the reprojected cube (magenta) and its axes (x red, y green,
     /// z blue) drawn over them, and a status box (green detected, yellow
@@ -76,21 +84,23 @@ pub struct TrackArgs {
     pub smooth: SmoothArgs,
 }
 
-/// The `settings` block of a track written by this command.
-#[derive(Debug, Serialize)]
-struct Settings<'a> {
-    input: &'a Path,
-    input_format: &'a str,
-    fps: f64,
-    camera: CameraSpec,
-    query_given: Option<[f64; 2]>,
-    tracker: &'a TrackerOptions,
+/// A frame rate (frames per second) normalised by the solver's rule.
+fn fps_value(s: &str) -> Result<FrameRate, String> {
+    let v = super::args::positive(s)?;
+    FrameRate::from_estimate(v).ok_or_else(|| {
+        format!(
+            "must be at most {} frames per second, got {s}",
+            proxypose_solver::track_text::MAX_FPS
+        )
+    })
 }
 
 impl TrackArgs {
     /// The tracking settings these arguments ask for.
     pub fn settings(&self) -> TrackSettings {
-        let mut tracker = self.detect.apply(TrackerOptions::default());
+        let mut tracker = self
+            .smooth
+            .apply_prior_scale(self.detect.apply(TrackerOptions::default()));
         tracker.smooth = (!self.no_smooth).then(|| {
             self.smooth
                 .apply(tracker.smooth.unwrap_or_default(), self.detect.huber_px)
@@ -199,6 +209,8 @@ pub struct Outputs<'a> {
     pub tum: Option<&'a Path>,
     /// Overlay video.
     pub vis: Option<&'a Path>,
+    /// Timing JSON.
+    pub timing: Option<&'a Path>,
 }
 
 impl Outputs<'_> {
@@ -208,6 +220,7 @@ impl Outputs<'_> {
         v.extend(self.csv.map(|p| (p, "--csv")));
         v.extend(self.tum.map(|p| (p, "--tum")));
         v.extend(self.vis.map(|p| (p, "--vis")));
+        v.extend(self.timing.map(|p| (p, "--timing")));
         v
     }
 
@@ -222,6 +235,9 @@ impl Outputs<'_> {
         if let Some(p) = self.tum {
             check_output_file(p, "TUM file")?;
         }
+        if let Some(p) = self.timing {
+            check_output_file(p, "timing file")?;
+        }
         if let Some(p) = self.vis {
             OutputKind::from_path(p).flat()?;
             check_parent(p, "overlay video")?;
@@ -235,7 +251,7 @@ pub fn track_and_write(
     input: &Path,
     settings: &TrackSettings,
     out: &Outputs<'_>,
-    fps_override: Option<f64>,
+    fps_override: Option<FrameRate>,
     source: Option<&SourcePanel>,
 ) -> anyhow::Result<TrackRun> {
     out.check(input, source.map(|s| s.path.as_path()))?;
@@ -261,25 +277,23 @@ pub fn track_and_write(
     if let Some(f) = fps_override {
         run.fps = f;
     }
-    let settings_block = Settings {
-        input,
-        input_format: &run.info.format,
-        fps: run.fps,
-        camera: settings.camera,
-        query_given: settings.query,
-        tracker: &settings.tracker,
-    };
+    // The track file holds what the track is and how it was made, nothing
+    // that varies from run to run: the page writes the same bytes for it.
     let track_file = TrackFile::from_result(&run.result);
-    let json = export::track_json(&track_file, &settings_block, run.timing)
-        .context("serialising the track")?;
+    let json = track_json(&track_file, Some(&run.settings)).flat()?;
+    let csv = out.csv.map(|_| track_csv(&track_file));
+    let tum = out.tum.map(|_| track_tum(&track_file, run.fps));
     drop(track_file);
-    let csv = out.csv.map(|_| export::csv(&run.result));
-    let tum = out.tum.map(|_| export::tum(&run.result, run.fps));
+    let timing = out
+        .timing
+        .map(|_| serde_json::to_string_pretty(&run.timing).map(|t| t + "\n"))
+        .transpose()
+        .context("serialising the timing")?;
     // The overlay goes first: it is the output most likely to fail (encoder,
     // disk space), and a failure then leaves no text output of a half-done run.
     if let Some(vis) = out.vis {
         let bar = progress_bar(Some(run.result.frames.len() as u64), "overlay");
-        write_overlay(&run.result, input, source, vis, run.fps, |n| {
+        write_overlay(&run.result, input, source, vis, run.fps.fps(), |n| {
             bar.set_position(n)
         })
         .flat()?;
@@ -290,6 +304,9 @@ pub fn track_and_write(
         write_atomic(p, text.as_bytes()).flat()?;
     }
     if let (Some(p), Some(text)) = (out.tum, tum) {
+        write_atomic(p, text.as_bytes()).flat()?;
+    }
+    if let (Some(p), Some(text)) = (out.timing, timing) {
         write_atomic(p, text.as_bytes()).flat()?;
     }
     Ok(run)
@@ -306,6 +323,7 @@ pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
         csv: a.csv.as_deref(),
         tum: a.tum.as_deref(),
         vis: a.vis.as_deref(),
+        timing: a.timing.as_deref(),
     };
     let run = track_and_write(&a.input, &settings, &outputs, a.fps, source.as_ref())?;
     print_summary(&run, &a.input);
@@ -313,6 +331,7 @@ pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
     wrote.extend(outputs.csv.map(|p| p.display().to_string()));
     wrote.extend(outputs.tum.map(|p| p.display().to_string()));
     wrote.extend(outputs.vis.map(|p| p.display().to_string()));
+    wrote.extend(outputs.timing.map(|p| p.display().to_string()));
     println!("  wrote: {}", wrote.join(", "));
     Ok(())
 }

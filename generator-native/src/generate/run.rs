@@ -255,7 +255,7 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
         source_camera,
         crop,
         proxy_query: [pq.x, pq.y],
-        fps: crate::pipeline::frame_rate(&info),
+        fps: crate::pipeline::frame_rate(&info).fps(),
         frames_read: clip.frames_read,
         steps,
         cfg,
