@@ -689,9 +689,13 @@ fn text_files_and_tables_are_the_native_ones() {
         assert_eq!(track_json(&native_doc, Some(&settings)).unwrap(), json_text);
     }
 
-    // optionTable: the native table, as JSON.
+    // optionTable: the native table (both through JSON.stringify, which
+    // writes 45.0 as 45).
     let table = stringify(&ok(api::option_table_js()));
-    assert_eq!(table, serde_json::to_value(option_table()).unwrap());
+    assert_eq!(
+        table,
+        stringify(&js(serde_json::to_value(option_table()).unwrap()))
+    );
     let w_at = table
         .as_array()
         .unwrap()

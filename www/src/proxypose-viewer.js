@@ -4,10 +4,13 @@
 //
 // Properties: .track (proxypose.track/1 of the first proxy), .tracks (all),
 // .bundle, .timing, .settings. Methods: solveFiles(files, {source, query}),
-// metrics(gt), downloadOverlayVideo(). Events: 'track' (detail: the track),
-// 'progress', 'solve-error'.
+// metrics(gt), trackFile('json'|'csv'|'tum'), downloadOverlayVideo().
+// Events: 'track' (detail: the track), 'progress', 'solve-error'.
+//
+// The settings panel is built from the solver's option table, and the track
+// files come from the solver's writers, so both match the command line's.
 
-import { rotate, mulT, logSO3, videoCamera, project, trackToCsv, trackToTum } from './track-math.js';
+import { rotate, mulT, logSO3, videoCamera, project } from './track-math.js';
 
 const BASE = new URL('.', import.meta.url);
 
@@ -70,8 +73,11 @@ canvas.view3d { cursor: grab; touch-action: none; }
 .controls input[type=range] { flex: 1; min-width: 120px; }
 .plots { display: grid; grid-template-columns: repeat(3, minmax(0, 1fr)); gap: 12px; margin-top: 12px; }
 .plots canvas { width: 100%; height: 150px; display: block; }
-.settings { display: grid; grid-template-columns: repeat(auto-fill, minmax(170px, 1fr)); gap: 6px 12px; }
+.settings, .settings .more-grid { display: grid; grid-template-columns: repeat(auto-fill, minmax(170px, 1fr)); gap: 6px 12px; }
+.settings details { grid-column: 1 / -1; }
+.settings summary { cursor: pointer; font-size: 12px; color: #aab; margin: 4px 0; }
 .settings label { display: flex; flex-direction: column; font-size: 12px; color: #aab; }
+.settings label.check { flex-direction: row; align-items: center; gap: 6px; }
 .settings input, .settings select { background: #101016; color: #eee; border: 1px solid #333; border-radius: 4px; padding: 3px 5px; }
 button, .dl a { background: #2d5bd7; color: #fff; border: 0; border-radius: 4px; padding: 4px 10px; cursor: pointer; font: inherit; text-decoration: none; }
 button:disabled { opacity: .5; cursor: default; }
@@ -117,20 +123,7 @@ const HTML = `
 <div class="row2">
   <div class="panel">
     <h3>Settings</h3>
-    <form class="settings">
-      <label>Camera <select name="camera"><option value="fov">field of view</option><option value="focal">focal length</option></select></label>
-      <label>Field of view (°) <input name="fov_deg" type="number" step="0.1" min="0.5" max="160" value="45"></label>
-      <label>Focal length (px) <input name="focal_px" type="number" step="0.1" min="1"></label>
-      <label>Query pixel u,v (empty: find it) <input name="query" type="text" placeholder="auto"></label>
-      <label>Colour threshold (RGB distance) <input name="color_threshold" type="number" step="1" min="1" max="441"></label>
-      <label>Minimum face area (px²) <input name="min_area" type="number" step="10" min="0"></label>
-      <label>Max frame RMS (px) <input name="max_rms_px" type="number" step="0.1" min="0.1"></label>
-      <label>Smoothing <select name="smooth_on"><option value="1">on</option><option value="0">off</option></select></label>
-      <label>Translation weight w_t <input name="w_t" type="number" step="any" min="0"></label>
-      <label>Rotation weight w_r <input name="w_r" type="number" step="any" min="0"></label>
-      <label>Acceleration weight w_at <input name="w_at" type="number" step="any" min="0"></label>
-      <label>Angular acceleration weight w_ar <input name="w_ar" type="number" step="any" min="0"></label>
-    </form>
+    <form class="settings"><span class="info">Loading the solver's settings…</span></form>
     <div class="controls"><button class="apply" disabled>Re-solve</button><span class="info apply-info"></span></div>
   </div>
   <div class="panel">
@@ -147,7 +140,11 @@ const HTML = `
 </div>
 `;
 
-const SETTINGS_DEFAULT = { camera: 'fov', fov_deg: 45 };
+const SETTINGS_DEFAULT = { camera: 'fov' };
+
+// The viewer's attributes for the solver's setting keys, to name a refused
+// value the way it was given (the solver's messages start with the key).
+const ATTRIBUTE = { fov_deg: 'fov-deg', focal_px: 'focal-px', query: 'query' };
 
 export class ProxyPoseViewer extends HTMLElement {
   static get observedAttributes() {
@@ -195,7 +192,7 @@ export class ProxyPoseViewer extends HTMLElement {
       this.client = new SolverClient((m) => this._onWorkerEvent(m));
       this.infoPromise = this.client.request({ type: 'info' }).then((r) => {
         this.info = r.value;
-        this._fillSettings(this.info.defaults);
+        this._buildSettings(this.info.options);
         return this.info;
       });
     }
@@ -214,6 +211,10 @@ export class ProxyPoseViewer extends HTMLElement {
       return refuse(`src="${src}": not a valid URL`);
     }
     const settings = { ...SETTINGS_DEFAULT };
+    // Attributes are parsed here (two numbers, a number); whether the values
+    // make a usable camera is the solver's to say, by the rules the command
+    // line uses, and its refusal is reported under the attribute's name.
+    this._attrs = {};
     const q = this.getAttribute('query');
     if (q) {
       const parts = q.split(',').map((x) => x.trim());
@@ -221,18 +222,19 @@ export class ProxyPoseViewer extends HTMLElement {
         return refuse(`query="${q}": expected "U,V", two numbers in pixels`);
       }
       settings.query = q;
+      this._attrs.query = q;
     }
     const fov = this.getAttribute('fov-deg');
     if (fov) {
-      const d = Number(fov);
-      if (!(Number.isFinite(d) && d >= 0.5 && d <= 160)) return refuse(`fov-deg="${fov}": expected degrees from 0.5 to 160`);
-      settings.fov_deg = d;
+      if (!Number.isFinite(Number(fov))) return refuse(`fov-deg="${fov}": expected a number of degrees`);
+      settings.fov_deg = Number(fov);
+      this._attrs.fov_deg = fov;
     }
     const f = this.getAttribute('focal-px');
     if (f) {
-      const v = Number(f);
-      if (!(Number.isFinite(v) && v > 0)) return refuse(`focal-px="${f}": expected a focal length in pixels, > 0`);
-      Object.assign(settings, { camera: 'focal', focal_px: v });
+      if (!Number.isFinite(Number(f))) return refuse(`focal-px="${f}": expected a focal length in pixels`);
+      Object.assign(settings, { camera: 'focal', focal_px: Number(f) });
+      this._attrs.focal_px = f;
     }
     this._pendingSettings = settings;
     this.solveJobs([{ url, name: src.split('/').pop() || src }]);
@@ -284,7 +286,7 @@ export class ProxyPoseViewer extends HTMLElement {
     const t0 = performance.now();
     this._busy(true);
     try {
-      const r = await this.client.request({ type: 'resmooth', smooth: config.tracker.smooth });
+      const r = await this.client.request({ type: 'resmooth', smooth: config.tracker.smooth ?? null });
       this.lastConfig = config;
       this._finish(r, performance.now() - t0, true);
     } catch (e) {
@@ -295,12 +297,24 @@ export class ProxyPoseViewer extends HTMLElement {
   }
 
   _fail(e) {
-    this._status(e.message, true);
-    this.dispatchEvent(new CustomEvent('solve-error', { detail: e.message, bubbles: true, composed: true }));
+    const message = this._explain(e.message);
+    this._status(message, true);
+    this.dispatchEvent(new CustomEvent('solve-error', { detail: message, bubbles: true, composed: true }));
+  }
+
+  /** A solver message with its setting key (`fov_deg: ...`) named as the
+   * user gave it: the attribute and its value, or the settings field. */
+  _explain(message) {
+    return message.replace(/\b(fov_deg|focal_px|principal_point|query|cube_edge): /, (m, key) => {
+      if (this._attrs?.[key] !== undefined) return `${ATTRIBUTE[key]}="${this._attrs[key]}": `;
+      const o = this.options?.find((x) => x.id === key);
+      return o ? `${o.label}: ` : m;
+    });
   }
 
   _finish(r, ms, resmoothed = false) {
     this.tracks = r.tracks;
+    this.trackSettings = r.settings;
     this.bundle = r.bundle;
     if (r.timing) this.timing = { ...r.timing[0], all: r.timing, wall_ms: ms };
     this._track = r.tracks[0];
@@ -364,16 +378,61 @@ export class ProxyPoseViewer extends HTMLElement {
 
   // ---- settings ----
 
-  _fillSettings(defaults) {
-    const f = this.$('.settings').elements;
-    const t = defaults.tracker;
-    f.color_threshold.value = t.solve.detect.color_threshold;
-    f.min_area.value = t.solve.detect.min_area;
-    f.max_rms_px.value = t.solve.max_rms_px;
-    f.w_t.value = t.smooth?.w_t ?? 0;
-    f.w_r.value = t.smooth?.w_r ?? 0;
-    f.w_at.value = t.smooth?.w_at ?? 150000;
-    f.w_ar.value = t.smooth?.w_ar ?? 30000;
+  /** Builds the settings form from the solver's option table
+   * (optionTable(): id, key, label, kind, default, unit, range, help), the
+   * table the command line's --help is made from. */
+  _buildSettings(options) {
+    this.options = options;
+    const form = this.$('.settings');
+    form.innerHTML = '';
+    // Which of the two camera fields is used (the solver takes one).
+    const cam = document.createElement('label');
+    cam.textContent = 'Camera ';
+    const sel = document.createElement('select');
+    sel.name = 'camera';
+    sel.add(new Option('field of view', 'fov'));
+    sel.add(new Option('focal length', 'focal'));
+    cam.append(sel);
+    form.append(cam);
+    const more = document.createElement('details');
+    const summary = document.createElement('summary');
+    summary.textContent = 'More settings';
+    const grid = document.createElement('div');
+    grid.className = 'more-grid';
+    more.append(summary, grid);
+    for (const o of options) (o.advanced ? grid : form).append(this._field(o));
+    form.append(more);
+  }
+
+  /** One form field for a setting of the option table. */
+  _field(o) {
+    const label = document.createElement('label');
+    const range = [o.min != null && `${o.min_exclusive ? '>' : '≥'} ${o.min}`, o.max != null && `${o.max_exclusive ? '<' : '≤'} ${o.max}`]
+      .filter(Boolean).join(', ');
+    label.title = `${o.help}${range ? ` (${range})` : ''}${o.cli ? ` [${o.cli}]` : ` [--${o.id.replace(/_/g, '-')}]`}`;
+    const input = document.createElement('input');
+    input.name = o.id;
+    input.dataset.key = o.key;
+    const text = `${o.label}${o.unit ? ` (${o.unit})` : ''}`;
+    if (o.kind === 'bool' || o.kind === 'switch') {
+      input.type = 'checkbox';
+      input.checked = o.default === true;
+      label.className = 'check';
+      label.append(input, text);
+      return label;
+    }
+    if (o.kind === 'pixel') {
+      input.type = 'text';
+      input.placeholder = o.id === 'query' ? 'auto: found in frame 1' : 'frame centre';
+    } else {
+      input.type = 'number';
+      input.step = o.kind === 'integer' ? '1' : 'any';
+      if (o.min != null) input.min = o.min;
+      if (o.max != null) input.max = o.max;
+      input.value = o.default ?? '';
+    }
+    label.append(text, input);
+    return label;
   }
 
   _applySettings(s) {
@@ -381,24 +440,48 @@ export class ProxyPoseViewer extends HTMLElement {
     for (const [k, v] of Object.entries(s)) if (f[k]) f[k].value = v;
   }
 
-  /** The form as a tracker configuration (see the solver's TrackConfig). */
+  /** The form as tracker settings (the solver's TrackSettings): every field
+   * that differs from the table's default, at its key. */
   _config() {
     const f = this.$('.settings').elements;
-    const num = (el) => (el.value === '' ? undefined : Number(el.value));
-    const config = { tracker: { solve: { detect: {} } } };
-    if (f.camera.value === 'focal' && num(f.focal_px)) {
-      config.focal_px = num(f.focal_px);
-      if (this.principalPoint) config.principal_point = this.principalPoint;
-    } else config.fov_deg = num(f.fov_deg) ?? 45;
-    const q = f.query.value.split(',').map((x) => Number(x.trim()));
-    config.query = q.length === 2 && q.every(Number.isFinite) && f.query.value.trim() ? q : null;
-    const d = config.tracker.solve.detect;
-    if (num(f.color_threshold) !== undefined) d.color_threshold = num(f.color_threshold);
-    if (num(f.min_area) !== undefined) d.min_area = num(f.min_area);
-    if (num(f.max_rms_px) !== undefined) config.tracker.solve.max_rms_px = num(f.max_rms_px);
-    config.tracker.smooth = f.smooth_on.value === '1'
-      ? { w_t: num(f.w_t) ?? 0, w_r: num(f.w_r) ?? 0, w_at: num(f.w_at) ?? 150000, w_ar: num(f.w_ar) ?? 30000 }
-      : null;
+    const pixel = (s) => {
+      const q = s.split(',').map((x) => Number(x.trim()));
+      return s.trim() && q.length === 2 && q.every(Number.isFinite) ? q : null;
+    };
+    const smoothOn = f.smooth ? f.smooth.checked : true;
+    const config = { tracker: { smooth: smoothOn ? {} : null } };
+    const set = (key, v) => {
+      const parts = key.split('.');
+      let o = config;
+      for (const p of parts.slice(0, -1)) o = o[p] ??= {};
+      o[parts.at(-1)] = v;
+    };
+    const camera = ['fov_deg', 'focal_px', 'principal_point'];
+    for (const o of this.options ?? []) {
+      const el = f[o.id];
+      if (!el || o.kind === 'switch' || camera.includes(o.id)) continue;
+      if (!smoothOn && o.key.startsWith('tracker.smooth.')) continue;
+      let v;
+      if (o.kind === 'bool') {
+        if (el.checked === o.default) continue;
+        v = el.checked;
+      } else if (o.kind === 'pixel') {
+        v = pixel(el.value);
+        if (v === null) continue;
+      } else {
+        if (el.value === '') continue;
+        v = Number(el.value);
+        if (v === o.default) continue;
+      }
+      set(o.key, v);
+    }
+    if (f.camera?.value === 'focal' && f.focal_px?.value !== '') {
+      config.focal_px = Number(f.focal_px.value);
+      const pp = pixel(f.principal_point?.value ?? '');
+      if (pp) config.principal_point = pp;
+    } else if (f.fov_deg && f.fov_deg.value !== '') {
+      config.fov_deg = Number(f.fov_deg.value);
+    }
     return config;
   }
 
@@ -410,6 +493,8 @@ export class ProxyPoseViewer extends HTMLElement {
    * changed, a new detection otherwise. */
   async apply() {
     if (!this.jobs.length) return;
+    // From now on the settings are the form's, not the attributes'.
+    this._attrs = null;
     const c = this._config();
     const same = this.lastConfig && JSON.stringify({ ...c, tracker: { ...c.tracker, smooth: 0 } }) ===
       JSON.stringify({ ...this.lastConfig, tracker: { ...this.lastConfig.tracker, smooth: 0 } });
@@ -648,6 +733,17 @@ export class ProxyPoseViewer extends HTMLElement {
     return (this.jobs[this.current]?.name ?? 'proxy').replace(/\.[^.]*$/, '');
   }
 
+  /** The shown track's file as text, written by the solver exactly as the
+   * command line writes it: `format` is 'json' (with the settings it was
+   * solved with), 'csv' or 'tum' (timestamps from the video's frame rate). */
+  async trackFile(format) {
+    const i = this.current;
+    const r = await this.client.request({
+      type: 'export', format, track: this.tracks[i], settings: this.trackSettings?.[i] ?? null, fps: this.fps[i],
+    });
+    return r.value;
+  }
+
   /** Records the overlay, frame by frame at the video's rate, as WebM. */
   async overlayVideo() {
     const t = this.tracks[this.current];
@@ -720,12 +816,19 @@ export class ProxyPoseViewer extends HTMLElement {
       e.preventDefault();
       this.apply();
     });
-    this.$('.dl-json').addEventListener('click', () =>
-      this._download(`${this._baseName()}.track.json`, new Blob([JSON.stringify(this.tracks[this.current], null, 1)], { type: 'application/json' })));
-    this.$('.dl-csv').addEventListener('click', () =>
-      this._download(`${this._baseName()}.csv`, new Blob([trackToCsv(this.tracks[this.current], this.fps[this.current] || 24)], { type: 'text/csv' })));
-    this.$('.dl-tum').addEventListener('click', () =>
-      this._download(`${this._baseName()}.tum.txt`, new Blob([trackToTum(this.tracks[this.current], this.fps[this.current] || 24)], { type: 'text/plain' })));
+    for (const [button, format, suffix, type] of [
+      ['.dl-json', 'json', '.track.json', 'application/json'],
+      ['.dl-csv', 'csv', '.csv', 'text/csv'],
+      ['.dl-tum', 'tum', '.tum.txt', 'text/plain'],
+    ]) {
+      this.$(button).addEventListener('click', async () => {
+        try {
+          this._download(`${this._baseName()}${suffix}`, new Blob([await this.trackFile(format)], { type }));
+        } catch (e) {
+          this._fail(e);
+        }
+      });
+    }
     this.$('.dl-webm').addEventListener('click', () => this.downloadOverlayVideo());
     // Clicking frame 1 of the proxy marks the query pixel there.
     this.$('canvas.video').addEventListener('click', (e) => {
@@ -749,7 +852,7 @@ export class ProxyPoseViewer extends HTMLElement {
     const f = this.$('.settings').elements;
     f.camera.value = 'focal';
     f.focal_px.value = p.intrinsics.fx;
-    this.principalPoint = [p.intrinsics.cx, p.intrinsics.cy];
+    f.principal_point.value = `${p.intrinsics.cx},${p.intrinsics.cy}`;
     f.query.value = p.query.map((x) => x.toFixed(2)).join(',');
     return this.jobs.length ? this.apply() : p;
   }

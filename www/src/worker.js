@@ -4,11 +4,17 @@
 //
 // Messages in:  {type: 'solve', id, jobs: [{blob|url, name}], config, sendFrames}
 //               {type: 'resmooth', id, smooth}
-//               {type: 'bundle', id, smooth}
 //               {type: 'metrics', id, track, gt, options}
+//               {type: 'export', id, format: 'json'|'csv'|'tum', track, settings, fps}
 //               {type: 'firstFrame', id, blob|url, name}
 //               {type: 'render', id, width, height, config}
 // Messages out: {type: 'progress'|'frames'|'track'|'done'|'error'|'result', id, ...}
+//
+// Everything about tracking is the solver's: the frame loop and its frame-1
+// checks (Tracker = the solver's TrackSession), bundle adjustment, the file
+// writers (trackJson/trackCsv/trackTum, byte-identical to the command
+// line's) and the frame-rate rule (frameRate). This file only decodes and
+// passes messages.
 
 import init, * as solver from './pkg/proxypose_solver.js';
 import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediabunny.mjs';
@@ -19,6 +25,9 @@ const ready = init({ module_or_path: new URL('./pkg/proxypose_solver_bg.wasm', i
 let trackers = [];
 // The last solve's tracks (after bundling when there were several proxies).
 let lastTracks = [];
+// The last solve's jobs and tracker options (for re-bundling after re-smoothing).
+let lastJobs = [];
+let lastTrackerOptions = {};
 
 const post = (msg, transfer = []) => self.postMessage(msg, transfer);
 
@@ -74,14 +83,31 @@ async function* frames(job) {
   }
 }
 
+/** Frame count and frame rate: the packet rate, normalised by the solver's
+ * rule (the same number the command line gets from FFmpeg's rate). */
 async function frameCount(job) {
+  let estimate;
+  let count = 0;
   try {
     const { track } = await openVideo(job);
     const stats = await track.computePacketStats();
-    return { count: stats.packetCount, fps: stats.averagePacketRate || 24 };
+    count = stats.packetCount;
+    estimate = stats.averagePacketRate;
   } catch (e) {
     if (e instanceof ReadError) throw e;
-    return { count: 0, fps: 24 };
+  }
+  return { count, fps: solver.frameRate(Number.isFinite(estimate) ? estimate : undefined).fps };
+}
+
+/** "track i" in a solver message (bundle adjustment) named by its file. */
+const nameTracks = (message, jobs) =>
+  message.replace(/\btrack (\d+)\b/g, (m, i) => (jobs[Number(i)] ? jobs[Number(i)].name : m));
+
+function bundleTracks(tracks, trackerOptions, jobs) {
+  try {
+    return solver.bundle(tracks, trackerOptions);
+  } catch (e) {
+    throw new ReadError(`bundle adjustment: ${nameTracks(e.message, jobs)}`);
   }
 }
 
@@ -91,6 +117,7 @@ async function solve(msg) {
   for (const t of trackers) t.free();
   trackers = [];
   const tracks = [];
+  const settings = [];
   const timing = [];
   for (let j = 0; j < jobs.length; j++) {
     const job = jobs[j];
@@ -100,65 +127,84 @@ async function solve(msg) {
     let solveMs = 0;
     let n = 0;
     const bitmaps = [];
-    for await (const { image, canvas } of frames(job)) {
-      if (!tracker) {
-        try {
-          tracker = new solver.Tracker(image.width, image.height, config);
-        } catch (e) {
-          throw new ReadError(`${job.name}: ${e.message}`);
+    try {
+      for await (const { image, canvas } of frames(job)) {
+        if (!tracker) {
+          try {
+            tracker = new solver.Tracker(image.width, image.height, config);
+          } catch (e) {
+            throw new ReadError(`${job.name}: ${e.message}`);
+          }
         }
+        const s0 = performance.now();
+        let report;
+        try {
+          report = tracker.push(image.data, image.width, image.height);
+        } catch (e) {
+          // Frame-1 refusals (no cube, a cube that fits no canonical pose)
+          // say "frame 1" themselves.
+          throw new ReadError(n === 0 ? `${job.name}: ${e.message}` : `${job.name}, frame ${n + 1}: ${e.message}`);
+        }
+        solveMs += performance.now() - s0;
+        if (sendFrames) bitmaps.push(canvas.transferToImageBitmap());
+        n++;
+        post({ type: 'progress', id, job: j, jobs: jobs.length, frame: n, total: count, report });
       }
+      if (!tracker) throw new ReadError(`${job.name}: no frame could be decoded`);
       const s0 = performance.now();
-      let report;
+      let track;
       try {
-        report = tracker.push(image.data, image.width, image.height);
+        track = tracker.finish();
       } catch (e) {
-        throw new ReadError(`${job.name}, frame ${n + 1}: ${e.message}`);
+        throw new ReadError(`${job.name}: ${e.message}`);
       }
       solveMs += performance.now() - s0;
-      // Frame 1 fixes the whole track: without a face there, every pose
-      // would be a guess (the command line refuses the same).
-      if (n === 0 && report.faces === 0) {
-        tracker.free();
-        throw new ReadError(`${job.name}: no cube face found in frame 1 (is this a proxy video?)`);
-      }
-      if (sendFrames) bitmaps.push(canvas.transferToImageBitmap());
-      n++;
-      post({ type: 'progress', id, job: j, jobs: jobs.length, frame: n, total: count, report });
-    }
-    if (!tracker) throw new ReadError(`${job.name}: no frame could be decoded`);
-    const s0 = performance.now();
-    let track;
-    try {
-      track = tracker.finish();
+      trackers.push(tracker);
+      tracks.push(track);
+      settings.push(tracker.settings());
     } catch (e) {
-      tracker.free();
-      throw new ReadError(`${job.name}: ${e.message}`);
+      if (tracker && !trackers.includes(tracker)) tracker.free();
+      throw e;
     }
-    solveMs += performance.now() - s0;
-    trackers.push(tracker);
-    tracks.push(track);
     timing.push({ frames: n, total_ms: performance.now() - t0, solve_ms: solveMs, per_frame_ms: solveMs / n });
     if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps }, bitmaps);
   }
+  lastJobs = jobs;
+  lastTrackerOptions = config?.tracker ?? {};
   lastTracks = tracks;
   let bundle = null;
   if (tracks.length > 1) {
-    bundle = solver.bundle(tracks, config?.tracker?.smooth ?? {});
+    bundle = bundleTracks(tracks, lastTrackerOptions, jobs);
     lastTracks = bundle.tracks;
   }
-  post({ type: 'done', id, tracks: lastTracks, raw: tracks, bundle, timing });
+  post({ type: 'done', id, tracks: lastTracks, raw: tracks, settings, bundle, timing });
 }
 
 function resmooth(msg) {
   const tracks = trackers.map((t) => t.resmooth(msg.smooth));
+  const settings = trackers.map((t) => t.settings());
   lastTracks = tracks;
+  lastTrackerOptions = { ...lastTrackerOptions, smooth: msg.smooth ?? null };
   let bundle = null;
   if (tracks.length > 1) {
-    bundle = solver.bundle(tracks, msg.smooth ?? {});
+    bundle = bundleTracks(tracks, lastTrackerOptions, lastJobs);
     lastTracks = bundle.tracks;
   }
-  post({ type: 'done', id: msg.id, tracks: lastTracks, raw: tracks, bundle, timing: null });
+  post({ type: 'done', id: msg.id, tracks: lastTracks, raw: tracks, settings, bundle, timing: null });
+}
+
+/** A track's file, written by the solver as the command line writes it. */
+function exportTrack(msg) {
+  switch (msg.format) {
+    case 'json':
+      return solver.trackJson(msg.track, msg.settings ?? null);
+    case 'csv':
+      return solver.trackCsv(msg.track);
+    case 'tum':
+      return solver.trackTum(msg.track, msg.fps ?? undefined);
+    default:
+      throw new Error(`unknown export format ${msg.format}`);
+  }
 }
 
 async function firstFrame(msg) {
@@ -181,6 +227,9 @@ self.onmessage = async (e) => {
       case 'resmooth':
         resmooth(msg);
         break;
+      case 'export':
+        post({ type: 'result', id: msg.id, value: exportTrack(msg) });
+        break;
       case 'metrics':
         post({ type: 'result', id: msg.id, value: solver.metrics(msg.track, msg.gt, msg.options ?? {}) });
         break;
@@ -196,7 +245,13 @@ self.onmessage = async (e) => {
         post({
           type: 'result',
           id: msg.id,
-          value: { version: solver.version(), defaults: solver.defaultConfig(), faces: solver.faces(), vertices: solver.unitVertices() },
+          value: {
+            version: solver.version(),
+            defaults: solver.defaultConfig(),
+            options: solver.optionTable(),
+            faces: solver.faces(),
+            vertices: solver.unitVertices(),
+          },
         });
         break;
       case 'proxyCamera':
