@@ -14,6 +14,8 @@ export const ROOT = path.resolve(WWW, '..');
 export const DIST = path.join(WWW, 'dist');
 export const OUT = path.join(WWW, 'test-output');
 export const CASES = process.env.PROXYPOSE_CASES ?? path.resolve(ROOT, '../shared/data/cases');
+/** The proxy with its frames as the page decodes them (cases-page/README.md). */
+export const PAGE_CASE = process.env.PROXYPOSE_PAGE_CASE ?? path.resolve(ROOT, '../shared/data/cases-page/diffusion-141');
 export const WORK = path.join(OUT, 'work');
 const TARGET = process.env.CARGO_TARGET_DIR ?? path.join(ROOT, 'target');
 const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
@@ -50,6 +52,15 @@ function nativeTool() {
   const exe = path.join(TARGET, 'release', 'examples', 'track_frames');
   if (!fs.existsSync(exe) || process.env.PROXYPOSE_REBUILD_NATIVE) {
     execFileSync('cargo', ['build', '--release', '-p', 'proxypose-web', '--example', 'track_frames'], { cwd: ROOT, stdio: 'inherit' });
+  }
+  return exe;
+}
+
+/** The `proxypose` command line (built when missing). */
+export function cliBinary() {
+  const exe = path.join(TARGET, 'release', 'proxypose');
+  if (!fs.existsSync(exe) || process.env.PROXYPOSE_REBUILD_NATIVE) {
+    execFileSync('cargo', ['build', '--release', '-p', 'proxypose', '--bin', 'proxypose'], { cwd: ROOT, stdio: 'inherit' });
   }
   return exe;
 }

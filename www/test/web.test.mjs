@@ -8,7 +8,8 @@ import fs from 'node:fs';
 import path from 'node:path';
 import { execFileSync } from 'node:child_process';
 import {
-  start, newPage, waitTrack, cases, synthFrames, nativeTrack, compareTracks, decodeRgba, hasFfmpeg, OUT, WORK,
+  start, newPage, waitTrack, cases, synthFrames, nativeTrack, compareTracks, decodeRgba, hasFfmpeg, cliBinary,
+  OUT, WORK, PAGE_CASE,
 } from './helpers.mjs';
 
 let env;
@@ -172,11 +173,39 @@ test('bundle adjustment of two tracks of one video', async () => {
   const r = await withSolver(async (solver, { trackRaw: src }) => {
     const run = new Function(`return (${src})`)();
     const one = await run(solver, { url: '/work/synth/frames.rgba', width: 512, height: 512, config: { query: [300, 220] } });
-    return solver.bundle([one.track, one.track], { w_t: 3000, w_r: 40 });
+    return solver.bundle([one.track, one.track], { smooth: { w_t: 3000, w_r: 40 } });
   }, { trackRaw: trackRaw.toString() });
   assert.equal(r.tracks.length, 2);
   assert.ok(Math.abs(r.scales[1] - 1) < 1e-3, `scale ${r.scales[1]}`);
   assert.equal(r.tracks[0].format, 'proxypose.track/1');
+  assert.equal(r.tracks[1].bundle.track, 1);
+});
+
+test('settings panel is built from the solver\'s option table', async () => {
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html?no-sw`);
+    const r = await page.evaluate(async () => {
+      const v = document.querySelector('proxypose-viewer');
+      const info = await v._ensureClient();
+      const form = v.shadowRoot.querySelector('.settings');
+      const fields = Object.fromEntries([...form.elements].filter((e) => e.name).map((e) => [e.name, e.type === 'checkbox' ? e.checked : e.value]));
+      return { options: info.options, fields, config: v.settings };
+    });
+    assert.ok(r.options.length >= 25, `${r.options.length} options`);
+    for (const o of r.options) {
+      assert.ok(o.id in r.fields, `no field for ${o.id}`);
+      if (typeof o.default === 'number') assert.equal(Number(r.fields[o.id]), o.default, o.id);
+      if (typeof o.default === 'boolean') assert.equal(r.fields[o.id], o.default, o.id);
+    }
+    const wat = r.options.find((o) => o.id === 'w_at');
+    assert.equal(wat.key, 'tracker.smooth.w_at');
+    // Untouched, the form asks for the defaults: nothing but the camera.
+    assert.deepEqual(r.config, { tracker: { smooth: {} }, fov_deg: 45 });
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
 });
 
 // Cases the solver itself does not meet the targets on yet (the native
@@ -297,6 +326,69 @@ test('upload through the drop zone, ground truth, settings, downloads, screensho
   }
 });
 
+// The page's JSON, CSV and TUM downloads against the command line's files for
+// the same video: the writers, the settings struct and the frame-rate rule are
+// the solver's in both, so the texts are the same but for the last digits of
+// numbers the native and the wasm builds compute differently (their libm's
+// sin, cos, atan2, ... differ by an ulp, and the per-frame LM turns that into
+// up to ~1e-9 on weakly determined frames). The texts with every number
+// masked must be byte-identical and the numbers agree to 1e-6;
+// PROXYPOSE_STRICT_BYTES=1 demands byte-identical files (for when the solver's
+// arithmetic is the same on both targets). The command line is given the
+// pixels the page tracked: the page's decoding (cases-page/README.md) is
+// frames-page/ today; once the page hands the solver FFmpeg's pixels it is
+// video.mp4, so the closer of the two runs is the page's twin.
+test('downloads are the command line\'s files for the same video', { skip: !fs.existsSync(PAGE_CASE) && `${PAGE_CASE} not found` }, async () => {
+  const gt = JSON.parse(fs.readFileSync(path.join(PAGE_CASE, 'gt.json'), 'utf8'));
+  const q = gt.query.join(',');
+  const video = path.join(WORK, 'page-case.mp4');
+  fs.copyFileSync(path.join(PAGE_CASE, 'video.mp4'), video);
+  const EXT = ['json', 'csv', 'tum'];
+  const cli = (input, name) => {
+    const out = (ext) => path.join(WORK, `${name}.${ext}`);
+    execFileSync(cliBinary(), ['track', input, '--query', q, '--out', out('json'), '--csv', out('csv'), '--tum', out('tum')]);
+    return Object.fromEntries(EXT.map((ext) => [ext, fs.readFileSync(out(ext), 'utf8')]));
+  };
+  const native = [cli(path.join(PAGE_CASE, 'frames-page'), 'cli-frames-page'), cli(video, 'cli-video')];
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html?src=/work/page-case.mp4&query=${q}&fov-deg=45&no-sw`);
+    await waitTrack(page);
+    const files = await page.evaluate(async () => {
+      const v = document.querySelector('proxypose-viewer');
+      return { json: await v.trackFile('json'), csv: await v.trackFile('csv'), tum: await v.trackFile('tum') };
+    });
+    for (const ext of EXT) fs.writeFileSync(path.join(WORK, `page-case-page.${ext}`), files[ext]);
+    const NUMBER = /-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?/g;
+    const masked = (t) => t.replace(NUMBER, '#');
+    const numbers = (t) => (t.match(NUMBER) ?? []).map(Number);
+    const compare = (n) => EXT.map((ext) => {
+      const [a, b] = [numbers(files[ext]), numbers(n[ext])];
+      const diff = a.length === b.length ? Math.max(0, ...a.map((x, i) => Math.abs(x - b[i]))) : Infinity;
+      const differing = a.filter((x, i) => x !== b[i]).length;
+      return { ext, bytes: files[ext] === n[ext], masked: masked(files[ext]) === masked(n[ext]), diff, differing, of: a.length };
+    });
+    const results = native.map(compare);
+    const best = results.reduce((x, y) => (Math.max(...y.map((r) => r.diff)) < Math.max(...x.map((r) => r.diff)) ? y : x));
+    for (const r of best) {
+      console.log(`# page vs command line, ${r.ext}: ${r.bytes ? 'byte-identical' : `numbers differing ${r.differing} of ${r.of}, max |Δ| ${r.diff.toExponential(2)}`}`);
+      assert.ok(r.masked, `${r.ext}: the texts differ in more than the digits of numbers`);
+      assert.ok(r.diff <= 1e-6, `${r.ext}: numbers differ by ${r.diff}`);
+      if (process.env.PROXYPOSE_STRICT_BYTES) assert.ok(r.bytes, `${r.ext}: not byte-identical`);
+    }
+    // What is not computed is the same exactly: settings, generator, format.
+    const [doc, cdoc] = [JSON.parse(files.json), JSON.parse(native[results.indexOf(best)].json)];
+    assert.deepEqual(doc.settings, cdoc.settings);
+    assert.deepEqual(doc.generator, cdoc.generator);
+    assert.equal(doc.settings.fov_deg, 45);
+    assert.deepEqual(doc.settings.query, gt.query);
+    assert.equal(doc.timing, undefined);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
 test('several proxies dropped at once are bundle-adjusted', { skip: CASES.length < 1 && 'no sample cases' }, async () => {
   const c = CASES.find((x) => x.name.startsWith('clean')) ?? CASES[0];
   const copy = path.join(WORK, `${c.name}-second.mp4`);
@@ -313,6 +405,11 @@ test('several proxies dropped at once are bundle-adjusted', { skip: CASES.length
     assert.equal(r.n, 2);
     assert.equal(r.options, 2);
     assert.ok(Math.abs(r.scales[1] - 1) < 1e-2, `scale ${r.scales[1]}`);
+    // A bundled track's file has its bundle block and no single run's settings.
+    const json = await page.evaluate(() => document.querySelector('proxypose-viewer').trackFile('json'));
+    const doc = JSON.parse(json);
+    assert.equal(doc.bundle.tracks, 2);
+    assert.equal(doc.settings, undefined);
   } finally {
     await context.close();
   }
