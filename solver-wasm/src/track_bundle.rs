@@ -409,6 +409,10 @@ mod tests {
         }
         let docs = out.documents();
         assert_eq!(docs[1].bundle.unwrap().depth_scale, out.scales[1]);
+        // The files carry both uncertainties of the bundled poses.
+        let f = &docs[1].frames[3];
+        assert_eq!(f.trans_std, Some(out.tracks[1].frames[3].trans_std));
+        assert_eq!(f.rot_std_deg, Some(out.tracks[1].frames[3].rot_std_deg));
         assert_eq!(docs[1].bundle.unwrap().track, 1);
         // The per-frame start reaches the same result on clean tracks.
         let pf = bundle_tracks_from(&tracks, &o, BundleInit::PerFrame).unwrap();

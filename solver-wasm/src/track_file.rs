@@ -99,6 +99,12 @@ pub struct FileFrame {
     /// 1-σ rotation uncertainty of this frame's faces alone, degrees.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frame_rot_std_deg: Option<f64>,
+    /// 1-σ translation uncertainty (largest component), scene units.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trans_std: Option<f64>,
+    /// 1-σ translation uncertainty of this frame's faces alone, scene units.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_trans_std: Option<f64>,
     /// Pose from this frame alone, before smoothing: rotation.
     #[serde(default, rename = "R_frame", skip_serializing_if = "Option::is_none")]
     pub r_frame: Option<[[f64; 3]; 3]>,
@@ -186,6 +192,8 @@ impl TrackFile {
                     suspect: f.suspect,
                     rot_std_deg: finite_or_none(f.rot_std_deg),
                     frame_rot_std_deg: finite_or_none(f.frame_rot_std_deg),
+                    trans_std: finite_or_none(f.trans_std),
+                    frame_trans_std: finite_or_none(f.frame_trans_std),
                     r_frame: Some(f.frame_pose.rows()),
                     t_frame: Some(f.frame_pose.t.into()),
                     corners: f
@@ -297,9 +305,9 @@ impl TrackFile {
                             .collect(),
                         rms_px: f.rms_px.unwrap_or(f64::NAN),
                         rot_std_deg: f.rot_std_deg.unwrap_or(f64::NAN),
-                        trans_std: f64::NAN,
+                        trans_std: f.trans_std.unwrap_or(f64::NAN),
                         frame_rot_std_deg: f.frame_rot_std_deg.unwrap_or(f64::NAN),
-                        frame_trans_std: f64::NAN,
+                        frame_trans_std: f.frame_trans_std.unwrap_or(f64::NAN),
                         rematched: false,
                         suspect: f.suspect,
                     }
