@@ -10,6 +10,7 @@ use crate::error::SolveError;
 use crate::frame::{FaceObservation, FrameStatus};
 use crate::pose::Pose;
 use crate::track::{InitSource, TrackResult, TrackedFrame};
+use crate::track_bundle::BundleMembership;
 
 /// Format tag of a track document.
 pub const TRACK_FORMAT: &str = "proxypose.track/1";
@@ -98,6 +99,12 @@ pub struct FileFrame {
     /// 1-σ rotation uncertainty of this frame's faces alone, degrees.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub frame_rot_std_deg: Option<f64>,
+    /// 1-σ translation uncertainty (largest component), scene units.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub trans_std: Option<f64>,
+    /// 1-σ translation uncertainty of this frame's faces alone, scene units.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub frame_trans_std: Option<f64>,
     /// Pose from this frame alone, before smoothing: rotation.
     #[serde(default, rename = "R_frame", skip_serializing_if = "Option::is_none")]
     pub r_frame: Option<[[f64; 3]; 3]>,
@@ -110,7 +117,8 @@ pub struct FileFrame {
 }
 
 /// A whole `proxypose.track/1` document. Unknown fields are accepted and
-/// dropped; producers may add more (settings, timing) beside these.
+/// dropped; producers may add more beside these (the writer of
+/// [`crate::track_text::track_json`] adds `generator` and `settings`).
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct TrackFile {
     /// Always [`TRACK_FORMAT`].
@@ -133,6 +141,11 @@ pub struct TrackFile {
     /// Whether temporal smoothing ran.
     #[serde(default)]
     pub smoothed: bool,
+    /// Present when the poses come from multi-query bundle adjustment
+    /// ([`crate::track_bundle::bundle_tracks`]): the track's place among the
+    /// bundled ones and its depth scale.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub bundle: Option<BundleMembership>,
     /// Per-frame poses.
     pub frames: Vec<FileFrame>,
 }
@@ -165,6 +178,7 @@ impl TrackFile {
             registration_px: r.registration_px,
             silhouette_shift_px: r.silhouette_shift_px,
             smoothed: r.smoothed,
+            bundle: None,
             frames: r
                 .frames
                 .iter()
@@ -178,6 +192,8 @@ impl TrackFile {
                     suspect: f.suspect,
                     rot_std_deg: finite_or_none(f.rot_std_deg),
                     frame_rot_std_deg: finite_or_none(f.frame_rot_std_deg),
+                    trans_std: finite_or_none(f.trans_std),
+                    frame_trans_std: finite_or_none(f.frame_trans_std),
                     r_frame: Some(f.frame_pose.rows()),
                     t_frame: Some(f.frame_pose.t.into()),
                     corners: f
@@ -289,9 +305,9 @@ impl TrackFile {
                             .collect(),
                         rms_px: f.rms_px.unwrap_or(f64::NAN),
                         rot_std_deg: f.rot_std_deg.unwrap_or(f64::NAN),
-                        trans_std: f64::NAN,
+                        trans_std: f.trans_std.unwrap_or(f64::NAN),
                         frame_rot_std_deg: f.frame_rot_std_deg.unwrap_or(f64::NAN),
-                        frame_trans_std: f64::NAN,
+                        frame_trans_std: f.frame_trans_std.unwrap_or(f64::NAN),
                         rematched: false,
                         suspect: f.suspect,
                     }

@@ -230,8 +230,8 @@ impl<'a> Yuv420Ref<'a> {
         Yuv420Ref::new(width, height, y, w, u, v, cw, colour)
     }
 
-    /// Converts to packed RGB8 into `out` (reallocated only when its size
-    /// differs). See [`yuv420_to_rgb`].
+    /// Converts to packed RGB8 into `out` (resized as needed, its allocation
+    /// reused). See [`yuv420_to_rgb`].
     pub fn to_rgb_into(&self, out: &mut RgbImage) {
         yuv420_to_rgb(self, out);
     }
@@ -312,9 +312,10 @@ const CHROMA_BITS: u32 = 4;
 /// and WebAssembly builds give the same bytes.
 pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
     let (w, h) = (f.width as usize, f.height as usize);
-    if out.width != f.width || out.height != f.height || out.data.len() != w * h * 3 {
-        *out = RgbImage::new(f.width, f.height);
-    }
+    // Reuses the buffer's allocation: a shell converts every frame into one.
+    out.width = f.width;
+    out.height = f.height;
+    out.data.resize(w * h * 3, 0);
     let cw = w.div_ceil(2);
     let ch = h.div_ceil(2) as isize;
     let k = Coefficients::new(f.colour);

@@ -15,6 +15,7 @@ export const ROOT = path.resolve(WWW, '..');
 export const DIST = path.join(WWW, 'dist');
 export const OUT = path.join(WWW, 'test-output');
 export const CASES = process.env.PROXYPOSE_CASES ?? path.resolve(ROOT, '../shared/data/cases');
+/** The proxy with its frames as the page decodes them (cases-page/README.md). */
 export const WORK = path.join(OUT, 'work');
 const TARGET = process.env.CARGO_TARGET_DIR ?? path.join(ROOT, 'target');
 const CHROMIUM = process.env.CHROMIUM ?? '/usr/bin/chromium';
@@ -103,6 +104,15 @@ export function decodeRgba(video, name) {
 }
 
 const nativeTool = () => cargoTool(path.join(TARGET, 'release', 'examples', 'track_frames'), ['-p', 'proxypose-web', '--example', 'track_frames']);
+
+/** The `proxypose` command line (built when missing). */
+export function cliBinary() {
+  const exe = path.join(TARGET, 'release', 'proxypose');
+  if (!fs.existsSync(exe) || process.env.PROXYPOSE_REBUILD_NATIVE) {
+    execFileSync('cargo', ['build', '--release', '-p', 'proxypose', '--bin', 'proxypose'], { cwd: ROOT, stdio: 'inherit' });
+  }
+  return exe;
+}
 
 /** The degraded synthetic sequence of the native tool (cached). */
 export function synthFrames() {
