@@ -12,12 +12,11 @@ use nalgebra::{
 };
 
 use super::banded::{BandedCholesky, BlockBanded};
-use super::smooth::{rotation_accel_from_steps, rotation_step};
 use super::{CostTerms, SmoothOptions};
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
 use crate::pnp::{project_with_jacobian, Correspondence};
-use crate::pose::{so3_log, Pose};
+use crate::pose::{rotation_accel_from_steps, rotation_step, so3_log, Pose};
 
 /// One usable 2D–3D correspondence, its point already in the track's form `a`.
 #[derive(Debug, Clone, Copy)]

@@ -1,86 +1,12 @@
 //! Temporal smoothing of one track (paper eq. 5, with a second-order prior
-//! added) and the smoothness residuals with their SO(3) Jacobians.
-
-use nalgebra::{Matrix3, Vector3};
+//! added).
 
 use super::problem::{Problem, State};
 use super::{validate_track, SmoothOptions, SmoothResult};
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
 use crate::pnp::Correspondence;
-use crate::pose::{skew, so3_log, Pose};
-
-/// Coefficient of `[φ]×²` in the inverse left Jacobian,
-/// `1/θ² − (1 + cos θ) / (2 θ sin θ)`, with its series near 0 where the closed
-/// form cancels catastrophically.
-fn jinv_coefficient(theta: f64) -> f64 {
-    if theta < 1e-2 {
-        let t2 = theta * theta;
-        1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
-    } else {
-        1.0 / (theta * theta) - (1.0 + theta.cos()) / (2.0 * theta * theta.sin())
-    }
-}
-
-/// Inverse left Jacobian of SO(3) at the axis-angle vector `phi` (radians):
-/// `log(exp(δ) exp(φ)) ≈ φ + J_l⁻¹(φ) δ` for a small left increment `δ`.
-/// Defined for `|φ| < 2π`; the smoothing uses it for inter-frame rotations,
-/// far below π.
-pub(crate) fn so3_left_jacobian_inv(phi: &Vector3<f64>) -> Matrix3<f64> {
-    let k = skew(phi);
-    Matrix3::identity() - k * 0.5 + k * k * jinv_coefficient(phi.norm())
-}
-
-/// Inverse right Jacobian of SO(3): `log(exp(φ) exp(δ)) ≈ φ + J_r⁻¹(φ) δ`.
-/// Equal to `J_l⁻¹(−φ) = J_l⁻¹(φ)ᵀ`.
-pub(crate) fn so3_right_jacobian_inv(phi: &Vector3<f64>) -> Matrix3<f64> {
-    so3_left_jacobian_inv(&(-phi))
-}
-
-/// Rotation smoothness residual `φ = log(R_next R_prevᵀ)` (axis-angle, radians)
-/// and its Jacobians with respect to left perturbations of both rotations
-/// (`R ← exp(w) R`, as in [`Pose::perturbed`]).
-///
-/// Perturbing `R_next` gives `exp(w) exp(φ)`, hence `∂φ/∂w_next = J_l⁻¹(φ)`;
-/// perturbing `R_prev` gives `exp(φ) exp(−w)`, hence `∂φ/∂w_prev = −J_r⁻¹(φ)`.
-pub(crate) fn rotation_step(
-    r_prev: &Matrix3<f64>,
-    r_next: &Matrix3<f64>,
-) -> (Vector3<f64>, Matrix3<f64>, Matrix3<f64>) {
-    let phi = so3_log(&(r_next * r_prev.transpose()));
-    let j_next = so3_left_jacobian_inv(&phi);
-    let j_prev = -so3_right_jacobian_inv(&phi);
-    (phi, j_prev, j_next)
-}
-
-/// Rotation acceleration residual `a = φ₊ − φ₋` with `φ₋ = log(R_1 R_0ᵀ)`,
-/// `φ₊ = log(R_2 R_1ᵀ)` (axis-angle, radians per frame²), and its Jacobians
-/// with respect to left perturbations of `R_0`, `R_1`, `R_2`.
-///
-/// Chain rule on [`rotation_step`]: `R_0` enters `φ₋` only,
-/// `∂a/∂w_0 = J_r⁻¹(φ₋)`; `R_2` enters `φ₊` only, `∂a/∂w_2 = J_l⁻¹(φ₊)`; `R_1`
-/// is the earlier rotation of `φ₊` and the later of `φ₋`,
-/// `∂a/∂w_1 = −J_r⁻¹(φ₊) − J_l⁻¹(φ₋)`.
-///
-/// The solver calls [`rotation_accel_from_steps`] with the steps it already
-/// has; this form is what the tests check against finite differences.
-#[cfg(test)]
-pub(crate) fn rotation_accel(
-    r0: &Matrix3<f64>,
-    r1: &Matrix3<f64>,
-    r2: &Matrix3<f64>,
-) -> (Vector3<f64>, [Matrix3<f64>; 3]) {
-    rotation_accel_from_steps(&rotation_step(r0, r1), &rotation_step(r1, r2))
-}
-
-/// [`rotation_accel`] from the two [`rotation_step`]s (earlier, later), which
-/// the solver has at hand from the velocity terms.
-pub(crate) fn rotation_accel_from_steps(
-    (phi_m, jm_prev, jm_next): &(Vector3<f64>, Matrix3<f64>, Matrix3<f64>),
-    (phi_p, jp_prev, jp_next): &(Vector3<f64>, Matrix3<f64>, Matrix3<f64>),
-) -> (Vector3<f64>, [Matrix3<f64>; 3]) {
-    (phi_p - phi_m, [-jm_prev, jp_prev - jm_next, *jp_next])
-}
+use crate::pose::Pose;
 
 /// Temporal smoothing of one pose track (paper eq. 5, plus an acceleration
 /// prior).
@@ -149,98 +75,12 @@ pub fn smooth_track(
 mod tests {
     use super::*;
     use crate::pnp::{refine_pose, LmOptions, RobustLoss};
-    use crate::pose::rotation_angle;
-    use crate::pose::so3_exp;
+    use crate::pose::{rotation_angle, so3_exp, so3_log};
     use crate::refine::synth::{
         mean_errors, no_prior, observe, per_frame, setup, trajectory, Gauss,
     };
     use crate::refine::AccelLoss;
-    use nalgebra::Vector2;
-    use proptest::prelude::*;
-    use proptest::test_runner::RngSeed;
-
-    fn vec3(r: f64) -> impl Strategy<Value = Vector3<f64>> {
-        (-r..r, -r..r, -r..r).prop_map(|(a, b, c)| Vector3::new(a, b, c))
-    }
-
-    /// Central differences of `f` along the three left-perturbation axes.
-    fn numeric(f: impl Fn(&Vector3<f64>) -> Vector3<f64>) -> Matrix3<f64> {
-        let h = 1e-6;
-        let mut j = Matrix3::zeros();
-        for a in 0..3 {
-            let mut e = Vector3::zeros();
-            e[a] = h;
-            j.set_column(a, &((f(&e) - f(&(-e))) / (2.0 * h)));
-        }
-        j
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig {
-            cases: 256,
-            rng_seed: RngSeed::Fixed(0x50_07),
-            ..ProptestConfig::default()
-        })]
-
-        #[test]
-        fn jacobian_inverses_linearise_log(phi in vec3(1.7), tiny in 0.0..1.0f64) {
-            // Also probe the series branch near zero.
-            for phi in [phi, phi * (tiny * 1e-3)] {
-                prop_assume!(phi.norm() < 3.0);
-                let r = so3_exp(&phi);
-                let jl = numeric(|d| so3_log(&(so3_exp(d) * r)));
-                let jr = numeric(|d| so3_log(&(r * so3_exp(d))));
-                prop_assert!((so3_left_jacobian_inv(&phi) - jl).norm() < 1e-7);
-                prop_assert!((so3_right_jacobian_inv(&phi) - jr).norm() < 1e-7);
-            }
-        }
-
-        #[test]
-        fn rotation_step_jacobians_match_central_differences(
-            a in vec3(3.0), step in vec3(0.8),
-        ) {
-            let r_prev = so3_exp(&a);
-            let r_next = so3_exp(&step) * r_prev;
-            let (phi, j_prev, j_next) = rotation_step(&r_prev, &r_next);
-            prop_assert!((phi - so3_log(&so3_exp(&step))).norm() < 1e-9);
-            let np = numeric(|d| rotation_step(&(so3_exp(d) * r_prev), &r_next).0);
-            let nn = numeric(|d| rotation_step(&r_prev, &(so3_exp(d) * r_next)).0);
-            prop_assert!((j_prev - np).norm() < 1e-7, "{j_prev} vs {np}");
-            prop_assert!((j_next - nn).norm() < 1e-7, "{j_next} vs {nn}");
-        }
-    }
-
-    proptest! {
-        #![proptest_config(ProptestConfig {
-            cases: 256,
-            rng_seed: RngSeed::Fixed(0xacce1),
-            ..ProptestConfig::default()
-        })]
-
-        #[test]
-        fn rotation_accel_jacobians_match_central_differences(
-            a in vec3(3.0), s1 in vec3(0.8), s2 in vec3(0.8), tiny in 0.0..1.0f64,
-        ) {
-            // Also steps near zero (the series branch of J⁻¹) and equal steps
-            // (zero acceleration).
-            for (s1, s2) in [(s1, s2), (s1 * tiny * 1e-3, s2 * tiny * 1e-3), (s1, s1)] {
-                let r0 = so3_exp(&a);
-                let r1 = so3_exp(&s1) * r0;
-                let r2 = so3_exp(&s2) * r1;
-                let (acc, j) = rotation_accel(&r0, &r1, &r2);
-                let want = so3_log(&so3_exp(&s2)) - so3_log(&so3_exp(&s1));
-                prop_assert!((acc - want).norm() < 1e-9);
-                let num = [
-                    numeric(|d| rotation_accel(&(so3_exp(d) * r0), &r1, &r2).0),
-                    numeric(|d| rotation_accel(&r0, &(so3_exp(d) * r1), &r2).0),
-                    numeric(|d| rotation_accel(&r0, &r1, &(so3_exp(d) * r2)).0),
-                ];
-                for (i, (a, n)) in j.iter().zip(&num).enumerate() {
-                    prop_assert!((a - n).norm() < 1e-7, "frame {i}: {a} vs {n}");
-                }
-            }
-        }
-    }
+    use nalgebra::{Vector2, Vector3};
 
     /// A noisy 49-frame track: truth, correspondences, per-frame PnP start.
     fn noisy_track(
@@ -647,13 +487,5 @@ mod tests {
         mixed[1][0].image.x = f64::NAN;
         mixed[2][0].weight = 0.0;
         assert!(smooth_track(&mixed, &start, &k, &o).unwrap().converged);
-    }
-
-    #[test]
-    fn coefficient_branches_agree() {
-        let a = jinv_coefficient(1e-2 - 1e-12);
-        let b = jinv_coefficient(1e-2 + 1e-12);
-        assert!((a - b).abs() < 1e-12, "{a} {b}");
-        assert!((jinv_coefficient(0.0) - 1.0 / 12.0).abs() < 1e-15);
     }
 }
