@@ -7,15 +7,13 @@
 //! `Y = s_q a − b_q` (`s_0 = 1`, `b_0 = 0`), imaged at `π(R_n Y + t_n)`; with one
 //! track and `a` the cube-frame point this is the smoothing problem.
 
-use nalgebra::{
-    DMatrix, DVector, Matrix2x6, Matrix3, Matrix6, SymmetricEigen, Vector2, Vector3, Vector6,
-};
+use nalgebra::{DMatrix, DVector, Matrix2x6, Matrix3, Matrix6, Vector2, Vector3, Vector6};
 
 use super::banded::{BandedCholesky, BlockBanded};
 use super::{CostTerms, SmoothOptions};
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
-use crate::pnp::{project_with_jacobian, Correspondence};
+use crate::pnp::{in_front, largest_sigma, project_with_jacobian, Correspondence};
 use crate::pose::{rotation_accel_from_steps, rotation_step, so3_log, Pose};
 
 /// One usable 2D–3D correspondence, its point already in the track's form `a`.
@@ -89,23 +87,6 @@ impl Step {
     fn dot(&self, x: &[Vector6<f64>], s: &[f64]) -> f64 {
         self.x.iter().zip(x).map(|(a, b)| a.dot(b)).sum::<f64>()
             + self.s.iter().zip(s).map(|(a, b)| a * b).sum::<f64>()
-    }
-}
-
-/// Whether a camera-frame depth is strictly in front of the camera; false for NaN.
-#[inline]
-fn in_front(z: f64) -> bool {
-    z > 0.0
-}
-
-/// Largest standard deviation of a 3×3 covariance block.
-fn largest_sigma(m: Matrix3<f64>) -> f64 {
-    let m = (m + m.transpose()) * 0.5;
-    let v = SymmetricEigen::new(m).eigenvalues.max().max(0.0).sqrt();
-    if v.is_finite() {
-        v
-    } else {
-        f64::INFINITY
     }
 }
 
