@@ -11,11 +11,11 @@
 pub mod camera;
 pub mod canonical;
 pub mod cube;
-mod damping;
 pub mod detect;
 pub mod error;
 pub mod frame;
 pub mod image;
+mod lm;
 pub mod matching;
 pub mod metrics;
 pub mod pnp;

@@ -8,6 +8,7 @@ use super::projection::{in_front, project_with_jacobian, reprojection_rms};
 use super::uncertainty::uncertainties;
 use super::{Correspondence, RobustLoss};
 use crate::camera::Intrinsics;
+use crate::lm::{self, LeastSquares};
 use crate::pose::Pose;
 
 /// Settings of [`refine_pose`].
@@ -116,6 +117,64 @@ fn robust_cost(
     cost.is_finite().then_some(cost)
 }
 
+/// The pose problem of one frame, as [`lm::minimize`] sees it: the unknowns are
+/// a left perturbation `(w, dt)` of the pose.
+struct PoseProblem<'a> {
+    corr: &'a [Correspondence],
+    k: &'a Intrinsics,
+    loss: RobustLoss,
+}
+
+impl LeastSquares for PoseProblem<'_> {
+    type Params = Pose;
+    type Normal = Normal;
+    type Step = Vector6<f64>;
+
+    fn linearize(&self, pose: &Pose) -> Option<Normal> {
+        normal_equations(pose, self.corr, self.k, self.loss)
+    }
+
+    fn normal_cost(&self, normal: &Normal) -> f64 {
+        normal.cost
+    }
+
+    fn trial_cost(&self, pose: &Pose) -> Option<f64> {
+        robust_cost(pose, self.corr, self.k, self.loss)
+    }
+
+    fn diagonal(&self, normal: &Normal) -> impl Iterator<Item = f64> {
+        (0..6).map(move |i| normal.a[(i, i)])
+    }
+
+    fn solve(&self, normal: &Normal, lambda: f64, d: &[f64]) -> Option<Vector6<f64>> {
+        let mut damped = normal.a;
+        for i in 0..6 {
+            damped[(i, i)] += lambda * d[i];
+        }
+        Some(-damped.cholesky()?.solve(&normal.g))
+    }
+
+    fn predicted_decrease(&self, normal: &Normal, h: &Vector6<f64>, lambda: f64, d: &[f64]) -> f64 {
+        // The decrease of the quadratic model 2gᵀh + hᵀAh, with h solving the
+        // damped system: λ hᵀDh − gᵀh.
+        let d = Vector6::from_column_slice(d);
+        h.dot(&(d.component_mul(h) * lambda)) - normal.g.dot(h)
+    }
+
+    fn apply(&self, pose: &Pose, h: &Vector6<f64>) -> Pose {
+        pose.perturbed(
+            &h.fixed_rows::<3>(0).into_owned(),
+            &h.fixed_rows::<3>(3).into_owned(),
+        )
+    }
+
+    fn is_small(&self, pose: &Pose, h: &Vector6<f64>, tol: f64) -> bool {
+        let w = h.fixed_rows::<3>(0).into_owned();
+        let dt = h.fixed_rows::<3>(3).into_owned();
+        w.norm() <= tol && dt.norm() <= tol * (pose.t.norm() + tol)
+    }
+}
+
 /// Levenberg–Marquardt refinement of a pose over 2D–3D correspondences.
 ///
 /// Minimises `Σ weight · ρ(|π(R X + t) − x|²)` (px²) over the six parameters of
@@ -158,75 +217,22 @@ pub fn refine_pose(
     if used.len() < 3 || k.validate().is_err() || !init.is_valid(1e-6) || !opts_ok {
         return failed(init);
     }
-    let Some(mut normal) = normal_equations(init, &used, k, opts.loss) else {
+    let problem = PoseProblem {
+        corr: &used,
+        k,
+        loss: opts.loss,
+    };
+    let Some(normal) = problem.linearize(init) else {
         return failed(init);
     };
-
-    let mut pose = *init;
-    // Moré's scaling: the running maximum of diag(JᵀJ) keeps the damping
-    // invariant to the units of rotation (rad) and translation (scene units).
-    let mut scale = Vector6::from_fn(|i, _| normal.a[(i, i)]);
-    let mut damping = crate::damping::Damping::new(opts.initial_damping);
-    let mut converged = false;
-    let mut iterations = 0;
-
-    while iterations < opts.max_iterations {
-        if normal.cost == 0.0 {
-            converged = true;
-            break;
-        }
-        iterations += 1;
-        for i in 0..6 {
-            scale[i] = scale[i].max(normal.a[(i, i)]);
-        }
-        let floor = 1e-12 * scale.max().max(f64::MIN_POSITIVE);
-        let d = scale.map(|s| s.max(floor));
-        let mut damped = normal.a;
-        for i in 0..6 {
-            damped[(i, i)] += damping.lambda * d[i];
-        }
-        let Some(chol) = damped.cholesky() else {
-            if !damping.reject() {
-                break;
-            }
-            continue;
-        };
-        let h = -chol.solve(&normal.g);
-        let w = h.fixed_rows::<3>(0).into_owned();
-        let dt = h.fixed_rows::<3>(3).into_owned();
-        let tol = opts.step_tolerance;
-        let small_step = w.norm() <= tol && dt.norm() <= tol * (pose.t.norm() + tol);
-        let trial = pose.perturbed(&w, &dt);
-        // Predicted decrease of the quadratic model 2gᵀh + hᵀAh.
-        let predicted = h.dot(&(d.component_mul(&h) * damping.lambda)) - normal.g.dot(&h);
-        let new_cost = robust_cost(&trial, &used, k, opts.loss);
-        let gain = match new_cost {
-            Some(c) if predicted > 0.0 => (normal.cost - c) / predicted,
-            _ => -1.0,
-        };
-        if gain > 0.0 {
-            let old_cost = normal.cost;
-            let Some(next) = normal_equations(&trial, &used, k, opts.loss) else {
-                break;
-            };
-            pose = trial;
-            normal = next;
-            damping.accept(gain);
-            if small_step || old_cost - normal.cost <= opts.cost_tolerance * old_cost {
-                converged = true;
-                break;
-            }
-        } else {
-            // A tiny step that does not help: we sit at the minimum to rounding.
-            if small_step {
-                converged = true;
-                break;
-            }
-            if !damping.reject() {
-                break;
-            }
-        }
-    }
+    let settings = lm::Settings {
+        max_iterations: opts.max_iterations,
+        initial_damping: opts.initial_damping,
+        step_tolerance: opts.step_tolerance,
+        cost_tolerance: opts.cost_tolerance,
+    };
+    let min = lm::minimize(&problem, *init, normal, &settings);
+    let (pose, normal) = (min.params, min.normal);
 
     let n = used.len();
     let dof = 2 * n as i64 - 6;
@@ -240,8 +246,8 @@ pub fn refine_pose(
     PnpResult {
         pose,
         rms_px: reprojection_rms(&pose, &used, k),
-        iterations,
-        converged,
+        iterations: min.iterations,
+        converged: min.converged,
         rot_std_deg,
         trans_std,
     }

@@ -1,5 +1,5 @@
 //! The sequence least-squares problem shared by the smoothing and the bundle
-//! adjustment, and its Levenberg–Marquardt solver.
+//! adjustment, in the form the Levenberg–Marquardt driver [`crate::lm`] solves.
 //!
 //! Unknowns: a left perturbation `(w, dt)` of every free frame's reference pose
 //! (block-banded part) and the log depth scalars of the extra tracks (the
@@ -13,6 +13,7 @@ use super::banded::{BandedCholesky, BlockBanded};
 use super::{CostTerms, SmoothOptions};
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
+use crate::lm::{self, LeastSquares};
 use crate::pnp::{in_front, largest_sigma, project_with_jacobian, Correspondence};
 use crate::pose::{rotation_accel_from_steps, rotation_step, so3_log, Pose};
 
@@ -64,7 +65,7 @@ pub(crate) struct Problem<'a> {
 }
 
 /// Linearisation at one state: `A = Σ JᵀWJ`, `g = Σ JᵀWr` in the block layout.
-struct Linear {
+pub(crate) struct Linear {
     cost: CostTerms,
     /// `Σ weight ρ' e²`, px², for the noise estimate.
     weighted_sq: f64,
@@ -78,7 +79,7 @@ struct Linear {
 }
 
 /// A step of all unknowns.
-struct Step {
+pub(crate) struct Step {
     x: Vec<Vector6<f64>>,
     s: Vec<f64>,
 }
@@ -275,6 +276,208 @@ impl<'a> Problem<'a> {
         Some((uv - o.image, j, js))
     }
 
+    /// Solves the damped system `(A + λ diag(d)) h = −g` with the border
+    /// eliminated by its Schur complement; `dx` holds `d` of the frames, `ds`
+    /// of the scales.
+    fn solve_damped(
+        &self,
+        lin: &Linear,
+        lambda: f64,
+        dx: &[Vector6<f64>],
+        ds: &[f64],
+    ) -> Option<Step> {
+        let mut a = lin.a.clone();
+        for (blk, d) in a.diag_mut().iter_mut().zip(dx) {
+            for r in 0..6 {
+                blk[(r, r)] += lambda * d[r];
+            }
+        }
+        let chol = a.factor()?;
+        let mut y: Vec<Vector6<f64>> = lin.g.iter().map(|g| -g).collect();
+        chol.solve_in_place(&mut y);
+        let nb = self.n_border();
+        if nb == 0 {
+            return Some(Step {
+                x: y,
+                s: Vec::new(),
+            });
+        }
+        let (x_cols, reduced) = Self::schur(&chol, lin, |j| lin.s[j] + lambda * ds[j]);
+        let rhs = DVector::from_fn(nb, |j, _| {
+            -lin.gs[j]
+                - lin.border[j]
+                    .iter()
+                    .zip(&y)
+                    .map(|(c, v)| c.dot(v))
+                    .sum::<f64>()
+        });
+        let hs = reduced.cholesky()?.solve(&rhs);
+        for (j, col) in x_cols.iter().enumerate() {
+            for (yi, xi) in y.iter_mut().zip(col) {
+                *yi -= xi * hs[j];
+            }
+        }
+        let s: Vec<f64> = hs.iter().copied().collect();
+        s.iter().all(|v| v.is_finite()).then_some(Step { x: y, s })
+    }
+
+    /// `X = A⁻¹ C` (one column of blocks per scale) and the Schur complement
+    /// `S − Cᵀ X` with diagonal `s_diag(j)`.
+    fn schur(
+        chol: &BandedCholesky,
+        lin: &Linear,
+        s_diag: impl Fn(usize) -> f64,
+    ) -> (Vec<Vec<Vector6<f64>>>, DMatrix<f64>) {
+        let nb = lin.border.len();
+        let x_cols: Vec<Vec<Vector6<f64>>> = lin
+            .border
+            .iter()
+            .map(|c| {
+                let mut x = c.clone();
+                chol.solve_in_place(&mut x);
+                x
+            })
+            .collect();
+        let reduced = DMatrix::from_fn(nb, nb, |i, j| {
+            let cx: f64 = lin.border[i]
+                .iter()
+                .zip(&x_cols[j])
+                .map(|(c, x)| c.dot(x))
+                .sum();
+            if i == j {
+                s_diag(i) - cx
+            } else {
+                -cx
+            }
+        });
+        (x_cols, (&reduced + reduced.transpose()) * 0.5)
+    }
+
+    /// Levenberg–Marquardt from `state`, which [`Self::check_start`] accepted.
+    pub fn run(&self, state: State) -> Outcome {
+        let Some(lin) = self.linearize(&state) else {
+            // check_start rules this out; report the start unchanged.
+            return self.outcome(state, None, 0, false, CostTerms::default());
+        };
+        let initial = lin.cost;
+        if self.free() == 0 && self.n_border() == 0 {
+            return self.outcome(state, Some(&lin), 0, true, initial);
+        }
+        let o = &self.opts;
+        let settings = lm::Settings {
+            max_iterations: o.max_iterations,
+            initial_damping: o.initial_damping,
+            step_tolerance: o.step_tolerance,
+            cost_tolerance: o.cost_tolerance,
+        };
+        let min = lm::minimize(self, state, lin, &settings);
+        self.outcome(
+            min.params,
+            Some(&min.normal),
+            min.iterations,
+            min.converged,
+            initial,
+        )
+    }
+
+    /// The damping diagonal `d` (in the unknowns' order: 6 per free frame,
+    /// then the scales) as the frames' 6-vectors and the scales' slice.
+    fn split_diagonal<'d>(&self, d: &'d [f64]) -> (Vec<Vector6<f64>>, &'d [f64]) {
+        let (x, s) = d.split_at(6 * self.free());
+        (
+            x.chunks_exact(6).map(Vector6::from_column_slice).collect(),
+            s,
+        )
+    }
+
+    /// Packs the result, with uncertainties from the undamped normal matrix at
+    /// the final state: covariance `σ² (JᵀWJ)⁻¹`, the pose blocks of which are
+    /// `(A⁻¹)_ii + X_i (S − CᵀX)⁻¹ X_iᵀ` with the border.
+    fn outcome(
+        &self,
+        state: State,
+        lin: Option<&Linear>,
+        iterations: usize,
+        converged: bool,
+        initial: CostTerms,
+    ) -> Outcome {
+        let n = self.n_frames;
+        let nb = self.n_border();
+        let mut out = Outcome {
+            iterations,
+            converged,
+            initial,
+            last: lin.map_or(initial, |l| l.cost),
+            sigma_px: f64::NAN,
+            rot_std_deg: vec![0.0; n],
+            trans_std: vec![0.0; n],
+            log_scale_std: vec![f64::INFINITY; nb],
+            state,
+        };
+        for i in self.first..n {
+            out.rot_std_deg[i] = f64::INFINITY;
+            out.trans_std[i] = f64::INFINITY;
+        }
+        let Some(lin) = lin else { return out };
+
+        // Fitted parameters: 6 per free frame that has data, plus the scales;
+        // frames without data are pinned by the smoothness terms alone.
+        let with_data = (self.first..n)
+            .filter(|&f| !self.frame_obs(f).is_empty())
+            .count();
+        let dof = 2 * self.obs.len() as i64 - 6 * with_data as i64 - nb as i64;
+        let sigma_fit = if dof > 0 {
+            (lin.weighted_sq / dof as f64).sqrt()
+        } else {
+            0.0
+        };
+        let sigma = sigma_fit.max(self.opts.min_pixel_sigma);
+        out.sigma_px = sigma;
+        if self.free() == 0 {
+            if nb > 0 {
+                // Only scales are free: S is diagonal.
+                for j in 0..nb {
+                    out.log_scale_std[j] = sigma / lin.s[j].sqrt();
+                }
+            }
+            return out;
+        }
+        let Some(chol) = lin.a.factor() else {
+            return out;
+        };
+        let mut blocks = chol.inverse_diagonal_blocks();
+        if nb > 0 {
+            let (x_cols, reduced) = Self::schur(&chol, lin, |j| lin.s[j]);
+            let Some(rinv) = reduced.cholesky().map(|c| c.inverse()) else {
+                return out;
+            };
+            for (i, blk) in blocks.iter_mut().enumerate() {
+                let xi = DMatrix::from_fn(6, nb, |r, j| x_cols[j][i][r]);
+                let extra = &xi * &rinv * xi.transpose();
+                *blk += Matrix6::from_fn(|r, c| extra[(r, c)]);
+            }
+            for j in 0..nb {
+                out.log_scale_std[j] = sigma * rinv[(j, j)].max(0.0).sqrt();
+            }
+        }
+        for (i, blk) in blocks.iter().enumerate() {
+            let cov = blk * (sigma * sigma);
+            out.rot_std_deg[self.first + i] =
+                largest_sigma(cov.fixed_view::<3, 3>(0, 0).into_owned()).to_degrees();
+            out.trans_std[self.first + i] =
+                largest_sigma(cov.fixed_view::<3, 3>(3, 3).into_owned());
+        }
+        out
+    }
+}
+
+/// The unknowns, in the order of [`LeastSquares::diagonal`] and the damping:
+/// 6 per free frame (rotation, then translation), then the log scales.
+impl LeastSquares for Problem<'_> {
+    type Params = State;
+    type Normal = Linear;
+    type Step = Step;
+
     fn linearize(&self, state: &State) -> Option<Linear> {
         let m = self.free();
         let nb = self.n_border();
@@ -363,74 +566,37 @@ impl<'a> Problem<'a> {
         lin.cost.total().is_finite().then_some(lin)
     }
 
-    /// Solves the damped system `(A + λ diag(d)) h = −g` with the border
-    /// eliminated by its Schur complement.
-    fn solve(&self, lin: &Linear, lambda: f64, dx: &[Vector6<f64>], ds: &[f64]) -> Option<Step> {
-        let mut a = lin.a.clone();
-        for (blk, d) in a.diag_mut().iter_mut().zip(dx) {
-            for r in 0..6 {
-                blk[(r, r)] += lambda * d[r];
-            }
-        }
-        let chol = a.factor()?;
-        let mut y: Vec<Vector6<f64>> = lin.g.iter().map(|g| -g).collect();
-        chol.solve_in_place(&mut y);
-        let nb = self.n_border();
-        if nb == 0 {
-            return Some(Step {
-                x: y,
-                s: Vec::new(),
-            });
-        }
-        let (x_cols, reduced) = Self::schur(&chol, lin, |j| lin.s[j] + lambda * ds[j]);
-        let rhs = DVector::from_fn(nb, |j, _| {
-            -lin.gs[j]
-                - lin.border[j]
-                    .iter()
-                    .zip(&y)
-                    .map(|(c, v)| c.dot(v))
-                    .sum::<f64>()
-        });
-        let hs = reduced.cholesky()?.solve(&rhs);
-        for (j, col) in x_cols.iter().enumerate() {
-            for (yi, xi) in y.iter_mut().zip(col) {
-                *yi -= xi * hs[j];
-            }
-        }
-        let s: Vec<f64> = hs.iter().copied().collect();
-        s.iter().all(|v| v.is_finite()).then_some(Step { x: y, s })
+    fn normal_cost(&self, lin: &Linear) -> f64 {
+        lin.cost.total()
     }
 
-    /// `X = A⁻¹ C` (one column of blocks per scale) and the Schur complement
-    /// `S − Cᵀ X` with diagonal `s_diag(j)`.
-    fn schur(
-        chol: &BandedCholesky,
-        lin: &Linear,
-        s_diag: impl Fn(usize) -> f64,
-    ) -> (Vec<Vec<Vector6<f64>>>, DMatrix<f64>) {
-        let nb = lin.border.len();
-        let x_cols: Vec<Vec<Vector6<f64>>> = lin
-            .border
+    fn trial_cost(&self, state: &State) -> Option<f64> {
+        self.cost(state).map(|c| c.total())
+    }
+
+    fn diagonal(&self, lin: &Linear) -> impl Iterator<Item = f64> {
+        lin.a
+            .diag()
             .iter()
-            .map(|c| {
-                let mut x = c.clone();
-                chol.solve_in_place(&mut x);
-                x
-            })
-            .collect();
-        let reduced = DMatrix::from_fn(nb, nb, |i, j| {
-            let cx: f64 = lin.border[i]
-                .iter()
-                .zip(&x_cols[j])
-                .map(|(c, x)| c.dot(x))
-                .sum();
-            if i == j {
-                s_diag(i) - cx
-            } else {
-                -cx
-            }
-        });
-        (x_cols, (&reduced + reduced.transpose()) * 0.5)
+            .flat_map(|b| (0..6).map(move |r| b[(r, r)]))
+            .chain(lin.s.iter().copied())
+    }
+
+    fn solve(&self, lin: &Linear, lambda: f64, d: &[f64]) -> Option<Step> {
+        let (dx, ds) = self.split_diagonal(d);
+        self.solve_damped(lin, lambda, &dx, ds)
+    }
+
+    fn predicted_decrease(&self, lin: &Linear, h: &Step, lambda: f64, d: &[f64]) -> f64 {
+        // The decrease of the model |r + J h|²: λ hᵀDh − gᵀh.
+        let (d_x, d_s) = self.split_diagonal(d);
+        let dh_x: Vec<Vector6<f64>> =
+            h.x.iter()
+                .zip(&d_x)
+                .map(|(a, d)| d.component_mul(a) * lambda)
+                .collect();
+        let dh_s: Vec<f64> = h.s.iter().zip(d_s).map(|(a, d)| a * d * lambda).collect();
+        h.dot(&dh_x, &dh_s) - h.dot(&lin.g, &lin.gs)
     }
 
     fn apply(&self, state: &State, h: &Step) -> State {
@@ -450,185 +616,11 @@ impl<'a> Problem<'a> {
         State { poses, log_scales }
     }
 
-    /// Levenberg–Marquardt from `state`, which [`Self::check_start`] accepted.
-    pub fn run(&self, mut state: State) -> Outcome {
-        let Some(mut lin) = self.linearize(&state) else {
-            // check_start rules this out; report the start unchanged.
-            return self.outcome(state, None, 0, false, CostTerms::default());
-        };
-        let initial = lin.cost;
-        if self.free() == 0 && self.n_border() == 0 {
-            return self.outcome(state, Some(&lin), 0, true, initial);
-        }
-        let opts = &self.opts;
-        // Moré's scaling: the running maximum of the normal matrix's diagonal
-        // makes the damping invariant to the units of each unknown.
-        let mut dx: Vec<Vector6<f64>> = lin
-            .a
-            .diag()
-            .iter()
-            .map(|b| Vector6::from_fn(|r, _| b[(r, r)]))
-            .collect();
-        let mut ds = lin.s.clone();
-        let mut damping = crate::damping::Damping::new(opts.initial_damping);
-        let mut converged = false;
-        let mut iterations = 0;
-        let tol = opts.step_tolerance;
-
-        while iterations < opts.max_iterations {
-            if lin.cost.total() == 0.0 {
-                converged = true;
-                break;
-            }
-            iterations += 1;
-            for (d, b) in dx.iter_mut().zip(lin.a.diag()) {
-                for r in 0..6 {
-                    d[r] = d[r].max(b[(r, r)]);
-                }
-            }
-            for (d, s) in ds.iter_mut().zip(&lin.s) {
-                *d = d.max(*s);
-            }
-            let biggest = dx
-                .iter()
-                .flat_map(|d| d.iter())
-                .chain(&ds)
-                .fold(f64::MIN_POSITIVE, |a, &b| a.max(b));
-            // Directions nothing constrains (a frame with no data and zero
-            // smoothness weights) get a tiny diagonal so that the damped
-            // system stays definite; their gradient is zero, so they do not move.
-            let floor = 1e-12 * biggest;
-            let d_x: Vec<Vector6<f64>> = dx.iter().map(|d| d.map(|v| v.max(floor))).collect();
-            let d_s: Vec<f64> = ds.iter().map(|v| v.max(floor)).collect();
-            let lambda = damping.lambda;
-            let Some(h) = self.solve(&lin, lambda, &d_x, &d_s) else {
-                if !damping.reject() {
-                    break;
-                }
-                continue;
-            };
-            let small_step = h.x.iter().zip(&state.poses[self.first..]).all(|(d, p)| {
-                d.fixed_rows::<3>(0).norm() <= tol
-                    && d.fixed_rows::<3>(3).norm() <= tol * (p.t.norm() + tol)
-            }) && h.s.iter().all(|v| v.abs() <= tol);
-            let trial = self.apply(&state, &h);
-            // Predicted decrease of the model |r + J h|²: λ hᵀDh − gᵀh.
-            let dh_x: Vec<Vector6<f64>> =
-                h.x.iter()
-                    .zip(&d_x)
-                    .map(|(a, d)| d.component_mul(a) * lambda)
-                    .collect();
-            let dh_s: Vec<f64> = h.s.iter().zip(&d_s).map(|(a, d)| a * d * lambda).collect();
-            let predicted = h.dot(&dh_x, &dh_s) - h.dot(&lin.g, &lin.gs);
-            let new_cost = self.cost(&trial);
-            let gain = match new_cost {
-                Some(c) if predicted > 0.0 => (lin.cost.total() - c.total()) / predicted,
-                _ => -1.0,
-            };
-            if gain > 0.0 {
-                let old = lin.cost.total();
-                let Some(next) = self.linearize(&trial) else {
-                    break;
-                };
-                state = trial;
-                lin = next;
-                damping.accept(gain);
-                if small_step || old - lin.cost.total() <= opts.cost_tolerance * old {
-                    converged = true;
-                    break;
-                }
-            } else {
-                // A tiny step that does not help: the minimum, to rounding.
-                if small_step {
-                    converged = true;
-                    break;
-                }
-                if !damping.reject() {
-                    break;
-                }
-            }
-        }
-        self.outcome(state, Some(&lin), iterations, converged, initial)
-    }
-
-    /// Packs the result, with uncertainties from the undamped normal matrix at
-    /// the final state: covariance `σ² (JᵀWJ)⁻¹`, the pose blocks of which are
-    /// `(A⁻¹)_ii + X_i (S − CᵀX)⁻¹ X_iᵀ` with the border.
-    fn outcome(
-        &self,
-        state: State,
-        lin: Option<&Linear>,
-        iterations: usize,
-        converged: bool,
-        initial: CostTerms,
-    ) -> Outcome {
-        let n = self.n_frames;
-        let nb = self.n_border();
-        let mut out = Outcome {
-            iterations,
-            converged,
-            initial,
-            last: lin.map_or(initial, |l| l.cost),
-            sigma_px: f64::NAN,
-            rot_std_deg: vec![0.0; n],
-            trans_std: vec![0.0; n],
-            log_scale_std: vec![f64::INFINITY; nb],
-            state,
-        };
-        for i in self.first..n {
-            out.rot_std_deg[i] = f64::INFINITY;
-            out.trans_std[i] = f64::INFINITY;
-        }
-        let Some(lin) = lin else { return out };
-
-        // Fitted parameters: 6 per free frame that has data, plus the scales;
-        // frames without data are pinned by the smoothness terms alone.
-        let with_data = (self.first..n)
-            .filter(|&f| !self.frame_obs(f).is_empty())
-            .count();
-        let dof = 2 * self.obs.len() as i64 - 6 * with_data as i64 - nb as i64;
-        let sigma_fit = if dof > 0 {
-            (lin.weighted_sq / dof as f64).sqrt()
-        } else {
-            0.0
-        };
-        let sigma = sigma_fit.max(self.opts.min_pixel_sigma);
-        out.sigma_px = sigma;
-        if self.free() == 0 {
-            if nb > 0 {
-                // Only scales are free: S is diagonal.
-                for j in 0..nb {
-                    out.log_scale_std[j] = sigma / lin.s[j].sqrt();
-                }
-            }
-            return out;
-        }
-        let Some(chol) = lin.a.factor() else {
-            return out;
-        };
-        let mut blocks = chol.inverse_diagonal_blocks();
-        if nb > 0 {
-            let (x_cols, reduced) = Self::schur(&chol, lin, |j| lin.s[j]);
-            let Some(rinv) = reduced.cholesky().map(|c| c.inverse()) else {
-                return out;
-            };
-            for (i, blk) in blocks.iter_mut().enumerate() {
-                let xi = DMatrix::from_fn(6, nb, |r, j| x_cols[j][i][r]);
-                let extra = &xi * &rinv * xi.transpose();
-                *blk += Matrix6::from_fn(|r, c| extra[(r, c)]);
-            }
-            for j in 0..nb {
-                out.log_scale_std[j] = sigma * rinv[(j, j)].max(0.0).sqrt();
-            }
-        }
-        for (i, blk) in blocks.iter().enumerate() {
-            let cov = blk * (sigma * sigma);
-            out.rot_std_deg[self.first + i] =
-                largest_sigma(cov.fixed_view::<3, 3>(0, 0).into_owned()).to_degrees();
-            out.trans_std[self.first + i] =
-                largest_sigma(cov.fixed_view::<3, 3>(3, 3).into_owned());
-        }
-        out
+    fn is_small(&self, state: &State, h: &Step, tol: f64) -> bool {
+        h.x.iter().zip(&state.poses[self.first..]).all(|(d, p)| {
+            d.fixed_rows::<3>(0).norm() <= tol
+                && d.fixed_rows::<3>(3).norm() <= tol * (p.t.norm() + tol)
+        }) && h.s.iter().all(|v| v.abs() <= tol)
     }
 }
 
@@ -874,7 +866,7 @@ mod tests {
                 rhs[6 * m + j] = -lin.gs[j];
             }
             let want = dense.clone().lu().solve(&rhs).unwrap();
-            let got = p.solve(&lin, lambda, &dx, &ds).unwrap();
+            let got = p.solve_damped(&lin, lambda, &dx, &ds).unwrap();
             let flat: Vec<f64> = got
                 .x
                 .iter()

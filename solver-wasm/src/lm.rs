@@ -1,0 +1,222 @@
+//! Levenberg–Marquardt: the one accept/reject/damping loop behind per-frame
+//! PnP ([`crate::pnp::refine_pose`]) and the sequence problems
+//! ([`crate::refine`]), so that both stop, damp and accept alike.
+//!
+//! A problem says how to linearise, solve a damped step and apply it
+//! ([`LeastSquares`]); [`minimize`] owns the iteration: Moré's scaling of the
+//! damping, Nielsen's schedule for it ([`Damping`]), the gain-ratio test and
+//! the stopping rules.
+
+/// Settings of [`minimize`], as the callers' option structs give them.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(crate) struct Settings {
+    /// Most damped linear solves (accepted and rejected steps together).
+    pub max_iterations: usize,
+    /// Initial damping relative to the normal matrix's diagonal.
+    pub initial_damping: f64,
+    /// Passed to [`LeastSquares::is_small`]: a step below it ends the run.
+    pub step_tolerance: f64,
+    /// Stop when an accepted step lowers the cost by less than this fraction.
+    pub cost_tolerance: f64,
+}
+
+/// A least-squares problem `min Σ ρ(r)` as the driver sees it: linearised
+/// into normal equations `A h = −g` at an estimate, solved with the diagonal
+/// damping `A + λ diag(d)`, and stepped.
+///
+/// The unknowns are numbered by the problem; `d` and
+/// [`LeastSquares::diagonal`] use that numbering.
+pub(crate) trait LeastSquares {
+    /// An estimate of the unknowns.
+    type Params;
+    /// The (IRLS-weighted) normal equations and the cost at one estimate.
+    type Normal;
+    /// A step of all unknowns.
+    type Step;
+
+    /// The normal equations at `x`; `None` when they cannot be formed (a
+    /// point behind the camera, a non-finite cost), which ends the run.
+    fn linearize(&self, x: &Self::Params) -> Option<Self::Normal>;
+
+    /// The cost at the estimate `normal` was formed at.
+    fn normal_cost(&self, normal: &Self::Normal) -> f64;
+
+    /// The cost at a trial estimate; `None` rejects the step.
+    fn trial_cost(&self, x: &Self::Params) -> Option<f64>;
+
+    /// The diagonal of the normal matrix, one entry per unknown.
+    fn diagonal(&self, normal: &Self::Normal) -> impl Iterator<Item = f64>;
+
+    /// Solves `(A + λ diag(d)) h = −g`; `None` when the damped matrix is not
+    /// positive definite (the step is then rejected and the damping raised).
+    fn solve(&self, normal: &Self::Normal, lambda: f64, d: &[f64]) -> Option<Self::Step>;
+
+    /// The decrease of the quadratic model that `h`, the solution of
+    /// [`Self::solve`] with the same `lambda` and `d`, predicts:
+    /// `λ hᵀ diag(d) h − gᵀh`.
+    fn predicted_decrease(
+        &self,
+        normal: &Self::Normal,
+        h: &Self::Step,
+        lambda: f64,
+        d: &[f64],
+    ) -> f64;
+
+    /// `x` moved by `h`.
+    fn apply(&self, x: &Self::Params, h: &Self::Step) -> Self::Params;
+
+    /// Whether `h` is below `tol` in every unknown (in the problem's own
+    /// relative or absolute sense): the estimate has stopped moving.
+    fn is_small(&self, x: &Self::Params, h: &Self::Step, tol: f64) -> bool;
+}
+
+/// Where [`minimize`] stopped.
+pub(crate) struct Minimum<P: LeastSquares> {
+    /// The last accepted estimate.
+    pub params: P::Params,
+    /// Its normal equations (undamped), for the uncertainties.
+    pub normal: P::Normal,
+    /// Damped linear solves performed.
+    pub iterations: usize,
+    /// Whether a stopping rule (zero cost, a small step or a small cost
+    /// change) was met, rather than the iteration limit or a failure.
+    pub converged: bool,
+}
+
+/// Levenberg–Marquardt from `x`, whose normal equations are `normal`.
+///
+/// Each iteration damps the normal matrix by `λ diag(d)`, with `d` the running
+/// maximum of its diagonal (Moré's scaling, which makes the damping invariant
+/// to the units of each unknown), and accepts the step when the actual
+/// decrease of the cost is a positive fraction of the predicted one; λ then
+/// follows [`Damping`]. The run stops at zero cost, at an accepted step that
+/// is small or lowers the cost by less than `cost_tolerance`, at a rejected
+/// step that is small (the minimum, to rounding), when λ overflows, when the
+/// normal equations at an accepted estimate cannot be formed, or after
+/// `max_iterations` solves.
+pub(crate) fn minimize<P: LeastSquares>(
+    problem: &P,
+    mut x: P::Params,
+    mut normal: P::Normal,
+    settings: &Settings,
+) -> Minimum<P> {
+    let mut scale: Vec<f64> = problem.diagonal(&normal).collect();
+    let mut d = vec![0.0; scale.len()];
+    let mut damping = Damping::new(settings.initial_damping);
+    let mut converged = false;
+    let mut iterations = 0;
+
+    while iterations < settings.max_iterations {
+        let cost = problem.normal_cost(&normal);
+        if cost == 0.0 {
+            converged = true;
+            break;
+        }
+        iterations += 1;
+        for (s, a) in scale.iter_mut().zip(problem.diagonal(&normal)) {
+            *s = s.max(a);
+        }
+        // Directions nothing constrains (a frame with no data and zero
+        // smoothness weights) get a tiny diagonal so that the damped system
+        // stays definite; their gradient is zero, so they do not move.
+        let floor = 1e-12 * scale.iter().fold(f64::MIN_POSITIVE, |a, &b| a.max(b));
+        for (di, s) in d.iter_mut().zip(&scale) {
+            *di = s.max(floor);
+        }
+        let lambda = damping.lambda;
+        let Some(h) = problem.solve(&normal, lambda, &d) else {
+            if !damping.reject() {
+                break;
+            }
+            continue;
+        };
+        let small_step = problem.is_small(&x, &h, settings.step_tolerance);
+        let predicted = problem.predicted_decrease(&normal, &h, lambda, &d);
+        let trial = problem.apply(&x, &h);
+        let gain = match problem.trial_cost(&trial) {
+            Some(c) if predicted > 0.0 => (cost - c) / predicted,
+            _ => -1.0,
+        };
+        if gain > 0.0 {
+            let Some(next) = problem.linearize(&trial) else {
+                break;
+            };
+            x = trial;
+            normal = next;
+            damping.accept(gain);
+            if small_step || cost - problem.normal_cost(&normal) <= settings.cost_tolerance * cost {
+                converged = true;
+                break;
+            }
+        } else {
+            // A tiny step that does not help: we sit at the minimum to rounding.
+            if small_step {
+                converged = true;
+                break;
+            }
+            if !damping.reject() {
+                break;
+            }
+        }
+    }
+    Minimum {
+        params: x,
+        normal,
+        iterations,
+        converged,
+    }
+}
+
+/// Nielsen's damping schedule: the damping factor λ and its growth rate ν.
+/// A good step relaxes λ by as much as the model was right; repeated bad
+/// steps raise it ever faster, so a poor start escapes in few solves.
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Damping {
+    /// Current damping, relative to the normal matrix's diagonal.
+    lambda: f64,
+    nu: f64,
+}
+
+impl Damping {
+    /// Starts at `lambda`.
+    fn new(lambda: f64) -> Self {
+        Damping { lambda, nu: 2.0 }
+    }
+
+    /// After an accepted step with gain ratio `gain` (actual over predicted
+    /// decrease): relax the damping the more the model was right.
+    fn accept(&mut self, gain: f64) {
+        self.lambda *= (1.0 - (2.0 * gain - 1.0).powi(3)).max(1.0 / 3.0);
+        self.nu = 2.0;
+    }
+
+    /// After a rejected step: damp harder, faster each time. `false` once λ
+    /// is no longer finite (give up).
+    fn reject(&mut self) -> bool {
+        self.lambda *= self.nu;
+        self.nu *= 2.0;
+        self.lambda.is_finite()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn schedule() {
+        let mut d = Damping::new(1.0);
+        assert!(d.reject());
+        assert_eq!(d.lambda, 2.0);
+        assert!(d.reject());
+        assert_eq!(d.lambda, 8.0);
+        d.accept(1.0);
+        assert!((d.lambda - 8.0 / 3.0).abs() < 1e-12);
+        d.accept(0.5);
+        assert!((d.lambda - 8.0 / 3.0).abs() < 1e-12);
+        assert!(d.reject());
+        assert!((d.lambda - 16.0 / 3.0).abs() < 1e-12);
+        let mut big = Damping::new(f64::MAX);
+        assert!(!big.reject());
+    }
+}
