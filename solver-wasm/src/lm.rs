@@ -53,7 +53,8 @@ pub(crate) trait LeastSquares {
 
     /// The decrease of the quadratic model that `h`, the solution of
     /// [`Self::solve`] with the same `lambda` and `d`, predicts:
-    /// `λ hᵀ diag(d) h − gᵀh`.
+    /// `λ hᵀ diag(d) h − gᵀh`. The problem's to compute, as only it knows the
+    /// layout of `h` and `g`.
     fn predicted_decrease(
         &self,
         normal: &Self::Normal,
@@ -87,7 +88,8 @@ pub(crate) struct Minimum<P: LeastSquares> {
 ///
 /// Each iteration damps the normal matrix by `λ diag(d)`, with `d` the running
 /// maximum of its diagonal (Moré's scaling, which makes the damping invariant
-/// to the units of each unknown), and accepts the step when the actual
+/// to the units of each unknown) floored at 1e-12 of its largest entry, and
+/// accepts the step when the actual
 /// decrease of the cost is a positive fraction of the predicted one; λ then
 /// follows [`Damping`]. The run stops at zero cost, at an accepted step that
 /// is small or lowers the cost by less than `cost_tolerance`, at a rejected
