@@ -1,0 +1,190 @@
+//! Sequence tracking (paper Algorithm S1/S2): the streaming [`Tracker`]
+//! (frames pushed one at a time; only per-frame correspondences and poses are
+//! kept, never frames), its frame-1 calibration of the proxy renderer, and the
+//! post-processing of the [`TrackResult`] (temporal smoothing with
+//! noise-scaled priors, suspect flags).
+
+mod calibrate;
+mod postprocess;
+mod tracker;
+
+use serde::{Deserialize, Serialize};
+
+use crate::camera::Intrinsics;
+use crate::cube::Cube;
+use crate::frame::{correspondences, FaceObservation, FrameStatus, SolveOptions};
+use crate::pnp::Correspondence;
+use crate::pose::Pose;
+use crate::refine::SmoothOptions;
+
+pub use calibrate::calibrate_first_frame;
+pub use tracker::Tracker;
+
+/// How the first frame's pose was obtained.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum InitSource {
+    /// The canonical pose of the query pixel the caller gave.
+    Query,
+    /// The query pixel was found in frame 1 (the vertex where the visible faces
+    /// meet), then the canonical pose of that pixel was used.
+    Detected,
+}
+
+/// Settings of the sequence tracker.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(default)]
+pub struct TrackerOptions {
+    /// Per-frame detection and PnP.
+    pub solve: SolveOptions,
+    /// Temporal smoothing run by [`Tracker::finish`]; `None` keeps per-frame poses.
+    pub smooth: Option<SmoothOptions>,
+    /// Estimate the proxy video's pixel registration from frame 1 when the query
+    /// is given (see [`Tracker::registration`]).
+    pub auto_register: bool,
+    /// A frame whose RMS exceeds this multiple of the running median RMS is
+    /// re-solved against all face assignments.
+    pub rematch_factor: f64,
+    /// Frames whose rotation uncertainty exceeds this (degrees) are flagged suspect.
+    pub suspect_rot_std_deg: f64,
+    /// Frames whose per-frame and smoothed rotations differ by more than this
+    /// (degrees) are flagged suspect.
+    pub suspect_disagreement_deg: f64,
+    /// Frames of the track's final run of single-face frames (no frame with
+    /// two or more faces after them) are flagged suspect when their rotation
+    /// uncertainty exceeds this (degrees). A lone face's tilt is fixed mostly
+    /// by the motion on both sides of it; at the end of a track there is one
+    /// side only, and the smoothed pose drifts where the uncertainty, which
+    /// assumes unbiased corners, says little.
+    pub suspect_tail_rot_std_deg: f64,
+    /// Typical per-frame corner RMS (px, the median over detected frames) at
+    /// and above which the smoothing's acceleration weights
+    /// [`SmoothOptions::w_ar`] and [`SmoothOptions::w_at`] are used as given;
+    /// below it both are scaled by `(RMS / this)²`, to no less than
+    /// [`Self::clean_prior_min_scale`] of them. 0 turns the scaling off.
+    /// Default 0.5.
+    ///
+    /// The weights are in px², so against pixel noise σ they say the angular
+    /// acceleration has a standard deviation of σ/√w_ar and the translation
+    /// acceleration one of σ/√w_at: the same weights assume smoother motion
+    /// on a cleaner video. The defaults were chosen on videos with a typical
+    /// RMS of 0.5–1.4 px. On cleaner ones (0.07–0.3 px) the rotation prior
+    /// allowed about 0.05°/frame², and over a final run of single-face
+    /// frames, whose tilt the corners fix only weakly, it carried the angular
+    /// velocity of the frames before on and drifted 5–7° away from per-frame
+    /// poses within 1° of the truth. The translation prior allowed about
+    /// 0.3 mm/frame² against a cube receding with 1–3 mm/frame²; where the
+    /// corners say least about depth (a small, far cube: corner shifts per
+    /// unit of depth fall as 1/z²) the smoothed depth lagged the motion, and
+    /// the synthetic `far` sequences' ATE was 3.2 mm against 2.7 mm with the
+    /// scaled weight.
+    pub clean_prior_reference_px: f64,
+    /// Smallest scale of [`SmoothOptions::w_ar`] and [`SmoothOptions::w_at`]
+    /// that [`Self::clean_prior_reference_px`] applies. Default 1/3: near
+    /// noise-free corners still carry small biases that the RMS does not
+    /// show, and without a floor the inter-frame rotation error (RPE-r) of
+    /// the synthetic sequences rose by half (for `w_at`, a floor of 1/5 or
+    /// 1/10 left their ATE as it was or raised it, 1.15 → 1.18 and 1.24 mm
+    /// on seed 1, and raised RPE-t by 10–30 %).
+    pub clean_prior_min_scale: f64,
+}
+
+impl Default for TrackerOptions {
+    fn default() -> Self {
+        TrackerOptions {
+            solve: SolveOptions::default(),
+            smooth: Some(SmoothOptions::default()),
+            auto_register: true,
+            rematch_factor: 3.0,
+            suspect_rot_std_deg: 1.5,
+            suspect_disagreement_deg: 3.0,
+            suspect_tail_rot_std_deg: 0.5,
+            clean_prior_reference_px: 0.5,
+            clean_prior_min_scale: 1.0 / 3.0,
+        }
+    }
+}
+
+/// What the tracker keeps of one frame.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackedFrame {
+    /// 0-based frame index.
+    pub index: usize,
+    /// How the pose was obtained.
+    pub status: FrameStatus,
+    /// Pose (after smoothing once [`Tracker::finish`] ran).
+    pub pose: Pose,
+    /// Pose from this frame's faces alone (the prediction when none).
+    pub frame_pose: Pose,
+    /// Faces used, with observed corners in video pixels.
+    pub faces: Vec<FaceObservation>,
+    /// Reprojection RMS of the used corners, px (NaN when predicted).
+    pub rms_px: f64,
+    /// 1-σ rotation uncertainty, degrees.
+    pub rot_std_deg: f64,
+    /// 1-σ translation uncertainty, scene units.
+    pub trans_std: f64,
+    /// 1-σ rotation uncertainty of this frame's faces alone, degrees.
+    pub frame_rot_std_deg: f64,
+    /// 1-σ translation uncertainty of this frame's faces alone, scene units.
+    pub frame_trans_std: f64,
+    /// Whether the frame was re-matched against all face assignments.
+    pub rematched: bool,
+    /// Whether the pose should not be trusted.
+    pub suspect: bool,
+}
+
+/// The result of tracking a whole sequence.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrackResult {
+    /// Camera of the proxy video.
+    pub intrinsics: Intrinsics,
+    /// Cube edge, scene units.
+    pub cube_edge: f64,
+    /// Query pixel (given, or found in frame 1).
+    pub query: Option<[f64; 2]>,
+    /// How frame 1's pose was obtained.
+    pub init: InitSource,
+    /// Offset (px) of the proxy video's pixel grid found in frame 1: detected
+    /// positions are the design projections plus this.
+    pub registration_px: [f64; 2],
+    /// Inward correction of silhouette edges found in frame 1, px.
+    pub silhouette_shift_px: f64,
+    /// Per-frame results.
+    pub frames: Vec<TrackedFrame>,
+    /// Whether temporal smoothing ran.
+    pub smoothed: bool,
+}
+
+impl TrackResult {
+    /// The poses, one per frame.
+    pub fn poses(&self) -> Vec<Pose> {
+        self.frames.iter().map(|f| f.pose).collect()
+    }
+
+    /// The camera that maps the poses to the proxy video's pixels (the
+    /// intrinsics with the registration offset applied).
+    pub fn video_intrinsics(&self) -> Intrinsics {
+        registered(&self.intrinsics, self.registration_px)
+    }
+
+    /// Per-frame correspondences in video pixels (for smoothing and bundle
+    /// adjustment).
+    pub fn correspondences(&self) -> Vec<Vec<Correspondence>> {
+        let cube = Cube::new(self.cube_edge);
+        self.frames
+            .iter()
+            .map(|f| correspondences(&f.faces, &cube))
+            .collect()
+    }
+}
+
+/// `k` with its principal point moved by the registration offset `off` (px):
+/// the camera that maps poses to the proxy video's pixels.
+fn registered(k: &Intrinsics, off: [f64; 2]) -> Intrinsics {
+    Intrinsics {
+        cx: k.cx + off[0],
+        cy: k.cy + off[1],
+        ..*k
+    }
+}

@@ -1,0 +1,238 @@
+//! Post-processing of a tracked sequence: temporal smoothing from the
+//! per-frame poses, with acceleration priors scaled to the corners' noise, and
+//! the suspect flags.
+
+use super::{TrackResult, TrackerOptions};
+use crate::camera::Intrinsics;
+use crate::cube::Cube;
+use crate::error::SolveError;
+use crate::frame::{correspondences, FrameStatus};
+use crate::pnp::reprojection_rms;
+use crate::pose::{rotation_angle, Pose};
+use crate::refine::{smooth_track, SmoothOptions};
+
+impl TrackResult {
+    /// Re-runs temporal smoothing (`options.smooth`; `None` restores the
+    /// per-frame poses) from the per-frame poses and correspondences, and
+    /// re-flags suspect frames: new weights cost one smoothing, no detection.
+    pub fn resmooth(&mut self, options: &TrackerOptions) -> Result<(), SolveError> {
+        let k = self.video_intrinsics();
+        for f in &mut self.frames {
+            f.pose = f.frame_pose;
+            f.rot_std_deg = f.frame_rot_std_deg;
+            f.trans_std = f.frame_trans_std;
+        }
+        self.smoothed = false;
+        if let Some(mut opts) = options.smooth {
+            if self.frames.len() > 1 {
+                opts = self.noise_scaled_smooth_options(opts, options);
+                let corr = self.correspondences();
+                let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
+                let s = smooth_track(&corr, &init, &k, &opts)?;
+                for (i, f) in self.frames.iter_mut().enumerate() {
+                    f.pose = s.poses[i];
+                    if f.index > 0 {
+                        f.rot_std_deg = s.rot_std_deg[i];
+                        f.trans_std = s.trans_std[i];
+                    }
+                }
+                self.smoothed = true;
+            }
+        }
+        self.flag_suspects(&k, options);
+        Ok(())
+    }
+
+    /// `opts` with both acceleration weights (`w_ar`, `w_at`) scaled to this
+    /// track's corner noise, as [`Self::resmooth`] smooths with them: by
+    /// `(RMS / tracker.clean_prior_reference_px)²` below that reference, to no
+    /// less than `tracker.clean_prior_min_scale`, with RMS the median
+    /// per-frame corner RMS of the detected frames after the first (see
+    /// [`TrackerOptions::clean_prior_reference_px`]). Everything else in
+    /// `opts` is kept; `opts` is returned as given when the scaling is off or
+    /// no frame after the first was detected.
+    ///
+    /// Both weights are px², so against pixel noise σ they allow an
+    /// acceleration of σ/√w: without the scaling a cleaner video would get a
+    /// stiffer prior in rad/frame² and scene units/frame², though its motion
+    /// is no smoother. Use it for any other optimisation of this track's
+    /// poses with the tracker's priors, e.g. [`crate::refine::bundle_adjust`].
+    pub fn noise_scaled_smooth_options(
+        &self,
+        mut opts: SmoothOptions,
+        tracker: &TrackerOptions,
+    ) -> SmoothOptions {
+        let s = self.clean_prior_scale(tracker);
+        opts.w_ar *= s;
+        opts.w_at *= s;
+        opts
+    }
+
+    /// The factor on the acceleration weights for this track's corner
+    /// noise (see [`TrackerOptions::clean_prior_reference_px`]); 1 when the
+    /// scaling is off or no frame after the first was detected.
+    fn clean_prior_scale(&self, o: &TrackerOptions) -> f64 {
+        let reference = o.clean_prior_reference_px;
+        if reference.is_nan() || reference <= 0.0 {
+            return 1.0;
+        }
+        // Frame 1's pose is the canonical one, not fitted: its RMS measures
+        // the proxy's registration more than the corners' noise.
+        let mut rms: Vec<f64> = self
+            .frames
+            .iter()
+            .filter(|f| f.index > 0 && f.status == FrameStatus::Detected && f.rms_px.is_finite())
+            .map(|f| f.rms_px)
+            .collect();
+        if rms.is_empty() {
+            return 1.0;
+        }
+        rms.sort_by(|a, b| a.total_cmp(b));
+        let typical = rms[rms.len() / 2];
+        let floor = o.clean_prior_min_scale.clamp(0.0, 1.0);
+        (typical / reference).powi(2).clamp(floor, 1.0)
+    }
+
+    /// Flags frames whose final pose should not be trusted: poorly determined
+    /// (large rotation uncertainty), inconsistent (the pose does not explain
+    /// the frame's own faces, or a multi-face measurement disagrees with the
+    /// sequence), or bridged over a gap of several undetected frames.
+    fn flag_suspects(&mut self, k: &Intrinsics, o: &TrackerOptions) {
+        let cube = Cube::new(self.cube_edge);
+        let mut rms: Vec<f64> = self
+            .frames
+            .iter()
+            .filter(|f| f.status == FrameStatus::Detected && f.rms_px.is_finite())
+            .map(|f| f.rms_px)
+            .collect();
+        rms.sort_by(|a, b| a.total_cmp(b));
+        let typical = rms.get(rms.len() / 2).copied().unwrap_or(1.0).max(0.3);
+        let n = self.frames.len();
+        let predicted: Vec<bool> = self
+            .frames
+            .iter()
+            .map(|f| f.status != FrameStatus::Detected)
+            .collect();
+        // Whether a frame with two or more faces comes at or after each index.
+        let mut multi_after = vec![false; n + 1];
+        for i in (0..n).rev() {
+            multi_after[i] = multi_after[i + 1] || self.frames[i].faces.len() >= 2;
+        }
+        for i in 1..n {
+            let tail = !multi_after[i] && self.frames[i].rot_std_deg > o.suspect_tail_rot_std_deg;
+            let gap =
+                predicted[i] && (predicted[i - 1] || (i + 1 < n && predicted[i + 1]) || i + 1 == n);
+            let f = &mut self.frames[i];
+            let reproj = reprojection_rms(&f.pose, &correspondences(&f.faces, &cube), k);
+            let disagree = f.faces.len() >= 2
+                && rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees()
+                    > o.suspect_disagreement_deg;
+            f.suspect = gap
+                || tail
+                || f.rot_std_deg > o.suspect_rot_std_deg
+                || (reproj.is_finite() && reproj > (4.0 * typical).max(2.0))
+                || disagree;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::canonical::canonical_pose;
+    use crate::track::{InitSource, TrackedFrame, Tracker};
+    use nalgebra::Vector2;
+
+    fn track_with_rms(rms: &[f64]) -> TrackResult {
+        let k = Intrinsics::from_fov_deg(512, 512, 45.0).unwrap();
+        let pose = canonical_pose(&k, Vector2::new(256.0, 256.0));
+        let frames = rms
+            .iter()
+            .enumerate()
+            .map(|(index, &rms_px)| TrackedFrame {
+                index,
+                status: if rms_px.is_finite() {
+                    FrameStatus::Detected
+                } else {
+                    FrameStatus::Predicted
+                },
+                pose,
+                frame_pose: pose,
+                faces: Vec::new(),
+                rms_px,
+                rot_std_deg: 0.0,
+                trans_std: 0.0,
+                frame_rot_std_deg: 0.0,
+                frame_trans_std: 0.0,
+                rematched: false,
+                suspect: false,
+            })
+            .collect();
+        TrackResult {
+            intrinsics: k,
+            cube_edge: 0.124,
+            query: None,
+            init: InitSource::Query,
+            registration_px: [0.0; 2],
+            silhouette_shift_px: 0.0,
+            frames,
+            smoothed: false,
+        }
+    }
+
+    /// Both acceleration priors get the noise scale: each weight is px², so
+    /// scaling only one would loosen rotation and not translation on the
+    /// same clean corners. The velocity weights and the losses are kept.
+    #[test]
+    fn both_acceleration_priors_scale_with_the_corner_noise() {
+        let o = TrackerOptions::default();
+        let base = SmoothOptions {
+            w_t: 7.0,
+            w_r: 3.0,
+            ..SmoothOptions::default()
+        };
+        let clean = track_with_rms(&[0.0, 0.05, 0.06, 0.04]).noise_scaled_smooth_options(base, &o);
+        assert!((clean.w_at - base.w_at / 3.0).abs() < 1e-9 * base.w_at);
+        assert!((clean.w_ar - base.w_ar / 3.0).abs() < 1e-9 * base.w_ar);
+        assert_eq!((clean.w_t, clean.w_r), (7.0, 3.0));
+        assert_eq!(clean.accel_loss_t, base.accel_loss_t);
+        let noisy = track_with_rms(&[0.0, 0.8, 0.9, 0.7]).noise_scaled_smooth_options(base, &o);
+        assert_eq!((noisy.w_at, noisy.w_ar), (base.w_at, base.w_ar));
+    }
+
+    #[test]
+    fn rotation_prior_scales_with_the_corner_noise_below_the_reference() {
+        let o = TrackerOptions::default();
+        // Frame 1 and predicted frames do not count; the median does.
+        let t = track_with_rms(&[9.0, 0.2, f64::NAN, 0.4, 0.3, 5.0]);
+        assert!((t.clean_prior_scale(&o) - (0.4f64 / 0.5).powi(2)).abs() < 1e-12);
+        // Noisy videos keep the weight; clean ones get the floor.
+        assert_eq!(
+            track_with_rms(&[0.0, 0.8, 0.9, 0.7]).clean_prior_scale(&o),
+            1.0
+        );
+        let clean = track_with_rms(&[0.0, 0.05, 0.06, 0.04]);
+        assert!((clean.clean_prior_scale(&o) - 1.0 / 3.0).abs() < 1e-12);
+        let off = TrackerOptions {
+            clean_prior_reference_px: 0.0,
+            ..o
+        };
+        assert_eq!(clean.clean_prior_scale(&off), 1.0);
+        assert_eq!(track_with_rms(&[0.1]).clean_prior_scale(&o), 1.0);
+        // Out-of-range settings are refused.
+        let k = Intrinsics::from_fov_deg(512, 512, 45.0).unwrap();
+        let cube = Cube::new(0.124);
+        for bad in [
+            TrackerOptions {
+                clean_prior_min_scale: 1.5,
+                ..o
+            },
+            TrackerOptions {
+                clean_prior_reference_px: f64::NAN,
+                ..o
+            },
+        ] {
+            assert!(Tracker::new(k, cube, None, bad).is_err());
+        }
+    }
+}

@@ -1,0 +1,310 @@
+//! The streaming tracker: detection, face assignment and per-frame PnP of each
+//! pushed frame, with a constant-velocity prediction and re-matching of
+//! frames whose fit is far worse than the recent ones'.
+
+use nalgebra::{Vector2, Vector3};
+
+use super::{InitSource, TrackResult, TrackedFrame, TrackerOptions};
+use crate::camera::Intrinsics;
+use crate::canonical::canonical_pose;
+use crate::cube::{Cube, Face};
+use crate::detect::{Detector, Quad};
+use crate::error::SolveError;
+use crate::frame::{correspondences, FaceObservation, FrameSolver, FrameStatus};
+use crate::image::FrameRef;
+use crate::matching::{front_winding, identity_colors, project_faces, quad_face_distance};
+use crate::pnp::reprojection_rms;
+use crate::pose::Velocity;
+
+/// Streaming tracker. Create with the camera and (optionally) the query pixel,
+/// [`push`](Tracker::push) every frame, then [`finish`](Tracker::finish).
+#[derive(Debug, Clone)]
+pub struct Tracker {
+    pub(super) intrinsics: Intrinsics,
+    pub(super) cube: Cube,
+    pub(super) options: TrackerOptions,
+    pub(super) query: Option<Vector2<f64>>,
+    pub(super) init: InitSource,
+    pub(super) registration: [f64; 2],
+    pub(super) silhouette_shift: f64,
+    pub(super) detector: Detector,
+    pub(super) solver: FrameSolver,
+    frames: Vec<TrackedFrame>,
+    velocity: Velocity,
+    colors: [Option<Face>; 6],
+}
+
+impl Tracker {
+    /// A tracker for a proxy video of camera `intrinsics` showing `cube`.
+    /// `query` is the marked pixel (px) the proxy was generated for; without it
+    /// the tracker finds it in frame 1.
+    pub fn new(
+        intrinsics: Intrinsics,
+        cube: Cube,
+        query: Option<[f64; 2]>,
+        options: TrackerOptions,
+    ) -> Result<Self, SolveError> {
+        let solver = FrameSolver::new(intrinsics, cube, options.solve)?;
+        if let Some(q) = query {
+            let v = Vector2::new(q[0], q[1]);
+            if !(v.x.is_finite() && v.y.is_finite() && intrinsics.contains(&v)) {
+                return Err(SolveError::InvalidInput(format!(
+                    "query pixel ({}, {}) is outside the {}x{} image",
+                    q[0], q[1], intrinsics.width, intrinsics.height
+                )));
+            }
+        }
+        let (r, m) = (
+            options.clean_prior_reference_px,
+            options.clean_prior_min_scale,
+        );
+        if !(r.is_finite() && r >= 0.0 && (0.0..=1.0).contains(&m)) {
+            return Err(SolveError::InvalidInput(format!(
+                "clean_prior_reference_px must be finite and >= 0 and clean_prior_min_scale \
+                 in [0, 1], got {r} and {m}"
+            )));
+        }
+        if options.rematch_factor.is_nan() || options.rematch_factor <= 1.0 {
+            return Err(SolveError::InvalidInput(
+                "rematch_factor must exceed 1".into(),
+            ));
+        }
+        Ok(Tracker {
+            intrinsics,
+            cube,
+            options,
+            query: query.map(|q| Vector2::new(q[0], q[1])),
+            init: if query.is_some() {
+                InitSource::Query
+            } else {
+                InitSource::Detected
+            },
+            registration: [0.0; 2],
+            silhouette_shift: 0.0,
+            detector: Detector::new(options.solve.detect)?,
+            solver,
+            frames: Vec::new(),
+            velocity: Velocity::default(),
+            colors: identity_colors(),
+        })
+    }
+
+    /// Frames pushed so far.
+    pub fn frames(&self) -> &[TrackedFrame] {
+        &self.frames
+    }
+
+    /// The query pixel in use, px: the one given, or the canonical corner
+    /// found in frame 1 (`None` before frame 1 when none was given).
+    pub fn query(&self) -> Option<[f64; 2]> {
+        self.query.map(|q| [q.x, q.y])
+    }
+
+    /// The registration offset in use (px, see [`TrackResult::registration_px`]).
+    pub fn registration(&self) -> [f64; 2] {
+        self.registration
+    }
+
+    /// Detects, matches and solves the next frame.
+    pub fn push(&mut self, frame: &FrameRef<'_>) -> Result<&TrackedFrame, SolveError> {
+        let k = &self.intrinsics;
+        if frame.width != k.width || frame.height != k.height {
+            return Err(SolveError::InvalidFrame(format!(
+                "frame {} is {}x{} but the video is {}x{}",
+                self.frames.len(),
+                frame.width,
+                frame.height,
+                k.width,
+                k.height
+            )));
+        }
+        let quads = self.detector.detect(frame);
+        let index = self.frames.len();
+        let tracked = if index == 0 {
+            let calibrated = self.calibrate(&quads);
+            let quads = if calibrated {
+                self.detector.detect(frame)
+            } else {
+                quads
+            };
+            self.first_frame(quads)?
+        } else {
+            self.next_frame(quads)
+        };
+        self.frames.push(tracked);
+        Ok(self.frames.last().unwrap())
+    }
+
+    fn first_frame(&mut self, quads: Vec<Quad>) -> Result<TrackedFrame, SolveError> {
+        let pose = match self.query {
+            Some(q) => canonical_pose(&self.intrinsics, q),
+            None => {
+                let found = quads.len();
+                let r = self.solver.solve_quads(quads.clone(), None, &self.colors);
+                let p = r.pose.ok_or_else(|| {
+                    SolveError::InvalidInput(if found == 0 {
+                        "no cube face found in frame 1, and no query pixel was given".into()
+                    } else {
+                        format!(
+                            "the {found} face(s) found in frame 1 give no cube pose, and no query pixel was given"
+                        )
+                    })
+                })?;
+                // The canonical vertex (+x, +y, −z) sits on the query pixel.
+                let h = 0.5 * self.cube.edge;
+                let v = p.apply(&Vector3::new(h, h, -h));
+                let q = self.intrinsics.project(&v);
+                if !(v.z > 0.0 && self.intrinsics.contains(&q)) {
+                    return Err(SolveError::InvalidInput(
+                        "frame 1 does not show the cube's canonical corner; give the query pixel"
+                            .into(),
+                    ));
+                }
+                self.query = Some(q);
+                canonical_pose(&self.intrinsics, q)
+            }
+        };
+        let r = self.solver.solve_quads(quads, Some(&pose), &self.colors);
+        // Frame 1's faces tell which colour shows which face, under the known pose.
+        let k = self.solver.intrinsics;
+        let proj = project_faces(&self.cube, &pose, &k);
+        let mut faces = Vec::new();
+        for q in &r.quads {
+            let qc = front_winding(&q.corners);
+            let best = Face::ALL
+                .iter()
+                .filter_map(|f| proj[f.index()].map(|p| (*f, quad_face_distance(&qc, &p))))
+                .min_by(|a, b| a.1 .0.total_cmp(&b.1 .0));
+            if let Some((f, (d, shift))) = best {
+                if d < 0.5 * q.area.sqrt() {
+                    self.colors[q.color.index()] = Some(f);
+                    let mut corners = [Vector2::zeros(); 4];
+                    for (i, c) in qc.iter().enumerate() {
+                        corners[(i + shift) % 4] = *c;
+                    }
+                    faces.push(FaceObservation {
+                        face: f,
+                        color: q.color,
+                        corners,
+                        area: q.area,
+                        refined: q.refined,
+                    });
+                }
+            }
+        }
+        let rms = if faces.is_empty() {
+            f64::NAN
+        } else {
+            reprojection_rms(&pose, &correspondences(&faces, &self.cube), &k)
+        };
+        Ok(TrackedFrame {
+            index: 0,
+            status: FrameStatus::Detected,
+            pose,
+            frame_pose: pose,
+            faces,
+            rms_px: rms,
+            rot_std_deg: 0.0,
+            trans_std: 0.0,
+            frame_rot_std_deg: 0.0,
+            frame_trans_std: 0.0,
+            rematched: false,
+            suspect: false,
+        })
+    }
+
+    fn next_frame(&mut self, quads: Vec<Quad>) -> TrackedFrame {
+        let last = self.frames.last().unwrap();
+        let (prev_pose, prev_index) = (last.pose, last.index);
+        let prior = self.velocity.predict(&prev_pose);
+        let mut r = self
+            .solver
+            .solve_quads(quads.clone(), Some(&prior), &self.colors);
+        let mut rematched = false;
+        // A wrong assignment (a 90° flip after fast motion, a face taken for its
+        // neighbour) shows as an RMS far above the recent frames': re-solve from
+        // every assignment the colours and geometry allow, and keep the better.
+        let typical = self.typical_rms();
+        let bad = match r.status {
+            FrameStatus::Detected => r.rms_px > (self.options.rematch_factor * typical).max(1.5),
+            _ => !quads.is_empty(),
+        };
+        if bad {
+            let alt = self.solver.solve_quads(quads, None, &self.colors);
+            let better = alt.status == FrameStatus::Detected
+                && (r.status != FrameStatus::Detected
+                    || alt.faces.len() > r.faces.len()
+                    || (alt.faces.len() == r.faces.len() && alt.rms_px < 0.7 * r.rms_px));
+            if better {
+                r = alt;
+                rematched = true;
+            }
+        }
+        let (pose, status) = match (r.status, r.pose) {
+            (FrameStatus::Detected, Some(p)) => (p, FrameStatus::Detected),
+            _ => (prior, FrameStatus::Predicted),
+        };
+        if status == FrameStatus::Detected {
+            let v = Velocity::between(&prev_pose, &pose);
+            // A weakly determined frame (one small face) would throw the
+            // prediction of the next one off: keep the previous rotational
+            // velocity and trust only its translation.
+            if r.rot_std_deg > self.options.suspect_rot_std_deg {
+                self.velocity.v = v.v;
+            } else {
+                self.velocity = v;
+            }
+        }
+        TrackedFrame {
+            index: prev_index + 1,
+            status,
+            pose,
+            frame_pose: pose,
+            faces: r.faces,
+            rms_px: r.rms_px,
+            rot_std_deg: r.rot_std_deg,
+            trans_std: r.trans_std,
+            frame_rot_std_deg: r.rot_std_deg,
+            frame_trans_std: r.trans_std,
+            rematched,
+            suspect: false,
+        }
+    }
+
+    /// Median RMS of the last few detected frames (1 px before there are any).
+    fn typical_rms(&self) -> f64 {
+        let mut v: Vec<f64> = self
+            .frames
+            .iter()
+            .rev()
+            .filter(|f| f.status == FrameStatus::Detected && f.rms_px.is_finite() && f.index > 0)
+            .take(9)
+            .map(|f| f.rms_px)
+            .collect();
+        if v.is_empty() {
+            return 1.0;
+        }
+        v.sort_by(|a, b| a.total_cmp(b));
+        v[v.len() / 2].max(0.3)
+    }
+
+    /// Smooths the sequence (when enabled), flags suspect frames and returns the
+    /// track.
+    pub fn finish(self) -> Result<TrackResult, SolveError> {
+        if self.frames.is_empty() {
+            return Err(SolveError::InvalidInput("no frames were tracked".into()));
+        }
+        let mut r = TrackResult {
+            intrinsics: self.intrinsics,
+            cube_edge: self.cube.edge,
+            query: self.query.map(|q| [q.x, q.y]),
+            init: self.init,
+            registration_px: self.registration,
+            silhouette_shift_px: self.silhouette_shift,
+            frames: self.frames,
+            smoothed: false,
+        };
+        r.resmooth(&self.options)?;
+        Ok(r)
+    }
+}
