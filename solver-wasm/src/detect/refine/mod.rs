@@ -1,0 +1,352 @@
+//! Sub-pixel refinement of a quadrilateral's corners from its four edges.
+//!
+//! The paper refines corners with cornerSubPix on a grey image, which is a poor
+//! fit for corners between coloured faces (the grey levels of two faces can be
+//! nearly equal, and the corner structure is a T or Y junction, not an isolated
+//! corner). Instead each edge is located to sub-pixel accuracy along many
+//! scanlines and fitted with a robust line; corners are intersections of
+//! adjacent lines.
+//!
+//! Per scanline the edge position is the *area sum* of the normalised
+//! inside-membership `α` across a window: for an area-anti-aliased or
+//! symmetrically blurred straight edge, `Σα` over a column of pixels equals the
+//! inside length exactly, so the estimate is unbiased for both renders and
+//! blurred video. `α` comes from luma by default: in yuv420p video luma keeps
+//! full resolution while chroma is subsampled and smeared, and every pair of
+//! adjacent face colours differs in luma by at least 60 levels.
+
+mod edge;
+mod line;
+mod model;
+mod scanline;
+mod sliver;
+
+use nalgebra::Vector2;
+
+use crate::image::FrameRef;
+
+use edge::fit_edge;
+use scanline::Sample;
+
+/// A fitted edge line `{ p : normal · p = offset }` and its quality.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EdgeLine {
+    /// Unit normal, pointing out of the face.
+    pub normal: Vector2<f64>,
+    /// `normal · p` for points on the line, px.
+    pub offset: f64,
+    /// Number of scanline samples used (0: fallback line through the coarse corners).
+    pub samples: usize,
+    /// Robust RMS of the samples about the line, px.
+    pub rms: f64,
+    /// Whether the region beyond the edge is background (a silhouette edge)
+    /// rather than another face.
+    pub silhouette: bool,
+}
+
+/// The segmentation of the frame and the label of the face being refined.
+#[derive(Debug, Clone, Copy)]
+pub struct Labels<'a> {
+    /// One label per pixel, row-major (see [`super::segment`]).
+    pub map: &'a [u8],
+    /// Label of the face whose quad is refined.
+    pub face: u8,
+    /// Expected colour of each face, by label − 1 (RGB, as
+    /// [`super::DetectOptions::colors`]): tells a sliver's share of this
+    /// face's colour from its own.
+    pub colors: &'a [[u8; 3]; 6],
+}
+
+/// Reusable buffers.
+#[derive(Debug, Default, Clone)]
+pub struct RefineScratch {
+    samples: Vec<Sample>,
+    work: Vec<f64>,
+    spread: Vec<f64>,
+}
+
+const LUMA: [f64; 3] = [0.299, 0.587, 0.114];
+
+fn dot3(a: &[f64; 3], b: &[f64; 3]) -> f64 {
+    a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
+}
+
+fn median(v: &mut [f64]) -> f64 {
+    let n = v.len();
+    let mid = n / 2;
+    v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
+    v[mid]
+}
+
+fn sub3(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
+    [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
+}
+
+/// Refines the corners of a convex quad. `coarse` are corner estimates good to
+/// about a pixel, in contour order; `window` is the half-width (px) of the
+/// scanline window across each edge (larger tolerates more blur). Returns the
+/// refined corners and the four edge lines (edge `i` runs from corner `i` to
+/// corner `i + 1`), or `None` when the quad is too small to refine.
+/// `silhouette_shift` (px) moves silhouette edges inwards before the corners
+/// are intersected: a renderer that dilates the cube's outline (the tracker
+/// measures this on the known first frame) is corrected here.
+pub fn refine_quad(
+    frame: &FrameRef<'_>,
+    labels: &Labels<'_>,
+    coarse: &[Vector2<f64>; 4],
+    window: usize,
+    silhouette_shift: f64,
+    scratch: &mut RefineScratch,
+) -> Option<([Vector2<f64>; 4], [EdgeLine; 4])> {
+    // The coarse corners come from a thresholded mask, which blur shrinks by a
+    // pixel or two; windows centred there would clip the outer tail of the edge
+    // profile. A second pass centres them on the first pass's lines.
+    let (first, _, blur) = refine_pass(frame, labels, coarse, Pass::First, window, scratch);
+    let pass = Pass::Recentred {
+        guide: &first,
+        clearance: recentred_clearance(blur),
+        silhouette_shift,
+    };
+    let (corners, lines, _) = refine_pass(frame, labels, coarse, pass, window, scratch);
+    Some((corners, lines))
+}
+
+/// Clearance (px) between a scanline window and the other edges of the face
+/// while the edge blur is unknown: the reach of a Gaussian blur of σ ≈ 1 px.
+const FIRST_PASS_CLEARANCE: f64 = 3.0;
+
+/// The clearance of the second pass, given the first pass's edge blur (σ, px).
+/// Windows must keep clear of the other edges by the blur's reach, and no
+/// more: on sharp renders a fixed wide clearance leaves a small face's edges
+/// only a few scanlines near their middles, whose line is then extrapolated
+/// to the corners.
+fn recentred_clearance(blur: Option<f64>) -> f64 {
+    blur.map_or(FIRST_PASS_CLEARANCE, |s| {
+        (0.5 + 2.5 * s).min(FIRST_PASS_CLEARANCE)
+    })
+}
+
+/// One of the two passes of [`refine_quad`].
+#[derive(Clone, Copy)]
+enum Pass<'g> {
+    /// Windows placed by the coarse corners, with the clearance for an
+    /// unknown blur and no silhouette correction.
+    First,
+    /// Windows placed by the first pass's corners `guide`.
+    Recentred {
+        guide: &'g [Vector2<f64>; 4],
+        clearance: f64,
+        silhouette_shift: f64,
+    },
+}
+
+/// One pass: the four edge lines (windows placed by the pass's guide), the
+/// corners they intersect at, and the face's edge blur (σ, px; `None` when no
+/// edge measured one).
+fn refine_pass(
+    frame: &FrameRef<'_>,
+    labels: &Labels<'_>,
+    coarse: &[Vector2<f64>; 4],
+    pass: Pass<'_>,
+    window: usize,
+    scratch: &mut RefineScratch,
+) -> ([Vector2<f64>; 4], [EdgeLine; 4], Option<f64>) {
+    let (lines, blur) = edge_lines(frame, labels, coarse, pass, window, scratch);
+    (intersect_corners(&lines, coarse), lines, blur)
+}
+
+/// The four edge lines of a pass (silhouette edges moved inwards by the
+/// pass's shift) and the face's edge blur.
+fn edge_lines(
+    frame: &FrameRef<'_>,
+    labels: &Labels<'_>,
+    coarse: &[Vector2<f64>; 4],
+    pass: Pass<'_>,
+    window: usize,
+    scratch: &mut RefineScratch,
+) -> ([EdgeLine; 4], Option<f64>) {
+    // The contour polygon's corners are about a pixel off; the first pass's
+    // lines are far closer.
+    let (guide, margin, silhouette_shift) = match pass {
+        Pass::First => (coarse, FIRST_PASS_CLEARANCE + 1.0, 0.0),
+        Pass::Recentred {
+            guide,
+            clearance,
+            silhouette_shift,
+        } => (guide, clearance + 0.25, silhouette_shift),
+    };
+    let g = (guide[0] + guide[1] + guide[2] + guide[3]) / 4.0;
+    let mut lines = [EdgeLine {
+        normal: Vector2::zeros(),
+        offset: 0.0,
+        samples: 0,
+        rms: 0.0,
+        silhouette: false,
+    }; 4];
+    let mut blurs = [f64::NAN; 4];
+    for (i, line) in lines.iter_mut().enumerate() {
+        // Short edges of small or foreshortened faces cannot hold the full
+        // window clear of their corners: retry with narrower ones.
+        *line = (2..=window.max(2))
+            .rev()
+            .find_map(|w| fit_edge(frame, labels, guide, i, &g, w, margin, scratch))
+            .map(|(l, b)| {
+                blurs[i] = b;
+                l
+            })
+            .unwrap_or_else(|| match pass {
+                Pass::First => fallback_line(coarse, i, &g, 0.5),
+                // The guide holds the first pass's lines, far better than the
+                // contour polygon.
+                Pass::Recentred { .. } => fallback_line(guide, i, &g, 0.0),
+            });
+        if line.silhouette {
+            line.offset -= silhouette_shift;
+        }
+    }
+    // The edge blur of the face: the largest of its edges' (one soft edge
+    // must not see its neighbour's profile).
+    let blur = blurs
+        .iter()
+        .copied()
+        .filter(|b| b.is_finite())
+        .reduce(f64::max);
+    (lines, blur)
+}
+
+/// The corners where adjacent edge lines meet; a coarse corner is kept where
+/// its lines are nearly parallel or meet implausibly far from it.
+fn intersect_corners(lines: &[EdgeLine; 4], coarse: &[Vector2<f64>; 4]) -> [Vector2<f64>; 4] {
+    let mut out = *coarse;
+    for i in 0..4 {
+        let (l0, l1) = (&lines[(i + 3) % 4], &lines[i]);
+        let det = l0.normal.x * l1.normal.y - l0.normal.y * l1.normal.x;
+        if det.abs() < 0.05 {
+            continue; // nearly parallel: keep the coarse corner
+        }
+        let p = Vector2::new(
+            (l0.offset * l1.normal.y - l1.offset * l0.normal.y) / det,
+            (l0.normal.x * l1.offset - l1.normal.x * l0.offset) / det,
+        );
+        // Blur and thresholding cut off the acute tips of foreshortened faces,
+        // so a corner may move far along its longer edge; a wild intersection
+        // (nearly parallel lines, a failed fit) moves farther still.
+        let edge = (coarse[(i + 1) % 4] - coarse[i])
+            .norm()
+            .max((coarse[(i + 3) % 4] - coarse[i]).norm());
+        if p.iter().all(|v| v.is_finite()) && (p - coarse[i]).norm() < 3.0f64.max(0.35 * edge) {
+            out[i] = p;
+        }
+    }
+    out
+}
+
+fn outward_normal(a: &Vector2<f64>, b: &Vector2<f64>, g: &Vector2<f64>) -> Option<Vector2<f64>> {
+    let d = b - a;
+    let len = d.norm();
+    if len < 1e-9 {
+        return None;
+    }
+    let mut n = Vector2::new(d.y, -d.x) / len;
+    if n.dot(&(a - g)) < 0.0 {
+        n = -n;
+    }
+    Some(n)
+}
+
+/// The line through corners `i` and `i + 1`, moved `outset` px outwards
+/// (contour points are centres of the outermost face pixels, about half a
+/// pixel inside the true edge).
+fn fallback_line(q: &[Vector2<f64>; 4], i: usize, g: &Vector2<f64>, outset: f64) -> EdgeLine {
+    let (a, b) = (q[i], q[(i + 1) % 4]);
+    let n = outward_normal(&a, &b, g).unwrap_or(Vector2::x());
+    EdgeLine {
+        normal: n,
+        offset: n.dot(&a) + outset,
+        samples: 0,
+        rms: f64::NAN,
+        silhouette: false,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::detect::{DetectOptions, Detector};
+    use crate::render::{polygon_coverage, AntiAlias};
+    use crate::synth::{chroma_420_round_trip, gaussian_blur};
+    use crate::{Face, RgbImage};
+    use nalgebra::Vector2;
+
+    /// A red face with its top edge on y = 40, and beyond it, when `sliver`
+    /// is given, a yellow wedge from 0 to `sliver` px wide: blurred and
+    /// through the 4:2:0 chroma round trip, as a face whose neighbour is seen
+    /// edge-on in a video.
+    fn face_with_sliver(sliver: Option<f64>) -> RgbImage {
+        let (w, h) = (128u32, 128u32);
+        let mut acc = vec![0.0f64; (w * h * 3) as usize];
+        let mut paint = |poly: &[Vector2<f64>], c: [u8; 3]| {
+            polygon_coverage(poly, w, h, AntiAlias::Supersample(4), |x, y, cov| {
+                let i = ((y * w + x) * 3) as usize;
+                for ch in 0..3 {
+                    acc[i + ch] += cov * f64::from(c[ch]);
+                }
+            })
+            .unwrap();
+        };
+        let v = |x: f64, y: f64| Vector2::new(x, y);
+        paint(
+            &[v(30.3, 40.0), v(95.6, 40.0), v(92.1, 100.4), v(33.2, 97.7)],
+            Face::PosY.color(),
+        );
+        if let Some(s) = sliver {
+            paint(
+                &[v(30.3, 40.0), v(95.6, 40.0 - s), v(95.6, 40.0)],
+                Face::PosZ.color(),
+            );
+        }
+        let img = RgbImage {
+            width: w,
+            height: h,
+            data: acc
+                .iter()
+                .map(|v| v.round().clamp(0.0, 255.0) as u8)
+                .collect(),
+        };
+        chroma_420_round_trip(&gaussian_blur(&img, 1.0))
+    }
+
+    /// The red face's top edge line: its outward offset from y = 40 at both
+    /// ends (px) and whether it was taken for a silhouette.
+    fn top_edge(img: &RgbImage) -> ([f64; 2], bool) {
+        let mut d = Detector::new(DetectOptions::default()).unwrap();
+        let quads = d.detect(&img.as_frame());
+        let q = quads
+            .iter()
+            .find(|q| q.color == Face::PosY)
+            .expect("red face");
+        let lines = q.lines.expect("refined");
+        let l = lines
+            .iter()
+            .find(|l| l.normal.y < -0.9)
+            .expect("an edge facing up");
+        // Points on y = 40 at the ends: how far the line lies beyond them.
+        let out = [30.3, 95.6].map(|x| l.offset - l.normal.dot(&Vector2::new(x, 40.0)));
+        (out, l.silhouette)
+    }
+
+    #[test]
+    fn unlabelled_sliver_does_not_push_the_edge_out() {
+        let (plain, sil) = top_edge(&face_with_sliver(None));
+        assert!(sil && plain.iter().all(|e| e.abs() < 0.3), "{plain:?}");
+        // Too thin for the colour threshold along most of the edge: luma
+        // counts it as red, 2.8 times over, and put the edge 3.9 px out at
+        // the wide end of the 1.5 px wedge. The sliver's measured colour is
+        // a blurred, chroma-averaged one: most, not all, of that goes.
+        for width in [1.5, 2.5, 4.0] {
+            let (e, sil) = top_edge(&face_with_sliver(Some(width)));
+            eprintln!("sliver {width} px: edge offsets {e:?}, silhouette {sil}");
+            assert!(!sil, "{width}: {e:?}");
+            assert!(e.iter().all(|e| e.abs() < 1.2), "{width}: {e:?}");
+        }
+    }
+}

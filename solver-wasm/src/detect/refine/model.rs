@@ -1,0 +1,182 @@
+//! How an edge's pixel colours are read as inside-membership: against black
+//! (luma, or the colour orthogonal to a sliver of another face) and against
+//! another face (the colour orthogonal to that face's).
+
+use super::scanline::{Sample, Scanlines};
+use super::sliver::sliver_color;
+use super::{dot3, median, sub3, Labels, LUMA};
+
+/// How far (RGB levels) a window pixel may lie from the segment between the two
+/// levels; chroma subsampling smears colour by a few tens of levels.
+pub(super) const MIX_RGB_MARGIN: f64 = 90.0;
+
+/// How pixel colours across one edge are read as inside-membership.
+pub(super) struct EdgeModel {
+    /// Linear functional applied to RGB.
+    pub functional: [f64; 3],
+    /// Its value outside the face.
+    pub offset: f64,
+    /// Its value inside minus outside.
+    pub scale: f64,
+    /// Colours (relative to `origin`) whose non-negative mixtures the edge may show.
+    pub basis: [[f64; 3]; 2],
+    pub origin: [f64; 3],
+    /// Whether windows stop at a second region beyond the edge.
+    pub truncate: bool,
+}
+
+impl EdgeModel {
+    /// Whether `c` is close to a mixture the model allows.
+    pub fn explains(&self, c: &[f64; 3]) -> bool {
+        let d = sub3(c, &self.origin);
+        // Least squares in the span of the (one or two) basis colours.
+        let [a, b] = self.basis;
+        let (aa, bb, ab) = (dot3(&a, &a), dot3(&b, &b), dot3(&a, &b));
+        let (da, db) = (dot3(&d, &a), dot3(&d, &b));
+        let (x, y) = if bb < 1e-9 {
+            (da / aa.max(1e-9), 0.0)
+        } else {
+            let det = (aa * bb - ab * ab).max(1e-9);
+            ((da * bb - db * ab) / det, (db * aa - da * ab) / det)
+        };
+        let (x, y) = (x.clamp(-0.2, 1.2), y.clamp(-0.2, 1.2));
+        let r = [
+            d[0] - x * a[0] - y * b[0],
+            d[1] - x * a[1] - y * b[1],
+            d[2] - x * a[2] - y * b[2],
+        ];
+        dot3(&r, &r) < MIX_RGB_MARGIN * MIX_RGB_MARGIN
+    }
+}
+
+/// The models of a silhouette edge (this face's levels `inside` against the
+/// background's `outside`): luma, and the model past a sliver of another face
+/// when [`sliver_color`] finds one.
+pub(super) fn silhouette_models(
+    lines: &Scanlines<'_>,
+    samples: &[Sample],
+    inside: &[f64; 3],
+    outside: &[f64; 3],
+    labels: &Labels<'_>,
+    work: &mut Vec<f64>,
+) -> (EdgeModel, Option<EdgeModel>) {
+    // Face against black: luma, which keeps full resolution in yuv420p
+    // video; the window stops short of any third region.
+    let diff = sub3(inside, outside);
+    let functional = if dot3(&LUMA, &diff).abs() >= 25.0 {
+        LUMA
+    } else {
+        diff
+    };
+    let luma = EdgeModel {
+        functional,
+        offset: dot3(&functional, outside),
+        scale: dot3(&functional, &diff),
+        basis: [diff, [0.0; 3]],
+        origin: *outside,
+        truncate: true,
+    };
+    let mut sliver_model = None;
+    if let Some(cs) = sliver_color(lines, samples, &diff, outside, labels, work) {
+        // A neighbouring face seen edge-on, too thin to be labelled,
+        // lies between this face and the background along part of the
+        // edge. Luma would count its pixels as this face's (a yellow
+        // or cyan sliver is brighter than a red or blue face), putting
+        // the edge on the sliver's far side, px too far out: the
+        // functional orthogonal to the sliver's colour reads 0 on both
+        // it and the background, as for a labelled neighbour.
+        let k_s = dot3(&diff, &cs) / dot3(&cs, &cs).max(1e-9);
+        let perp = [
+            diff[0] - k_s * cs[0],
+            diff[1] - k_s * cs[1],
+            diff[2] - k_s * cs[2],
+        ];
+        let m = EdgeModel {
+            functional: perp,
+            offset: dot3(&perp, outside),
+            scale: dot3(&perp, &diff),
+            basis: [diff, cs],
+            origin: *outside,
+            truncate: true,
+        };
+        if m.scale.abs() >= 10.0 {
+            sliver_model = Some(m);
+        }
+    }
+    (luma, sliver_model)
+}
+
+/// The model of an edge between this face (levels `inside`) and the face
+/// labelled `neighbour`, whose own colour it measures (setting each sample's
+/// `neighbour_color`).
+///
+/// The functional orthogonal to the neighbour's colour reads 1 on this face
+/// and 0 on both the neighbour and black, so a thin neighbour with black
+/// beyond it (a sliver seen edge-on) does not bias the area sum and the
+/// window can run across it. That needs the neighbour's own colour: blur
+/// mixes this face into a thin neighbour's pixels, and a neighbour colour
+/// with some of this face in it makes the functional read negative across
+/// the neighbour, pulling the edge inwards. Mixing with black only scales a
+/// colour, so per scanline the neighbour pixel farthest in direction from
+/// this face's colour is the least mixed one.
+pub(super) fn face_model(
+    lines: &Scanlines<'_>,
+    labels: &Labels<'_>,
+    samples: &mut [Sample],
+    inside: &[f64; 3],
+    neighbour: u8,
+    window: usize,
+    work: &mut Vec<f64>,
+) -> EdgeModel {
+    let (ax, mx, dims) = (lines.ax, lines.mx, lines.dims);
+    let width = dims[0] as usize;
+    let in_norm = dot3(inside, inside).sqrt().max(1e-9);
+    for smp in samples.iter_mut().filter(|s| s.neighbour == neighbour) {
+        let mut best = f64::INFINITY;
+        for o in 1..=window as isize + 2 {
+            let m = smp.centre - lines.s_in as isize * o;
+            if m < 0 || m >= dims[mx] {
+                break;
+            }
+            let (x, y) = if ax == 0 {
+                (smp.major, m)
+            } else {
+                (m, smp.major)
+            };
+            if labels.map[y as usize * width + x as usize].min(6) != neighbour {
+                continue;
+            }
+            let c = lines.px(smp.major, m);
+            let cos = dot3(&c, inside) / (dot3(&c, &c).sqrt().max(1e-9) * in_norm);
+            if cos < best {
+                best = cos;
+                smp.neighbour_color = c;
+            }
+        }
+    }
+    let cn: [f64; 3] = std::array::from_fn(|c| {
+        work.clear();
+        work.extend(
+            samples
+                .iter()
+                .filter(|s| s.neighbour == neighbour)
+                .map(|s| s.neighbour_color[c]),
+        );
+        median(work)
+    });
+    let cn2 = dot3(&cn, &cn).max(1e-9);
+    let k_n = dot3(inside, &cn) / cn2;
+    let perp = [
+        inside[0] - k_n * cn[0],
+        inside[1] - k_n * cn[1],
+        inside[2] - k_n * cn[2],
+    ];
+    EdgeModel {
+        functional: perp,
+        offset: 0.0,
+        scale: dot3(&perp, inside),
+        basis: [*inside, cn],
+        origin: [0.0; 3],
+        truncate: false,
+    }
+}
