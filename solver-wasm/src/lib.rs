@@ -4,42 +4,64 @@
 //! in every frame comes out. The crate does no file, network or clock access, so
 //! it runs the same natively and in WebAssembly.
 //!
-//! Conventions (shared with every part of the project, see DESIGN.md): OpenCV
-//! camera (x right, y down, z forward), pixel centres at integer coordinates,
-//! poses map cube coordinates to camera coordinates (`X_cam = R X_cube + t`).
+//! Conventions (shared with every part of the project, see docs/conventions.md):
+//! OpenCV camera (x right, y down, z forward), pixel centres at integer
+//! coordinates, poses map cube coordinates to camera coordinates
+//! (`X_cam = R X_cube + t`).
+//!
+//! The modules follow the paper's stages: the proxy's first frame and renderer
+//! (Sec. 3.1), per-frame detection and pose (Supp. A.2), tracking (Algorithm
+//! S1/S2), sequence refinement (Sec. 3.2–3.3) and evaluation (Sec. 4).
 
-pub mod camera;
-pub mod canonical;
-pub mod cube;
-pub mod detect;
-pub mod error;
-pub mod frame;
-pub mod image;
-mod lm;
-pub mod matching;
-pub mod metrics;
-pub mod pnp;
-pub mod pose;
-pub mod refine;
-pub mod render;
-pub mod synth;
-pub mod track;
-pub mod track_file;
+// Conventions and inputs.
+pub mod camera; // Pinhole camera, intrinsics, and the crop-and-resize of a query video.
+pub mod cube; // The proxy cube: vertices, faces, face colours, default edge.
+pub mod error; // Errors of the public API.
+pub mod image; // Borrowed and owned 8-bit colour frames.
+pub mod pose; // Rigid poses, SO(3) maps and the SO(3) residuals of the priors.
+
+// The proxy (Sec. 3.1).
+pub mod canonical; // The canonical first-frame pose of a query pixel.
+pub mod render; // The proxy renderer: visible faces in flat colours on black.
+
+// Per frame (Supp. A.2).
+pub mod detect; // Face detection: segmentation, contours, quads, sub-pixel corners.
+pub mod frame; // One frame in, one result out: detection, face assignment, PnP.
+pub mod matching; // Assignment of detected quads to cube faces.
+pub mod pnp; // PnP: IPPE on one face, then Levenberg–Marquardt on all corners.
+
+// The sequence (Algorithm S1/S2, Sec. 3.2–3.3).
+mod lm; // The Levenberg–Marquardt driver behind PnP and the sequence problems.
+pub mod refine; // Temporal smoothing and multi-query bundle adjustment.
+pub mod track; // The streaming tracker, frame-1 calibration, post-processing.
+pub mod track_file; // The `proxypose.track/1` JSON document.
+
+// Evaluation (Sec. 4) and test data.
+pub mod metrics; // The paper's metrics of a track against ground truth.
+pub mod synth; // Degradations that make realistic test frames from renders.
+
+// The browser API.
 #[cfg(target_arch = "wasm32")]
-pub mod wasm;
+pub mod wasm; // wasm-bindgen bindings of the solver.
 
 pub use camera::{CropResize, Intrinsics};
-pub use canonical::canonical_pose;
 pub use cube::{Cube, Face};
-pub use detect::{DetectOptions, Detector, Quad};
 pub use error::SolveError;
-pub use frame::{solve_frame, FrameResult, FrameSolver, FrameStatus, SolveOptions};
 pub use image::{FrameRef, PixelFormat, RgbImage};
-pub use metrics::{evaluate, EvalOptions, Metrics};
 pub use pose::{Pose, Velocity};
-pub use refine::{
-    bundle_adjust, smooth_track, BundleResult, BundleTrack, CostTerms, SmoothOptions, SmoothResult,
-};
+
+pub use canonical::canonical_pose;
 pub use render::{polygon_coverage, render, visible_faces, AntiAlias, Renderer};
+
+pub use detect::{DetectOptions, Detector, Quad};
+pub use frame::{solve_frame, FrameResult, FrameSolver, FrameStatus, SolveOptions};
+pub use pnp::{refine_pose, Correspondence, LmOptions, PnpResult, RobustLoss};
+
+pub use refine::{
+    bundle_adjust, smooth_track, AccelLoss, BundleResult, BundleTrack, CostTerms, SmoothOptions,
+    SmoothResult,
+};
 pub use track::{InitSource, TrackResult, TrackedFrame, Tracker, TrackerOptions};
 pub use track_file::TrackFile;
+
+pub use metrics::{evaluate, EvalOptions, Metrics};
