@@ -44,8 +44,13 @@ pub(crate) trait LeastSquares {
     /// The cost at a trial estimate; `None` rejects the step.
     fn trial_cost(&self, x: &Self::Params) -> Option<f64>;
 
-    /// The diagonal of the normal matrix, one entry per unknown.
-    fn diagonal(&self, normal: &Self::Normal) -> impl Iterator<Item = f64>;
+    /// The normal matrix's diagonal, one entry per unknown, in a buffer of
+    /// the problem's choosing: an array keeps a small fixed-size problem off
+    /// the heap, which per-frame PnP, run thousands of times, notices.
+    type Diagonal: Clone + AsRef<[f64]> + AsMut<[f64]>;
+
+    /// The diagonal of the normal matrix.
+    fn diagonal(&self, normal: &Self::Normal) -> Self::Diagonal;
 
     /// Solves `(A + λ diag(d)) h = −g`; `None` when the damped matrix is not
     /// positive definite (the step is then rejected and the damping raised).
@@ -96,14 +101,15 @@ pub(crate) struct Minimum<P: LeastSquares> {
 /// step that is small (the minimum, to rounding), when λ overflows, when the
 /// normal equations at an accepted estimate cannot be formed, or after
 /// `max_iterations` solves.
+#[inline]
 pub(crate) fn minimize<P: LeastSquares>(
     problem: &P,
     mut x: P::Params,
     mut normal: P::Normal,
     settings: &Settings,
 ) -> Minimum<P> {
-    let mut scale: Vec<f64> = problem.diagonal(&normal).collect();
-    let mut d = vec![0.0; scale.len()];
+    let mut scale = problem.diagonal(&normal);
+    let mut d = scale.clone();
     let mut damping = Damping::new(settings.initial_damping);
     let mut converged = false;
     let mut iterations = 0;
@@ -115,25 +121,30 @@ pub(crate) fn minimize<P: LeastSquares>(
             break;
         }
         iterations += 1;
-        for (s, a) in scale.iter_mut().zip(problem.diagonal(&normal)) {
-            *s = s.max(a);
+        let diagonal = problem.diagonal(&normal);
+        for (s, a) in scale.as_mut().iter_mut().zip(diagonal.as_ref()) {
+            *s = s.max(*a);
         }
         // Directions nothing constrains (a frame with no data and zero
         // smoothness weights) get a tiny diagonal so that the damped system
         // stays definite; their gradient is zero, so they do not move.
-        let floor = 1e-12 * scale.iter().fold(f64::MIN_POSITIVE, |a, &b| a.max(b));
-        for (di, s) in d.iter_mut().zip(&scale) {
+        let largest = scale
+            .as_ref()
+            .iter()
+            .fold(f64::MIN_POSITIVE, |a, &b| a.max(b));
+        let floor = 1e-12 * largest;
+        for (di, s) in d.as_mut().iter_mut().zip(scale.as_ref()) {
             *di = s.max(floor);
         }
         let lambda = damping.lambda;
-        let Some(h) = problem.solve(&normal, lambda, &d) else {
+        let Some(h) = problem.solve(&normal, lambda, d.as_ref()) else {
             if !damping.reject() {
                 break;
             }
             continue;
         };
         let small_step = problem.is_small(&x, &h, settings.step_tolerance);
-        let predicted = problem.predicted_decrease(&normal, &h, lambda, &d);
+        let predicted = problem.predicted_decrease(&normal, &h, lambda, d.as_ref());
         let trial = problem.apply(&x, &h);
         let gain = match problem.trial_cost(&trial) {
             Some(c) if predicted > 0.0 => (cost - c) / predicted,

@@ -74,6 +74,7 @@ struct Normal {
     g: Vector6<f64>,
 }
 
+#[inline]
 fn normal_equations(
     pose: &Pose,
     corr: &[Correspondence],
@@ -100,6 +101,7 @@ fn normal_equations(
     out.cost.is_finite().then_some(out)
 }
 
+#[inline]
 fn robust_cost(
     pose: &Pose,
     corr: &[Correspondence],
@@ -129,23 +131,29 @@ impl LeastSquares for PoseProblem<'_> {
     type Params = Pose;
     type Normal = Normal;
     type Step = Vector6<f64>;
+    type Diagonal = [f64; 6];
 
+    #[inline]
     fn linearize(&self, pose: &Pose) -> Option<Normal> {
         normal_equations(pose, self.corr, self.k, self.loss)
     }
 
+    #[inline]
     fn normal_cost(&self, normal: &Normal) -> f64 {
         normal.cost
     }
 
+    #[inline]
     fn trial_cost(&self, pose: &Pose) -> Option<f64> {
         robust_cost(pose, self.corr, self.k, self.loss)
     }
 
-    fn diagonal(&self, normal: &Normal) -> impl Iterator<Item = f64> {
-        (0..6).map(move |i| normal.a[(i, i)])
+    #[inline]
+    fn diagonal(&self, normal: &Normal) -> [f64; 6] {
+        std::array::from_fn(|i| normal.a[(i, i)])
     }
 
+    #[inline]
     fn solve(&self, normal: &Normal, lambda: f64, d: &[f64]) -> Option<Vector6<f64>> {
         let mut damped = normal.a;
         for i in 0..6 {
@@ -154,6 +162,7 @@ impl LeastSquares for PoseProblem<'_> {
         Some(-damped.cholesky()?.solve(&normal.g))
     }
 
+    #[inline]
     fn predicted_decrease(&self, normal: &Normal, h: &Vector6<f64>, lambda: f64, d: &[f64]) -> f64 {
         // The decrease of the quadratic model 2gᵀh + hᵀAh, with h solving the
         // damped system: λ hᵀDh − gᵀh.
@@ -161,6 +170,7 @@ impl LeastSquares for PoseProblem<'_> {
         h.dot(&(d.component_mul(h) * lambda)) - normal.g.dot(h)
     }
 
+    #[inline]
     fn apply(&self, pose: &Pose, h: &Vector6<f64>) -> Pose {
         pose.perturbed(
             &h.fixed_rows::<3>(0).into_owned(),
@@ -168,6 +178,7 @@ impl LeastSquares for PoseProblem<'_> {
         )
     }
 
+    #[inline]
     fn is_small(&self, pose: &Pose, h: &Vector6<f64>, tol: f64) -> bool {
         let w = h.fixed_rows::<3>(0).into_owned();
         let dt = h.fixed_rows::<3>(3).into_owned();

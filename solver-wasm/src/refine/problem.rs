@@ -477,6 +477,7 @@ impl LeastSquares for Problem<'_> {
     type Params = State;
     type Normal = Linear;
     type Step = Step;
+    type Diagonal = Vec<f64>;
 
     fn linearize(&self, state: &State) -> Option<Linear> {
         let m = self.free();
@@ -574,12 +575,13 @@ impl LeastSquares for Problem<'_> {
         self.cost(state).map(|c| c.total())
     }
 
-    fn diagonal(&self, lin: &Linear) -> impl Iterator<Item = f64> {
+    fn diagonal(&self, lin: &Linear) -> Vec<f64> {
         lin.a
             .diag()
             .iter()
             .flat_map(|b| (0..6).map(move |r| b[(r, r)]))
             .chain(lin.s.iter().copied())
+            .collect()
     }
 
     fn solve(&self, lin: &Linear, lambda: f64, d: &[f64]) -> Option<Step> {
