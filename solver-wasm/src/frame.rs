@@ -31,6 +31,14 @@ pub struct SolveOptions {
     /// A face whose own reprojection RMS exceeds this (px) and three times every
     /// other face's is dropped from the frame's solution.
     pub outlier_face_px: f64,
+    /// How far (degrees) a frame's rotation may plausibly stray from the
+    /// constant-velocity prediction: a solution `d` degrees away costs
+    /// `(d / this)²` on top of its reprojection RMS (px) when solutions are
+    /// compared. A lone face (or a face and a sliver) fits two rotations
+    /// about equally (the planar ambiguity), and the RMS difference between
+    /// them is often smaller than the decoder's effect on the corners; the
+    /// motion says which is the track. Default 20.
+    pub prior_rot_sigma_deg: f64,
 }
 
 impl Default for SolveOptions {
@@ -41,6 +49,7 @@ impl Default for SolveOptions {
             huber_px: 1.5,
             max_rms_px: 4.0,
             outlier_face_px: 2.0,
+            prior_rot_sigma_deg: 20.0,
         }
     }
 }
@@ -370,7 +379,9 @@ impl FrameSolver {
         prior: &Pose,
         colors: &[Option<Face>; 6],
     ) -> Option<Solved> {
+        let motion = |s: &Solved| self.motion_cost(&s.pose, prior);
         let mut best = self.fit_from(quads, prior, colors)?;
+        let mut best_total = best.score + motion(&best);
         // IPPE on the largest assigned face gives starts independent of the prior,
         // which matters after fast motion.
         let big = *best.faces.iter().max_by(|a, c| a.area.total_cmp(&c.area))?;
@@ -380,13 +391,25 @@ impl FrameSolver {
                 // The solution reached from the prior is the tracking hypothesis;
                 // another start must explain the corners clearly better to win
                 // (a lone face's two IPPE branches often fit about equally).
-                let clearly = s.score < 0.7 * best.score && s.score + 0.3 < best.score;
+                let total = s.score + motion(&s);
+                let clearly = total < 0.7 * best_total && total + 0.3 < best_total;
                 if s.faces.len() >= best.faces.len() && clearly {
                     best = s;
+                    best_total = total;
                 }
             }
         }
         Some(best)
+    }
+
+    /// The cost of `pose` straying from the predicted `prior`, in the units
+    /// of a solution's score (see [`SolveOptions::prior_rot_sigma_deg`]).
+    pub fn motion_cost(&self, pose: &Pose, prior: &Pose) -> f64 {
+        let sigma = self.options.prior_rot_sigma_deg;
+        if !(sigma.is_finite() && sigma > 0.0) {
+            return 0.0;
+        }
+        (crate::pose::rotation_angle(&pose.r, &prior.r).to_degrees() / sigma).powi(2)
     }
 
     fn solve_without_prior(&self, quads: &[Quad], colors: &[Option<Face>; 6]) -> Option<Solved> {

@@ -191,3 +191,99 @@ pub fn synthetic(n: usize, query: [f64; 2], spin_deg: f64, degrade: bool, seed: 
         frames,
     }
 }
+
+/// Other decoders' YUV → RGB conversions, to perturb the pixels as another
+/// decoder would (BT.601 limited, floating point): `kernel` one of `nearest`,
+/// `bilinear`, `bicubic` (Catmull-Rom), `lanczos`; chroma sited at block
+/// centres (`centre`) or co-sited with even columns (left).
+pub fn convert_kernel(
+    y: &[u8],
+    u: &[u8],
+    v: &[u8],
+    w: usize,
+    h: usize,
+    kernel: &str,
+    centre: bool,
+) -> RgbImage {
+    let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+    let kf = |x: f64| -> f64 {
+        let a = x.abs();
+        match kernel {
+            "nearest" => {
+                if a < 0.5 || (a == 0.5 && x > 0.0) {
+                    1.0
+                } else {
+                    0.0
+                }
+            }
+            "bilinear" => (1.0 - a).max(0.0),
+            "bicubic" => {
+                // Catmull-Rom.
+                if a < 1.0 {
+                    1.5 * a * a * a - 2.5 * a * a + 1.0
+                } else if a < 2.0 {
+                    -0.5 * a * a * a + 2.5 * a * a - 4.0 * a + 2.0
+                } else {
+                    0.0
+                }
+            }
+            "lanczos" => {
+                if a < 1e-9 {
+                    1.0
+                } else if a < 3.0 {
+                    let p = std::f64::consts::PI * a;
+                    3.0 * p.sin() * (p / 3.0).sin() / (p * p)
+                } else {
+                    0.0
+                }
+            }
+            _ => panic!(),
+        }
+    };
+    // Taps per output phase: (first chroma index offset, weights). Chroma x of
+    // luma column px is px / 2, chroma y of luma row py is py / 2 - 0.25.
+    let taps = |pos: f64| -> (i64, Vec<f64>) {
+        let base = pos.floor() as i64;
+        let ws: Vec<f64> = (base - 3..=base + 4).map(|i| kf(pos - i as f64)).collect();
+        let s: f64 = ws.iter().sum();
+        (base - 3, ws.iter().map(|w| w / s).collect())
+    };
+    let hoff = if centre { 0.5 } else { 0.0 };
+    let tx: Vec<(i64, Vec<f64>)> = (0..w).map(|x| taps((x as f64 - hoff) / 2.0)).collect();
+    let ty: Vec<(i64, Vec<f64>)> = (0..h).map(|y| taps(y as f64 / 2.0 - 0.25)).collect();
+    let sample = |plane: &[u8], xx: usize, yy: usize| -> f64 {
+        let (x0, wx) = &tx[xx];
+        let (y0, wy) = &ty[yy];
+        let mut s = 0.0;
+        for (dj, wyv) in wy.iter().enumerate() {
+            if *wyv == 0.0 {
+                continue;
+            }
+            let jj = (y0 + dj as i64).clamp(0, ch as i64 - 1) as usize;
+            for (di, wxv) in wx.iter().enumerate() {
+                if *wxv == 0.0 {
+                    continue;
+                }
+                let ii = (x0 + di as i64).clamp(0, cw as i64 - 1) as usize;
+                s += wxv * wyv * f64::from(plane[jj * cw + ii]);
+            }
+        }
+        s
+    };
+    let mut out = RgbImage::new(w as u32, h as u32);
+    for yy in 0..h {
+        for xx in 0..w {
+            let l = (f64::from(y[yy * w + xx]) - 16.0) * 255.0 / 219.0;
+            let cb = (sample(u, xx, yy) - 128.0) * 255.0 / 224.0;
+            let cr = (sample(v, xx, yy) - 128.0) * 255.0 / 224.0;
+            let r = l + 1.402 * cr;
+            let g = l - 0.344136 * cb - 0.714136 * cr;
+            let b = l + 1.772 * cb;
+            let i = (yy * w + xx) * 3;
+            out.data[i] = r.round().clamp(0.0, 255.0) as u8;
+            out.data[i + 1] = g.round().clamp(0.0, 255.0) as u8;
+            out.data[i + 2] = b.round().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
+}
