@@ -5,6 +5,7 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Vector2, Vector3};
+use proxypose_solver::math;
 use proxypose_solver::pnp::{face_pose_candidates, refine_pose, Correspondence, LmOptions};
 use proxypose_solver::{canonical_pose, Cube, Face, Intrinsics};
 
@@ -21,7 +22,7 @@ fn bench_pnp(c: &mut Criterion) {
         .enumerate()
         .map(|(i, v)| {
             let a = i as f64 * 2.4;
-            let noise = Vector2::new(a.cos(), a.sin()) * 0.3;
+            let noise = Vector2::new(math::cos(a), math::sin(a)) * 0.3;
             Correspondence::new(v, k.project(&truth.apply(&v)) + noise)
         })
         .collect();

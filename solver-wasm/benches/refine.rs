@@ -6,6 +6,7 @@ use std::hint::black_box;
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use nalgebra::{Vector2, Vector3};
+use proxypose_solver::math;
 use proxypose_solver::pnp::{refine_pose, Correspondence, LmOptions};
 use proxypose_solver::pose::so3_exp;
 use proxypose_solver::refine::{bundle_adjust, smooth_track, BundleTrack, SmoothOptions};
@@ -26,9 +27,9 @@ impl Noise {
 
     fn gauss2(&mut self, sigma: f64) -> Vector2<f64> {
         let (u1, u2) = (self.uniform(), self.uniform());
-        let r = (-2.0 * u1.ln()).sqrt() * sigma;
+        let r = (-2.0 * math::ln(u1)).sqrt() * sigma;
         let a = std::f64::consts::TAU * u2;
-        Vector2::new(r * a.cos(), r * a.sin())
+        Vector2::new(r * math::cos(a), r * math::sin(a))
     }
 }
 
@@ -38,14 +39,14 @@ fn motion(n: usize) -> (Vector3<f64>, Vector3<f64>) {
     let (x, tau) = (n as f64, std::f64::consts::TAU);
     (
         Vector3::new(
-            0.35 * (tau * x / 70.0).sin(),
-            0.45 * ((tau * x / 95.0 + 0.5).sin() - 0.5f64.sin()),
-            0.25 * (1.0 - (tau * x / 60.0).cos()),
+            0.35 * math::sin(tau * x / 70.0),
+            0.45 * (math::sin(tau * x / 95.0 + 0.5) - math::sin(0.5f64)),
+            0.25 * (1.0 - math::cos(tau * x / 60.0)),
         ),
         Vector3::new(
-            0.06 * (tau * x / 80.0).sin(),
-            -0.04 * (tau * x / 55.0).sin(),
-            0.25 * (1.0 - (tau * x / 90.0).cos()),
+            0.06 * math::sin(tau * x / 80.0),
+            -0.04 * math::sin(tau * x / 55.0),
+            0.25 * (1.0 - math::cos(tau * x / 90.0)),
         ),
     )
 }

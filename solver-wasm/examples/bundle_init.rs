@@ -9,6 +9,7 @@
 mod synth_seq;
 
 use nalgebra::Vector2;
+use proxypose_solver::math;
 use proxypose_solver::metrics::{evaluate, EvalOptions};
 use proxypose_solver::synth::{add_gaussian_noise, chroma_420_round_trip, gaussian_blur, Rng};
 use proxypose_solver::track_bundle::{bundle_tracks_from, BundleInit, BundledTracks};
@@ -133,7 +134,10 @@ fn main() {
         let scale = 0.8 + 0.5 * rng.uniform();
         let dir = std::f64::consts::TAU * rng.uniform();
         let dist = 40.0 + 40.0 * rng.uniform();
-        let q2 = [s.query[0] + dist * dir.cos(), s.query[1] + dist * dir.sin()];
+        let q2 = [
+            s.query[0] + dist * math::cos(dir),
+            s.query[1] + dist * math::sin(dir),
+        ];
         let Some(poses2) = companion(&s, q2, scale) else {
             continue;
         };

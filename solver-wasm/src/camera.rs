@@ -6,6 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::cube::Cube;
 use crate::error::SolveError;
+use crate::math;
 
 /// Pinhole intrinsics, all in pixels; `width` and `height` are the image size.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
@@ -62,13 +63,13 @@ impl Intrinsics {
                 "horizontal field of view must be between {MIN_FOV_DEG} and {MAX_FOV_DEG} degrees, got {fov_deg}"
             )));
         }
-        let f = 0.5 * f64::from(width) / (0.5 * fov_deg.to_radians()).tan();
+        let f = 0.5 * f64::from(width) / math::tan(0.5 * fov_deg.to_radians());
         Self::from_focal(width, height, f)
     }
 
     /// Horizontal field of view, degrees.
     pub fn fov_deg(&self) -> f64 {
-        2.0 * (0.5 * f64::from(self.width) / self.fx).atan().to_degrees()
+        2.0 * math::atan(0.5 * f64::from(self.width) / self.fx).to_degrees()
     }
 
     /// Checks that the numbers describe a usable camera.

@@ -7,15 +7,16 @@
 use nalgebra::{Matrix3, Vector2, Vector3};
 
 use crate::camera::Intrinsics;
+use crate::math;
 use crate::pose::Pose;
 
 fn rot_x(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
+    let (s, c) = math::sin_cos(a);
     Matrix3::new(1.0, 0.0, 0.0, 0.0, c, -s, 0.0, s, c)
 }
 
 fn rot_y(a: f64) -> Matrix3<f64> {
-    let (s, c) = a.sin_cos();
+    let (s, c) = math::sin_cos(a);
     Matrix3::new(c, 0.0, s, 0.0, 1.0, 0.0, -s, 0.0, c)
 }
 
@@ -30,7 +31,7 @@ pub fn canonical_pose(k: &Intrinsics, query: Vector2<f64>) -> Pose {
     let y = (ey - z * ey.dot(&z)).normalize();
     let x = y.cross(&z);
     let basis = Matrix3::from_columns(&[x, y, z]);
-    let rp = basis * rot_x(-(1.0 / 2f64.sqrt()).atan()) * rot_y(std::f64::consts::FRAC_PI_4);
+    let rp = basis * rot_x(-math::atan(1.0 / 2f64.sqrt())) * rot_y(std::f64::consts::FRAC_PI_4);
     let d = Matrix3::from_diagonal(&Vector3::new(-1.0, -1.0, 1.0));
     Pose::new(d * rp, d * tp)
 }

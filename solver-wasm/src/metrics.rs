@@ -451,6 +451,7 @@ mod tests {
     use super::*;
     use crate::canonical::canonical_pose;
     use crate::cube::Cube;
+    use crate::math;
     use crate::pose::so3_exp;
     use nalgebra::{Matrix3, Vector2};
     use proptest::prelude::*;
@@ -470,7 +471,7 @@ mod tests {
             .map(|i| {
                 let s = i as f64;
                 let turn = so3_exp(&(Vector3::new(0.03, -0.05, 0.02) * s));
-                let shift = Vector3::new(0.02 * (0.4 * s).sin(), -0.01 * s, 0.015 * s);
+                let shift = Vector3::new(0.02 * math::sin(0.4 * s), -0.01 * s, 0.015 * s);
                 Pose::new(turn * first.r, first.t + shift)
             })
             .collect()
@@ -656,7 +657,7 @@ mod tests {
         // h sqrt(1 + (√2 - 1)²) = h sqrt(4 - 2√2).
         let p = Pose::new(rot_deg(Vector3::z(), 45.0), g.t);
         let (add, add_s) = pose_add(&p, &g, &v);
-        let chord = 2.0 * 22.5f64.to_radians().sin() * h * 2f64.sqrt();
+        let chord = 2.0 * math::sin(22.5f64.to_radians()) * h * 2f64.sqrt();
         assert!(close(add, chord, 1e-12), "{add}");
         assert!(
             close(add_s, h * (4.0 - 2.0 * 2f64.sqrt()).sqrt(), 1e-12),

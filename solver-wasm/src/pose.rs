@@ -6,6 +6,8 @@
 use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
 use serde::{Deserialize, Serialize};
 
+use crate::math;
+
 /// A rigid transform `X_cam = r * X_cube + t`; `r` is a proper rotation.
 #[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
 pub struct Pose {
@@ -35,7 +37,7 @@ pub fn so3_exp(w: &Vector3<f64>) -> Matrix3<f64> {
     let (a, b) = if th < 1e-4 {
         (1.0 - th2 / 6.0, 0.5 - th2 / 24.0)
     } else {
-        (th.sin() / th, (1.0 - th.cos()) / th2)
+        (math::sin(th) / th, (1.0 - math::cos(th)) / th2)
     };
     let k = skew(w);
     Matrix3::identity() + k * a + k * k * b
@@ -52,7 +54,7 @@ pub fn so3_log(r: &Matrix3<f64>) -> Vector3<f64> {
     if s < 1e-12 {
         return v * 2.0;
     }
-    let angle = 2.0 * s.atan2(w);
+    let angle = 2.0 * math::atan2(s, w);
     v * (angle / s)
 }
 
@@ -69,7 +71,7 @@ fn jinv_coefficient(theta: f64) -> f64 {
         let t2 = theta * theta;
         1.0 / 12.0 + t2 / 720.0 + t2 * t2 / 30240.0
     } else {
-        1.0 / (theta * theta) - (1.0 + theta.cos()) / (2.0 * theta * theta.sin())
+        1.0 / (theta * theta) - (1.0 + math::cos(theta)) / (2.0 * theta * math::sin(theta))
     }
 }
 

@@ -13,6 +13,7 @@ use crate::camera::Intrinsics;
 use crate::cube::{Cube, Face};
 use crate::error::SolveError;
 use crate::image::RgbImage;
+use crate::math;
 use crate::pose::Pose;
 
 /// How pixels on face boundaries are anti-aliased.
@@ -208,7 +209,7 @@ fn rasterize_exact(poly: &Poly, rect: PixelRect, sink: &mut impl CoverageSink) {
         let b = pts[(i + 1) % pts.len()];
         let dx = b.x - a.x;
         let dy = b.y - a.y;
-        let len = dx.hypot(dy);
+        let len = math::hypot(dx, dy);
         if len == 0.0 {
             continue;
         }
@@ -820,7 +821,7 @@ mod tests {
     fn closed_form_matches_clipping() {
         for i in 0..2000 {
             let ang = i as f64 * 0.0137;
-            let (nx, ny) = (ang.cos(), ang.sin());
+            let (nx, ny) = (math::cos(ang), math::sin(ang));
             let h = 0.5 * (nx.abs() + ny.abs());
             let d = ((i * 7919) % 1000) as f64 / 1000.0 * 2.0 * h - h;
             let e = EdgeLine { nx, ny, c: d, h };
@@ -1020,11 +1021,15 @@ mod tests {
         // around the camera, including ones where the cube straddles z = 0.
         for i in 0..400 {
             let f = i as f64;
-            let w = Vector3::new((f * 0.37).sin(), (f * 0.61).cos(), (f * 0.13).sin()) * 3.0;
+            let w = Vector3::new(
+                math::sin(f * 0.37),
+                math::cos(f * 0.61),
+                math::sin(f * 0.13),
+            ) * 3.0;
             let t = Vector3::new(
-                (f * 0.71).sin() * 1.6,
-                (f * 0.29).cos() * 1.6,
-                (f * 0.17).sin() * 1.2 + 0.16,
+                math::sin(f * 0.71) * 1.6,
+                math::cos(f * 0.29) * 1.6,
+                math::sin(f * 0.17) * 1.2 + 0.16,
             ) * cube.edge;
             let p = Pose::new(so3_exp(&w), t);
             let z = cube.vertices().map(|v| p.apply(&v).z);

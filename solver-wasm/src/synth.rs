@@ -5,6 +5,7 @@
 //! same frame on every run.
 
 use crate::image::RgbImage;
+use crate::math;
 use crate::yuv::{Yuv420Ref, YuvColour};
 
 /// Small, fast pseudo-random generator: xoshiro256** seeded through splitmix64.
@@ -63,8 +64,8 @@ impl Rng {
         // 1 − u lies in (0, 1], so the logarithm is finite.
         let u1 = 1.0 - self.uniform();
         let u2 = self.uniform();
-        let r = (-2.0 * u1.ln()).sqrt();
-        let (s, c) = (std::f64::consts::TAU * u2).sin_cos();
+        let r = (-2.0 * math::ln(u1)).sqrt();
+        let (s, c) = math::sin_cos(std::f64::consts::TAU * u2);
         self.spare_normal = Some(r * s);
         r * c
     }
@@ -95,7 +96,7 @@ pub fn gaussian_blur(img: &RgbImage, sigma: f64) -> RgbImage {
     let mut kernel: Vec<f32> = (0..=2 * r)
         .map(|i| {
             let d = i as f64 - r as f64;
-            (-0.5 * d * d / (sigma * sigma)).exp() as f32
+            math::exp(-0.5 * d * d / (sigma * sigma)) as f32
         })
         .collect();
     let norm: f32 = kernel.iter().sum();

@@ -380,6 +380,7 @@ pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::math;
 
     /// BT.601 limited YUV of an RGB colour (floating point, the textbook formula).
     fn yuv_of(rgb: [f64; 3], c: YuvColour) -> [f64; 3] {
@@ -446,7 +447,7 @@ mod tests {
                 1.0
             } else if a < 3.0 {
                 let p = std::f64::consts::PI * a;
-                3.0 * p.sin() * (p / 3.0).sin() / (p * p)
+                3.0 * math::sin(p) * math::sin(p / 3.0) / (p * p)
             } else {
                 0.0
             }

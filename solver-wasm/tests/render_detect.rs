@@ -3,6 +3,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use proxypose_solver::canonical::canonical_pose;
+use proxypose_solver::math;
 use proxypose_solver::pose::so3_exp;
 use proxypose_solver::synth::{add_gaussian_noise, chroma_420_round_trip, gaussian_blur, Rng};
 use proxypose_solver::{
@@ -182,13 +183,13 @@ fn receding_face_of_a_rotating_cube_keeps_its_corners() {
     let mut worst: f64 = 0.0;
     for n in 0..16 {
         let s = f64::from(n);
-        let w = axis * (1.5f64.to_radians() * s) + Vector3::new(0.0, 0.0, 0.1 * (s / 5.0).sin());
+        let w = axis * (1.5f64.to_radians() * s) + Vector3::new(0.0, 0.0, 0.1 * math::sin(s / 5.0));
         let m = Pose::new(
             so3_exp(&w),
             Vector3::new(
-                0.03 * (s / 5.0).sin(),
-                0.02 * (s / 4.0).sin(),
-                0.08 * (s / 9.0).sin(),
+                0.03 * math::sin(s / 5.0),
+                0.02 * math::sin(s / 4.0),
+                0.08 * math::sin(s / 9.0),
             ),
         );
         let pose = Pose::new(m.r * p0.r, p0.t + m.t);

@@ -17,11 +17,15 @@ use wasm_bindgen::prelude::*;
 use wasm_bindgen::JsCast;
 use wasm_bindgen_test::wasm_bindgen_test;
 
+use proxypose_solver::math;
 use proxypose_solver::metrics::{evaluate, mask_excluding, EvalOptions, Metrics};
 use proxypose_solver::pose::{rotation_angle, so3_exp};
 use proxypose_solver::refine::SmoothOptions;
 use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
 use proxypose_solver::wasm::{self as api, JsTracker};
+mod golden_track;
+mod synth_seq;
+
 use proxypose_solver::{
     bundle_tracks, canonical_pose, option_table, render, track_csv, track_json, track_tum,
     AntiAlias, CropResize, Cube, Face, FrameRate, Intrinsics, Pose, RgbImage, TrackFile,
@@ -198,13 +202,13 @@ fn camera() -> (Intrinsics, Cube) {
 fn motion(n: usize) -> Pose {
     let s = n as f64;
     let axis = Vector3::new(0.3, 1.0, 0.2).normalize();
-    let w = axis * (1.5f64.to_radians() * s) + Vector3::new(0.0, 0.0, 0.1 * (s / 5.0).sin());
+    let w = axis * (1.5f64.to_radians() * s) + Vector3::new(0.0, 0.0, 0.1 * math::sin(s / 5.0));
     Pose::new(
         so3_exp(&w),
         Vector3::new(
-            0.03 * (s / 5.0).sin(),
-            0.02 * (s / 4.0).sin(),
-            0.08 * (s / 9.0).sin(),
+            0.03 * math::sin(s / 5.0),
+            0.02 * math::sin(s / 4.0),
+            0.08 * math::sin(s / 9.0),
         ),
     )
 }
@@ -314,6 +318,16 @@ fn track_native(video: &Video, query: [f64; 2], opts: TrackerOptions) -> TrackRe
 }
 
 // ---------------------------------------------------------------- tests
+
+/// The wasm32 build tracks the fixed runs of tests/golden_track bit for bit
+/// as the native build did when it wrote `golden.txt` (`tests/bit_parity.rs`
+/// checks the native side): the page's tracks are the command line's.
+#[wasm_bindgen_test]
+fn tracks_are_bit_identical_to_the_native_build() {
+    if let Err(report) = golden_track::check(&golden_track::run_all()) {
+        panic!("the wasm32 build's track differs from the native build's:\n{report}");
+    }
+}
 
 #[wasm_bindgen_test]
 fn tracker_tracks_rendered_motion_and_matches_native() {

@@ -8,6 +8,7 @@ use super::Correspondence;
 use crate::camera::Intrinsics;
 use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
+use crate::math;
 use crate::pose::{rotation_angle, Pose};
 
 pub(super) fn setup() -> (Intrinsics, Cube) {
@@ -68,7 +69,7 @@ impl Gauss {
 
     pub(super) fn normal(&mut self) -> f64 {
         let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        (-2.0 * math::ln(u1)).sqrt() * math::cos(std::f64::consts::TAU * u2)
     }
 
     pub(super) fn vec2(&mut self, sigma: f64) -> Vector2<f64> {

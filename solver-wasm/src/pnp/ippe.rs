@@ -8,6 +8,7 @@ use super::projection::in_front;
 use crate::camera::Intrinsics;
 use crate::cube::{Cube, Face};
 use crate::error::SolveError;
+use crate::math;
 use crate::pose::{orthonormalize, so3_exp, Pose};
 
 /// A rotation taking the z axis onto the unit vector `v`.
@@ -18,7 +19,7 @@ fn rotation_z_to(v: &Vector3<f64>) -> Matrix3<f64> {
         // v is the z axis itself (the principal point): no rotation needed.
         return Matrix3::identity();
     }
-    so3_exp(&(axis * (s.atan2(v.z) / s)))
+    so3_exp(&(axis * (math::atan2(s, v.z) / s)))
 }
 
 /// The two IPPE rotations for a plane whose origin images at normalised

@@ -43,7 +43,7 @@ impl RobustLoss {
             RobustLoss::Cauchy { scale_px } => {
                 let c2 = scale_px * scale_px;
                 let z = e2 / c2;
-                (c2 * z.ln_1p(), 1.0 / (1.0 + z))
+                (c2 * crate::math::ln_1p(z), 1.0 / (1.0 + z))
             }
         }
     }

@@ -6,6 +6,7 @@ use super::problem::{Problem, State};
 use super::{validate_track, BundleResult, BundleTrack, SmoothOptions};
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
+use crate::math;
 use crate::pose::Pose;
 
 /// Bundle adjustment of Q tracks of one rigid surface (paper eq. S1).
@@ -88,7 +89,7 @@ pub fn bundle_adjust(
     let out = problem.run(state);
 
     let mut scales = vec![1.0];
-    scales.extend(out.state.log_scales.iter().map(|l| l.exp()));
+    scales.extend(out.state.log_scales.iter().map(|&l| math::exp(l)));
     let mut scale_std = vec![0.0];
     scale_std.extend(
         out.log_scale_std

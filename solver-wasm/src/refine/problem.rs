@@ -14,6 +14,7 @@ use super::{CostTerms, SmoothOptions};
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
 use crate::lm::{self, LeastSquares};
+use crate::math;
 use crate::pnp::{in_front, largest_sigma, project_with_jacobian, Correspondence};
 use crate::pose::{rotation_accel_from_steps, rotation_step, so3_log, Pose};
 
@@ -153,7 +154,7 @@ impl<'a> Problem<'a> {
         if o.track == 0 {
             (o.point, Vector3::zeros())
         } else {
-            let sa = o.point * state.log_scales[o.track - 1].exp();
+            let sa = o.point * math::exp(state.log_scales[o.track - 1]);
             (sa - self.offsets[o.track], sa)
         }
     }

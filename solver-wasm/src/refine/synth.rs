@@ -7,6 +7,7 @@ use nalgebra::{Vector2, Vector3};
 use crate::camera::Intrinsics;
 use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
+use crate::math;
 use crate::pnp::{refine_pose, Correspondence, LmOptions};
 use crate::pose::{rotation_angle, so3_exp, Pose};
 use crate::refine::SmoothOptions;
@@ -26,7 +27,7 @@ impl Gauss {
 
     pub fn normal(&mut self) -> f64 {
         let (u1, u2) = (self.uniform(), self.uniform());
-        (-2.0 * u1.ln()).sqrt() * (std::f64::consts::TAU * u2).cos()
+        (-2.0 * math::ln(u1)).sqrt() * math::cos(std::f64::consts::TAU * u2)
     }
 
     pub fn vec3(&mut self, sigma: f64) -> Vector3<f64> {
@@ -46,14 +47,14 @@ fn motion(n: usize) -> (Vector3<f64>, Vector3<f64>) {
     let x = n as f64;
     let tau = std::f64::consts::TAU;
     let w = Vector3::new(
-        0.35 * (tau * x / 70.0).sin(),
-        0.45 * ((tau * x / 95.0 + 0.5).sin() - 0.5f64.sin()),
-        0.25 * (1.0 - (tau * x / 60.0).cos()),
+        0.35 * math::sin(tau * x / 70.0),
+        0.45 * (math::sin(tau * x / 95.0 + 0.5) - math::sin(0.5f64)),
+        0.25 * (1.0 - math::cos(tau * x / 60.0)),
     );
     let t = Vector3::new(
-        0.06 * (tau * x / 80.0).sin(),
-        -0.04 * (tau * x / 55.0).sin(),
-        0.25 * (1.0 - (tau * x / 90.0).cos()),
+        0.06 * math::sin(tau * x / 80.0),
+        -0.04 * math::sin(tau * x / 55.0),
+        0.25 * (1.0 - math::cos(tau * x / 90.0)),
     );
     (w, t)
 }

@@ -6,6 +6,7 @@
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
+use proxypose_solver::math;
 use proxypose_solver::{Cube, Intrinsics, Pose, RgbImage};
 
 /// The folder of sample cases, or `None` (with a message) when it is absent.
@@ -157,12 +158,12 @@ pub fn synthetic(n: usize, query: [f64; 2], spin_deg: f64, degrade: bool, seed: 
     let poses: Vec<Pose> = (0..n)
         .map(|i| {
             let s = i as f64;
-            let w =
-                axis * (spin_deg.to_radians() * s) + Vector3::new(0.0, 0.0, 0.15 * (s / 9.0).sin());
+            let w = axis * (spin_deg.to_radians() * s)
+                + Vector3::new(0.0, 0.0, 0.15 * math::sin(s / 9.0));
             let dt = Vector3::new(
-                0.03 * (s / 11.0).sin(),
-                0.02 * (s / 7.0).sin(),
-                0.1 * (s / 30.0).sin(),
+                0.03 * math::sin(s / 11.0),
+                0.02 * math::sin(s / 7.0),
+                0.1 * math::sin(s / 30.0),
             );
             Pose::new(so3_exp(&w) * p0.r, p0.t + dt)
         })
@@ -232,7 +233,7 @@ pub fn convert_kernel(
                     1.0
                 } else if a < 3.0 {
                     let p = std::f64::consts::PI * a;
-                    3.0 * p.sin() * (p / 3.0).sin() / (p * p)
+                    3.0 * math::sin(p) * math::sin(p / 3.0) / (p * p)
                 } else {
                     0.0
                 }

@@ -14,6 +14,7 @@
 #![allow(dead_code)]
 
 use nalgebra::{Vector2, Vector3};
+use proxypose_solver::math;
 use proxypose_solver::pose::so3_exp;
 use proxypose_solver::synth::{
     add_gaussian_noise, chroma_420_round_trip, color_transform, gaussian_blur, Rng,
@@ -129,8 +130,8 @@ fn wave(rng: &mut Rng) -> impl Fn(f64) -> f64 {
         range(rng, 0.0, std::f64::consts::TAU),
     ];
     move |s: f64| {
-        0.6 * (std::f64::consts::TAU * s / p[0] + p[2]).sin()
-            + 0.4 * (std::f64::consts::TAU * s / p[1] + p[3]).sin()
+        0.6 * math::sin(std::f64::consts::TAU * s / p[0] + p[2])
+            + 0.4 * math::sin(std::f64::consts::TAU * s / p[1] + p[3])
     }
 }
 
@@ -169,7 +170,7 @@ fn motion(rng: &mut Rng, kind: Kind, p0: &Pose, params: &mut Params) -> Vec<Pose
             let w = axis * (speed * (1.0 + 0.3 * w3(s))).to_radians();
             r = so3_exp(&w) * r;
         }
-        let e = 0.5 - 0.5 * (std::f64::consts::PI * s / (FRAMES - 1) as f64).cos();
+        let e = 0.5 - 0.5 * math::cos(std::f64::consts::PI * s / (FRAMES - 1) as f64);
         // Depth and image position of the centre relative to where they start,
         // so that frame 1 stays the canonical pose.
         let z = 1.0 + (z_end - 1.0) * e + 0.04 * (wz(s) - wz(0.0));

@@ -1,0 +1,98 @@
+//! The transcendental functions of the solver, one implementation on every
+//! target: the `libm` crate (pure Rust, a port of musl's libm).
+//!
+//! Why: `f64::sin`, `atan2`, `hypot` and the like call the platform's C
+//! library natively (glibc for the command line) and compiler-builtins' port
+//! of musl on wasm32 (the page). The two round differently in the last bit
+//! for a few percent of arguments, and a tracker's iterations carry such a
+//! bit into every later frame, so the command line's and the page's tracks
+//! of the same pixels would differ. `+ − × ÷` and `sqrt` are IEEE-exact
+//! everywhere (and Rust never fuses them into FMAs), so with these functions
+//! every target gives the same bits. The solver calls these, never the std
+//! methods, and nalgebra's routines that call std transcendentals inside
+//! (its general SVD's `hypot`) are replaced where results depend on them
+//! (the homography's SVD, `pnp/homography.rs`).
+
+/// Sine (radians).
+#[inline]
+pub fn sin(x: f64) -> f64 {
+    libm::sin(x)
+}
+
+/// Cosine (radians).
+#[inline]
+pub fn cos(x: f64) -> f64 {
+    libm::cos(x)
+}
+
+/// `(sin x, cos x)`.
+#[inline]
+pub fn sin_cos(x: f64) -> (f64, f64) {
+    libm::sincos(x)
+}
+
+/// Tangent (radians).
+#[inline]
+pub fn tan(x: f64) -> f64 {
+    libm::tan(x)
+}
+
+/// Arcsine, radians in `[−π/2, π/2]`.
+#[inline]
+pub fn asin(x: f64) -> f64 {
+    libm::asin(x)
+}
+
+/// Arccosine, radians in `[0, π]`.
+#[inline]
+pub fn acos(x: f64) -> f64 {
+    libm::acos(x)
+}
+
+/// Arctangent, radians in `[−π/2, π/2]`.
+#[inline]
+pub fn atan(x: f64) -> f64 {
+    libm::atan(x)
+}
+
+/// Four-quadrant arctangent of `y / x`, radians in `[−π, π]`.
+#[inline]
+pub fn atan2(y: f64, x: f64) -> f64 {
+    libm::atan2(y, x)
+}
+
+/// `e^x`.
+#[inline]
+pub fn exp(x: f64) -> f64 {
+    libm::exp(x)
+}
+
+/// Natural logarithm.
+#[inline]
+pub fn ln(x: f64) -> f64 {
+    libm::log(x)
+}
+
+/// `ln(1 + x)`, accurate for small `x`.
+#[inline]
+pub fn ln_1p(x: f64) -> f64 {
+    libm::log1p(x)
+}
+
+/// `x^y`.
+#[inline]
+pub fn powf(x: f64, y: f64) -> f64 {
+    libm::pow(x, y)
+}
+
+/// `sqrt(x² + y²)` without undue overflow or underflow.
+#[inline]
+pub fn hypot(x: f64, y: f64) -> f64 {
+    libm::hypot(x, y)
+}
+
+/// Cube root.
+#[inline]
+pub fn cbrt(x: f64) -> f64 {
+    libm::cbrt(x)
+}
