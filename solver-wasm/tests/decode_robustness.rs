@@ -15,6 +15,7 @@
 //! filter flipped to 177° from frame 32 on.
 
 mod common;
+mod synth_seq;
 
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -51,14 +52,14 @@ fn planes(path: &Path) -> Vec<u8> {
     out.stdout
 }
 
-/// The decodings of one video: (name, frames).
-fn decodings(case: &common::Case) -> Vec<(String, Vec<RgbImage>)> {
+/// The decodings of one video's yuv420p planes (`yuv`, frames back to back):
+/// (name, frames).
+fn decodings(case: &common::Case, yuv: &[u8]) -> Vec<(String, Vec<RgbImage>)> {
     let (w, h) = (
         case.intrinsics.width as usize,
         case.intrinsics.height as usize,
     );
     let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
-    let yuv = planes(&case.video);
     let n = w * h + 2 * cw * ch;
     let solver = |c: &[u8]| {
         Yuv420Ref::packed(w as u32, h as u32, c, YuvColour::default())
@@ -130,6 +131,52 @@ fn score(case: &common::Case, frames: &[RgbImage]) -> (f64, Vec<usize>) {
     (m.max_rot_err_deg, unflagged)
 }
 
+/// The synthetic sequences whose last frames show one face, or one face and
+/// slivers (`synthetic_report`'s seed 1: #52 fast, #53 dropout, #34 and #13
+/// far, #63 clean), stored as yuv420p and decoded the six ways: the same rule
+/// as for the sample videos, and it needs nothing beside the project.
+#[test]
+fn no_decoder_makes_a_synthetic_single_face_tail_flip() {
+    let failures: Vec<String> = std::thread::scope(|s| {
+        let hs = [[52usize, 53, 63], [34, 13, 27]].map(|part| {
+            s.spawn(move || {
+                let mut bad = Vec::new();
+                for i in part {
+                    let (kind, seed) = synth_seq::spec(1, i);
+                    let q = synth_seq::generate(kind, seed);
+                    let case = common::Case {
+                        name: format!("#{i}"),
+                        intrinsics: q.intrinsics,
+                        query: q.query,
+                        cube: q.cube,
+                        poses: q.truth.clone(),
+                        dropped: q.dropped.clone(),
+                        video: PathBuf::new(),
+                    };
+                    let yuv: Vec<u8> = q
+                        .frames
+                        .iter()
+                        .flat_map(proxypose_solver::synth::rgb_to_i420)
+                        .collect();
+                    for (name, frames) in decodings(&case, &yuv) {
+                        let (worst, unflagged) = score(&case, &frames);
+                        eprintln!("{:6} {name:16} worst {worst:6.2} deg", case.name);
+                        if worst >= 10.0 || !unflagged.is_empty() {
+                            bad.push(format!(
+                                "{} decoded {name}: worst frame {worst:.2} deg, frames beyond 5 deg unflagged {unflagged:?}",
+                                case.name
+                            ));
+                        }
+                    }
+                }
+                bad
+            })
+        });
+        hs.into_iter().flat_map(|h| h.join().unwrap()).collect()
+    });
+    assert!(failures.is_empty(), "{failures:#?}");
+}
+
 #[test]
 fn no_decoder_makes_a_track_flip() {
     let dirs = case_dirs();
@@ -145,7 +192,7 @@ fn no_decoder_makes_a_track_flip() {
                 let mut bad = Vec::new();
                 for dir in part {
                     let case = common::load_case(dir);
-                    let mut runs = decodings(&case);
+                    let mut runs = decodings(&case, &planes(&case.video));
                     let page = dir.join("frames-page");
                     if page.is_dir() {
                         let frames: Vec<RgbImage> = (0..)
