@@ -18,12 +18,13 @@ Two modes:
       WAN_DIR), at 512x512 and 49 frames, and the fixed prompt's T5 embedding.
 
 The DiT graph is the token-concatenation forward of the released pipeline
-(DESIGN.md, "Generation with ONNX Runtime"): source latents y and proxy latents
-x are patchified by the same patch embedding and concatenated (source first);
-source tokens are modulated with timestep 0, the first latent frame's proxy
-tokens with `first_timestep`, the other proxy tokens with `timestep`; RoPE is
-Wan's 3D RoPE with the last complex frequency of the width axis set to -1 for
-proxy tokens; the output is the velocity of the proxy tokens. One graph serves
+(docs/conventions.md, Generation: DiT with token concatenation): source
+latents y and proxy latents x are patchified by the same patch embedding and
+concatenated (source first); source tokens are modulated with timestep 0, the
+first latent frame's proxy tokens with `first_timestep`, the other proxy tokens
+with `timestep`; RoPE is Wan's 3D RoPE with the last complex frequency of the
+width axis set to -1 for proxy tokens; the output is the velocity of the proxy
+tokens. One graph serves
 both guidance branches (the caller passes y = 0 for the unconditional one).
 The VAE graphs take and return latents normalised with the Wan 2.1 VAE's
 per-channel mean and std (inside the graphs).

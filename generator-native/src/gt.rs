@@ -1,7 +1,8 @@
 //! Ground-truth pose files (`gt.json`, as in the project's sample cases):
 //! `intrinsics`, `query`, `cube_edge`, `frames[i].R` (3×3 row-major) and
-//! `frames[i].t`, in the conventions of DESIGN.md. Extra fields (`preset`,
-//! `seed`, `dropped_frames`, ...) are accepted; `dropped_frames` is kept.
+//! `frames[i].t` (docs/conventions.md, Files: Ground truth). Extra fields
+//! (`preset`, `seed`, `dropped_frames`, ...) are accepted; `dropped_frames` is
+//! kept.
 
 use std::path::{Path, PathBuf};
 

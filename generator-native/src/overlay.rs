@@ -22,7 +22,8 @@ pub struct SourcePanel {
     /// The source video or frame folder.
     pub path: PathBuf,
     /// The marked pixel in source pixels; it fixes the square crop the proxy
-    /// was made from (DESIGN.md, "Input prep"). `None`: the crop is centred.
+    /// was made from (docs/conventions.md, Generation: Input preparation).
+    /// `None`: the crop is centred.
     pub query: Option<[f64; 2]>,
 }
 

@@ -170,8 +170,8 @@ pub struct CameraSpec {
     #[serde(skip_serializing_if = "Option::is_none")]
     pub principal_point: Option<[f64; 2]>,
     /// Cube edge, scene units (finite, > 0). Default `0.15 h / f`
-    /// (DESIGN.md: frame 1's cube centre at depth 1 covers the same fraction
-    /// of the image at any resolution and focal length).
+    /// (docs/conventions.md, Cube: frame 1's cube centre at depth 1 covers the
+    /// same fraction of the image at any resolution and focal length).
     #[serde(skip_serializing_if = "Option::is_none")]
     pub cube_edge: Option<f64>,
 }

@@ -1,4 +1,5 @@
-//! The canonical first-frame pose of a query pixel (paper Sec. 3.1, DESIGN.md).
+//! The canonical first-frame pose of a query pixel (paper Sec. 3.1;
+//! docs/conventions.md, Canonical first frame).
 //!
 //! The cube's body diagonal points along the viewing ray of the query pixel,
 //! with the released model's roll, at depth 1; the vertex `(+x, +y, −z) * edge / 2`

@@ -65,7 +65,8 @@ impl Face {
         n
     }
 
-    /// Flat colour of the face, RGB (DESIGN.md; the paper lists them BGR).
+    /// Flat colour of the face, RGB (docs/conventions.md, Cube; the paper lists
+    /// them BGR).
     pub fn color(self) -> [u8; 3] {
         match self {
             Face::NegZ => [255, 255, 255],

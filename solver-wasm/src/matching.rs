@@ -185,7 +185,8 @@ impl Assignment<'_> {
     }
 }
 
-/// The colour belief of the DESIGN.md palette: each colour shows its own face.
+/// The colour belief of the palette of docs/conventions.md, Cube: each colour
+/// shows its own face.
 pub fn identity_colors() -> [Option<Face>; 6] {
     Face::ALL.map(Some)
 }

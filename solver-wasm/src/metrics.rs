@@ -1,5 +1,5 @@
 //! Evaluation of a predicted pose track against ground truth (paper Sec. 4,
-//! "Metrics", and Supp. D; DESIGN.md, "Evaluation").
+//! "Metrics", and Supp. D; docs/conventions.md, Evaluation).
 //!
 //! Protocol: both tracks are compared relative to their first frame, with the
 //! predicted depth scale aligned at that frame ([`align`]). The tracked point is
@@ -176,7 +176,8 @@ pub struct Alignment {
     pub scale: f64,
 }
 
-/// Aligns `pred` to `gt` at frame 0 (DESIGN.md): the predicted translations are
+/// Aligns `pred` to `gt` at frame 0 (docs/conventions.md, Evaluation): the
+/// predicted translations are
 /// scaled by `s = z_gt,0 / z_pred,0` (a monocular track knows depth only up to
 /// scale), then `T'_n = T_n T_0⁻¹ T_gt,0`, so the predicted motion relative to
 /// frame 0 (in the camera frame) is replayed from the true first pose.

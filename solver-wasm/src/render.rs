@@ -1,6 +1,7 @@
 //! The proxy renderer: the cube's visible faces in flat colours on black.
 //!
-//! Geometry follows DESIGN.md: OpenCV camera, `X_cam = R X_cube + t`, pixel `(i, j)`
+//! Geometry follows docs/conventions.md (Camera, Pose, Rendering): OpenCV
+//! camera, `X_cam = R X_cube + t`, pixel `(i, j)`
 //! is the unit square `[i − 0.5, i + 0.5] × [j − 0.5, j + 0.5]`. The cube is
 //! convex, so after back-face culling the visible faces never overlap and a
 //! pixel's colour is simply `Σ coverage_f · colour_f` (black contributes nothing).

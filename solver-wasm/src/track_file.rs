@@ -1,4 +1,5 @@
-//! The `proxypose.track/1` JSON document (DESIGN.md "Files"), shared by the
+//! The `proxypose.track/1` JSON document (docs/conventions.md, Files: Track
+//! JSON), shared by the
 //! command line and the browser so both write and read the same thing.
 
 use nalgebra::Vector2;

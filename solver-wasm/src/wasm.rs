@@ -451,7 +451,8 @@ pub fn metrics(track: JsValue, gt: JsValue, config: JsValue) -> JsResult<JsValue
 }
 
 /// What a proxy made from a source video sees: the square crop around the
-/// query (DESIGN.md "Input prep"), the query and the camera in proxy pixels.
+/// query (docs/conventions.md, Generation: Input preparation), the query and
+/// the camera in proxy pixels.
 #[derive(Serialize)]
 struct ProxyCamera {
     crop: CropResize,

@@ -204,12 +204,12 @@ fn receding_face_of_a_rotating_cube_keeps_its_corners() {
 }
 
 /// Faces of a far cube (depth 2.2–2.5) with true areas of 560–800 px², under
-/// blur σ 0.8, noise 3 and the 4:2:0 chroma round trip: DESIGN.md keeps
-/// faces above 500 px², and this is that area measured on the face. The
-/// coarse polygon through the boundary pixels' centres, eroded further by the
-/// blur, fell below 500 for faces near 630 px² (synthetic seed 3 #27 lost
-/// three such faces for its last six frames and drifted 0.16 m); the refined
-/// quad's area decides now.
+/// blur σ 0.8, noise 3 and the 4:2:0 chroma round trip: the detector keeps
+/// faces above 500 px² (docs/conventions.md, Defaults), and this is that area
+/// measured on the face. The coarse polygon through the boundary pixels'
+/// centres, eroded further by the blur, fell below 500 for faces near 630 px²
+/// (synthetic seed 3 #27 lost three such faces for its last six frames and
+/// drifted 0.16 m); the refined quad's area decides now.
 #[test]
 fn far_faces_above_the_minimum_area_are_kept() {
     let k = Intrinsics::from_fov_deg(512, 512, 45.0).unwrap();

@@ -1,6 +1,6 @@
 //! Our renderer against an exact render made outside the project: frame 0 of the
-//! `clean-50` sample case (DESIGN.md conventions). Skips when the shared data
-//! folder is absent, as on machines without `shared/`.
+//! `clean-50` sample case (docs/conventions.md, Rendering). Skips when the
+//! shared data folder is absent, as on machines without `shared/`.
 
 use std::fs::File;
 use std::io::BufReader;

@@ -36,7 +36,8 @@ fn synthetic_degraded_video_tracks_accurately() {
         m.are_deg < 0.5 && m.ate_mm < 3.0 && m.dist_2d_px < 0.5,
         "{m:?}"
     );
-    // Our own renderer follows DESIGN.md's pixel convention: nothing to correct.
+    // Our own renderer follows the pixel convention of docs/conventions.md,
+    // Camera: nothing to correct.
     assert!(r.registration_px[0].abs() < 0.15 && r.registration_px[1].abs() < 0.15);
     assert!(r.silhouette_shift_px.abs() < 0.15);
 }

@@ -843,7 +843,8 @@ export class ProxyPoseViewer extends HTMLElement {
   }
 
   /** Marks the query on the source video: maps it through the proxy's crop
-   * (DESIGN.md "Input prep") and re-solves with the proxy's camera. */
+   * (docs/conventions.md, Generation: Input preparation) and re-solves with
+   * the proxy's camera. */
   async setSourceQuery(width, height, u, v, sourceFov = 45) {
     await this._ensureClient();
     const out = this._track?.intrinsics.width ?? 512;

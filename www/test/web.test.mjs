@@ -83,7 +83,8 @@ test('bindings: defaults, errors, canonical render', async () => {
     } catch (e) {
       errors.push(e.message);
     }
-    // The canonical frame of DESIGN.md's test vector, tracked from its query.
+    // The canonical frame of the test vector in docs/conventions.md, Canonical
+    // first frame, tracked from its query.
     const rgba = solver.renderCanonical(512, 512, { query: [300, 200] });
     t.push(rgba, 512, 512);
     const track = t.finish();

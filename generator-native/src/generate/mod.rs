@@ -1,11 +1,13 @@
 //! Proxy generation: the Wan flow-matching sampler and its ONNX Runtime model.
 //!
-//! DESIGN.md, "Generation with ONNX Runtime", fixes the maths; this module is
-//! its core, testable without a GPU: the scheduler ([`schedule`]), the sampling
-//! loop with classifier-free guidance over any [`sampler::Velocity`] model
-//! ([`sampler`]), the model folder's manifest ([`manifest`]) and a velocity
-//! model that runs an ONNX graph through `ort` ([`onnx`]). Video preparation,
-//! the VAE and the command line come later.
+//! docs/conventions.md, Generation, fixes the maths; docs/generation.md gives
+//! the commands and the model folder. The parts: the scheduler ([`schedule`]),
+//! the sampling loop with classifier-free guidance over any
+//! [`sampler::Velocity`] model ([`sampler`]), the model folder's manifest
+//! ([`manifest`]), graphs run through `ort` ([`onnx`]), video preparation and
+//! the canonical first frame ([`prep`]), the VAE graphs ([`vae`]), the focal
+//! length from a Depth Anything 3 result ([`da3`]), NumPy files ([`npy`]) and
+//! one run end to end ([`run`]); the command line is `cli/generate.rs`.
 //!
 //! Latents are `ndarray` `f32` arrays `[C, F, H, W]`: channels, latent frames,
 //! height, width (16 × 13 × 64 × 64 for 49 frames of 512 × 512).

@@ -1,6 +1,7 @@
 //! Model inputs from pixels and back: the square crop around the query,
-//! resized to the model's side (DESIGN.md: largest square that keeps the
-//! query as central as possible, bilinear), pixel values in [−1, 1] laid out
+//! resized to the model's side (docs/conventions.md, Generation: Input
+//! preparation: the largest square that keeps the query as central as
+//! possible, bilinear), pixel values in [−1, 1] laid out
 //! `[3, F, H, W]`, the canonical first proxy frame, and decoded clips back to
 //! RGB frames.
 

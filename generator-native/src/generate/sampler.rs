@@ -1,6 +1,6 @@
 //! The sampling loop: Euler steps of the flow-matching ODE with
-//! classifier-free guidance and first-frame re-noising (DESIGN.md,
-//! "Generation with ONNX Runtime").
+//! classifier-free guidance and first-frame re-noising (docs/conventions.md,
+//! Generation: Scheduler).
 
 use ndarray::{s, Array4, ArrayView3, ArrayView4, Axis};
 

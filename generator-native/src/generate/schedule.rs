@@ -1,4 +1,5 @@
-//! DiffSynth's "Wan" flow-matching schedule (DESIGN.md, "Scheduler").
+//! DiffSynth's "Wan" flow-matching schedule (docs/conventions.md, Generation:
+//! Scheduler).
 //!
 //! Noise levels σ ∈ [0, 1] (σ = 1: pure noise) and timesteps `t = 1000 σ` are
 //! both dimensionless; timesteps are what the model is conditioned on. Values

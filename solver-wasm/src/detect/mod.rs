@@ -36,7 +36,8 @@ pub struct DetectOptions {
     pub color_threshold: f64,
     /// Smallest quadrilateral area kept, px² of a 512-pixel-high image; other
     /// sizes scale it by `(height / 512)²`, since the cube's projected size is
-    /// proportional to the image height (DESIGN.md's cube edge `0.15 h / f`).
+    /// proportional to the image height (the cube edge `0.15 h / f` of
+    /// docs/conventions.md, Cube).
     /// Measured on the refined quad (the face's area), not on the coarse
     /// polygon through the boundary pixels, which falls about 20 % short
     /// near this size.
@@ -238,9 +239,10 @@ impl Detector {
             } else {
                 coarse
             };
-            // DESIGN.md's "area > 500 px" is the face's area: the refined
-            // corners measure it to a few px² (the coarse polygon falls
-            // 20 % short at that size).
+            // The smallest face (docs/conventions.md, Defaults) is measured
+            // on the face's area: the refined corners measure it to a few
+            // px², where the coarse polygon through the boundary pixels,
+            // which blur erodes, falls short.
             let refined_area = polygon::signed_area(&corners).abs();
             if refined_area < min_area {
                 continue;
