@@ -216,15 +216,10 @@ fn check_track(r: &TrackResult, first: &TrackResult, init: BundleInit) -> Result
 /// difference to track 0's, so that the one camera of the adjustment (track
 /// 0's registered camera) projects them all.
 ///
-/// Starts from [`BundleInit::Smoothed`], measured against the per-frame
-/// start on 24 synthetic pairs of degraded proxies, four of each sample kind
-/// (`cargo run --release -p proxypose-solver --example bundle_init`): both
-/// reached the same minimum on every pair (same depth scale to 1e-4, ARE
-/// 0.099° and ATE 0.74 mm on average either way), but the smoothed start
-/// took 18.3 iterations on average against 19.2 and always converged, while
-/// the per-frame start ran into the 100-iteration limit on one pair (a
-/// `soft` one). The smoothed poses are already near the optimum of the same
-/// prior; per-frame poses of weak single-face frames are not.
+/// Starts from [`BundleInit::Smoothed`]: the smoothed poses are already near
+/// the optimum of the same prior, while per-frame poses of weak single-face
+/// frames are not (both starts compared: docs/measurements.md, History of
+/// choices, Notes from source comments).
 ///
 /// The result's tracks have the bundled poses, `smoothed = true`, and the
 /// adjustment's rotation and translation uncertainty of the shared motion on

@@ -293,12 +293,11 @@ impl Coefficients {
 /// Chroma sits at the centre of each 2×2 block of luma (the siting swscale
 /// uses when FFmpeg turns RGB into yuv420p, which is how proxies are encoded),
 /// so every luma row and column is a quarter of a chroma sample off its
-/// nearest chroma. Lanczos-3 there reproduced swscale's
-/// `lanczos+accurate_rnd+full_chroma_int` decode, the most accurate of the
-/// filters measured on the clean sample against its exact renders (mean
-/// absolute error on edge pixels 46.6 against 49.1 bicubic, 55.6 bilinear,
-/// 54.5 nearest; `cargo run --release -p proxypose-solver --example
-/// decode_compare`).
+/// nearest chroma. Lanczos-3 there reproduces swscale's
+/// `lanczos+accurate_rnd+full_chroma_int` decode, the filter closest to a
+/// proxy's exact renders at face edges, where the corners are measured (the
+/// filters compared: docs/measurements.md, History of choices, Decoding: one
+/// pixel path).
 const LANCZOS_BEFORE: [i32; 6] = [8, -70, 278, 913, -136, 31];
 const LANCZOS_AFTER: [i32; 6] = [31, -136, 913, 278, -70, 8];
 

@@ -10,10 +10,11 @@ use ffmpeg_next::{frame, Error};
 ///
 /// ACCURATE_RND keeps swscale off its unscaled fast path, which takes the
 /// nearest chroma sample; FULL_CHR_H_INT interpolates chroma to every output
-/// pixel. With both, the filter decides how subsampled chroma is upsampled, and on
-/// the sample proxy (clean-50 against its exact PNG renders) Lanczos gave the
-/// smallest error at face edges: mean abs 15.1 on edge pixels against 15.7
-/// (bicubic), 18.8 (bilinear) and 17.6 (the `ffmpeg` CLI's default).
+/// pixel. With both, the filter decides how subsampled chroma is upsampled;
+/// Lanczos is the filter closest to a proxy's exact renders at face edges
+/// (the filters compared: docs/measurements.md, History of choices,
+/// Decoding: one pixel path). Most proxy frames (yuv420p, nv12) do not come
+/// here: `ffmpeg_source` hands them to the solver's own conversion.
 pub(crate) const DECODE_SCALE_FLAGS: Flags = Flags::LANCZOS
     .union(Flags::ACCURATE_RND)
     .union(Flags::FULL_CHR_H_INT);

@@ -39,8 +39,8 @@ pub struct DetectOptions {
     /// proportional to the image height (the cube edge `0.15 h / f` of
     /// docs/conventions.md, Cube).
     /// Measured on the refined quad (the face's area), not on the coarse
-    /// polygon through the boundary pixels, which falls about 20 % short
-    /// near this size.
+    /// polygon through the boundary pixels, which blur erodes (by how much:
+    /// docs/measurements.md, History of choices, Notes from source comments).
     pub min_area: f64,
     /// Polygon approximation tolerance as a fraction of the contour perimeter.
     pub approx_epsilon: f64,

@@ -39,17 +39,13 @@
 //! are about 4× smaller and the same smoothing needs about 16× the
 //! translation weight.
 //!
-//! **Defaults** (chosen on the six sample videos with `examples/sample_report`,
-//! in a region where the results change slowly with the weights): no velocity
-//! terms; `w_at = 1.5e5` with Huber at 1 mm/frame², `w_ar = 3e4` with Huber at
-//! 1°/frame². At the fitted pixel noise of those videos (0.3–1.1 px) that is a
-//! Gaussian core of 0.8–2.8 mm/frame² and 0.1–0.36°/frame² per component,
-//! the range of their smooth accelerations (0.1–2 mm/frame², 0.1–1°/frame²).
-//! Beyond the Huber scales the prior is a Laplace tail: a velocity change of
-//! `a` costs `2 w c |a|`, so the sudden changes of those videos (5–30
-//! mm/frame² in one frame) are kept. Plain least squares there spreads them
-//! over several frames; a Cauchy tail lets the noise of weakly determined
-//! depths through as well and did worse on the samples.
+//! **Defaults**: no velocity terms; `w_at = 1.5e5` with Huber at 1 mm/frame²,
+//! `w_ar = 3e4` with Huber at 1°/frame², so that at a proxy video's pixel
+//! noise the Gaussian core spans its smooth accelerations. Beyond the Huber
+//! scales the prior is a Laplace tail (a velocity change of `a` costs
+//! `2 w c |a|`), so sudden changes are kept rather than spread over several
+//! frames. How they were chosen and what the alternatives did:
+//! docs/measurements.md, History of choices, Notes from source comments.
 //!
 //! **Unknowns** are left perturbations `(exp(w) R, t + dt)` of each free pose
 //! (as [`Pose::perturbed`]); frame 1 is held fixed unless

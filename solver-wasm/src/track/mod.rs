@@ -67,25 +67,17 @@ pub struct TrackerOptions {
     /// The weights are in px², so against pixel noise σ they say the angular
     /// acceleration has a standard deviation of σ/√w_ar and the translation
     /// acceleration one of σ/√w_at: the same weights assume smoother motion
-    /// on a cleaner video. The defaults were chosen on videos with a typical
-    /// RMS of 0.5–1.4 px. On cleaner ones (0.07–0.3 px) the rotation prior
-    /// allowed about 0.05°/frame², and over a final run of single-face
-    /// frames, whose tilt the corners fix only weakly, it carried the angular
-    /// velocity of the frames before on and drifted 5–7° away from per-frame
-    /// poses within 1° of the truth. The translation prior allowed about
-    /// 0.3 mm/frame² against a cube receding with 1–3 mm/frame²; where the
-    /// corners say least about depth (a small, far cube: corner shifts per
-    /// unit of depth fall as 1/z²) the smoothed depth lagged the motion, and
-    /// the synthetic `far` sequences' ATE was 3.2 mm against 2.7 mm with the
-    /// scaled weight.
+    /// on a cleaner video, and the defaults were chosen on videos of this
+    /// RMS and more. What the unscaled weights did on cleaner proxies (lone
+    /// faces at a track's end drifted, far cubes' depths lagged):
+    /// docs/measurements.md, History of choices (Single-face tails; Depth of
+    /// small, far cubes).
     pub clean_prior_reference_px: f64,
     /// Smallest scale of [`SmoothOptions::w_ar`] and [`SmoothOptions::w_at`]
     /// that [`Self::clean_prior_reference_px`] applies. Default 1/3: near
     /// noise-free corners still carry small biases that the RMS does not
-    /// show, and without a floor the inter-frame rotation error (RPE-r) of
-    /// the synthetic sequences rose by half (for `w_at`, a floor of 1/5 or
-    /// 1/10 left their ATE as it was or raised it, 1.15 → 1.18 and 1.24 mm
-    /// on seed 1, and raised RPE-t by 10–30 %).
+    /// show, so the prior must not vanish with the RMS (the floors tried:
+    /// docs/measurements.md, History of choices, Notes from source comments).
     pub clean_prior_min_scale: f64,
 }
 

@@ -21,23 +21,22 @@ const SLIVER_RESIDUAL: f64 = 40.0;
 /// Smallest outward shift (px, at either end of the edge) of the luma line
 /// from the sliver model's for the latter to be used. Past a sliver the luma
 /// line lies outwards by about the sliver's width times its luma over this
-/// face's (a yellow sliver on a red face: 2.8 times; 1.5 to 25 px on the
-/// synthetic sequences' single-face tails). The colour functional has biases
-/// of its own that luma, at full resolution in yuv420p video, does not: the
-/// chroma clipped at a face's edge against black reads as a few tenths of a
-/// pixel less face, and a sliver colour measured on blurred pixels is
-/// approximate. On the sample videos the two lines differ by 0.5–1.4 px past
-/// slivers under a pixel wide and by 3–6 px past wider ones; switching from
-/// 0.75 px on did worse there than from 1.5 px (mean rotation error 0.440°
-/// against 0.432°), and the synthetic sequences gain as much either way.
+/// face's (a yellow sliver on a red face: 2.8 times). The colour functional
+/// has biases of its own that luma, at full resolution in yuv420p video, does
+/// not: the chroma clipped at a face's edge against black reads as a few
+/// tenths of a pixel less face, and a sliver colour measured on blurred
+/// pixels is approximate. So the sliver line replaces the luma line only
+/// where they differ by more than those biases (the shifts measured and the
+/// smaller threshold tried: docs/measurements.md, History of choices, Notes
+/// from source comments).
 pub(super) const SLIVER_MIN_BIAS: f64 = 1.5;
 
 /// Fewest scanlines that must show a sliver before an edge is read as
 /// bordering one, in all and as a fraction of the edge's scanlines. The face
 /// across an edge runs along all of it, as a strip or a wedge, and shows on
-/// most scanlines (three quarters or more on the synthetic sequences); the
-/// grey and coloured fringes of compressed video at a face's edge against
-/// black show on scattered ones (a fifth or fewer on the sample videos).
+/// most scanlines; the grey and coloured fringes of compressed video at a
+/// face's edge against black show on scattered ones (the fractions measured:
+/// docs/measurements.md, History of choices, Notes from source comments).
 const SLIVER_MIN_SCANLINES: usize = 3;
 const SLIVER_MIN_FRACTION: f64 = 0.3;
 
