@@ -306,9 +306,10 @@ const CHROMA_BITS: u32 = 4;
 
 /// Converts a YUV 4:2:0 frame to packed RGB8 (rounded, clamped to 0–255).
 ///
-/// Chroma is upsampled with a separable Lanczos-3 filter at its siting (see
-/// [`LANCZOS_BEFORE`]), edges repeated; the arithmetic is integer, so native
-/// and WebAssembly builds give the same bytes.
+/// Chroma is upsampled with a separable Lanczos-3 filter at its siting
+/// (chroma at the centre of each 2×2 luma block, as swscale encodes it),
+/// edges repeated; the arithmetic is integer, so native and WebAssembly
+/// builds give the same bytes.
 pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
     let (w, h) = (f.width as usize, f.height as usize);
     // Reuses the buffer's allocation: a shell converts every frame into one.
