@@ -1188,3 +1188,30 @@ fn frame_folders_and_first_frame_messages() {
     );
     assert!(!e.contains("NaN"), "{e}");
 }
+
+/// `proxypose eval ... | head -1`: when the reader of stdout goes away, the
+/// command stops quietly with SIGPIPE's status, not with an "internal error".
+#[test]
+fn a_closed_stdout_is_not_an_internal_error() {
+    let dir = tempfile::tempdir().unwrap();
+    let track = dir.path().join("t.json");
+    let video = demo_dir().join("proxy.mp4");
+    let gt = demo_dir().join("gt.json");
+    ok(&["track", s(&video), "--out", s(&track)]);
+    let mut child = Command::new(BIN)
+        .args(["eval", "--pred", s(&track), "--gt", s(&gt)])
+        .stdout(std::process::Stdio::piped())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Close the read end before eval has read its inputs and printed.
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(!err.contains("internal error"), "{err}");
+    assert!(
+        matches!(out.status.code(), Some(0) | Some(141)),
+        "{:?}",
+        out.status
+    );
+}

@@ -101,6 +101,11 @@ pub fn main() -> ExitCode {
                 .map(|s| s.to_string())
                 .or_else(|| panic.downcast_ref::<String>().cloned())
                 .unwrap_or_else(|| "unknown panic".into());
+            // `proxypose eval ... | head`: the reader went away. Like other
+            // Unix tools, stop quietly with SIGPIPE's exit status (128 + 13).
+            if what.starts_with("failed printing to stdout") && what.contains("Broken pipe") {
+                return ExitCode::from(141);
+            }
             format!("internal error (please report): {what}")
         }
     };
