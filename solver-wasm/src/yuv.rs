@@ -293,12 +293,11 @@ impl Coefficients {
 /// Chroma sits at the centre of each 2×2 block of luma (the siting swscale
 /// uses when FFmpeg turns RGB into yuv420p, which is how proxies are encoded),
 /// so every luma row and column is a quarter of a chroma sample off its
-/// nearest chroma. Lanczos-3 there reproduced swscale's
-/// `lanczos+accurate_rnd+full_chroma_int` decode, the most accurate of the
-/// filters measured on the clean sample against its exact renders (mean
-/// absolute error on edge pixels 46.6 against 49.1 bicubic, 55.6 bilinear,
-/// 54.5 nearest; `cargo run --release -p proxypose-solver --example
-/// decode_compare`).
+/// nearest chroma. Lanczos-3 there reproduces swscale's
+/// `lanczos+accurate_rnd+full_chroma_int` decode, the filter closest to a
+/// proxy's exact renders at face edges, where the corners are measured (the
+/// filters compared: docs/measurements.md, History of choices, Decoding: one
+/// pixel path).
 const LANCZOS_BEFORE: [i32; 6] = [8, -70, 278, 913, -136, 31];
 const LANCZOS_AFTER: [i32; 6] = [31, -136, 913, 278, -70, 8];
 
@@ -307,9 +306,10 @@ const CHROMA_BITS: u32 = 4;
 
 /// Converts a YUV 4:2:0 frame to packed RGB8 (rounded, clamped to 0–255).
 ///
-/// Chroma is upsampled with a separable Lanczos-3 filter at its siting (see
-/// [`LANCZOS_BEFORE`]), edges repeated; the arithmetic is integer, so native
-/// and WebAssembly builds give the same bytes.
+/// Chroma is upsampled with a separable Lanczos-3 filter at its siting
+/// (chroma at the centre of each 2×2 luma block, as swscale encodes it),
+/// edges repeated; the arithmetic is integer, so native and WebAssembly
+/// builds give the same bytes.
 pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
     let (w, h) = (f.width as usize, f.height as usize);
     // Reuses the buffer's allocation: a shell converts every frame into one.
