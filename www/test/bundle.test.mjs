@@ -61,7 +61,7 @@ test('the page bundle-adjusts dropped proxies to the poses `proxypose bundle` gi
     assert.equal(bundled.length, 2);
     const d = Math.max(poseDiff(bundled[0], native[0]), poseDiff(bundled[1], native[1]));
     console.log(`# bundle: page vs proxypose bundle, largest pose difference ${d.toExponential(2)}`);
-    assert.ok(d <= 1e-6, `bundled poses differ by ${d}`);
+    assert.equal(d, 0, `bundled poses differ by ${d}`);
     assert.deepEqual(page.errors, []);
   } finally {
     await context.close();

@@ -46,11 +46,14 @@ function compare(page, cli) {
   let rotAt = -1;
   let transAt = -1;
   const flags = [];
+  let inexact = 0;
   let over = 0;
   let first = -1;
   for (let i = 0; i < n; i++) {
     const [p, c] = [page.frames[i], cli.frames[i]];
     const r = rotDiffDeg(p.R, c.R);
+    const same = (a, b) => a.length === b.length && a.every((x, j) => x === b[j]);
+    if (!same(p.R.flat(), c.R.flat()) || !same(p.t, c.t)) inexact++;
     const t = Math.hypot(...p.t.map((x, j) => x - c.t[j])) * 1000;
     if (r > rot) [rot, rotAt] = [r, i];
     if (t > trans) [trans, transAt] = [t, i];
@@ -62,7 +65,7 @@ function compare(page, cli) {
       flags.push(`${i}: page ${p.status}/${p.faces}${p.suspect ? '/suspect' : ''} cli ${c.status}/${c.faces}${c.suspect ? '/suspect' : ''}`);
     }
   }
-  return { frames: n, pageFrames: page.frames.length, cliFrames: cli.frames.length, rot, rotAt, trans, transAt, over, first, flags };
+  return { frames: n, pageFrames: page.frames.length, cliFrames: cli.frames.length, rot, rotAt, trans, transAt, over, first, flags, inexact };
 }
 
 const pad = (x, n) => String(x).padStart(n);
@@ -116,17 +119,17 @@ test('page and command line give the same track of every generated proxy', async
 
   const total = (performance.now() - t0) / 1000;
   console.log('# parity: page (browser decode) vs CLI (FFmpeg decode), per video: largest differences and their frames, frames over a ' +
-    'bound and the first of them, frames whose status/faces/suspect differ; ARE/ATE of each track against the ground truth');
-  console.log(`# ${padEnd('case', 18)} ${padEnd('size', 7)} frames  max rot°  @fr  max mm  @fr  >bound  first  flags  ` +
+    'bound and the first of them, frames whose status/faces/suspect differ, frames not bit-identical; ARE/ATE of each track against the ground truth');
+  console.log(`# ${padEnd('case', 18)} ${padEnd('size', 7)} frames  max rot°  @fr  max mm  @fr  >bound  first  flags  !bits  ` +
     'ARE° page   ARE° cli  ATE mm page  ATE mm cli');
   for (const r of rows) {
     console.log(`# ${padEnd(r.name, 18)} ${padEnd(r.size, 7)} ${pad(r.frames, 6)} ${pad(r.rot.toFixed(4), 9)} ${pad(r.rotAt, 4)} ` +
-      `${pad(r.trans.toFixed(3), 7)} ${pad(r.transAt, 4)} ${pad(r.over, 7)} ${pad(r.first, 6)} ${pad(r.flags.length, 6)} ` +
+      `${pad(r.trans.toFixed(3), 7)} ${pad(r.transAt, 4)} ${pad(r.over, 7)} ${pad(r.first, 6)} ${pad(r.flags.length, 6)} ${pad(r.inexact, 6)} ` +
       `${pad(r.pageAre.toFixed(3), 10)} ${pad(r.cliAre.toFixed(3), 10)} ${pad(r.pageAte.toFixed(2), 12)} ${pad(r.cliAte.toFixed(2), 11)}`);
   }
-  const failing = rows.filter((r) => r.rot > ROT_BOUND_DEG || r.trans > TRANS_BOUND_MM || r.flags.length || r.pageFrames !== r.cliFrames);
+  const failing = rows.filter((r) => r.rot > ROT_BOUND_DEG || r.trans > TRANS_BOUND_MM || r.flags.length || r.inexact || r.pageFrames !== r.cliFrames);
   const mean = (k) => rows.reduce((a, r) => a + r[k], 0) / rows.length;
-  console.log(`# parity: ${rows.length - failing.length} of ${rows.length} videos agree on every frame; ` +
+  console.log(`# parity: ${rows.length - failing.length} of ${rows.length} videos agree bit for bit on every frame; ` +
     `mean ARE page ${mean('pageAre').toFixed(3)} deg, cli ${mean('cliAre').toFixed(3)} deg; ` +
     `page ${(mean('pageMs') / 1000).toFixed(2)} s a video; ${total.toFixed(0)} s in all`);
   fs.mkdirSync(OUT, { recursive: true });
@@ -140,6 +143,10 @@ test('page and command line give the same track of every generated proxy', async
       assert.ok(r.rot <= ROT_BOUND_DEG, `rotations differ by ${r.rot.toFixed(4)} deg at frame ${r.rotAt} (${r.over} frames over a bound)`);
       assert.ok(r.trans <= TRANS_BOUND_MM, `translations differ by ${r.trans.toFixed(3)} mm at frame ${r.transAt}`);
       assert.deepEqual(r.flags, [], 'status/faces/suspect differ');
+      // WebCodecs and FFmpeg give these videos byte-identical planes
+      // (decoders.test.mjs), and the solver gives the same bits on wasm32
+      // and natively (src/math.rs), so the poses are the same bits.
+      assert.equal(r.inexact, 0, `${r.inexact} frames whose poses are not bit for bit the command line's`);
     });
   }
 });

@@ -109,7 +109,8 @@ test('native and wasm give the same track on identical frames (synthetic, degrad
   const wasm = await withSolver(trackRaw, { url: '/work/synth/frames.rgba', width: meta.width, height: meta.height, config });
   const c = compareTracks(native.track, wasm.track);
   console.log(`# synthetic: max |Δ| native vs wasm = ${c.maxDiff.toExponential(2)}`);
-  assert.ok(c.maxDiff < 1e-6, `poses differ by ${c.maxDiff}`);
+  // The same bits: every target runs the solver's own transcendentals.
+  assert.equal(c.maxDiff, 0, `poses differ by ${c.maxDiff}`);
   assert.deepEqual(c.mismatches, []);
   assert.equal(wasm.track.format, 'proxypose.track/1');
   assert.deepEqual(Object.keys(wasm.track).sort(), Object.keys(native.track).sort());
@@ -135,7 +136,7 @@ test('native and wasm agree on ffmpeg-decoded sample frames; per-frame time', { 
     bench(`${c.name} solve time wasm / native, all frames (median frame)`,
       `${sum(wasm.perFrame).toFixed(1)} ms / ${sum(native.per_frame_ms).toFixed(1)} ms = ${ratio.toFixed(2)} ` +
       `(${median(wasm.perFrame).toFixed(2)} / ${median(native.per_frame_ms).toFixed(2)} ms); max |Δ| ${d.maxDiff.toExponential(2)}`);
-    assert.ok(d.maxDiff < 1e-6, `${c.name}: poses differ by ${d.maxDiff}`);
+    assert.equal(d.maxDiff, 0, `${c.name}: poses differ by ${d.maxDiff}`);
     assert.deepEqual(d.mismatches, [], `${c.name}: frames differ`);
   }
   bench('solve time wasm / native (all frames, warm-up included), median over cases (target <= 2)', median(ratios).toFixed(2));
@@ -370,7 +371,7 @@ test('downloads are the command line\'s files for the same video', async () => {
       console.log(`# page vs command line, ${r.ext}: ${r.bytes ? 'byte-identical' : `numbers differing ${r.differing} of ${r.of}, max |Δ| ${r.diff.toExponential(2)}`}`);
       assert.ok(r.masked, `${r.ext}: the texts differ in more than the digits of numbers`);
       assert.ok(r.diff <= 1e-6, `${r.ext}: numbers differ by ${r.diff}`);
-      if (process.env.PROXYPOSE_STRICT_BYTES) assert.ok(r.bytes, `${r.ext}: not byte-identical`);
+      assert.ok(r.bytes, `${r.ext}: not byte-identical`);
     }
     // What is not computed is the same exactly: settings, generator, format.
     const [doc, cdoc] = [JSON.parse(files.json), JSON.parse(native[results.indexOf(best)].json)];

@@ -193,8 +193,8 @@ mod tests {
         let scale = a.norm().max(1e-300);
         assert!((v.transpose() * v - DMatrix::identity(n, n)).norm() < 1e-13);
         let av = a * v;
-        for j in 0..n {
-            assert!((av.column(j).norm() - sv[j]).abs() < 1e-13 * scale);
+        for (j, &s) in sv.iter().enumerate().take(n) {
+            assert!((av.column(j).norm() - s).abs() < 1e-13 * scale);
             for k in j + 1..n {
                 assert!(av.column(j).dot(&av.column(k)).abs() < 1e-13 * scale * scale);
             }
