@@ -16,3 +16,8 @@ cargo test --workspace --release "$@"
 if [ -z "${SKIP_WEB:-}" ]; then
   scripts/test-web.sh
 fi
+# The Python package: a venv in .py/venv, the extension built with maturin,
+# pytest against the command line (SKIP_PYTHON=1 skips).
+if [ -z "${SKIP_PYTHON:-}" ]; then
+  scripts/test-python.sh
+fi

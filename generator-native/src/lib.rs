@@ -3,7 +3,8 @@
 //! This crate holds what needs a file system or native libraries: reading and
 //! writing videos and frame folders ([`video`]), tracking a video file
 //! ([`pipeline`]; the track files themselves are written by the solver's
-//! `track_text`, as in the page), ground-truth files ([`gt`]),
+//! `track_text`, as in the page), ground-truth files ([`gt`]) and scores
+//! against them ([`eval`], shared by `proxypose eval` and the Python package),
 //! overlay videos ([`overlay`], drawn with [`draw`]) and the `proxypose`
 //! command line ([`cli`]); the core of the proxy generator ([`generate`]: sampler,
 //! manifest, ONNX Runtime model). The geometry lives in
@@ -20,6 +21,7 @@
 
 pub mod cli;
 pub mod draw;
+pub mod eval;
 pub mod generate;
 pub mod gt;
 pub mod overlay;

@@ -4,7 +4,7 @@
 //! clap's (exit code 2).
 
 pub mod args;
-mod bundle;
+pub mod bundle;
 pub(crate) mod demo;
 mod eval;
 mod generate;
