@@ -15,13 +15,16 @@ fi
 PY="$VENV/bin/python"
 # evo: the trajectory tool whose reading of the TUM file is tested.
 "$PY" -m pip install -q --disable-pip-version-check "maturin>=1.9.4,<2" numpy pytest evo
-# The command line the tests compare the package with.
-cargo build --release -p proxypose
 # No build isolation: maturin is in the venv already, so pip does not fetch
 # it again; --force-reinstall: a local folder's version does not change
-# when its code does.
+# when its code does. maturin builds in release in the workspace's target/.
 PATH="$VENV/bin:$PATH" "$PY" -m pip install -q --disable-pip-version-check --no-build-isolation --no-deps \
   --force-reinstall ./generator-native/python
+# The command line the tests compare the package with, built with the
+# extension's package selected too: then every crate resolves the same
+# features as in maturin's build, so the solver and the CLI's library are
+# reused from it (built alone, both would be compiled again, ~2 min).
+cargo build --release -p proxypose -p proxypose-python --bin proxypose
 echo "test-python: package built and installed in $(( $(date +%s) - start )) s" >&2
 PATH="$VENV/bin:$PATH" PROXYPOSE_BIN="$PWD/target/release/proxypose" \
   "$PY" -m pytest -q generator-native/python/tests "$@"
