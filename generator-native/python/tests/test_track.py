@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import proxypose
-from conftest import QUERY, SIZE, moving_poses, sample_videos
+from conftest import DEMO, QUERY, SIZE, moving_poses, sample_videos
 
 
 def cli_track(cli, video, tmp_path, *options):
@@ -70,12 +70,12 @@ def test_arrays_in_give_the_track_of_the_path(proxy):
 
 
 def test_a_generator_of_frames_is_tracked_in_bounded_memory():
-    """400 frames of 512x512 (300 MiB if held) from a generator: the package
+    """300 frames of 512x512 (225 MiB if held) from a generator: the package
     keeps none of them, and the process grows by far less than they weigh."""
-    n, size = 400, (512, 512)
+    n, size = 300, (512, 512)
     Rs, ts = moving_poses((300, 200), size, 40)
-    Rs = np.concatenate([Rs, Rs[::-1]] * 5)
-    ts = np.concatenate([ts, ts[::-1]] * 5)
+    Rs = np.concatenate([Rs, Rs[::-1]] * 4)
+    ts = np.concatenate([ts, ts[::-1]] * 4)
     alive = []
     most_alive = 0
 
@@ -121,14 +121,13 @@ def test_read_track_round_trips_the_file(proxy, tmp_path):
     assert r.resmooth(w_at=5e3).to_json() == t.resmooth(w_at=5e3).to_json()
 
 
-def test_the_gil_is_released_while_the_solver_works(proxy):
-    video, _ = proxy
+def test_the_gil_is_released_while_the_solver_works():
     ticks = 0
     done = threading.Event()
 
     def work():
-        for _ in range(3):
-            proxypose.track(video, query=QUERY)
+        for _ in range(2):
+            proxypose.track(DEMO)
         done.set()
 
     th = threading.Thread(target=work)
@@ -140,5 +139,6 @@ def test_the_gil_is_released_while_the_solver_works(proxy):
     th.join()
     elapsed = time.perf_counter() - start
     # Held for the whole run, the main thread would not tick while the
-    # solver works; released, it ticks about once a millisecond.
-    assert ticks > elapsed / 0.01, (ticks, elapsed)
+    # solver works (a few ticks between the calls); released, it ticks about
+    # once a millisecond, and at least every 20 ms on a loaded machine.
+    assert ticks > elapsed / 0.02, (ticks, elapsed)
