@@ -24,12 +24,11 @@ use pyo3::exceptions::{PyFileNotFoundError, PyOSError, PyTypeError, PyValueError
 use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 
-use proxypose::cli::args::parse_pixel;
 use proxypose::cli::bundle::options as bundle_options;
 use proxypose::cli::{load_track, Cli, Command, TrackArgs};
 use proxypose::eval::{camera_mismatch, evaluate_track};
 use proxypose::gt::GroundTruth;
-use proxypose::pipeline::{cli_reason, frame_rate, track_video, TrackError};
+use proxypose::pipeline::{cli_reason, track_video, TrackError};
 use proxypose::video::{open_video, write_atomic, FrameSource, VideoError};
 use proxypose_solver::track_text::MAX_FPS;
 use proxypose_solver::{
@@ -111,13 +110,6 @@ fn track_args(argv: &[String]) -> PyResult<TrackArgs> {
         Command::Track(a) => Ok(*a),
         _ => unreachable!("parsed as the track command"),
     }
-}
-
-/// The tracking settings that `proxypose track` with the options in `argv`
-/// would use.
-#[pyfunction]
-fn settings_json(argv: Vec<String>) -> PyResult<String> {
-    serde_json::to_string(&track_args(&argv)?.settings().normalized()).map_err(value_error)
 }
 
 /// The frame rate `fps` asks for, by the command line's `--fps` rule; `None`
@@ -464,11 +456,6 @@ impl FrameReader {
         )
     }
 
-    /// The frame rate a track of this input gets (the command line's rule).
-    fn track_fps(&self) -> f64 {
-        frame_rate(self.source().info()).fps()
-    }
-
     /// The next frame as `(rgb bytes, width, height)`, or `None` at the end.
     fn next<'py>(&mut self, py: Python<'py>) -> PyResult<Option<(Bound<'py, PyBytes>, u32, u32)>> {
         // `&mut self`: PyO3 refuses a second caller while this one decodes,
@@ -743,12 +730,6 @@ fn track_options() -> Vec<(String, String, String, String)> {
         .collect()
 }
 
-/// Parses `U,V` as the command line's `--query` does.
-#[pyfunction]
-fn parse_query(text: &str) -> PyResult<[f64; 2]> {
-    parse_pixel(text).map_err(value_error)
-}
-
 /// The `proxypose` version (the workspace's one version).
 #[pyfunction]
 fn version() -> &'static str {
@@ -762,7 +743,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<Tracker>()?;
     m.add_class::<FrameReader>()?;
     m.add_function(wrap_pyfunction!(track_path, m)?)?;
-    m.add_function(wrap_pyfunction!(settings_json, m)?)?;
     m.add_function(wrap_pyfunction!(read_track, m)?)?;
     m.add_function(wrap_pyfunction!(bundle, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
@@ -771,7 +751,6 @@ fn _native(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(render_frames, m)?)?;
     m.add_function(wrap_pyfunction!(option_table_json, m)?)?;
     m.add_function(wrap_pyfunction!(track_options, m)?)?;
-    m.add_function(wrap_pyfunction!(parse_query, m)?)?;
     m.add_function(wrap_pyfunction!(version, m)?)?;
     Ok(())
 }
