@@ -121,7 +121,9 @@ def _track_argv(
     if not smooth:
         o["no_smooth"] = True
     for k, v in options.items():
-        if k in o or k in ("focal", "no_smooth"):
+        if k in ("focal", "no_smooth"):
+            raise TypeError(f"{k!r}: use {'focal_px' if k == 'focal' else 'smooth=False'} instead")
+        if k in o:
             raise TypeError(f"option {k!r} is given twice")
         o[k] = v
     return _option_argv(o)

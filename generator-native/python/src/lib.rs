@@ -723,7 +723,19 @@ fn track_options() -> Vec<(String, String, String, String)> {
                 } else {
                     String::new()
                 },
-                a.get_help().map(|h| h.to_string()).unwrap_or_default(),
+                {
+                    let help = a.get_help().map(|h| h.to_string()).unwrap_or_default();
+                    let values: Vec<String> = a
+                        .get_possible_values()
+                        .iter()
+                        .map(|v| format!("{:?}", v.get_name()))
+                        .collect();
+                    if takes_value && !values.is_empty() {
+                        format!("{help} (one of {})", values.join(", "))
+                    } else {
+                        help
+                    }
+                },
                 a.get_help_heading().unwrap_or("").to_string(),
             )
         })
