@@ -10,7 +10,7 @@
 // The settings panel is built from the solver's option table, and the track
 // files come from the solver's writers, so both match the command line's.
 
-import { rotate, mulT, logSO3, videoCamera, project } from './track-math.js';
+import { rotate, mulT, logSO3, videoCamera, project, cubeEdges, readTrack } from './track-math.js';
 
 const BASE = new URL('.', import.meta.url);
 
@@ -24,21 +24,21 @@ function startWorker() {
   return new Worker(URL.createObjectURL(blob), { type: 'module' });
 }
 
-/** Request/response over the worker, plus a stream of progress messages. */
+/** Request/response over the worker; progress messages go to the request's
+ * `onEvent`. */
 class SolverClient {
-  constructor(onEvent) {
+  constructor() {
     this.worker = startWorker();
     this.next = 1;
     this.pending = new Map();
-    this.onEvent = onEvent;
     this.worker.onmessage = (e) => {
       const m = e.data;
       const p = this.pending.get(m.id);
+      if (!p) return;
       if (m.type === 'progress' || m.type === 'frames') {
-        this.onEvent(m);
+        p.onEvent?.(m);
         return;
       }
-      if (!p) return;
       this.pending.delete(m.id);
       if (m.type === 'error') p.reject(new Error(m.message));
       else p.resolve(m);
@@ -48,14 +48,28 @@ class SolverClient {
       this.pending.clear();
     };
   }
-  request(msg, transfer = []) {
+  request(msg, { transfer = [], onEvent = null } = {}) {
     const id = this.next++;
     return new Promise((resolve, reject) => {
-      this.pending.set(id, { resolve, reject });
+      this.pending.set(id, { resolve, reject, onEvent });
       this.worker.postMessage({ ...msg, id }, transfer);
     });
   }
+  /** The solver's description (version, option table, cube faces), asked once. */
+  info() {
+    this.infoPromise ??= this.request({ type: 'info' }).then((r) => r.value);
+    return this.infoPromise;
+  }
 }
+
+// One worker, and so one wasm instance, for every element of the page,
+// started by the first element that needs the solver (an element that shows
+// a finished track never does unless its reader re-solves).
+let sharedClient = null;
+const solverClient = () => (sharedClient ??= new SolverClient());
+
+// Owner ids: the worker keeps each element's trackers apart.
+let nextOwner = 1;
 
 const STYLE = `
 :host { display: block; font: 14px/1.4 system-ui, sans-serif; color: #e8e8ee; background: #15151b; border-radius: 8px; padding: 12px; }
@@ -146,9 +160,52 @@ const SETTINGS_DEFAULT = { camera: 'fov' };
 // value the way it was given (the solver's messages start with the key).
 const ATTRIBUTE = { fov_deg: 'fov-deg', focal_px: 'focal-px', query: 'query' };
 
+// The embedding attributes (www/README.md has the table): `track`, `source`
+// and `layout` make the element a compact player for a project page.
+const LAYOUTS = ['proxy', 'source', 'both', '3d'];
+const OVERLAYS = ['quads', 'cube', 'axes'];
+
+const STAGE_STYLE = `
+.stage { margin-top: 4px; }
+.views { display: grid; gap: 12px; grid-template-columns: minmax(0, 1fr); align-items: start; }
+.stage[data-layout=both] .views { grid-template-columns: minmax(0, var(--source-share, 1fr)) minmax(0, 1fr); }
+.view { margin: 0; }
+.view figcaption { font-size: 12px; color: #aab; margin-top: 4px; }
+.frame { position: relative; width: 100%; aspect-ratio: var(--ar, 1); background: #000; border-radius: 4px; overflow: hidden; }
+.frame video, .frame canvas { position: absolute; inset: 0; width: 100%; height: 100%; display: block; }
+.frame video { object-fit: fill; }
+.frame canvas.ov { pointer-events: none; }
+.stage .controls input[type=range] { flex: 1; min-width: 80px; }
+.stage button:focus-visible, .stage input:focus-visible, summary:focus-visible { outline: 2px solid #9cf; outline-offset: 2px; }
+details.more { margin-top: 8px; }
+details.more > summary { cursor: pointer; font-size: 12px; color: #aab; }
+`;
+
+const STAGE = `
+<style>${STAGE_STYLE}</style>
+<div class="views">
+  <figure class="view v-source hidden"><div class="frame"><video class="vid-source" playsinline preload="none"></video><canvas class="ov ov-source" width="16" height="9"></canvas></div><figcaption>Source video, pose at the tracked point</figcaption></figure>
+  <figure class="view v-proxy hidden"><div class="frame"><video class="vid-proxy" playsinline muted preload="none"></video><canvas class="ov ov-proxy" width="1" height="1"></canvas></div><figcaption>Proxy video</figcaption></figure>
+  <figure class="view v-3d hidden"><div class="frame f3d"></div><figcaption>Trajectory (3D): drag to orbit, wheel to zoom</figcaption></figure>
+</div>
+<div class="controls">
+  <button class="c-play" type="button" disabled>Play</button>
+  <input class="c-scrub" type="range" min="0" max="0" value="0" step="1" aria-label="Frame" disabled>
+  <span class="c-frame">–</span>
+  <button class="c-resolve hidden" type="button">Re-solve in this browser</button>
+</div>
+`;
+
+/** "16:9", "16/9" or "1.5" as a positive number, else null. */
+function parseAspect(s) {
+  const m = /^\s*([\d.]+)\s*(?:[:/]\s*([\d.]+))?\s*$/.exec(s);
+  const r = m ? Number(m[1]) / (m[2] === undefined ? 1 : Number(m[2])) : NaN;
+  return Number.isFinite(r) && r > 0 ? r : null;
+}
+
 export class ProxyPoseViewer extends HTMLElement {
   static get observedAttributes() {
-    return ['src', 'query', 'fov-deg', 'focal-px'];
+    return ['src', 'query', 'fov-deg', 'focal-px', 'track'];
   }
 
   constructor() {
@@ -157,6 +214,7 @@ export class ProxyPoseViewer extends HTMLElement {
     this.root.innerHTML = HTML;
     this.$ = (s) => this.root.querySelector(s);
     this.client = null;
+    this.owner = nextOwner++;
     this._track = null;
     this.tracks = [];
     this.bundle = null;
@@ -170,6 +228,10 @@ export class ProxyPoseViewer extends HTMLElement {
     this.info = null;
     this.view3d = null;
     this.playing = false;
+    // 'idle' (waiting to be scrolled into view), 'loading' (a track file),
+    // 'solving', 'ready' (a track is shown) or 'error'.
+    this.state = 'idle';
+    this.inView = false;
     this._wire();
   }
 
@@ -179,31 +241,87 @@ export class ProxyPoseViewer extends HTMLElement {
   }
 
   connectedCallback() {
-    if (this.getAttribute('src') && !this._started) this._solveAttributes();
+    if (this._connectedOnce) return this._observe();
+    this._connectedOnce = true;
+    this.compact = ['layout', 'track', 'source'].some((a) => this.hasAttribute(a));
+    if (this.compact) this._buildStage();
+    if (this.hasAttribute('track')) this._loadTrack();
+    else if (this.getAttribute('src')) this._checkAttributes();
+    this._observe();
+  }
+
+  disconnectedCallback() {
+    this._observer?.disconnect();
+    this._observer = null;
+    this._pauseStage();
+    // The worker keeps this element's trackers for re-smoothing; a removed
+    // element needs them no more.
+    if (this.client) this.client.request({ type: 'release', owner: this.owner }).catch(() => {});
   }
 
   attributeChangedCallback(name, old, value) {
-    if (!this.isConnected || old === value) return;
-    if (name === 'src' && value) this._solveAttributes();
+    if (!this.isConnected || !this._connectedOnce || old === value) return;
+    if (name === 'track' && value) this._loadTrack();
+    else if (name === 'src' && value && !this.hasAttribute('track')) {
+      this._started = false;
+      if (this._checkAttributes()) this._maybeSolve();
+    }
+  }
+
+  /** Watches whether the element is on screen: it solves only once seen
+   * (so a page of a dozen clips solves the ones being looked at, in turn),
+   * and its videos pause while it is scrolled away. */
+  _observe() {
+    if (this._observer || typeof IntersectionObserver === 'undefined') {
+      if (!this._observer) this._onView(true);
+      return;
+    }
+    this._observer = new IntersectionObserver((entries) => {
+      for (const e of entries) this._onView(e.isIntersecting);
+    });
+    this._observer.observe(this);
+  }
+
+  _onView(visible) {
+    this.inView = visible;
+    if (visible) {
+      this._maybeSolve();
+      this._stageInView();
+    } else {
+      this._pauseStage(true);
+    }
+  }
+
+  /** Solves the `src` attribute when the element has no `track`, is in view
+   * and has not solved it yet. */
+  _maybeSolve() {
+    if (!this.inView || this._started || this.hasAttribute('track') || !this.getAttribute('src') || !this._attrsOk) return;
+    this._solveAttributes();
   }
 
   _ensureClient() {
     if (!this.client) {
-      this.client = new SolverClient((m) => this._onWorkerEvent(m));
-      this.infoPromise = this.client.request({ type: 'info' }).then((r) => {
-        this.info = r.value;
-        this._buildSettings(this.info.options);
-        return this.info;
+      this.client = solverClient();
+      this.infoPromise = this.client.info().then((info) => {
+        this.info = info;
+        this._buildSettings(info.options);
+        return info;
       });
     }
     return this.infoPromise;
   }
 
-  _solveAttributes() {
-    this._started = true;
+  /** Parses the attributes that the solver takes (src, query, fov-deg,
+   * focal-px) into `this._attrSettings`, reporting a malformed one on the
+   * element at once, before anything is loaded. */
+  _checkAttributes() {
+    this._attrsOk = false;
     const src = this.getAttribute('src');
     // A malformed attribute is reported, not silently replaced by a default.
-    const refuse = (why) => this._fail(new Error(why));
+    const refuse = (why) => {
+      this._fail(new Error(why));
+      return false;
+    };
     let url;
     try {
       url = new URL(src, document.baseURI).href;
@@ -214,7 +332,7 @@ export class ProxyPoseViewer extends HTMLElement {
     // Attributes are parsed here (two numbers, a number); whether the values
     // make a usable camera is the solver's to say, by the rules the command
     // line uses, and its refusal is reported under the attribute's name.
-    this._attrs = {};
+    const attrs = {};
     const q = this.getAttribute('query');
     if (q) {
       const parts = q.split(',').map((x) => x.trim());
@@ -222,22 +340,37 @@ export class ProxyPoseViewer extends HTMLElement {
         return refuse(`query="${q}": expected "U,V", two numbers in pixels`);
       }
       settings.query = q;
-      this._attrs.query = q;
+      attrs.query = q;
     }
     const fov = this.getAttribute('fov-deg');
     if (fov) {
       if (!Number.isFinite(Number(fov))) return refuse(`fov-deg="${fov}": expected a number of degrees`);
       settings.fov_deg = Number(fov);
-      this._attrs.fov_deg = fov;
+      attrs.fov_deg = fov;
     }
     const f = this.getAttribute('focal-px');
     if (f) {
       if (!Number.isFinite(Number(f))) return refuse(`focal-px="${f}": expected a focal length in pixels`);
       Object.assign(settings, { camera: 'focal', focal_px: Number(f) });
-      this._attrs.focal_px = f;
+      attrs.focal_px = f;
     }
-    this._pendingSettings = settings;
-    this.solveJobs([{ url, name: src.split('/').pop() || src }]);
+    this._srcUrl = url;
+    this._attrSettings = settings;
+    this._attrValues = attrs;
+    this._attrsOk = true;
+    if (this.state === 'error') this.state = 'idle';
+    return true;
+  }
+
+  /** Solves `src` with the attributes' settings (or `settings`, the form's
+   * fields, given by re-solving a track). */
+  _solveAttributes(settings = null) {
+    if (!this._checkAttributes()) return;
+    this._started = true;
+    const src = this.getAttribute('src');
+    this._attrs = settings ? {} : this._attrValues;
+    this._pendingSettings = settings ?? this._attrSettings;
+    return this.solveJobs([{ url: this._srcUrl, name: src.split('/').pop() || src }]);
   }
 
   /** Solves dropped files: `files` are the proxy videos; `source` (optional)
@@ -257,12 +390,15 @@ export class ProxyPoseViewer extends HTMLElement {
     this.jobs = jobs;
     this.frames = [];
     this.fps = [];
+    this.state = 'solving';
     await this._ensureClient();
     if (this._pendingSettings) {
       this._applySettings(this._pendingSettings);
       this._pendingSettings = null;
     }
-    return this._solve(true);
+    // The compact player shows the proxy in a <video>; only the full viewer
+    // draws the decoded frames itself.
+    return this._solve(!this.compact);
   }
 
   async _solve(sendFrames) {
@@ -271,7 +407,10 @@ export class ProxyPoseViewer extends HTMLElement {
     this._busy(true);
     this._status(`Solving ${this.jobs.map((j) => j.name).join(', ')}…`);
     try {
-      const r = await this.client.request({ type: 'solve', jobs: this.jobs, config, sendFrames });
+      const r = await this.client.request(
+        { type: 'solve', owner: this.owner, jobs: this.jobs, config, sendFrames },
+        { onEvent: (m) => this._onWorkerEvent(m) },
+      );
       this.lastConfig = config;
       this._finish(r, performance.now() - t0);
     } catch (e) {
@@ -286,7 +425,7 @@ export class ProxyPoseViewer extends HTMLElement {
     const t0 = performance.now();
     this._busy(true);
     try {
-      const r = await this.client.request({ type: 'resmooth', smooth: config.tracker.smooth ?? null });
+      const r = await this.client.request({ type: 'resmooth', owner: this.owner, smooth: config.tracker.smooth ?? null });
       this.lastConfig = config;
       this._finish(r, performance.now() - t0, true);
     } catch (e) {
@@ -296,7 +435,387 @@ export class ProxyPoseViewer extends HTMLElement {
     }
   }
 
+  // ---- a precomputed track (track="...") ----
+
+  /** Fetches and shows the `track` attribute's file. No solver is loaded:
+   * the file is read for drawing only (track-math.js, readTrack). */
+  async _loadTrack() {
+    const attr = this.getAttribute('track');
+    const name = attr.split('/').pop() || attr;
+    let url;
+    try {
+      url = new URL(attr, document.baseURI).href;
+    } catch {
+      return this._fail(new Error(`track="${attr}": not a valid URL`));
+    }
+    if (this.getAttribute('src') && !this._checkAttributes()) return;
+    this.state = 'loading';
+    this._status(`Loading ${name}…`);
+    let doc;
+    try {
+      let res;
+      try {
+        res = await fetch(url);
+      } catch (e) {
+        throw new Error(`${name}: cannot download it (${e.message})`);
+      }
+      if (!res.ok) throw new Error(`${name}: cannot download it (HTTP ${res.status})`);
+      const text = await res.text();
+      try {
+        doc = JSON.parse(text);
+      } catch (e) {
+        throw new Error(`${name}: not a JSON file (${e.message})`);
+      }
+      readTrack(doc, name);
+    } catch (e) {
+      return this._fail(e);
+    }
+    if (this.getAttribute('track') !== attr) return; // replaced meanwhile
+    this._showTrack(doc, name);
+  }
+
+  /** Shows a finished track as if it had been solved here. */
+  _showTrack(doc, name) {
+    this.tracks = [doc];
+    this._track = doc;
+    this.trackSettings = [doc.settings ?? null];
+    this.bundle = doc.bundle ?? null;
+    this.timing = null;
+    this.lastConfig = null;
+    const src = this.getAttribute('src');
+    this.jobs = src && this._attrsOk ? [{ url: this._srcUrl, name: src.split('/').pop() || src }] : [];
+    this.state = 'ready';
+    const n = doc.frames.length;
+    const det = doc.frames.filter((f) => f.status === 'detected').length;
+    const susp = doc.frames.filter((f) => f.suspect).length;
+    this._status(`${name}: ${n} frames, ${det} detected, ${susp} suspect (a precomputed track).`);
+    this.$('.summary').textContent = this._summary();
+    this._show(0);
+    for (const b of this.root.querySelectorAll('.dl button, .play, .scrub')) b.disabled = false;
+    this.$('.dl-webm').disabled = !this.jobs.length;
+    this.$('.apply').disabled = !this.jobs.length;
+    this.dispatchEvent(new CustomEvent('track', { detail: doc, bubbles: true, composed: true }));
+    this._stageTrack();
+  }
+
+  /** Re-solves the proxy (`src`) in this browser: with the camera and query
+   * of the attributes, else of the shown track when it is in the proxy's
+   * camera. Loads the solver. */
+  async resolve() {
+    if (!this.getAttribute('src')) return;
+    const named = this._attrValues && Object.keys(this._attrValues).length;
+    const t = this._track;
+    const pv = this.$('.vid-proxy');
+    const fits = t && pv && (!pv?.videoWidth || (pv.videoWidth === t.intrinsics.width && pv.videoHeight === t.intrinsics.height));
+    if (!named && t && !fits) {
+      return this._fail(new Error(`re-solving needs the proxy's camera: the track is in a ${t.intrinsics.width}×${t.intrinsics.height} camera, ` +
+        `the proxy is ${pv.videoWidth}×${pv.videoHeight}; give query="U,V" and fov-deg= or focal-px= for the proxy`));
+    }
+    let settings = null;
+    if (!named && t) {
+      const k = t.intrinsics;
+      settings = { camera: 'focal', focal_px: k.fx, principal_point: `${k.cx},${k.cy}` };
+      if (t.query) settings.query = t.query.join(',');
+    }
+    this.$('.c-resolve').disabled = true;
+    try {
+      await this._solveAttributes(settings);
+    } finally {
+      this.$('.c-resolve').disabled = false;
+    }
+  }
+
+  // ---- the compact player (layout, source, track) ----
+
+  /** Builds the player: the panels of `layout`, one row of controls, and the
+   * full viewer (plots, settings, downloads) folded away below. Malformed
+   * attributes are reported on the element. */
+  _buildStage() {
+    const stage = document.createElement('div');
+    stage.className = 'stage';
+    stage.innerHTML = STAGE;
+    this.$('.status').after(stage);
+    const more = document.createElement('details');
+    more.className = 'more';
+    more.innerHTML = '<summary>Track details, settings and downloads</summary>';
+    for (const el of this.root.querySelectorAll('.grid, .plots, .row2')) more.append(el);
+    stage.after(more);
+    more.addEventListener('toggle', () => {
+      if (more.open && this._track) this._show(this.current);
+    });
+    this.more = more;
+
+    const errors = [];
+    const layout = this.getAttribute('layout');
+    const src = this.getAttribute('src');
+    const source = this.getAttribute('source');
+    if (layout !== null && !LAYOUTS.includes(layout)) errors.push(`layout="${layout}": expected one of ${LAYOUTS.join(', ')}`);
+    this.layout = LAYOUTS.includes(layout) ? layout : source ? (src ? 'both' : 'source') : 'proxy';
+    if ((this.layout === 'source' || this.layout === 'both') && !source) errors.push(`layout="${this.layout}" needs source="video.mp4"`);
+    const overlay = this.getAttribute('overlay');
+    this.overlay = { quads: true, cube: true, axes: true };
+    if (overlay !== null) {
+      const words = overlay.split(/[\s,]+/).filter(Boolean);
+      const bad = words.filter((w) => !OVERLAYS.includes(w) && w !== 'none');
+      if (bad.length) errors.push(`overlay="${overlay}": expected some of ${OVERLAYS.join(', ')} (or none)`);
+      else this.overlay = Object.fromEntries(OVERLAYS.map((o) => [o, words.includes(o)]));
+    }
+    const fps = this.getAttribute('fps');
+    this.fpsAttr = null;
+    if (fps !== null) {
+      if (Number.isFinite(Number(fps)) && Number(fps) > 0) this.fpsAttr = Number(fps);
+      else errors.push(`fps="${fps}": expected a positive frame rate`);
+    }
+    const aspect = this.getAttribute('aspect');
+    let ar = null;
+    if (aspect !== null) {
+      ar = parseAspect(aspect);
+      if (!ar) errors.push(`aspect="${aspect}": expected the source's width:height, as "16:9"`);
+    }
+    const url = (attr, value) => {
+      try {
+        return new URL(value, document.baseURI).href;
+      } catch {
+        errors.push(`${attr}="${value}": not a valid URL`);
+        return null;
+      }
+    };
+
+    stage.dataset.layout = this.layout;
+    const sv = this.$('.vid-source');
+    const pv = this.$('.vid-proxy');
+    const show = (sel, on) => this.$(sel).classList.toggle('hidden', !on);
+    show('.v-source', this.layout === 'source' || this.layout === 'both');
+    show('.v-proxy', this.layout === 'proxy' || this.layout === 'both');
+    show('.v-3d', this.layout === '3d');
+    if (this.layout === '3d') this.$('.f3d').append(this.$('canvas.view3d'));
+    this.sourceVideo = source && this.layout !== 'proxy' && this.layout !== '3d' ? sv : null;
+    // The proxy is loaded also under layout="source": its length (it has one
+    // frame per track frame) gives the frame rate when no fps= is given.
+    this.proxyVideo = src && this.layout !== '3d' ? pv : null;
+    if (this.sourceVideo) {
+      const u = url('source', source);
+      if (u) sv.src = u;
+      sv.muted = this.hasAttribute('muted');
+      sv.setAttribute('aria-label', `Source video ${source.split('/').pop()}`);
+      this._setAspect('.v-source', ar ?? 16 / 9);
+    }
+    if (this.proxyVideo) {
+      const u = url('src', src);
+      if (u) pv.src = u;
+      pv.muted = true;
+      pv.setAttribute('aria-label', `Proxy video ${src.split('/').pop()}`);
+    }
+    const poster = this.getAttribute('poster');
+    this.master = this.sourceVideo ?? (this.layout === 'proxy' ? this.proxyVideo : null);
+    this.slave = this.master === this.sourceVideo && this.layout === 'both' ? this.proxyVideo : null;
+    if (poster && this.master) {
+      const u = url('poster', poster);
+      if (u) this.master.poster = u;
+    }
+    for (const v of [this.sourceVideo, this.proxyVideo]) {
+      if (!v) continue;
+      v.addEventListener('loadedmetadata', () => {
+        this._setAspect(v === sv ? '.v-source' : '.v-proxy', v.videoWidth / v.videoHeight);
+        this._stageDraw();
+      });
+      v.addEventListener('error', () => {
+        const which = v === sv ? 'source' : 'src';
+        this._status(`${which}="${this.getAttribute(which)}": the video cannot be played (${v.error?.message || `error ${v.error?.code}`})`, true);
+      });
+    }
+    if (this.master) this._wireMaster(this.master);
+    const play = this.$('.c-play');
+    play.addEventListener('click', () => this._togglePlay());
+    this.$('.c-scrub').addEventListener('input', (e) => this._stageSeek(Number(e.target.value)));
+    this.$('.c-resolve').addEventListener('click', () => this.resolve());
+    this.$('.c-resolve').classList.toggle('hidden', !(src && this.hasAttribute('track')));
+    this._updatePlayButton();
+    if (errors.length) this._fail(new Error(errors.join('; ')));
+  }
+
+  /** Reserves a panel's shape (no layout shift when its video loads). */
+  _setAspect(sel, ar) {
+    if (!(ar > 0)) return;
+    this.$(`${sel} .frame`).style.setProperty('--ar', String(ar));
+    // Side by side, columns as wide as their aspect ratios make the two
+    // panels equally tall.
+    this.$('.stage').style.setProperty(sel === '.v-source' ? '--source-share' : '--proxy-share', `${ar}fr`);
+  }
+
+  /** Frames per second of the shown videos: `fps=`, else the proxy's (one
+   * frame per track frame), else 24. */
+  _stageFps() {
+    if (this.fpsAttr) return this.fpsAttr;
+    const pv = this.proxyVideo;
+    const n = this._track?.frames.length;
+    if (pv && n && Number.isFinite(pv.duration) && pv.duration > 0) return n / pv.duration;
+    return 24;
+  }
+
+  _wireMaster(m) {
+    const onFrame = (now, meta) => {
+      m.requestVideoFrameCallback(onFrame);
+      this._onMasterTime(meta.mediaTime);
+    };
+    if (m.requestVideoFrameCallback) m.requestVideoFrameCallback(onFrame);
+    else m.addEventListener('timeupdate', () => this._onMasterTime(m.currentTime));
+    m.addEventListener('seeked', () => this._onMasterTime(m.currentTime));
+    m.addEventListener('play', () => {
+      this.slave?.play().catch(() => {});
+      this._updatePlayButton();
+    });
+    m.addEventListener('pause', () => {
+      this.slave?.pause();
+      this._updatePlayButton();
+    });
+    m.addEventListener('ended', () => {
+      if (this.hasAttribute('loop')) {
+        m.currentTime = 0;
+        m.play().catch(() => {});
+      }
+    });
+  }
+
+  /** The master video shows time `t`: draw that frame's pose, keep the proxy
+   * beside it in step, and end (or loop) the clip at the track's last frame
+   * when the source runs longer. */
+  _onMasterTime(t) {
+    const fps = this._stageFps();
+    let i = Math.floor(t * fps + 0.01);
+    const n = this._track?.frames.length;
+    const m = this.master;
+    if (n && i >= n && m === this.sourceVideo && !m.paused) {
+      if (this.hasAttribute('loop')) {
+        m.currentTime = 0;
+        i = 0;
+      } else {
+        m.pause();
+        i = n - 1;
+      }
+    }
+    const s = this.slave;
+    if (s && s.readyState >= 1) {
+      const tol = (m.paused ? 0.5 : 1.5) / fps;
+      if (Math.abs(s.currentTime - t) > tol) s.currentTime = m.paused ? (Math.min(i, (n ?? i + 1) - 1) + 0.5) / fps : t;
+    }
+    this._stageDraw(i);
+  }
+
+  /** Draws the pose of frame `i` over each shown video whose size is the
+   * track's camera (a track from `proxypose generate --track` is in the
+   * source's camera, one from `proxypose track` in the proxy's). */
+  _stageDraw(i = this.stageFrame ?? 0) {
+    if (!this.compact) return;
+    this.stageFrame = i;
+    const t = this._track;
+    const n = t?.frames.length ?? 0;
+    for (const [video, canvas] of [[this.sourceVideo, this.$('.ov-source')], [this.proxyVideo ?? (this.layout === 'proxy' ? null : undefined), this.$('.ov-proxy')]]) {
+      if (video === undefined) continue;
+      // A proxy panel without a video (a track alone) draws on black.
+      const w = video ? video.videoWidth : t?.intrinsics.width;
+      const h = video ? video.videoHeight : t?.intrinsics.height;
+      if (!w || !h) continue;
+      if (canvas.width !== w || canvas.height !== h) {
+        canvas.width = w;
+        canvas.height = h;
+      }
+      const ctx = canvas.getContext('2d');
+      ctx.clearRect(0, 0, w, h);
+      if (!video) {
+        ctx.fillStyle = '#000';
+        ctx.fillRect(0, 0, w, h);
+      }
+      if (!t || i >= n) continue;
+      if (t.intrinsics.width === w && t.intrinsics.height === h) drawPose(ctx, t, i, this.overlay, this._palette());
+      else if (video === this.sourceVideo && !this._warnedCamera) {
+        this._warnedCamera = true;
+        this._status(`${this.getAttribute('track') ?? 'the track'} is in a ${t.intrinsics.width}×${t.intrinsics.height} camera but ` +
+          `source="${this.getAttribute('source')}" is ${w}×${h}: no pose drawn on it (proxypose generate --track writes the track in the source's camera)`, true);
+      }
+    }
+    const scrub = this.$('.c-scrub');
+    if (n) {
+      const shown = Math.min(i, n - 1);
+      scrub.max = n - 1;
+      scrub.value = shown;
+      scrub.disabled = false;
+      const label = i < n ? `${shown + 1} / ${n}` : `– / ${n}`;
+      this.$('.c-frame').textContent = label;
+      scrub.setAttribute('aria-valuetext', `frame ${label}`);
+      if (this.more?.open && shown !== this.frame) this.seek(shown);
+    }
+  }
+
+  _stageSeek(i) {
+    const fps = this._stageFps();
+    if (this.master) {
+      this.master.currentTime = (i + 0.5) / fps;
+      if (this.slave) this.slave.currentTime = (i + 0.5) / fps;
+    } else {
+      this.seek(i);
+      this._stageDraw(i);
+    }
+  }
+
+  /** A track arrived (loaded or solved): draw it, and start playing if the
+   * page asked for autoplay and the element is in view. */
+  _stageTrack() {
+    if (!this.compact) return;
+    this.$('.c-play').disabled = false;
+    if (this.layout === '3d') this._setup3d();
+    this._stageDraw(this.stageFrame ?? 0);
+    this._stageInView();
+  }
+
+  _stageInView() {
+    if (!this.compact || !this.inView) return;
+    for (const v of [this.sourceVideo, this.proxyVideo]) if (v && v.preload !== 'auto') v.preload = 'auto';
+    const autoplay = this.hasAttribute('autoplay') && !this._autoplayed && (this._track || this.master);
+    if (this._resume || autoplay) {
+      this._autoplayed = true;
+      this._resume = false;
+      this._playStage();
+    }
+  }
+
+  /** Pauses playback; `remember`: to resume when scrolled back into view. */
+  _pauseStage(remember = false) {
+    const playing = this.master ? !this.master.paused : this.playing;
+    if (!playing) return;
+    if (this.master) this.master.pause();
+    else this.play();
+    this._resume = remember;
+  }
+
+  _playStage() {
+    if (this.master) {
+      // Browsers refuse to start a video with sound unasked; say so.
+      this.master.play().catch((e) => this._status(`Press Play to start (${e.message})`));
+    } else if (!this.playing && this._track) {
+      this.play();
+    }
+    this._updatePlayButton();
+  }
+
+  _togglePlay() {
+    const playing = this.master ? !this.master.paused : this.playing;
+    if (playing) this._pauseStage();
+    else this._playStage();
+    this._updatePlayButton();
+  }
+
+  _updatePlayButton() {
+    const b = this.$('.c-play');
+    if (!b) return;
+    const playing = this.master ? !this.master.paused : this.playing;
+    b.textContent = playing ? 'Pause' : 'Play';
+    b.setAttribute('aria-label', playing ? 'Pause' : 'Play');
+    if (this.master) b.disabled = false;
+  }
+
   _fail(e) {
+    this.state = 'error';
     const message = this._explain(e.message);
     this._status(message, true);
     this.dispatchEvent(new CustomEvent('solve-error', { detail: message, bubbles: true, composed: true }));
@@ -332,10 +851,12 @@ export class ProxyPoseViewer extends HTMLElement {
       sel.onchange = () => this._show(Number(sel.value));
       this.$('.proxy-select').append(sel);
     }
+    this.state = 'ready';
     this._show(Math.min(this.current, this.tracks.length - 1));
     for (const b of this.root.querySelectorAll('.dl button, .apply, .play, .scrub')) b.disabled = false;
     this.dispatchEvent(new CustomEvent('track', { detail: this._track, bubbles: true, composed: true }));
     if (this.gt) this._showMetrics(this.gt);
+    this._stageTrack();
   }
 
   _summary() {
@@ -343,7 +864,7 @@ export class ProxyPoseViewer extends HTMLElement {
     const k = t.intrinsics;
     const lines = [
       `${this.jobs[0]?.name ?? ''}: ${k.width}×${k.height}, f = ${k.fx.toFixed(1)} px, cube edge ${t.cube_edge.toFixed(4)}`,
-      `query ${t.query ? t.query.map((x) => x.toFixed(1)).join(', ') : '–'} (${t.init}), registration ${t.registration_px.map((x) => x.toFixed(2)).join(', ')} px, smoothed: ${t.smoothed}`,
+      `query ${t.query ? t.query.map((x) => x.toFixed(1)).join(', ') : '–'} (${t.init ?? '–'}), registration ${t.registration_px?.map((x) => x.toFixed(2)).join(', ') ?? '–'} px, smoothed: ${t.smoothed ?? '–'}`,
     ];
     if (this.timing) lines.push(`solve ${this.timing.per_frame_ms.toFixed(2)} ms/frame in wasm; file to track ${this.timing.wall_ms.toFixed(0)} ms`);
     if (this.bundle) lines.push(`bundle: scales ${this.bundle.scales.map((s) => s.toFixed(3)).join(', ')}, converged ${this.bundle.converged}`);
@@ -514,7 +1035,8 @@ export class ProxyPoseViewer extends HTMLElement {
     this.frame = Math.min(this.frame, n - 1);
     s.value = this.frame;
     this._drawPlots();
-    this._setup3d();
+    // The 3D view is a wasm module of its own: loaded only where it shows.
+    if (!this.compact || this.layout === '3d' || this.more?.open) this._setup3d();
     this._drawFrame();
   }
 
@@ -529,7 +1051,8 @@ export class ProxyPoseViewer extends HTMLElement {
         canvas.width = Math.round(canvas.clientWidth * dpr) || 512;
         canvas.height = Math.round(canvas.clientHeight * dpr) || 512;
         const v = await web.TrajectoryView.create(canvas, new URLSearchParams(location.search).has('webgl'));
-        const info = this.info;
+        // Its cube (vertices, faces, colours) is the solver's.
+        const info = await this._ensureClient();
         v.setCube(
           new Float32Array(info.vertices.flat()),
           new Uint32Array(info.faces.flatMap((f) => f.vertices)),
@@ -592,7 +1115,6 @@ export class ProxyPoseViewer extends HTMLElement {
   /** Draws frame `i` of the shown proxy with the overlays on `ctx`. */
   drawOverlay(ctx, i, opts = this._overlayOptions()) {
     const t = this.tracks[this.current];
-    const f = t.frames[i];
     const k = t.intrinsics;
     const bm = this.frames[this.current]?.[i];
     ctx.canvas.width = k.width;
@@ -600,68 +1122,18 @@ export class ProxyPoseViewer extends HTMLElement {
     ctx.fillStyle = '#000';
     ctx.fillRect(0, 0, k.width, k.height);
     if (bm) ctx.drawImage(bm, 0, 0);
+    drawPose(ctx, t, i, opts, this._palette());
+    const f = t.frames[i];
     const lw = Math.max(1, k.width / 400);
-    const faces = this.info.faces;
-    const byName = Object.fromEntries(faces.map((x) => [x.color_name, x]));
-    if (opts.quads) {
-      for (const q of f.corners) {
-        const c = byName[q.color]?.rgb ?? [255, 255, 255];
-        ctx.beginPath();
-        q.corners.forEach(([u, v], j) => (j ? ctx.lineTo(u, v) : ctx.moveTo(u, v)));
-        ctx.closePath();
-        ctx.lineWidth = 3 * lw;
-        ctx.strokeStyle = '#000';
-        ctx.stroke();
-        ctx.lineWidth = 1.5 * lw;
-        ctx.strokeStyle = `rgb(${c})`;
-        ctx.stroke();
-        for (const [u, v] of q.corners) {
-          ctx.fillStyle = '#ff0';
-          ctx.fillRect(u - 1.5 * lw, v - 1.5 * lw, 3 * lw, 3 * lw);
-        }
-      }
-    }
-    const cam = videoCamera(t);
-    const X = this.info.vertices.map((v) => {
-      const p = rotate(f.R, v.map((x) => x * t.cube_edge));
-      return [p[0] + f.t[0], p[1] + f.t[1], p[2] + f.t[2]];
-    });
-    if (opts.cube && X.every((p) => p[2] > 0)) {
-      const px = X.map((p) => project(cam, p));
-      for (const face of faces) {
-        const n = rotate(f.R, face.normal);
-        const c = X[face.vertices[0]];
-        const visible = n[0] * c[0] + n[1] * c[1] + n[2] * c[2] < 0;
-        ctx.beginPath();
-        face.vertices.forEach((vi, j) => (j ? ctx.lineTo(...px[vi]) : ctx.moveTo(...px[vi])));
-        ctx.closePath();
-        ctx.setLineDash(visible ? [] : [4 * lw, 4 * lw]);
-        ctx.lineWidth = (visible ? 1.5 : 1) * lw;
-        ctx.strokeStyle = f.suspect ? 'rgba(255,80,80,.95)' : 'rgba(255,255,255,.9)';
-        ctx.stroke();
-      }
-      ctx.setLineDash([]);
-    }
-    if (opts.axes && f.t[2] > 0) {
-      const o = project(cam, f.t);
-      const cols = ['#ff3b3b', '#3bff5a', '#3b8bff'];
-      for (let a = 0; a < 3; a++) {
-        const d = [0, 0, 0];
-        d[a] = 0.8 * t.cube_edge;
-        const p = rotate(f.R, d);
-        const e = [f.t[0] + p[0], f.t[1] + p[1], f.t[2] + p[2]];
-        if (e[2] <= 0) continue;
-        ctx.beginPath();
-        ctx.moveTo(...o);
-        ctx.lineTo(...project(cam, e));
-        ctx.lineWidth = 2.5 * lw;
-        ctx.strokeStyle = cols[a];
-        ctx.stroke();
-      }
-    }
     ctx.font = `${Math.round(12 * lw)}px system-ui, sans-serif`;
     ctx.fillStyle = f.suspect ? '#ff7b7b' : '#ddd';
     ctx.fillText(`${i + 1}/${t.frames.length} ${f.status}${f.suspect ? ' suspect' : ''}`, 6 * lw, 16 * lw);
+  }
+
+  /** Face colours by colour name, from the solver once it is loaded (a
+   * display-only page draws the detected quads in white). */
+  _palette() {
+    return this.info ? Object.fromEntries(this.info.faces.map((x) => [x.color_name, x.rgb])) : {};
   }
 
   _overlayOptions() {
@@ -738,6 +1210,7 @@ export class ProxyPoseViewer extends HTMLElement {
    * solved with), 'csv' or 'tum' (timestamps from the video's frame rate). */
   async trackFile(format) {
     const i = this.current;
+    await this._ensureClient();
     const r = await this.client.request({
       type: 'export', format, track: this.tracks[i], settings: this.trackSettings?.[i] ?? null, fps: this.fps[i],
     });
@@ -863,6 +1336,79 @@ export class ProxyPoseViewer extends HTMLElement {
     await this._ensureClient();
     return this.client.request({ type: 'firstFrame', blob: file, name: file.name });
   }
+}
+
+/** Draws the pose of frame `i` of `track` in its own camera (its
+ * intrinsics, shifted by its registration) on `ctx`, whose canvas has the
+ * camera's pixel size: the detected quads (`opts.quads`, coloured by
+ * `palette[color]`), the reprojected cube (`opts.cube`, hidden edges dashed)
+ * and the axes at the tracked point (`opts.axes`, x red, y green, z blue,
+ * 0.8 edge long, a white dot at the origin). Poses use OpenCV pixels
+ * (centres at integers), the canvas puts centres at +0.5. */
+function drawPose(ctx, track, i, opts, palette = {}) {
+  const f = track.frames[i];
+  if (!f) return;
+  const k = track.intrinsics;
+  const cam = videoCamera(track);
+  const lw = Math.max(1, Math.max(k.width, k.height) / 400);
+  ctx.save();
+  ctx.translate(0.5, 0.5);
+  if (opts.quads) {
+    for (const q of f.corners ?? []) {
+      const c = palette[q.color] ?? [255, 255, 255];
+      ctx.beginPath();
+      q.corners.forEach(([u, v], j) => (j ? ctx.lineTo(u, v) : ctx.moveTo(u, v)));
+      ctx.closePath();
+      ctx.lineWidth = 3 * lw;
+      ctx.strokeStyle = '#000';
+      ctx.stroke();
+      ctx.lineWidth = 1.5 * lw;
+      ctx.strokeStyle = `rgb(${c})`;
+      ctx.stroke();
+      for (const [u, v] of q.corners) {
+        ctx.fillStyle = '#ff0';
+        ctx.fillRect(u - 1.5 * lw, v - 1.5 * lw, 3 * lw, 3 * lw);
+      }
+    }
+  }
+  const edges = cubeEdges(f.R, f.t, track.cube_edge);
+  if (opts.cube && edges.every((e) => e.from[2] > 0 && e.to[2] > 0)) {
+    for (const e of edges) {
+      ctx.beginPath();
+      ctx.moveTo(...project(cam, e.from));
+      ctx.lineTo(...project(cam, e.to));
+      ctx.setLineDash(e.visible ? [] : [4 * lw, 4 * lw]);
+      ctx.lineWidth = (e.visible ? 1.5 : 1) * lw;
+      ctx.strokeStyle = f.suspect ? 'rgba(255,80,80,.95)' : 'rgba(255,255,255,.9)';
+      ctx.stroke();
+    }
+    ctx.setLineDash([]);
+  }
+  if (opts.axes && f.t[2] > 0) {
+    const o = project(cam, f.t);
+    const cols = ['#ff3b3b', '#3bff5a', '#3b8bff'];
+    for (let a = 0; a < 3; a++) {
+      const d = [0, 0, 0];
+      d[a] = 0.8 * track.cube_edge;
+      const p = rotate(f.R, d);
+      const e = [f.t[0] + p[0], f.t[1] + p[1], f.t[2] + p[2]];
+      if (e[2] <= 0) continue;
+      ctx.beginPath();
+      ctx.moveTo(...o);
+      ctx.lineTo(...project(cam, e));
+      ctx.lineWidth = 4 * lw;
+      ctx.strokeStyle = '#000';
+      ctx.stroke();
+      ctx.lineWidth = 2.5 * lw;
+      ctx.strokeStyle = cols[a];
+      ctx.stroke();
+    }
+    ctx.beginPath();
+    ctx.arc(o[0], o[1], 2 * lw, 0, 2 * Math.PI);
+    ctx.fillStyle = '#fff';
+    ctx.fill();
+  }
+  ctx.restore();
 }
 
 /** A small line plot: `series[n]` is frame n's values, one line each. */

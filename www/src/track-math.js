@@ -48,3 +48,66 @@ export function videoCamera(track) {
 export function project(k, X) {
   return [k.fx * (X[0] / X[2]) + k.cx, k.fy * (X[1] / X[2]) + k.cy];
 }
+
+/** The twelve edges of the track's cube at pose (R, t), as pairs of camera
+ * points, each with whether a face next to it faces the camera. The cube
+ * is the convention's box (centred at its origin, faces perpendicular to
+ * the axes, edge `edge`), so this needs neither the solver's vertex
+ * numbering nor its palette: a page that only shows a finished track draws
+ * it without loading the solver (whose `faces()`/`unitVertices()` the
+ * detected quads and the 3D view use). */
+export function cubeEdges(R, t, edge) {
+  const h = edge / 2;
+  const point = (s) => {
+    const p = rotate(R, s.map((x) => x * h));
+    return [p[0] + t[0], p[1] + t[1], p[2] + t[2]];
+  };
+  // A face (axis a, side s) faces the camera when its outward normal points
+  // towards the camera centre: n · (face centre) < 0.
+  const facing = (a, s) => {
+    const d = [0, 0, 0];
+    d[a] = s;
+    const n = rotate(R, d);
+    const c = point(d);
+    return n[0] * c[0] + n[1] * c[1] + n[2] * c[2] < 0;
+  };
+  const edges = [];
+  for (let a = 0; a < 3; a++) {
+    const [b, c] = [0, 1, 2].filter((x) => x !== a);
+    for (const sb of [-1, 1]) {
+      for (const sc of [-1, 1]) {
+        const s0 = [0, 0, 0];
+        s0[b] = sb;
+        s0[c] = sc;
+        const s1 = [...s0];
+        s0[a] = -1;
+        s1[a] = 1;
+        edges.push({ from: point(s0), to: point(s1), visible: facing(b, sb) || facing(c, sc) });
+      }
+    }
+  }
+  return edges;
+}
+
+/** Reads a `proxypose.track/1` document for display: only what drawing
+ * needs (intrinsics, cube edge, per-frame R and t) is checked, and a
+ * malformed file is refused naming what is wrong. The solver's own reader
+ * (TrackFile and its validate) stays the one full check: it runs whenever the
+ * track goes back to the solver (re-solving, downloads, metrics); a page
+ * that only shows the track should not load the solver for that. */
+export function readTrack(doc, name) {
+  const bad = (why) => new Error(`${name}: not a proxypose.track/1 file: ${why}`);
+  const num = (x) => typeof x === 'number' && Number.isFinite(x);
+  if (!doc || typeof doc !== 'object') throw bad('not a JSON object');
+  if (doc.format !== 'proxypose.track/1') throw bad(`"format" is ${JSON.stringify(doc.format)}`);
+  const k = doc.intrinsics;
+  if (!k || !['fx', 'fy', 'cx', 'cy', 'width', 'height'].every((f) => num(k[f]))) throw bad('"intrinsics" needs fx, fy, cx, cy, width, height');
+  if (!(num(doc.cube_edge) && doc.cube_edge > 0)) throw bad('"cube_edge" must be a positive number');
+  if (!Array.isArray(doc.frames) || !doc.frames.length) throw bad('"frames" must be a non-empty list');
+  doc.frames.forEach((f, i) => {
+    const ok = f && Array.isArray(f.R) && f.R.length === 3 && f.R.every((r) => Array.isArray(r) && r.length === 3 && r.every(num))
+      && Array.isArray(f.t) && f.t.length === 3 && f.t.every(num);
+    if (!ok) throw bad(`frame ${i + 1} needs "R" (3×3) and "t" (3 numbers)`);
+  });
+  return doc;
+}

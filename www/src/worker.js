@@ -2,8 +2,14 @@
 // decodes, every frame in presentation order) and runs the wasm tracker on
 // them, so the page stays responsive while it solves.
 //
-// Messages in:  {type: 'solve', id, jobs: [{blob|url, name}], config, sendFrames}
-//               {type: 'resmooth', id, smooth}
+// One worker (and one wasm instance) serves every <proxypose-viewer> of a
+// page: each solve names its element (`owner`), whose finished trackers are
+// kept apart for re-smoothing, and messages are handled one at a time, so a
+// page of a dozen clips solves them in turn instead of all at once.
+//
+// Messages in:  {type: 'solve', id, owner, jobs: [{blob|url, name}], config, sendFrames}
+//               {type: 'resmooth', id, owner, smooth}
+//               {type: 'release', id, owner}
 //               {type: 'metrics', id, track, gt, options}
 //               {type: 'export', id, format: 'json'|'csv'|'tum', track, settings, fps}
 //               {type: 'firstFrame', id, blob|url, name}
@@ -21,13 +27,17 @@ import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediab
 
 const ready = init({ module_or_path: new URL('./pkg/proxypose_solver_bg.wasm', import.meta.url) });
 
-// Finished trackers of the last solve, one per proxy, kept for re-smoothing.
-let trackers = [];
-// The last solve's tracks (after bundling when there were several proxies).
-let lastTracks = [];
-// The last solve's jobs and tracker options (for re-bundling after re-smoothing).
-let lastJobs = [];
-let lastTrackerOptions = {};
+// Per element (`owner`), its last solve: the finished trackers, one per
+// proxy, kept for re-smoothing; the jobs and tracker options (for
+// re-bundling after re-smoothing).
+const sessions = new Map();
+
+/** Frees an element's trackers (a new solve, or the element left the page). */
+function release(owner) {
+  const s = sessions.get(owner);
+  if (s) for (const t of s.trackers) t.free();
+  sessions.delete(owner);
+}
 
 const post = (msg, transfer = []) => self.postMessage(msg, transfer);
 
@@ -153,9 +163,9 @@ function bundleTracks(tracks, trackerOptions, jobs) {
 
 async function solve(msg) {
   await ready;
-  const { id, jobs, config, sendFrames } = msg;
-  for (const t of trackers) t.free();
-  trackers = [];
+  const { id, owner, jobs, config, sendFrames } = msg;
+  release(owner);
+  const trackers = [];
   const tracks = [];
   const settings = [];
   const timing = [];
@@ -206,33 +216,36 @@ async function solve(msg) {
       settings.push(tracker.settings());
     } catch (e) {
       if (tracker && !trackers.includes(tracker)) tracker.free();
+      for (const t of trackers) t.free();
       throw e;
     }
     timing.push({ frames: n, total_ms: performance.now() - t0, solve_ms: solveMs, per_frame_ms: solveMs / n });
     if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps }, bitmaps);
   }
-  lastJobs = jobs;
-  lastTrackerOptions = config?.tracker ?? {};
-  lastTracks = tracks;
+  const session = { trackers, jobs, trackerOptions: config?.tracker ?? {} };
+  sessions.set(owner, session);
+  let out = tracks;
   let bundle = null;
   if (tracks.length > 1) {
-    bundle = bundleTracks(tracks, lastTrackerOptions, jobs);
-    lastTracks = bundle.tracks;
+    bundle = bundleTracks(tracks, session.trackerOptions, jobs);
+    out = bundle.tracks;
   }
-  post({ type: 'done', id, tracks: lastTracks, raw: tracks, settings, bundle, timing });
+  post({ type: 'done', id, tracks: out, raw: tracks, settings, bundle, timing });
 }
 
 function resmooth(msg) {
-  const tracks = trackers.map((t) => t.resmooth(msg.smooth));
-  const settings = trackers.map((t) => t.settings());
-  lastTracks = tracks;
-  lastTrackerOptions = { ...lastTrackerOptions, smooth: msg.smooth ?? null };
+  const session = sessions.get(msg.owner);
+  if (!session) throw new Error('nothing to re-smooth: solve a video first');
+  const tracks = session.trackers.map((t) => t.resmooth(msg.smooth));
+  const settings = session.trackers.map((t) => t.settings());
+  session.trackerOptions = { ...session.trackerOptions, smooth: msg.smooth ?? null };
+  let out = tracks;
   let bundle = null;
   if (tracks.length > 1) {
-    bundle = bundleTracks(tracks, lastTrackerOptions, lastJobs);
-    lastTracks = bundle.tracks;
+    bundle = bundleTracks(tracks, session.trackerOptions, session.jobs);
+    out = bundle.tracks;
   }
-  post({ type: 'done', id: msg.id, tracks: lastTracks, raw: tracks, settings, bundle, timing: null });
+  post({ type: 'done', id: msg.id, tracks: out, raw: tracks, settings, bundle, timing: null });
 }
 
 /** A track's file, written by the solver as the command line writes it. */
@@ -258,8 +271,13 @@ async function firstFrame(msg) {
   throw new ReadError(`${msg.name}: no frame could be decoded`);
 }
 
-self.onmessage = async (e) => {
-  const msg = e.data;
+// One message at a time, in arrival order (see the top of the file).
+let queue = Promise.resolve();
+self.onmessage = (e) => {
+  queue = queue.then(() => handle(e.data));
+};
+
+async function handle(msg) {
   try {
     await ready;
     switch (msg.type) {
@@ -268,6 +286,10 @@ self.onmessage = async (e) => {
         break;
       case 'resmooth':
         resmooth(msg);
+        break;
+      case 'release':
+        release(msg.owner);
+        post({ type: 'result', id: msg.id, value: null });
         break;
       case 'export':
         post({ type: 'result', id: msg.id, value: exportTrack(msg) });
@@ -305,4 +327,4 @@ self.onmessage = async (e) => {
   } catch (err) {
     post({ type: 'error', id: msg.id, message: err instanceof ReadError ? err.message : `${err.message ?? err}` });
   }
-};
+}

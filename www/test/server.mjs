@@ -35,10 +35,30 @@ export function serve(root, mounts = {}) {
         res.end('not found');
         return;
       }
+      const type = TYPES[path.extname(file)] ?? 'application/octet-stream';
+      // Byte ranges, as static hosts serve them: a <video> seeks only in a
+      // resource served with ranges.
+      const range = /^bytes=(\d*)-(\d*)$/.exec(req.headers.range ?? '');
+      if (range && (range[1] || range[2])) {
+        const start = range[1] ? Number(range[1]) : Math.max(0, st.size - Number(range[2]));
+        const end = range[1] && range[2] ? Math.min(Number(range[2]), st.size - 1) : st.size - 1;
+        if (start > end || start >= st.size) {
+          res.writeHead(416, { 'content-range': `bytes */${st.size}` });
+          res.end();
+          return;
+        }
+        res.writeHead(206, {
+          'content-type': type, 'content-length': end - start + 1, 'cache-control': 'no-store',
+          'accept-ranges': 'bytes', 'content-range': `bytes ${start}-${end}/${st.size}`,
+        });
+        fs.createReadStream(file, { start, end }).pipe(res);
+        return;
+      }
       res.writeHead(200, {
-        'content-type': TYPES[path.extname(file)] ?? 'application/octet-stream',
+        'content-type': type,
         'content-length': st.size,
         'cache-control': 'no-store',
+        'accept-ranges': 'bytes',
       });
       fs.createReadStream(file).pipe(res);
     });

@@ -1,0 +1,267 @@
+// Browser tests of <proxypose-viewer> on a project page (issue 18): a
+// precomputed track shown without the solver, many elements sharing one
+// worker and solving only once scrolled into view, and the source video with
+// the pose drawn at the tracked point. The pages are written into the test
+// server's /work/embed/ folder, with the proxy of a sample (or generated)
+// case and its track as `proxypose track` writes it.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import path from 'node:path';
+import { execFileSync } from 'node:child_process';
+import { start, newPage, cases, cliBinary, compareTracks, hasFfmpeg, OUT, WORK } from './helpers.mjs';
+
+let env;
+before(async () => {
+  env = await start();
+});
+after(async () => {
+  await env?.browser.close();
+  await env?.server.close();
+});
+
+const CASE = (() => {
+  const all = cases();
+  return all.find((x) => x.name.startsWith('clean')) ?? all[0];
+})();
+const DIR = path.join(WORK, 'embed');
+fs.mkdirSync(DIR, { recursive: true });
+fs.copyFileSync(CASE.video, path.join(DIR, 'proxy.mp4'));
+const QUERY = CASE.gt.query.join(',');
+execFileSync(cliBinary(), ['track', path.join(DIR, 'proxy.mp4'), '--query', QUERY, '--out', path.join(DIR, 'track.json')]);
+const TRACK = JSON.parse(fs.readFileSync(path.join(DIR, 'track.json'), 'utf8'));
+
+/** Writes /work/embed/NAME.html: the one script tag and `body`. */
+function writePage(name, body, style = '') {
+  fs.writeFileSync(path.join(DIR, `${name}.html`), `<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><link rel="icon" href="data:,">
+<script type="module" src="/proxypose-viewer.js"></script>
+<style>body { margin: 8px; font: 14px system-ui; } ${style}</style></head>
+<body>${body}</body></html>`);
+  return `${env.url}/work/embed/${name}.html`;
+}
+
+/** The RGBA pixels of a PNG (decoded by the browser): {width, height, data}. */
+async function pngPixels(page, png) {
+  const r = await page.evaluate(async (b64) => {
+    const img = new Image();
+    img.src = `data:image/png;base64,${b64}`;
+    await img.decode();
+    const c = new OffscreenCanvas(img.naturalWidth, img.naturalHeight);
+    const ctx = c.getContext('2d');
+    ctx.drawImage(img, 0, 0);
+    return { width: c.width, height: c.height, data: Array.from(ctx.getImageData(0, 0, c.width, c.height).data) };
+  }, png.toString('base64'));
+  return { ...r, data: Uint8Array.from(r.data) };
+}
+
+/** Counts the page's requests for .wasm files and the workers it starts. */
+function watch(page) {
+  const seen = { wasm: [], workers: 0 };
+  page.on('request', (r) => {
+    if (/\.wasm(\?|$)/.test(r.url())) seen.wasm.push(r.url());
+  });
+  page.on('worker', () => seen.workers++);
+  return seen;
+}
+
+test('track= shows a precomputed track without loading the solver; re-solving loads it', async () => {
+  const { context, page } = await newPage(env.browser);
+  const seen = watch(page);
+  try {
+    await page.goto(writePage('track', '<proxypose-viewer id="v" track="track.json" src="proxy.mp4" layout="proxy"></proxypose-viewer>'));
+    await page.waitForFunction(() => document.getElementById('v')?.state === 'ready');
+    const before = await page.evaluate(() => document.querySelector('#v').shadowRoot.querySelector('.v-proxy .frame').getBoundingClientRect().height);
+    await page.waitForFunction(() => document.querySelector('#v').shadowRoot.querySelector('.vid-proxy').readyState >= 2, null, { timeout: 30000 });
+    const r = await page.evaluate(() => {
+      const v = document.getElementById('v');
+      const frame = v.shadowRoot.querySelector('.v-proxy .frame').getBoundingClientRect();
+      return { track: v.track, height: frame.height, width: frame.width };
+    });
+    assert.deepEqual(r.track, TRACK, '.track is the file');
+    assert.ok(Math.abs(r.height - before) < 0.5 && Math.abs(r.width - r.height) < 0.5, `layout shift: ${before} -> ${r.height}`);
+    // Keyboard: the play button starts the video.
+    await page.locator('#v .c-play').focus();
+    await page.keyboard.press('Enter');
+    await page.waitForFunction(() => !document.querySelector('#v').shadowRoot.querySelector('.vid-proxy').paused);
+    assert.equal(await page.locator('#v .c-play').getAttribute('aria-label'), 'Pause');
+    await page.waitForTimeout(500);
+    assert.deepEqual(seen.wasm, [], 'no .wasm file requested');
+    assert.equal(seen.workers, 0, 'no worker started');
+    fs.mkdirSync(OUT, { recursive: true });
+    await page.screenshot({ path: path.join(OUT, 'embed-track.png') });
+
+    // The reader asks to re-solve: now the solver loads and solves the proxy
+    // with the track's own camera and query, which gives the same track.
+    const solved = page.evaluate(() => new Promise((resolve) => document.getElementById('v').addEventListener('track', (e) => resolve(e.detail), { once: true })));
+    await page.locator('#v .c-resolve').click();
+    const again = await solved;
+    assert.ok(seen.wasm.some((u) => u.endsWith('proxypose_solver_bg.wasm')), 'the solver loads on re-solve');
+    assert.equal(seen.workers, 1);
+    const d = compareTracks(again, TRACK);
+    assert.ok(d.maxDiff < 1e-6, `re-solved track differs by ${d.maxDiff}`);
+    assert.deepEqual(d.mismatches, []);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
+test('eight elements, four below the fold: only the visible ones solve until scrolled, one worker, off-screen ones pause', async () => {
+  const el = `<proxypose-viewer src="proxy.mp4" query="${QUERY}" fov-deg="45" layout="proxy" autoplay muted loop></proxypose-viewer>`;
+  const row = `<div class="row">${el.repeat(4)}</div>`;
+  const url = writePage('many', `${row}<div class="spacer"></div>${row}`,
+    '.row { display: grid; grid-template-columns: repeat(4, minmax(0, 1fr)); gap: 8px; } .spacer { height: 3000px; }');
+  const { context, page } = await newPage(env.browser);
+  const seen = watch(page);
+  try {
+    await page.goto(url);
+    const states = () => page.evaluate(() => [...document.querySelectorAll('proxypose-viewer')].map((v) => ({
+      state: v.state, track: !!v.track, playing: !v.shadowRoot.querySelector('.vid-proxy').paused,
+    })));
+    await page.waitForFunction(() => [...document.querySelectorAll('proxypose-viewer')].slice(0, 4).every((v) => v.state === 'ready'), null, { timeout: 60000 });
+    await page.waitForTimeout(500);
+    let s = await states();
+    assert.deepEqual(s.map((x) => x.state), ['ready', 'ready', 'ready', 'ready', 'idle', 'idle', 'idle', 'idle']);
+    assert.ok(s.slice(4).every((x) => !x.track && !x.playing), 'below the fold: nothing solved or playing');
+    await page.waitForFunction(() => [...document.querySelectorAll('proxypose-viewer')].slice(0, 4).every((v) => !v.shadowRoot.querySelector('.vid-proxy').paused));
+    assert.equal(seen.workers, 1);
+
+    await page.evaluate(() => window.scrollTo(0, document.body.scrollHeight));
+    await page.waitForFunction(() => [...document.querySelectorAll('proxypose-viewer')].every((v) => v.state === 'ready'), null, { timeout: 60000 });
+    await page.waitForFunction(() => [...document.querySelectorAll('proxypose-viewer')].slice(4).every((v) => !v.shadowRoot.querySelector('.vid-proxy').paused));
+    s = await states();
+    assert.ok(s.slice(0, 4).every((x) => !x.playing), 'scrolled away: paused');
+    assert.equal(seen.workers, 1, 'one worker for the page');
+    assert.equal(seen.wasm.filter((u) => u.endsWith('proxypose_solver_bg.wasm')).length, 1, 'one solver module');
+    // The tracks are the same video's: the same track.
+    const tracks = await page.evaluate(() => [...document.querySelectorAll('proxypose-viewer')].map((v) => v.track));
+    for (const t of tracks.slice(1)) assert.ok(compareTracks(t, tracks[0]).maxDiff < 1e-9);
+    assert.ok(compareTracks(tracks[0], TRACK).maxDiff < 1e-6, 'the page solves as the command line does');
+    // Scrolled back, the first row resumes.
+    await page.evaluate(() => window.scrollTo(0, 0));
+    await page.waitForFunction(() => [...document.querySelectorAll('proxypose-viewer')].slice(0, 4).every((v) => !v.shadowRoot.querySelector('.vid-proxy').paused));
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
+test('source= with layout="both": the axes\' origin lands on the projected tracked point of a rendered source', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
+  // A rendered source: the proxy, dimmed (so that nothing in it is as white
+  // as the overlay's origin dot), inside a larger 768x576 frame at (128, 32);
+  // its track is the proxy's mapped to that camera as `generate --track`
+  // maps a track through the crop (here a shift by the offset).
+  const [W, H, X0, Y0] = [768, 576, 128, 32];
+  const source = path.join(DIR, 'source.mp4');
+  execFileSync('ffmpeg', ['-v', 'error', '-y', '-i', path.join(DIR, 'proxy.mp4'), '-vf',
+    `colorchannelmixer=rr=.45:gg=.45:bb=.45,pad=${W}:${H}:${X0}:${Y0}:color=0x202020`, '-c:v', 'libx264', '-pix_fmt', 'yuv420p', '-crf', '18', source]);
+  const st = structuredClone(TRACK);
+  Object.assign(st.intrinsics, { cx: TRACK.intrinsics.cx + X0, cy: TRACK.intrinsics.cy + Y0, width: W, height: H });
+  st.query = [TRACK.query[0] + X0, TRACK.query[1] + Y0];
+  for (const f of st.frames) for (const q of f.corners) q.corners = q.corners.map(([u, v]) => [u + X0, v + Y0]);
+  delete st.settings;
+  fs.writeFileSync(path.join(DIR, 'source-track.json'), JSON.stringify(st));
+
+  const { context, page } = await newPage(env.browser, { viewport: { width: 1500, height: 1000 } });
+  const seen = watch(page);
+  try {
+    await page.goto(writePage('source',
+      '<proxypose-viewer id="s" track="source-track.json" src="proxy.mp4" source="source.mp4" layout="both" overlay="axes" style="width: 1380px"></proxypose-viewer>'));
+    await page.waitForFunction(() => document.getElementById('s').state === 'ready');
+    await page.waitForFunction(() => document.querySelector('#s').shadowRoot.querySelector('.vid-source').readyState >= 2, null, { timeout: 30000 });
+    const N = 20;
+    await page.locator('#s .c-scrub').fill(String(N));
+    await page.waitForFunction((n) => {
+      const v = document.getElementById('s');
+      const r = v.shadowRoot;
+      const s = r.querySelector('.vid-source');
+      const p = r.querySelector('.vid-proxy');
+      return v.stageFrame === n && !s.seeking && !p.seeking && s.readyState >= 2 && p.readyState >= 2;
+    }, N);
+    await page.waitForTimeout(300);
+    const r = await page.evaluate(() => {
+      const root = document.getElementById('s').shadowRoot;
+      const box = root.querySelector('.v-source .frame').getBoundingClientRect();
+      const pbox = root.querySelector('.v-proxy .frame').getBoundingClientRect();
+      return {
+        box: { x: box.x, y: box.y, width: box.width, height: box.height }, proxyHeight: pbox.height,
+        times: [root.querySelector('.vid-source').currentTime, root.querySelector('.vid-proxy').currentTime],
+      };
+    });
+    const shot = await page.screenshot({ clip: r.box });
+    fs.writeFileSync(path.join(OUT, 'embed-source.png'), shot);
+    await page.screenshot({ path: path.join(OUT, 'embed-both.png') });
+
+    // The tracked point, projected here (not by the page): frame N's t in
+    // the source camera, shifted by the track's registration.
+    const f = st.frames[N];
+    const k = st.intrinsics;
+    const reg = st.registration_px ?? [0, 0];
+    const u = k.fx * f.t[0] / f.t[2] + k.cx + reg[0];
+    const v = k.fy * f.t[1] / f.t[2] + k.cy + reg[1];
+    // The origin dot: the only near-white pixels of the dimmed source.
+    const img = await pngPixels(page, shot);
+    let [sx, sy, n] = [0, 0, 0];
+    for (let y = 0; y < img.height; y++) {
+      for (let x = 0; x < img.width; x++) {
+        const i = (y * img.width + x) * 4;
+        if (Math.min(img.data[i], img.data[i + 1], img.data[i + 2]) > 200) {
+          sx += x;
+          sy += y;
+          n++;
+        }
+      }
+    }
+    assert.ok(n > 3, `no origin dot found (${n} white pixels)`);
+    // Screenshot pixel centres are at +0.5; source pixels map by the box's scale.
+    const scale = img.width / W;
+    const got = [(sx / n + 0.5) / scale - 0.5, (sy / n + 0.5) / scale - 0.5];
+    const err = Math.hypot(got[0] - u, got[1] - v);
+    console.log(`# source overlay: origin at (${got.map((x) => x.toFixed(2)).join(', ')}), projected (${u.toFixed(2)}, ${v.toFixed(2)}): ${err.toFixed(2)} px (display scale ${scale.toFixed(3)})`);
+    assert.ok(err <= 2, `origin ${err.toFixed(2)} px from the projected point`);
+    // Side by side, equally tall, and in step.
+    assert.ok(Math.abs(r.box.height - r.proxyHeight) < 1, `panel heights ${r.box.height} / ${r.proxyHeight}`);
+    assert.ok(Math.abs(r.times[0] - r.times[1]) < 1 / 24, `source at ${r.times[0]} s, proxy at ${r.times[1]} s`);
+    assert.deepEqual(seen.wasm, []);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
+test('malformed embedding attributes and track files are reported on the element', async () => {
+  fs.writeFileSync(path.join(DIR, 'not-a-track.json'), JSON.stringify({ format: 'something/2', frames: [] }));
+  fs.writeFileSync(path.join(DIR, 'broken.json'), '{"format": ');
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(writePage('blank', '<p>attributes</p>'));
+    for (const [attrs, needle] of [
+      ['layout="sideways" src="proxy.mp4"', /layout="sideways": expected one of proxy, source, both, 3d/],
+      ['layout="both" src="proxy.mp4"', /layout="both" needs source=/],
+      ['layout="proxy" src="proxy.mp4" overlay="axes,sparkles"', /overlay="axes,sparkles"/],
+      ['layout="proxy" src="proxy.mp4" fps="fast"', /fps="fast": expected a positive frame rate/],
+      ['source="proxy.mp4" aspect="wide"', /aspect="wide"/],
+      ['track="missing.json"', /missing\.json: cannot download it \(HTTP 404\)/],
+      ['track="not-a-track.json"', /not-a-track\.json: not a proxypose\.track\/1 file: "format" is "something\/2"/],
+      ['track="broken.json"', /broken\.json: not a JSON file/],
+    ]) {
+      const text = await page.evaluate(async (a) => {
+        const holder = document.createElement('div');
+        holder.innerHTML = `<proxypose-viewer ${a}></proxypose-viewer>`;
+        const v = holder.firstElementChild;
+        const failed = new Promise((resolve) => v.addEventListener('solve-error', (e) => resolve(e.detail)));
+        document.body.prepend(holder);
+        const detail = await Promise.race([failed, new Promise((r) => setTimeout(() => r('no solve-error event'), 10000))]);
+        const shown = v.shadowRoot.querySelector('.status .msg.error')?.textContent ?? '';
+        holder.remove();
+        return `${detail} | ${shown}`;
+      }, attrs);
+      assert.match(text, needle);
+      const [event, shown] = text.split(' | ');
+      assert.equal(event, shown, 'the message is shown on the element');
+    }
+  } finally {
+    await context.close();
+  }
+});
