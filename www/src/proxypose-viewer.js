@@ -2,8 +2,16 @@
 // video in the browser and shows the result. One script tag brings it in;
 // the worker and the wasm files are found next to this module.
 //
+// On a project page, <proxypose-viewer track="track.json" src="proxy.mp4"
+// source="video.mp4" layout="both" autoplay muted loop> is a compact player
+// of a precomputed track: the solver is not loaded unless the reader
+// re-solves. Every element of a page shares one worker (one wasm instance);
+// an element with `src` and no `track` solves once scrolled into view, and
+// off-screen elements pause. www/README.md lists the attributes.
+//
 // Properties: .track (proxypose.track/1 of the first proxy), .tracks (all),
-// .bundle, .timing, .settings. Methods: solveFiles(files, {source, query}),
+// .bundle, .timing, .settings, .state ('idle' | 'loading' | 'solving' |
+// 'ready' | 'error'). Methods: solveFiles(files, {source, query}), resolve(),
 // metrics(gt), trackFile('json'|'csv'|'tum'), downloadOverlayVideo().
 // Events: 'track' (detail: the track), 'progress', 'solve-error'.
 //
@@ -863,7 +871,7 @@ export class ProxyPoseViewer extends HTMLElement {
     const t = this._track;
     const k = t.intrinsics;
     const lines = [
-      `${this.jobs[0]?.name ?? ''}: ${k.width}×${k.height}, f = ${k.fx.toFixed(1)} px, cube edge ${t.cube_edge.toFixed(4)}`,
+      `${this.jobs[0]?.name ?? this.getAttribute('track') ?? ''}: ${k.width}×${k.height}, f = ${k.fx.toFixed(1)} px, cube edge ${t.cube_edge.toFixed(4)}`,
       `query ${t.query ? t.query.map((x) => x.toFixed(1)).join(', ') : '–'} (${t.init ?? '–'}), registration ${t.registration_px?.map((x) => x.toFixed(2)).join(', ') ?? '–'} px, smoothed: ${t.smoothed ?? '–'}`,
     ];
     if (this.timing) lines.push(`solve ${this.timing.per_frame_ms.toFixed(2)} ms/frame in wasm; file to track ${this.timing.wall_ms.toFixed(0)} ms`);

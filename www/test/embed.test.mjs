@@ -265,3 +265,46 @@ test('malformed embedding attributes and track files are reported on the element
     await context.close();
   }
 });
+
+test('the display-only cube (track-math.js cubeEdges) is the solver\'s cube', async () => {
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(writePage('blank', '<p>cube</p>'));
+    const r = await page.evaluate(async (track) => {
+      const { cubeEdges } = await import('/track-math.js');
+      const solver = await import('/pkg/proxypose_solver.js');
+      await solver.default();
+      const verts = solver.unitVertices();
+      const faces = solver.faces();
+      const key = (p) => p.map((x) => x.toFixed(9)).join(',');
+      const edge = (a, b) => [key(a), key(b)].sort().join('|');
+      const out = [];
+      for (const f of [track.frames[0], track.frames.at(-1)]) {
+        const X = verts.map((v) => {
+          const s = v.map((x) => x * track.cube_edge);
+          return [0, 1, 2].map((i) => f.R[i][0] * s[0] + f.R[i][1] * s[1] + f.R[i][2] * s[2] + f.t[i]);
+        });
+        // The solver's edges, visible where one of their two faces faces the camera.
+        const want = new Map();
+        for (const face of faces) {
+          const n = [0, 1, 2].map((i) => f.R[i][0] * face.normal[0] + f.R[i][1] * face.normal[1] + f.R[i][2] * face.normal[2]);
+          const c = X[face.vertices[0]];
+          const facing = n[0] * c[0] + n[1] * c[1] + n[2] * c[2] < 0;
+          face.vertices.forEach((vi, j) => {
+            const k = edge(X[vi], X[face.vertices[(j + 1) % 4]]);
+            want.set(k, (want.get(k) ?? false) || facing);
+          });
+        }
+        const got = new Map(cubeEdges(f.R, f.t, track.cube_edge).map((e) => [edge(e.from, e.to), e.visible]));
+        out.push({ want: [...want].sort(), got: [...got].sort() });
+      }
+      return out;
+    }, TRACK);
+    for (const { want, got } of r) {
+      assert.equal(got.length, 12);
+      assert.deepEqual(got, want);
+    }
+  } finally {
+    await context.close();
+  }
+});
