@@ -9,7 +9,8 @@ import assert from 'node:assert/strict';
 import fs from 'node:fs';
 import path from 'node:path';
 import { execFileSync } from 'node:child_process';
-import { start, newPage, cases, cliBinary, compareTracks, hasFfmpeg, OUT, WORK } from './helpers.mjs';
+import { start, newPage, cases, cliBinary, compareTracks, hasFfmpeg, OUT, WORK, DIST } from './helpers.mjs';
+import { serve } from './server.mjs';
 
 let env;
 before(async () => {
@@ -30,6 +31,28 @@ fs.copyFileSync(CASE.video, path.join(DIR, 'proxy.mp4'));
 const QUERY = CASE.gt.query.join(',');
 execFileSync(cliBinary(), ['track', path.join(DIR, 'proxy.mp4'), '--query', QUERY, '--out', path.join(DIR, 'track.json')]);
 const TRACK = JSON.parse(fs.readFileSync(path.join(DIR, 'track.json'), 'utf8'));
+
+let SOURCE = null;
+/** A rendered source video and its track in the source's camera (made once). */
+function renderedSource() {
+  if (SOURCE) return SOURCE;
+  // A rendered source: the proxy, dimmed (so that nothing in it is as white
+  // as the overlay's origin dot), inside a larger 768x576 frame at (128, 32);
+  // its track is the proxy's mapped to that camera as `generate --track`
+  // maps a track through the crop (here a shift by the offset).
+  const [W, H, X0, Y0] = [768, 576, 128, 32];
+  const source = path.join(DIR, 'source.mp4');
+  execFileSync('ffmpeg', ['-v', 'error', '-y', '-i', path.join(DIR, 'proxy.mp4'), '-vf',
+    `colorchannelmixer=rr=.45:gg=.45:bb=.45,pad=${W}:${H}:${X0}:${Y0}:color=0x202020`, '-c:v', 'libx264', '-pix_fmt', 'yuv420p', '-crf', '18', source]);
+  const st = structuredClone(TRACK);
+  Object.assign(st.intrinsics, { cx: TRACK.intrinsics.cx + X0, cy: TRACK.intrinsics.cy + Y0, width: W, height: H });
+  st.query = [TRACK.query[0] + X0, TRACK.query[1] + Y0];
+  for (const f of st.frames) for (const q of f.corners) q.corners = q.corners.map(([u, v]) => [u + X0, v + Y0]);
+  delete st.settings;
+  fs.writeFileSync(path.join(DIR, 'source-track.json'), JSON.stringify(st));
+  SOURCE = { W, H, st, source };
+  return SOURCE;
+}
 
 /** Writes /work/embed/NAME.html: the one script tag and `body`. */
 function writePage(name, body, style = '') {
@@ -148,20 +171,7 @@ test('eight elements, four below the fold: only the visible ones solve until scr
 });
 
 test('source= with layout="both": the axes\' origin lands on the projected tracked point of a rendered source', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
-  // A rendered source: the proxy, dimmed (so that nothing in it is as white
-  // as the overlay's origin dot), inside a larger 768x576 frame at (128, 32);
-  // its track is the proxy's mapped to that camera as `generate --track`
-  // maps a track through the crop (here a shift by the offset).
-  const [W, H, X0, Y0] = [768, 576, 128, 32];
-  const source = path.join(DIR, 'source.mp4');
-  execFileSync('ffmpeg', ['-v', 'error', '-y', '-i', path.join(DIR, 'proxy.mp4'), '-vf',
-    `colorchannelmixer=rr=.45:gg=.45:bb=.45,pad=${W}:${H}:${X0}:${Y0}:color=0x202020`, '-c:v', 'libx264', '-pix_fmt', 'yuv420p', '-crf', '18', source]);
-  const st = structuredClone(TRACK);
-  Object.assign(st.intrinsics, { cx: TRACK.intrinsics.cx + X0, cy: TRACK.intrinsics.cy + Y0, width: W, height: H });
-  st.query = [TRACK.query[0] + X0, TRACK.query[1] + Y0];
-  for (const f of st.frames) for (const q of f.corners) q.corners = q.corners.map(([u, v]) => [u + X0, v + Y0]);
-  delete st.settings;
-  fs.writeFileSync(path.join(DIR, 'source-track.json'), JSON.stringify(st));
+  const { W, st } = renderedSource();
 
   const { context, page } = await newPage(env.browser, { viewport: { width: 1500, height: 1000 } });
   const seen = watch(page);
@@ -307,4 +317,86 @@ test('the display-only cube (track-math.js cubeEdges) is the solver\'s cube', as
   } finally {
     await context.close();
   }
+});
+
+/** Opens SITE/index.html from a server of that folder alone and waits for
+ * every element's track: returns the tracks and what the page requested. */
+async function openSite(site, expect) {
+  const server = await serve(site);
+  const { context, page } = await newPage(env.browser, { viewport: { width: 1280, height: 900 } });
+  const seen = watch(page);
+  const outside = [];
+  const failed = [];
+  page.on('request', (r) => {
+    if (!r.url().startsWith(server.url) && !r.url().startsWith('data:') && !r.url().startsWith('blob:')) outside.push(r.url());
+  });
+  page.on('requestfailed', (r) => failed.push(r.url()));
+  try {
+    await page.goto(`${server.url}/index.html`);
+    const n = await page.locator('proxypose-viewer').count();
+    assert.equal(n, expect.length);
+    // Each element loads its track when connected; scroll through them so
+    // that each plays (and draws) once.
+    for (let i = 0; i < n; i++) {
+      await page.locator('proxypose-viewer').nth(i).scrollIntoViewIfNeeded();
+      await page.waitForFunction((k) => document.querySelectorAll('proxypose-viewer')[k].state === 'ready', i, { timeout: 30000 });
+    }
+    const r = await page.evaluate(() => [...document.querySelectorAll('proxypose-viewer')].map((v) => ({
+      track: v.track, layout: v.layout, attrs: Object.fromEntries([...v.attributes].map((a) => [a.name, a.value])),
+      msg: v.shadowRoot.querySelector('.status .msg').textContent,
+    })));
+    await page.screenshot({ path: path.join(OUT, `site-${path.basename(site)}.png`), fullPage: true });
+    r.forEach((x, i) => {
+      assert.equal(x.layout, expect[i].layout, `${x.attrs.track}: layout`);
+      assert.deepEqual(x.track, JSON.parse(fs.readFileSync(path.join(site, x.attrs.track), 'utf8')));
+      assert.ok(!/camera but/.test(x.msg), x.msg);
+    });
+    assert.deepEqual(seen.wasm, [], 'a results page loads no wasm');
+    assert.equal(seen.workers, 0);
+    assert.deepEqual(outside, [], 'everything comes from the site folder');
+    assert.deepEqual(failed, []);
+    assert.deepEqual(page.errors, []);
+    return r;
+  } finally {
+    await context.close();
+    await server.close();
+  }
+}
+
+test('proxypose page: the bundled example, and a folder of three results, as static sites', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
+  const cli = cliBinary();
+  const demo = path.join(WORK, 'page-demo');
+  fs.rmSync(demo, { recursive: true, force: true });
+  execFileSync(cli, ['demo', '--out', demo], { stdio: 'ignore' });
+  const site1 = path.join(WORK, 'site-demo');
+  execFileSync(cli, ['page', demo, '--out', site1, '--viewer', DIST]);
+  await openSite(site1, [{ layout: 'proxy' }]);
+
+  // Three results: the proxy and its track; the rendered source of the
+  // overlay test with its source-camera track; a second proxy.
+  const results = path.join(WORK, 'page-results');
+  fs.rmSync(results, { recursive: true, force: true });
+  const put = (name, files) => {
+    fs.mkdirSync(path.join(results, name), { recursive: true });
+    for (const [from, to] of files) fs.copyFileSync(from, path.join(results, name, to));
+  };
+  put('a-proxy', [[path.join(DIR, 'proxy.mp4'), 'proxy.mp4'], [path.join(DIR, 'track.json'), 'track.json']]);
+  const src = renderedSource().source;
+  put('b source', [[path.join(DIR, 'proxy.mp4'), 'proxy.mp4'], [src, 'source.mp4'], [path.join(DIR, 'source-track.json'), 'track.json']]);
+  put('c-demo', [[path.join(demo, 'proxy.mp4'), 'proxy.mp4'], [path.join(demo, 'track.json'), 'track.json'], [path.join(demo, 'gt.json'), 'gt.json'], [path.join(demo, 'overlay.mp4'), 'overlay.mp4']]);
+  const captions = path.join(WORK, 'captions.json');
+  fs.writeFileSync(captions, JSON.stringify({ 'b source': 'The <rendered> source, pose at the tracked point' }));
+  const site = path.join(WORK, 'site-three');
+  const out = execFileSync(cli, ['page', results, '--out', site, '--viewer', DIST, '--title', 'Three results', '--captions', captions]).toString();
+  console.log(out.trim().split('\n').map((l) => `# ${l}`).join('\n'));
+  const html = fs.readFileSync(path.join(site, 'index.html'), 'utf8');
+  assert.match(html, /<title>Three results<\/title>/);
+  assert.match(html, /The &lt;rendered&gt; source, pose at the tracked point/);
+  assert.ok(fs.existsSync(path.join(site, 'results', 'b-source', 'poster.jpg')));
+  assert.ok(!fs.existsSync(path.join(site, 'results', 'c-demo', 'overlay.mp4')), 'the overlay video is no source');
+  await openSite(site, [{ layout: 'proxy' }, { layout: 'both' }, { layout: 'proxy' }]);
+  // Written again over itself: replaced; over anything else: refused.
+  execFileSync(cli, ['page', results, '--out', site, '--viewer', DIST]);
+  assert.throws(() => execFileSync(cli, ['page', results, '--out', path.join(WORK, 'embed'), '--viewer', DIST], { stdio: 'pipe' }),
+    (e) => /is not a page written by proxypose page/.test(e.stderr.toString()));
 });

@@ -9,6 +9,7 @@ pub(crate) mod demo;
 mod eval;
 mod generate;
 mod init;
+mod page;
 mod render;
 mod track;
 
@@ -25,6 +26,7 @@ pub use demo::DemoArgs;
 pub use eval::EvalArgs;
 pub use generate::GenerateArgs;
 pub use init::InitArgs;
+pub use page::PageArgs;
 pub use render::RenderArgs;
 pub use track::TrackArgs;
 
@@ -69,6 +71,9 @@ pub enum Command {
     /// Generate a proxy video from a source video and a marked pixel with the
     /// ONNX export of the ProxyPose diffusion model (ONNX Runtime).
     Generate(Box<GenerateArgs>),
+    /// Write a static results page: the tracks, their proxy and source
+    /// videos, and the <proxypose-viewer> element that shows them.
+    Page(PageArgs),
 }
 
 /// Runs one parsed command line.
@@ -81,6 +86,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Eval(a) => eval::run(&a),
         Command::Demo(a) => demo::run(&a),
         Command::Generate(a) => generate::run(&a),
+        Command::Page(a) => page::run(&a),
     }
 }
 
