@@ -294,7 +294,11 @@ export class ProxyPoseViewer extends HTMLElement {
     this.inView = visible;
     if (visible) {
       this._maybeSolve();
-      this._stageInView();
+      if (this.compact) this._stageInView();
+      else if (this._resume && !this.playing && this._track) {
+        this._resume = false;
+        this.play();
+      }
     } else {
       this._pauseStage(true);
     }
@@ -503,6 +507,11 @@ export class ProxyPoseViewer extends HTMLElement {
     this.$('.dl-webm').disabled = !this.jobs.length;
     this.$('.apply').disabled = !this.jobs.length;
     this.dispatchEvent(new CustomEvent('track', { detail: doc, bubbles: true, composed: true }));
+    // Until the source's own size is known, its panel takes the track's
+    // camera's shape (that of the source for a track of generate --track).
+    if (this.sourceVideo && !this.hasAttribute('aspect') && !this.sourceVideo.videoWidth) {
+      this._setAspect('.v-source', doc.intrinsics.width / doc.intrinsics.height);
+    }
     this._stageTrack();
   }
 
@@ -633,6 +642,9 @@ export class ProxyPoseViewer extends HTMLElement {
       });
     }
     if (this.master) this._wireMaster(this.master);
+    // The proxy has one frame per track frame, so it loops natively; a source
+    // may run longer than the track, and loops at the track's end instead.
+    if (this.master && this.master === this.proxyVideo) this.master.loop = this.hasAttribute('loop');
     const play = this.$('.c-play');
     play.addEventListener('click', () => this._togglePlay());
     this.$('.c-scrub').addEventListener('input', (e) => this._stageSeek(Number(e.target.value)));
