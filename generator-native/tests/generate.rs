@@ -17,7 +17,7 @@ use nalgebra::{Vector2, Vector3};
 use proxypose::generate::manifest::Manifest;
 use proxypose::generate::npy::Npz;
 use proxypose::generate::onnx::{Graph, Runtime, SessionOptions};
-use proxypose::generate::run::{cameras, track_in_source, CameraChoice};
+use proxypose::generate::run::{cameras, track_in_source, CameraChoice, PrincipalPoint};
 use proxypose::video::{open_video, VideoWriter, WriterOptions};
 use proxypose_solver::pose::so3_exp;
 use proxypose_solver::{
@@ -195,13 +195,22 @@ fn short_videos_and_frame_counts() {
     let video = source_video(dir.path(), "short.mp4", 12, 80, 64);
     let out = dir.path().join("p.mp4");
     let t = tiny();
+    // Refused by default, naming the length the model needs.
     let args = generate_args(&video, "40,30", &t, &out, &["--steps", "2", "--cfg", "1"]);
-    let stdout = ok(&args, &lib);
+    fails(
+        &args,
+        &lib,
+        &["short.mp4", "has 12 frames", "needs 49", "--pad-short"],
+    );
+    assert!(!out.exists());
+    // --pad-short repeats the last frame and writes the video's own frames.
+    let extra = ["--steps", "2", "--cfg", "1", "--pad-short"];
+    let stdout = ok(&generate_args(&video, "40,30", &t, &out, &extra), &lib);
     assert!(stdout.contains("12 source frames used"), "{stdout}");
     assert_eq!(frames_of(&out).len(), 12);
     // A PNG folder and --frames.
     let png = dir.path().join("frames");
-    let extra = ["--steps", "1", "--frames", "5"];
+    let extra = ["--steps", "1", "--frames", "5", "--pad-short"];
     ok(&generate_args(&video, "40,30", &t, &png, &extra), &lib);
     assert_eq!(std::fs::read_dir(&png).unwrap().count(), 5);
     let bad = dir.path().join("bad.mp4");
@@ -368,7 +377,8 @@ fn tracks_map_back_to_the_source_camera() {
     let (sw, sh) = (640u32, 400u32);
     let q = Vector2::new(470.0, 150.0);
     let crop = CropResize::square_around(sw, sh, q, 256).unwrap();
-    let (source, proxy) = cameras(&CameraChoice::CropFovDeg(45.0), sw, sh, &crop).unwrap();
+    let fov = CameraChoice::CropFovDeg(45.0);
+    let (source, proxy) = cameras(&fov, PrincipalPoint::Released, sw, sh, &crop).unwrap();
     let pq = crop.forward(&q);
     let cube = Cube::for_image(proxy.height, proxy.fy);
     let p0 = canonical_pose(&proxy, pq);
@@ -428,7 +438,7 @@ fn a_track_of_a_proxy_without_a_cube_keeps_the_proxy() {
     let out = dir.path().join("p.mp4");
     let track = dir.path().join("t.json");
     let t = tiny();
-    let base = generate_args(&video, "32,32", &t, &out, &["--steps", "1"]);
+    let base = generate_args(&video, "32,32", &t, &out, &["--steps", "1", "--pad-short"]);
     let mut args = base.clone();
     args.extend(["--track", s(&track)]);
     fails(
@@ -455,7 +465,7 @@ fn start_frame_and_da3_focal() {
     let video = source_video(dir.path(), "v.mp4", 12, 64, 64);
     let out = dir.path().join("p.mp4");
     let t = tiny();
-    let base = generate_args(&video, "32,32", &t, &out, &["--steps", "1"]);
+    let base = generate_args(&video, "32,32", &t, &out, &["--steps", "1", "--pad-short"]);
     let mut args = base.clone();
     args.extend(["--start", "8"]);
     let stdout = ok(&args, &lib);

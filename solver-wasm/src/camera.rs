@@ -317,8 +317,12 @@ pub struct CropResize {
 }
 
 impl CropResize {
-    /// The largest square crop of a `width x height` image that keeps `query`
-    /// as close to its centre as the image allows, resized to `out x out`.
+    /// The largest square crop of a `width x height` image around `query`,
+    /// resized to `out x out`, by the released pipeline's rule: with
+    /// `side = min(width, height)`, the crop starts at
+    /// `x0 = floor(clip(u − side div 2, 0, width − side))` (integer division),
+    /// and likewise `y0`. It is the crop the model was trained and evaluated
+    /// with, so generation, the page and the overlay all use it.
     pub fn square_around(
         width: u32,
         height: u32,
@@ -332,8 +336,8 @@ impl CropResize {
         }
         let side = width.min(height);
         let start = |q: f64, len: u32| -> u32 {
-            let s = (q + 0.5 - 0.5 * f64::from(side)).round();
-            s.clamp(0.0, f64::from(len - side)) as u32
+            let s = q - f64::from(side / 2);
+            s.clamp(0.0, f64::from(len - side)).floor() as u32
         };
         Ok(CropResize {
             x0: start(query.x, width),
@@ -406,6 +410,16 @@ mod tests {
         assert_eq!(m.x0, 0);
         let m = CropResize::square_around(1920, 1080, Vector2::new(1919.0, 500.0), 512).unwrap();
         assert_eq!(m.x0, 840);
+        // The released rule: x0 = u − side div 2, floored; an even side puts
+        // the query on the right-hand one of the two central columns.
+        let m = CropResize::square_around(1920, 1080, Vector2::new(1000.0, 500.0), 512).unwrap();
+        assert_eq!(m.x0, 460);
+        let m = CropResize::square_around(1920, 1080, Vector2::new(1000.7, 500.0), 512).unwrap();
+        assert_eq!(m.x0, 460);
+        let m = CropResize::square_around(720, 1280, Vector2::new(300.0, 999.0), 512).unwrap();
+        assert_eq!((m.x0, m.y0, m.width), (0, 560, 720));
+        let m = CropResize::square_around(721, 1280, Vector2::new(0.2, 359.5), 512).unwrap();
+        assert_eq!((m.x0, m.y0), (0, 0));
     }
 
     /// One set of rules whatever the shell: each refusal names its field.

@@ -12,8 +12,10 @@ use proxypose_solver::{
 use super::args::{check_distinct, check_output_file, check_parent, is_inside, parse_pixel};
 use super::Flat;
 use crate::generate::onnx::{Device, SessionOptions};
+use crate::generate::prep::ShortClip;
 use crate::generate::run::{
-    generate, track_in_source, CameraChoice, GenerateRequest, Generated, Stage,
+    generate, track_in_source, CameraChoice, GenerateRequest, Generated, Inputs, PrincipalPoint,
+    Stage,
 };
 use crate::overlay::{write_overlay, SourcePanel};
 use crate::video::{write_atomic, OutputKind, Quality, VideoWriter, WriterOptions};
@@ -26,6 +28,17 @@ pub enum DeviceArg {
     Cpu,
     /// The CUDA provider: needs onnxruntime-gpu's library and an NVIDIA GPU.
     Cuda,
+}
+
+/// Where the proxy camera's principal point is (see [`PrincipalPoint`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PrincipalPointArg {
+    /// The released pipeline's rule.
+    Released,
+    /// The crop's centre.
+    CropCentre,
+    /// The source's centre mapped through the crop.
+    SourceCentre,
 }
 
 /// Arguments of `proxypose generate`.
@@ -54,18 +67,45 @@ pub struct GenerateArgs {
     /// "intrinsics" and "depth"), rescaled to the source video's size.
     #[arg(long, value_name = "FILE.npz")]
     pub da3: Option<PathBuf>,
-    /// Frames to generate, from --start on; at most the model's
-    /// clip length (49), which is the default. A shorter video is padded with
-    /// its last frame and only its own frames are written.
+    /// Proxy frames to write, from --start on; at most the model's clip
+    /// length (49), which is the default. The model still sees 49 source
+    /// frames (see --pad-short for a shorter video).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub frames: Option<u32>,
     /// Source frames to skip: the clip starts at this frame (0-based), and
     /// the query pixel is where the surface is in that frame.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub start: usize,
-    /// Flow-matching sampling steps. Default: the manifest's (50).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1000))]
+    /// A video with fewer frames than the model's clip (49) from --start on
+    /// is refused by default (the graphs have a fixed length and the
+    /// released pipeline never pads); with this the last frame is repeated
+    /// to fill the clip, and only the video's own frames are written. Not
+    /// the released pipeline.
+    #[arg(long)]
+    pub pad_short: bool,
+    /// The proxy camera's principal point. "released" (default, reproduces
+    /// the released pipeline): the crop's centre, (256, 256) at 512, or with
+    /// --da3 the source's centre mapped through the crop. "crop-centre":
+    /// always the crop's centre. "source-centre": the source video's centre
+    /// mapped through the crop, the geometric camera of a crop of a centred
+    /// camera (off the proxy's centre when the query is near the source's
+    /// edge; choose it when the source's principal point is known to be its
+    /// centre and the poses must be in that camera, not the model's).
+    #[arg(long, value_enum, value_name = "RULE", default_value = "released")]
+    pub proxy_principal_point: PrincipalPointArg,
+    /// Flow-matching sampling steps. Default: the manifest's (50). 0: only
+    /// prepare the model's inputs (needs --save-inputs; no --out, no ONNX
+    /// Runtime).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=1000))]
     pub steps: Option<u32>,
+    /// Write what the model is given into this folder: clip/000.png, ...
+    /// (the source clip as the VAE encoder receives it: RGB8 after crop and
+    /// resize), first_proxy_frame.png (the canonical first proxy frame) and
+    /// camera.json (crop_box [x1, y1, x2, y2] in source pixels, intrinsics
+    /// {fx, fy, cx, cy, width, height} at the model's size, query [u, v] in
+    /// proxy pixels as the first frame is rendered from it).
+    #[arg(long, value_name = "DIR")]
+    pub save_inputs: Option<PathBuf>,
     /// Classifier-free guidance scale, >= 0 (1: conditional branch only, half
     /// the cost). Default: the manifest's (3.0).
     #[arg(long, value_name = "S", value_parser = guidance_scale)]
@@ -89,9 +129,10 @@ pub struct GenerateArgs {
     /// onnxruntime or onnxruntime-gpu wheel). Default: $ORT_DYLIB_PATH.
     #[arg(long, value_name = "PATH")]
     pub ort_lib: Option<PathBuf>,
-    /// The proxy video to write (.mp4, .webm, or a folder for PNG frames).
+    /// The proxy video to write (.mp4, .webm, or a folder for PNG frames);
+    /// required unless --steps 0.
     #[arg(long, value_name = "PROXY.mp4")]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// Also track the proxy and write the track here, in the source video's
     /// camera (proxypose.track/1 JSON).
     #[arg(long, value_name = "TRACK.json")]
@@ -155,11 +196,29 @@ fn bar() -> ProgressBar {
 }
 
 pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
+    let prepare_only = a.steps == Some(0);
+    if prepare_only && a.save_inputs.is_none() {
+        anyhow::bail!(
+            "--steps 0 prepares the model's inputs only; give --save-inputs DIR to write them"
+        );
+    }
+    let out_path = match (&a.out, prepare_only) {
+        (Some(p), _) => Some(p.as_path()),
+        (None, true) => None,
+        (None, false) => anyhow::bail!(
+            "--out PROXY.mp4 is required (only --steps 0 with --save-inputs runs without it)"
+        ),
+    };
+    if prepare_only && (a.track.is_some() || out_path.is_some()) {
+        anyhow::bail!("--steps 0 runs no model, so there is no proxy for --out or --track");
+    }
     // Outputs are checked before any work, so a long run cannot end in a
     // path error.
-    let mut outputs = vec![(a.out.as_path(), "--out")];
+    let mut outputs = vec![];
+    outputs.extend(out_path.map(|p| (p, "--out")));
     outputs.extend(a.track.as_deref().map(|p| (p, "--track")));
     outputs.extend(a.vis.as_deref().map(|p| (p, "--vis")));
+    outputs.extend(a.save_inputs.as_deref().map(|p| (p, "--save-inputs")));
     check_distinct(
         &[
             (a.video.as_path(), "the source video"),
@@ -169,7 +228,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     )?;
     // The model folder's files are the user's, and expensive to remake.
     for (p, what) in &outputs {
-        if is_inside(p, &a.models) {
+        if is_inside(p, &a.models) || is_inside(&a.models, p) {
             anyhow::bail!(
                 "{}: {what} would write into the --models folder {}; choose another output name",
                 p.display(),
@@ -177,14 +236,19 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
             );
         }
     }
-    OutputKind::from_path(&a.out).flat()?;
-    check_parent(&a.out, "proxy video")?;
+    if let Some(out) = out_path {
+        OutputKind::from_path(out).flat()?;
+        check_parent(out, "proxy video")?;
+    }
     if let Some(t) = &a.track {
         check_output_file(t, "track")?;
     }
     if let Some(v) = &a.vis {
         OutputKind::from_path(v).flat()?;
         check_parent(v, "overlay video")?;
+    }
+    if let Some(d) = &a.save_inputs {
+        check_inputs_dir(d)?;
     }
     if !a.video.exists() {
         anyhow::bail!("{}: no such file or folder", a.video.display());
@@ -194,6 +258,17 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         query: a.query,
         models: a.models.clone(),
         camera: a.camera(),
+        principal_point: match a.proxy_principal_point {
+            PrincipalPointArg::Released => PrincipalPoint::Released,
+            PrincipalPointArg::CropCentre => PrincipalPoint::CropCentre,
+            PrincipalPointArg::SourceCentre => PrincipalPoint::SourceCentre,
+        },
+        short: if a.pad_short {
+            ShortClip::PadLast
+        } else {
+            ShortClip::Refuse
+        },
+        keep_inputs: a.save_inputs.is_some(),
         frames: a.frames.map(|n| n as usize),
         start: a.start,
         steps: a.steps.map(|n| n as usize),
@@ -230,9 +305,41 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
     let g = g.flat()?;
+    let c = g.crop;
+    let crop_line = format!(
+        "  crop: {}x{} at ({}, {}) -> {}x{}; proxy camera: focal {:.2} px, centre ({:.2}, {:.2}); query ({:.2}, {:.2})",
+        c.width,
+        c.height,
+        c.x0,
+        c.y0,
+        c.out_width,
+        c.out_height,
+        g.proxy_camera.fx,
+        g.proxy_camera.cx,
+        g.proxy_camera.cy,
+        g.proxy_query[0],
+        g.proxy_query[1]
+    );
+    if let (Some(dir), Some(inputs)) = (&a.save_inputs, &g.inputs) {
+        save_inputs(dir, &g, inputs)?;
+    }
+    let Some(out_path) = out_path else {
+        println!(
+            "prepared the inputs of {} frames of {}x{} from {} (no model run)",
+            g.frames_read,
+            g.proxy_camera.width,
+            g.proxy_camera.height,
+            a.video.display()
+        );
+        println!("{crop_line}");
+        if let Some(d) = &a.save_inputs {
+            println!("  wrote: {}", d.display());
+        }
+        return Ok(());
+    };
 
     let mut writer = VideoWriter::create(
-        &a.out,
+        out_path,
         WriterOptions {
             fps: g.fps,
             quality: Quality::Crf(a.crf),
@@ -279,21 +386,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         a.seed,
         g.frames_read
     );
-    let c = g.crop;
-    println!(
-        "  crop: {}x{} at ({}, {}) -> {}x{}; proxy camera: focal {:.2} px, centre ({:.2}, {:.2}); query ({:.2}, {:.2})",
-        c.width,
-        c.height,
-        c.x0,
-        c.y0,
-        c.out_width,
-        c.out_height,
-        g.proxy_camera.fx,
-        g.proxy_camera.cx,
-        g.proxy_camera.cy,
-        g.proxy_query[0],
-        g.proxy_query[1]
-    );
+    println!("{crop_line}");
     println!(
         "  time: load {:.1} s, read {:.1} s, encode {:.1} s, sample {:.1} s ({:.2} s/step), decode {:.1} s",
         t.load_s,
@@ -324,7 +417,111 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         wrote.push(p.display().to_string());
     }
     wrote.extend(a.vis.as_ref().map(|p| p.display().to_string()));
+    wrote.extend(a.save_inputs.as_ref().map(|p| p.display().to_string()));
     println!("  wrote: {}", wrote.join(", "));
+    Ok(())
+}
+
+/// Refuses a `--save-inputs` folder that exists and holds anything but a
+/// previous run's inputs (so that a typo cannot replace a folder of other
+/// files), or whose parent cannot take it.
+fn check_inputs_dir(dir: &Path) -> anyhow::Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            anyhow::bail!(
+                "{}: --save-inputs is a file, expected a folder",
+                dir.display()
+            );
+        }
+        let ours = ["clip", "first_proxy_frame.png", "camera.json"];
+        let entries = std::fs::read_dir(dir)
+            .map_err(|e| anyhow::anyhow!("{}: cannot read the folder: {e}", dir.display()))?;
+        for e in entries {
+            let name = e?.file_name();
+            if !ours.iter().any(|o| name == *o) {
+                anyhow::bail!(
+                    "{}: --save-inputs folder exists and holds {}, not only a previous run's \
+                     inputs; refusing to replace it",
+                    dir.display(),
+                    name.to_string_lossy()
+                );
+            }
+        }
+    }
+    check_parent(dir, "--save-inputs folder")
+}
+
+/// `camera.json` of `--save-inputs`: the crop, the proxy camera and the query
+/// as the model's inputs were made from them.
+#[derive(serde::Serialize)]
+struct SavedCamera {
+    format: &'static str,
+    /// `[x1, y1, x2, y2]`, source px (x2, y2 exclusive).
+    crop_box: [u32; 4],
+    /// The proxy camera at the model's size.
+    intrinsics: proxypose_solver::track_file::FileIntrinsics,
+    /// The query in proxy pixels, as the first proxy frame is rendered.
+    query: [f64; 2],
+    /// The source video's size, px.
+    source_size: [u32; 2],
+    /// Source frames in `clip/`.
+    frames: usize,
+}
+
+/// Writes `--save-inputs`: the folder is built under a temporary name beside
+/// `dir` and renamed into place, so `dir` is a whole set or untouched.
+fn save_inputs(dir: &Path, g: &Generated, inputs: &Inputs) -> anyhow::Result<()> {
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let err = |what: &str, e: &dyn std::fmt::Display| {
+        anyhow::anyhow!("{}: writing {what}: {e}", dir.display())
+    };
+    let tmp = tempfile::Builder::new()
+        .prefix(".save-inputs-")
+        .suffix(".partial")
+        .tempdir_in(&parent)
+        .map_err(|e| err("a temporary folder", &e))?;
+    let png = |path: &Path, img: &proxypose_solver::RgbImage| -> anyhow::Result<()> {
+        image::save_buffer(
+            path,
+            &img.data,
+            img.width,
+            img.height,
+            image::ExtendedColorType::Rgb8,
+        )
+        .map_err(|e| err(&path.display().to_string(), &e))
+    };
+    let clip = tmp.path().join("clip");
+    std::fs::create_dir(&clip).map_err(|e| err("clip/", &e))?;
+    for (i, f) in inputs.clip.iter().enumerate() {
+        png(&clip.join(format!("{i:03}.png")), f)?;
+    }
+    png(
+        &tmp.path().join("first_proxy_frame.png"),
+        &inputs.first_proxy_frame,
+    )?;
+    let c = g.crop;
+    let cam = SavedCamera {
+        format: "proxypose.inputs/1",
+        crop_box: [c.x0, c.y0, c.x0 + c.width, c.y0 + c.height],
+        intrinsics: g.proxy_camera.into(),
+        query: g.proxy_query,
+        source_size: [g.source_camera.width, g.source_camera.height],
+        frames: inputs.clip.len(),
+    };
+    let json = serde_json::to_string_pretty(&cam).map_err(|e| err("camera.json", &e))?;
+    std::fs::write(tmp.path().join("camera.json"), json + "\n")
+        .map_err(|e| err("camera.json", &e))?;
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(|e| err("(removing the previous inputs)", &e))?;
+    }
+    let tmp = tmp.keep();
+    std::fs::rename(&tmp, dir).map_err(|e| {
+        let _ = std::fs::remove_dir_all(&tmp);
+        err("(renaming the folder into place)", &e)
+    })?;
     Ok(())
 }
 
@@ -375,7 +572,14 @@ mod tests {
     fn generated(poses_out: &mut Vec<Pose>) -> Generated {
         let q = Vector2::new(520.0, 120.0);
         let crop = CropResize::square_around(640, 400, q, 256).unwrap();
-        let (source, proxy) = cameras(&CameraChoice::CropFovDeg(45.0), 640, 400, &crop).unwrap();
+        let (source, proxy) = cameras(
+            &CameraChoice::CropFovDeg(45.0),
+            PrincipalPoint::Released,
+            640,
+            400,
+            &crop,
+        )
+        .unwrap();
         let pq = crop.forward(&q);
         let cube = Cube::for_image(proxy.height, proxy.fy);
         let p0 = canonical_pose(&proxy, pq);
@@ -392,6 +596,7 @@ mod tests {
             .collect();
         Generated {
             frames,
+            inputs: None,
             proxy_camera: proxy,
             source_camera: source,
             crop,

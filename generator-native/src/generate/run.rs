@@ -11,7 +11,7 @@ use proxypose_solver::{CropResize, Intrinsics, RgbImage, TrackFile};
 
 use super::manifest::Manifest;
 use super::onnx::{OnnxVelocity, Runtime, SessionOptions};
-use super::prep::{clip_frame, first_proxy_frame, frame_tensor, read_clip};
+use super::prep::{clip_frame, first_proxy_frame, frame_tensor, proxy_query, read_clip, ShortClip};
 use super::sampler::Sampler;
 use super::schedule::Schedule;
 use super::vae::Vae;
@@ -28,6 +28,21 @@ pub enum CameraChoice {
     SourceFocalPx(f64),
     /// A Depth Anything 3 `.npz` of the source video ([`da3`]).
     Da3(PathBuf),
+}
+
+/// Where the proxy camera's principal point is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PrincipalPoint {
+    /// The released pipeline's: the crop's centre `(W/2, H/2)` without
+    /// `--da3`, and with it the source camera's principal point mapped
+    /// through the crop (DA3 gives one; here, the source's centre).
+    #[default]
+    Released,
+    /// The crop's centre `(W/2, H/2)` whatever the camera.
+    CropCentre,
+    /// The source video's centre mapped through the crop: the geometric
+    /// camera of a crop of a centred source camera.
+    SourceCentre,
 }
 
 impl Default for CameraChoice {
@@ -47,12 +62,19 @@ pub struct GenerateRequest {
     pub models: PathBuf,
     /// The camera.
     pub camera: CameraChoice,
+    /// The proxy camera's principal point.
+    pub principal_point: PrincipalPoint,
+    /// What to do with a video shorter than the model's clip.
+    pub short: ShortClip,
+    /// Keep the model's inputs ([`Generated::inputs`]).
+    pub keep_inputs: bool,
     /// Frames to generate (at most the model's clip length); `None`: the
     /// model's.
     pub frames: Option<usize>,
     /// Source frames to skip before the clip (0: start at the first).
     pub start: usize,
-    /// Sampling steps; `None`: the manifest's.
+    /// Sampling steps; `None`: the manifest's; 0: prepare the inputs only
+    /// (no model, no ONNX Runtime).
     pub steps: Option<usize>,
     /// Guidance scale; `None`: the manifest's.
     pub cfg: Option<f32>,
@@ -96,11 +118,24 @@ pub struct GenerateTiming {
     pub decode_s: f64,
 }
 
+/// What the model is given: the clip as the VAE encoder receives it (RGB8
+/// after crop and resize) and the canonical first proxy frame.
+#[derive(Debug, Clone)]
+pub struct Inputs {
+    /// The source frames read, cropped and resized (padding not repeated).
+    pub clip: Vec<RgbImage>,
+    /// The canonical first proxy frame.
+    pub first_proxy_frame: RgbImage,
+}
+
 /// A generated proxy clip and the cameras that relate it to its source.
 #[derive(Debug, Clone)]
 pub struct Generated {
-    /// The proxy frames (as many as were asked for and the video had).
+    /// The proxy frames (as many as were asked for and the video had; none
+    /// when the run prepared the inputs only).
     pub frames: Vec<RgbImage>,
+    /// The model's inputs, when asked for.
+    pub inputs: Option<Inputs>,
     /// The proxy video's camera (the crop's intrinsics).
     pub proxy_camera: Intrinsics,
     /// The source video's camera.
@@ -122,10 +157,13 @@ pub struct Generated {
 }
 
 /// The source and proxy cameras for a `width × height` source cropped with
-/// `crop`. Principal points sit at image centres of the source; the proxy's
-/// follows the crop.
+/// `crop`: the focal length from `choice`, the proxy's principal point by
+/// `pp`, and a source camera that maps onto the proxy camera through the
+/// crop (`source.through(crop) == proxy` up to rounding), so that poses are
+/// the same in both.
 pub fn cameras(
     choice: &CameraChoice,
+    pp: PrincipalPoint,
     width: u32,
     height: u32,
     crop: &CropResize,
@@ -146,11 +184,35 @@ pub fn cameras(
             k.fx / crop.scale().0
         }
     };
-    let source = Intrinsics::from_focal(width, height, focal).map_err(invalid)?;
-    Ok((source, source.through(crop)))
+    let centred = Intrinsics::from_focal(width, height, focal).map_err(invalid)?;
+    let crop_centre = match pp {
+        PrincipalPoint::Released => !matches!(choice, CameraChoice::Da3(_)),
+        PrincipalPoint::CropCentre => true,
+        PrincipalPoint::SourceCentre => false,
+    };
+    if !crop_centre {
+        return Ok((centred, centred.through(crop)));
+    }
+    let proxy = centred.through(crop);
+    let proxy = Intrinsics {
+        cx: 0.5 * f64::from(proxy.width),
+        cy: 0.5 * f64::from(proxy.height),
+        ..proxy
+    };
+    let c = crop.inverse(&Vector2::new(proxy.cx, proxy.cy));
+    Ok((
+        Intrinsics {
+            cx: c.x,
+            cy: c.y,
+            ..centred
+        },
+        proxy,
+    ))
 }
 
-/// Runs generation; `progress` hears about each stage.
+/// Runs generation; `progress` hears about each stage. With `steps` 0 it
+/// prepares the inputs only: no graph is opened and ONNX Runtime is not
+/// needed.
 pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Result<Generated> {
     let t0 = Instant::now();
     progress(Stage::Loading);
@@ -177,8 +239,14 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
     let steps = req.steps.unwrap_or(settings.steps);
     let cfg = req.cfg.unwrap_or(settings.cfg);
     let offset = req.noise_offset.unwrap_or(settings.first_frame_offset);
-    let schedule = Schedule::new(steps, settings.shift, offset)?;
-    let sampler = Sampler::new(schedule, cfg)?;
+    let sampler = if steps == 0 {
+        None
+    } else {
+        Some(Sampler::new(
+            Schedule::new(steps, settings.shift, offset)?,
+            cfg,
+        )?)
+    };
 
     let mut source = open_video(&req.video).map_err(|e| GenerateError::Invalid(e.to_string()))?;
     let info = source.info().clone();
@@ -199,64 +267,90 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
     }
     let crop = CropResize::square_around(info.width, info.height, q, spec.width as u32)
         .map_err(|e| GenerateError::Invalid(e.to_string()))?;
-    let (source_camera, proxy_camera) = cameras(&req.camera, info.width, info.height, &crop)?;
-    let pq = crop.forward(&q);
+    let (source_camera, proxy_camera) = cameras(
+        &req.camera,
+        req.principal_point,
+        info.width,
+        info.height,
+        &crop,
+    )?;
+    let pq = proxy_query(&crop, q);
 
-    let runtime = Runtime::from_env(req.ort_lib.as_deref())?;
-    let mut vae = Vae::open(&runtime, &manifest, req.session)?;
-    let mut velocity = OnnxVelocity::open(&runtime, &manifest, req.session)?;
+    let models = match &sampler {
+        None => None,
+        Some(_) => {
+            let runtime = Runtime::from_env(req.ort_lib.as_deref())?;
+            let vae = Vae::open(&runtime, &manifest, req.session)?;
+            let velocity = OnnxVelocity::open(&runtime, &manifest, req.session)?;
+            Some((vae, velocity))
+        }
+    };
     let mut timing = GenerateTiming {
         load_s: t0.elapsed().as_secs_f64(),
         ..Default::default()
     };
 
     let t = Instant::now();
-    let clip = read_clip(source.as_mut(), &crop, req.start, spec.frames, |n| {
-        progress(Stage::Reading(n, spec.frames))
-    })?;
+    let mut clip = read_clip(
+        source.as_mut(),
+        &crop,
+        req.start,
+        spec.frames,
+        req.short,
+        req.keep_inputs,
+        |n| progress(Stage::Reading(n, spec.frames)),
+    )?;
     drop(source);
     timing.read_s = t.elapsed().as_secs_f64();
-
-    let t = Instant::now();
-    progress(Stage::Encoding);
     let first = first_proxy_frame(&proxy_camera, pq);
-    let first_latent = vae.encode_first(&frame_tensor(&first))?;
-    let y = vae.encode_clip(&clip.data)?;
-    drop(clip.data);
-    timing.encode_s = t.elapsed().as_secs_f64();
+    let frames_read = clip.frames_read;
 
-    let t = Instant::now();
-    let total = sampler.schedule().len();
-    let x = sampler.sample(&mut velocity, &y, first_latent.view(), req.seed, |s, _| {
-        progress(Stage::Step(s.index + 1, total))
-    })?;
-    timing.sample_s = t.elapsed().as_secs_f64();
+    let mut out = vec![];
+    if let (Some(sampler), Some((mut vae, mut velocity))) = (&sampler, models) {
+        let t = Instant::now();
+        progress(Stage::Encoding);
+        let first_latent = vae.encode_first(&frame_tensor(&first))?;
+        let y = vae.encode_clip(&clip.data)?;
+        timing.encode_s = t.elapsed().as_secs_f64();
 
-    let t = Instant::now();
-    progress(Stage::Decoding);
-    let video = vae.decode(&x)?;
-    let n = frames.min(clip.frames_read);
-    let out = (0..n)
-        .map(|f| {
-            clip_frame(
-                &video,
-                spec.frames,
-                f,
-                spec.width as u32,
-                spec.height as u32,
-            )
-        })
-        .collect();
-    timing.decode_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let total = sampler.schedule().len();
+        let x = sampler.sample(&mut velocity, &y, first_latent.view(), req.seed, |s, _| {
+            progress(Stage::Step(s.index + 1, total))
+        })?;
+        timing.sample_s = t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        progress(Stage::Decoding);
+        let video = vae.decode(&x)?;
+        let n = frames.min(frames_read);
+        out = (0..n)
+            .map(|f| {
+                clip_frame(
+                    &video,
+                    spec.frames,
+                    f,
+                    spec.width as u32,
+                    spec.height as u32,
+                )
+            })
+            .collect();
+        timing.decode_s = t.elapsed().as_secs_f64();
+    }
+    let inputs = req.keep_inputs.then(|| Inputs {
+        clip: std::mem::take(&mut clip.images),
+        first_proxy_frame: first,
+    });
 
     Ok(Generated {
         frames: out,
+        inputs,
         proxy_camera,
         source_camera,
         crop,
         proxy_query: [pq.x, pq.y],
         fps: crate::pipeline::frame_rate(&info).fps(),
-        frames_read: clip.frames_read,
+        frames_read,
         steps,
         cfg,
         timing,
@@ -294,15 +388,24 @@ mod tests {
     #[test]
     fn crop_fov_is_the_proxy_fov() {
         let crop = CropResize::square_around(1920, 1080, Vector2::new(1500.0, 300.0), 512).unwrap();
-        let (s, p) = cameras(&CameraChoice::CropFovDeg(45.0), 1920, 1080, &crop).unwrap();
+        let fov = CameraChoice::CropFovDeg(45.0);
+        let geo = PrincipalPoint::SourceCentre;
+        let (s, p) = cameras(&fov, geo, 1920, 1080, &crop).unwrap();
         assert!((p.fov_deg() - 45.0).abs() < 1e-9);
         assert!((s.fx * crop.scale().0 - p.fx).abs() < 1e-9);
         assert_eq!((s.cx, s.cy), (960.0, 540.0));
-        // The proxy's principal point follows the crop: the source centre.
+        // The geometric principal point follows the crop: the source centre.
         let c = crop.forward(&Vector2::new(960.0, 540.0));
         assert!((p.cx - c.x).abs() < 1e-12 && (p.cy - c.y).abs() < 1e-12);
-        let (s, _) = cameras(&CameraChoice::SourceFocalPx(1500.0), 1920, 1080, &crop).unwrap();
+        // The released one is the crop's centre, and the source camera
+        // follows it back.
+        let (s, p) = cameras(&fov, PrincipalPoint::Released, 1920, 1080, &crop).unwrap();
+        assert_eq!((p.cx, p.cy, p.width), (256.0, 256.0, 512));
+        let back = s.through(&crop);
+        assert!((back.cx - 256.0).abs() < 1e-9 && (back.cy - 256.0).abs() < 1e-9);
+        assert!((back.fx - p.fx).abs() < 1e-9);
+        let (s, _) = cameras(&CameraChoice::SourceFocalPx(1500.0), geo, 1920, 1080, &crop).unwrap();
         assert_eq!(s.fx, 1500.0);
-        assert!(cameras(&CameraChoice::SourceFocalPx(-3.0), 1920, 1080, &crop).is_err());
+        assert!(cameras(&CameraChoice::SourceFocalPx(-3.0), geo, 1920, 1080, &crop).is_err());
     }
 }

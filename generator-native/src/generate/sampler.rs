@@ -4,7 +4,7 @@
 
 use ndarray::{s, Array4, ArrayView3, ArrayView4, Axis};
 
-use super::schedule::{mix, Schedule, Step};
+use super::schedule::{bf16, mix, Schedule, Step};
 use super::{GenerateError, Result};
 
 /// Guidance scale of the released pipeline.
@@ -139,7 +139,9 @@ impl Sampler {
         for step in self.schedule.steps() {
             let first = mix(first_clean, first_noise.view(), step.first_sigma);
             x.index_axis_mut(Axis(1), 0).assign(&first);
-            let vc = model.velocity(&x, y, step.timestep, step.first_timestep, true)?;
+            // The first frame's timestep goes in as the released sampler
+            // gives it, rounded through bfloat16.
+            let vc = model.velocity(&x, y, step.timestep, bf16(step.first_timestep), true)?;
             check_shape(&vc, &x)?;
             let v = match &zeros {
                 None => vc,
@@ -278,7 +280,7 @@ mod tests {
         for (k, st) in sched.steps().enumerate() {
             let (cond, t, ft, ysum, x0) = m.calls[2 * k];
             assert!(cond);
-            assert_eq!((t, ft), (st.timestep, st.first_timestep));
+            assert_eq!((t, ft), (st.timestep, bf16(st.first_timestep)));
             assert_eq!(ysum, 0.5 * 24.0);
             // First frame: 4 (1 − σ') − σ' at the first-frame level σ'.
             let want = 4.0 * (1.0 - st.first_sigma) - st.first_sigma;

@@ -40,6 +40,19 @@ pub struct Step {
     pub first_sigma: f32,
 }
 
+/// `x` rounded to bfloat16 (round to nearest, ties to even, as PyTorch
+/// converts), returned as `f32`. The released sampler hands the model the
+/// first frame's timestep as a bfloat16 tensor, so the model was conditioned
+/// on these values.
+pub fn bf16(x: f32) -> f32 {
+    if !x.is_finite() {
+        return x;
+    }
+    let b = x.to_bits();
+    let rounded = b.wrapping_add(0x7FFF + ((b >> 16) & 1)) & 0xFFFF_0000;
+    f32::from_bits(rounded)
+}
+
 /// A flow-matching schedule: `steps` decreasing noise levels.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Schedule {
@@ -172,6 +185,18 @@ pub fn mix<D: Dimension>(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn bf16_rounds_to_nearest_even() {
+        assert_eq!(bf16(500.0), 500.0);
+        // 8 significant bits: spacing 2 between 256 and 512.
+        assert_eq!(bf16(495.934_94), 496.0);
+        assert_eq!(bf16(497.0), 496.0); // tie: to the even mantissa
+        assert_eq!(bf16(499.0), 500.0); // tie: to the even mantissa
+        assert_eq!(bf16(0.0), 0.0);
+        assert_eq!(bf16(1.0 + 1.0 / 256.0), 1.0);
+        assert_eq!(bf16(1.0 + 3.0 / 256.0), 1.0 + 4.0 / 256.0);
+    }
     use ndarray::arr1;
 
     #[test]
