@@ -63,8 +63,9 @@ pub struct GenerateArgs {
     /// Focal length of the source video, source pixels (instead of --fov-deg).
     #[arg(long, value_name = "PX", conflicts_with = "da3")]
     pub focal: Option<f64>,
-    /// Read the focal length from a Depth Anything 3 result (.npz with
-    /// "intrinsics" and "depth"), rescaled to the source video's size.
+    /// Read the camera from a Depth Anything 3 result (.npz with
+    /// "intrinsics" and "depth"): frame 0's, rescaled to the source video's
+    /// size, as the released pipeline does (fx and fy averaged).
     #[arg(long, value_name = "FILE.npz")]
     pub da3: Option<PathBuf>,
     /// Proxy frames to write, from --start on; at most the model's clip
@@ -85,7 +86,7 @@ pub struct GenerateArgs {
     pub pad_short: bool,
     /// The proxy camera's principal point. "released" (default, reproduces
     /// the released pipeline): the crop's centre, (256, 256) at 512, or with
-    /// --da3 the source's centre mapped through the crop. "crop-centre":
+    /// --da3 DA3's principal point mapped through the crop. "crop-centre":
     /// always the crop's centre. "source-centre": the source video's centre
     /// mapped through the crop, the geometric camera of a crop of a centred
     /// camera (off the proxy's centre when the query is near the source's

@@ -6,7 +6,9 @@
 //! the ratio of the sizes, per axis, as the released pipeline does: the
 //! processed size comes from `depth` (`[N, H, W]`), `conf`, or
 //! `processed_images` (`[N, H, W, 3]`). The focal length is the mean of `fx`
-//! and `fy` over frames after rescaling (square pixels).
+//! and `fy` over frames after rescaling (square pixels). The released
+//! pipeline's camera is frame 0's ([`Da3Focal::frame0`]): its focal lengths
+//! and principal point, each axis scaled by the size ratio.
 
 use std::path::Path;
 
@@ -22,6 +24,10 @@ pub struct Da3Focal {
     pub processed: (usize, usize),
     /// Frames averaged.
     pub frames: usize,
+    /// Frame 0's `[fx, fy, cx, cy]` rescaled to the source, source px: each
+    /// row of its matrix scaled by the size ratio of its axis, as the
+    /// released pipeline does (`K[0] · W / w`, `K[1] · H / h`).
+    pub frame0: [f64; 4],
 }
 
 /// Reads `path` and returns the focal length in pixels of the `width ×
@@ -77,10 +83,17 @@ pub fn focal_from_da3(path: &Path, width: u32, height: u32) -> Result<Da3Focal> 
         }
         sum += 0.5 * (fx * sx + fy * sy);
     }
+    let (cx, cy) = (f64::from(k[2]) * sx, f64::from(k[5]) * sy);
+    if !(cx.is_finite() && cy.is_finite()) {
+        return Err(bad(format!(
+            "frame 0: principal point ({cx}, {cy}) is not finite"
+        )));
+    }
     Ok(Da3Focal {
         focal: sum / frames as f64,
         processed,
         frames,
+        frame0: [f64::from(k[0]) * sx, f64::from(k[4]) * sy, cx, cy],
     })
 }
 
@@ -117,6 +130,13 @@ mod tests {
         assert_eq!(r.processed, (504, 280));
         assert_eq!(r.frames, 2);
         assert!((r.focal - 820.0).abs() < 1e-9, "{r:?}");
+        assert_eq!(r.frame0, [800.0, 800.0, 0.0, 0.0]);
+        k[[0, 0, 2]] = 250.0;
+        k[[0, 1, 2]] = 141.0;
+        k[[0, 1, 1]] = 401.0;
+        write(&p, &k, Some((280, 504)));
+        let r = focal_from_da3(&p, 1008, 560).unwrap();
+        assert_eq!(r.frame0, [800.0, 802.0, 500.0, 282.0]);
     }
 
     #[test]

@@ -34,8 +34,9 @@ pub enum CameraChoice {
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
 pub enum PrincipalPoint {
     /// The released pipeline's: the crop's centre `(W/2, H/2)` without
-    /// `--da3`, and with it the source camera's principal point mapped
-    /// through the crop (DA3 gives one; here, the source's centre).
+    /// `--da3`; with it, DA3's frame-0 principal point `c` mapped through
+    /// the crop as the released code maps it, `(c − x0) · s` (no half-pixel
+    /// term).
     #[default]
     Released,
     /// The crop's centre `(W/2, H/2)` whatever the camera.
@@ -175,9 +176,16 @@ pub fn cameras(
         CameraChoice::Da3(path) => format!("{} (focal length)", path.display()),
     };
     let invalid = |e: proxypose_solver::SolveError| GenerateError::Invalid(format!("{what}: {e}"));
+    // DA3: frame 0's camera, as the released pipeline takes it, with fx and
+    // fy averaged (the project's cameras have square pixels).
+    let mut da3_centre = None;
     let focal = match choice {
         CameraChoice::SourceFocalPx(f) => *f,
-        CameraChoice::Da3(path) => da3::focal_from_da3(path, width, height)?.focal,
+        CameraChoice::Da3(path) => {
+            let [fx, fy, cx, cy] = da3::focal_from_da3(path, width, height)?.frame0;
+            da3_centre = Some((cx, cy));
+            0.5 * (fx + fy)
+        }
         CameraChoice::CropFovDeg(d) => {
             let k =
                 Intrinsics::from_fov_deg(crop.out_width, crop.out_height, *d).map_err(invalid)?;
@@ -185,20 +193,20 @@ pub fn cameras(
         }
     };
     let centred = Intrinsics::from_focal(width, height, focal).map_err(invalid)?;
-    let crop_centre = match pp {
-        PrincipalPoint::Released => !matches!(choice, CameraChoice::Da3(_)),
-        PrincipalPoint::CropCentre => true,
-        PrincipalPoint::SourceCentre => false,
+    let through = centred.through(crop);
+    let (sx, sy) = crop.scale();
+    let (cx, cy) = match (pp, da3_centre) {
+        (PrincipalPoint::SourceCentre, _) => return Ok((centred, through)),
+        (PrincipalPoint::Released, Some((cx, cy))) => (
+            (cx - f64::from(crop.x0)) * sx,
+            (cy - f64::from(crop.y0)) * sy,
+        ),
+        _ => (
+            0.5 * f64::from(through.width),
+            0.5 * f64::from(through.height),
+        ),
     };
-    if !crop_centre {
-        return Ok((centred, centred.through(crop)));
-    }
-    let proxy = centred.through(crop);
-    let proxy = Intrinsics {
-        cx: 0.5 * f64::from(proxy.width),
-        cy: 0.5 * f64::from(proxy.height),
-        ..proxy
-    };
+    let proxy = Intrinsics { cx, cy, ..through };
     let c = crop.inverse(&Vector2::new(proxy.cx, proxy.cy));
     Ok((
         Intrinsics {
@@ -404,6 +412,31 @@ mod tests {
         let back = s.through(&crop);
         assert!((back.cx - 256.0).abs() < 1e-9 && (back.cy - 256.0).abs() < 1e-9);
         assert!((back.fx - p.fx).abs() < 1e-9);
+        // DA3: frame 0's camera; its principal point mapped as the released
+        // code maps it, (c − x0) · s.
+        let dir = tempfile::tempdir().unwrap();
+        let npz = dir.path().join("da3.npz");
+        let mut w = ndarray_npy::NpzWriter::new(std::fs::File::create(&npz).unwrap());
+        let mut k = ndarray::Array3::<f32>::zeros((2, 3, 3));
+        for (f, fx) in [(0, 500.0), (1, 700.0)] {
+            k[[f, 0, 0]] = fx;
+            k[[f, 1, 1]] = fx;
+            k[[f, 0, 2]] = 250.0;
+            k[[f, 1, 2]] = 130.0;
+            k[[f, 2, 2]] = 1.0;
+        }
+        w.add_array("intrinsics", &k).unwrap();
+        w.add_array("depth", &ndarray::Array3::<f32>::ones((2, 270, 480)))
+            .unwrap();
+        w.finish().unwrap();
+        let da3 = CameraChoice::Da3(npz);
+        let (s, p) = cameras(&da3, PrincipalPoint::Released, 1920, 1080, &crop).unwrap();
+        let sc = 512.0 / 1080.0;
+        assert!((s.fx - 2000.0).abs() < 1e-9 && (p.fx - 2000.0 * sc).abs() < 1e-9);
+        assert!((p.cx - (1000.0 - 840.0) * sc).abs() < 1e-9, "{p:?}");
+        assert!((p.cy - 520.0 * sc).abs() < 1e-9, "{p:?}");
+        let (_, p) = cameras(&da3, PrincipalPoint::CropCentre, 1920, 1080, &crop).unwrap();
+        assert_eq!((p.cx, p.cy), (256.0, 256.0));
         let (s, _) = cameras(&CameraChoice::SourceFocalPx(1500.0), geo, 1920, 1080, &crop).unwrap();
         assert_eq!(s.fx, 1500.0);
         assert!(cameras(&CameraChoice::SourceFocalPx(-3.0), geo, 1920, 1080, &crop).is_err());
