@@ -140,7 +140,14 @@ class TokenConcatDiT(nn.Module):
 
     Modulation is applied per token segment (source / first proxy frame /
     other proxy frames) by broadcasting, which is what a per-token timestep
-    amounts to, without materialising a [tokens, 6, dim] tensor."""
+    amounts to, without materialising a [tokens, 6, dim] tensor.
+
+    The output head modulates the first proxy frame's tokens with
+    `first_timestep` and the others with `timestep`; the released forward
+    (inference/diffsynth_patches.py) uses the global timestep for every token
+    in the head. Only frame 0's velocity differs, and both samplers discard
+    it (frame 0 is replaced by the clean first-frame latent), so the sampled
+    proxies agree."""
 
     def __init__(self, wan: WanModel, latent_shape):
         super().__init__()
@@ -192,7 +199,8 @@ class TokenConcatDiT(nn.Module):
             tokens = tokens + ca.o(attention(ca.norm_q(ca.q(hx)), ca.norm_k(ca.k(ctx)), ca.v(ctx), heads))
             hx = seg_mod(3, block.norm2(tokens))
             tokens = tokens + seg_gate(5, block.ffn(hx))
-        # Head on the proxy tokens, each with its own timestep embedding.
+        # Head on the proxy tokens: frame 0 with the first-frame timestep (the
+        # released head uses the global one; frame 0's output is discarded).
         head = wan.head
         proxy = tokens[:, self.n:]
         hm = head.modulation.to(t.dtype) + t[:, None, :]    # [3, 2, dim]
