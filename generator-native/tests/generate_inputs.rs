@@ -313,3 +313,73 @@ fn a_short_clip_is_refused_naming_the_length() {
     a.extend(["--out", "p.mp4"]);
     fails(&a, &["--steps 0", "--out"]);
 }
+
+/// `--points`: the released annotator's file, one set of inputs per point
+/// with its own crop; a broken file is one error and nothing is written.
+#[test]
+fn a_points_file_gives_one_input_folder_per_point() {
+    let dir = tempfile::tempdir().unwrap();
+    let models = fixtures().join("tiny");
+    let video = source(dir.path(), "v", 160, 90, 51);
+    let points = dir.path().join("points.json");
+    std::fs::write(
+        &points,
+        r#"{"video_path": "/elsewhere/v.mp4", "frame_index": 2,
+            "groups": {"group_0": [[20, 30], [150.5, 80]], "group_1": [[80, 45]]}}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("inputs");
+    let run = |pts: &Path, out: &Path| {
+        vec![
+            "generate".to_string(),
+            s(&video).to_string(),
+            "--points".to_string(),
+            s(pts).to_string(),
+            "--models".to_string(),
+            s(&models).to_string(),
+            "--steps".to_string(),
+            "0".to_string(),
+            "--save-inputs".to_string(),
+            s(out).to_string(),
+        ]
+    };
+    let args = run(&points, &out);
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let o = proxypose(&args);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8(o.stdout).unwrap();
+    assert!(stdout.contains("point 3/3 group_1-0 (80, 45)"), "{stdout}");
+    for (name, (u, v)) in [
+        ("group_0-0", (20.0, 30.0)),
+        ("group_0-1", (150.5, 80.0)),
+        ("group_1-0", (80.0, 45.0)),
+    ] {
+        let cam: serde_json::Value = serde_json::from_str(
+            &std::fs::read_to_string(out.join(name).join("camera.json")).unwrap(),
+        )
+        .unwrap();
+        let want = released_crop(160, 90, u, v);
+        assert_eq!(cam["crop_box"], serde_json::json!(want), "{name}");
+        assert_eq!(cam["frames"], 49, "{name}: frames 2..51");
+    }
+    // Broken files: one error naming the file, nothing written.
+    for (text, needle) in [
+        (r#"{"frame_index": 0, "groups": {}}"#, "no groups"),
+        (
+            r#"{"groups": {"g": [[10, 10], [160, 10]]}}"#,
+            "point 1 (160, 10) is outside the 160x90 video",
+        ),
+        (
+            r#"{"frame_index": 51, "groups": {"g": [[10, 10]]}}"#,
+            "frame_index 51: the video",
+        ),
+    ] {
+        let bad = dir.path().join("bad.json");
+        std::fs::write(&bad, text).unwrap();
+        let out = dir.path().join("never");
+        let args = run(&bad, &out);
+        let args: Vec<&str> = args.iter().map(String::as_str).collect();
+        fails(&args, &["bad.json", needle]);
+        assert!(!out.exists(), "{text}");
+    }
+}

@@ -12,13 +12,14 @@ use proxypose_solver::{
 use super::args::{check_distinct, check_output_file, check_parent, is_inside, parse_pixel};
 use super::Flat;
 use crate::generate::onnx::{Device, SessionOptions};
+use crate::generate::points::PointsFile;
 use crate::generate::prep::ShortClip;
 use crate::generate::run::{
     generate, track_in_source, CameraChoice, GenerateRequest, Generated, Inputs, PrincipalPoint,
     Stage,
 };
 use crate::overlay::{write_overlay, SourcePanel};
-use crate::video::{write_atomic, OutputKind, Quality, VideoWriter, WriterOptions};
+use crate::video::{open_video, write_atomic, OutputKind, Quality, VideoWriter, WriterOptions};
 
 /// Where the graphs run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -50,8 +51,17 @@ pub struct GenerateArgs {
     pub video: PathBuf,
     /// The marked pixel, "U,V" in source-video pixels (x right, y down, pixel
     /// centres at integers). The proxy cube's corner sits there in frame 1.
-    #[arg(long, value_name = "U,V", value_parser = parse_pixel, allow_hyphen_values = true)]
-    pub query: [f64; 2],
+    #[arg(long, value_name = "U,V", value_parser = parse_pixel, allow_hyphen_values = true,
+          required_unless_present = "points")]
+    pub query: Option<[f64; 2]>,
+    /// Instead of --query: the released annotator's points file
+    /// ({"video_path": ..., "frame_index": N, "groups": {"group_0": [[u, v],
+    /// ...], ...}}). One proxy per point, each with its own crop, from frame
+    /// N on; --out and --save-inputs are then folders, holding GROUP-K.mp4
+    /// and GROUP-K/ for point K of each group. The whole file is checked
+    /// before any work. Not yet with --track or --vis.
+    #[arg(long, value_name = "points.json", conflicts_with_all = ["query", "start"])]
+    pub points: Option<PathBuf>,
     /// The model folder (manifest.json, the ONNX graphs, the prompt
     /// embedding), e.g. one made by generator-native/export/export_wan.py.
     #[arg(long, value_name = "DIR")]
@@ -197,6 +207,12 @@ fn bar() -> ProgressBar {
 }
 
 pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
+    if let Some(points) = &a.points {
+        return run_points(a, points);
+    }
+    let Some(query) = a.query else {
+        anyhow::bail!("give --query U,V or --points FILE");
+    };
     let prepare_only = a.steps == Some(0);
     if prepare_only && a.save_inputs.is_none() {
         anyhow::bail!(
@@ -256,7 +272,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     }
     let req = GenerateRequest {
         video: a.video.clone(),
-        query: a.query,
+        query,
         models: a.models.clone(),
         camera: a.camera(),
         principal_point: match a.proxy_principal_point {
@@ -366,7 +382,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
             if let Some(vis) = &a.vis {
                 let panel = SourcePanel {
                     path: a.video.clone(),
-                    query: Some(a.query),
+                    query: Some(query),
                 };
                 write_overlay(&result, &out, Some(&panel), vis, g.fps, |_| {})
                     .flat()
@@ -420,6 +436,71 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     wrote.extend(a.vis.as_ref().map(|p| p.display().to_string()));
     wrote.extend(a.save_inputs.as_ref().map(|p| p.display().to_string()));
     println!("  wrote: {}", wrote.join(", "));
+    Ok(())
+}
+
+/// `generate --points FILE`: the file checked whole against the video, then
+/// one run per point with its own outputs.
+fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
+    if a.track.is_some() || a.vis.is_some() {
+        anyhow::bail!(
+            "{}: --points does not take --track or --vis yet; generate the proxies, then \
+             track each with proxypose track and bundle a group with proxypose bundle",
+            file.display()
+        );
+    }
+    for (dir, what) in [(&a.out, "--out"), (&a.save_inputs, "--save-inputs")] {
+        if let Some(d) = dir {
+            if d.exists() && !d.is_dir() || !d.exists() && d.extension().is_some() {
+                anyhow::bail!(
+                    "{}: with --points, {what} is a folder (one output per point)",
+                    d.display()
+                );
+            }
+        }
+    }
+    if !a.video.exists() {
+        anyhow::bail!("{}: no such file or folder", a.video.display());
+    }
+    let points = PointsFile::load(file)?;
+    let mut source = open_video(&a.video).flat()?;
+    let (w, h) = (source.info().width, source.info().height);
+    points.check(file, w, h)?;
+    for n in 0..=points.frame_index {
+        if source.next_frame().flat()?.is_none() {
+            anyhow::bail!(
+                "{}: frame_index {}: the video {} has only {n} frames",
+                file.display(),
+                points.frame_index,
+                a.video.display()
+            );
+        }
+    }
+    drop(source);
+    for d in [&a.out, &a.save_inputs].into_iter().flatten() {
+        std::fs::create_dir_all(d)
+            .map_err(|e| anyhow::anyhow!("{}: cannot create the folder ({e})", d.display()))?;
+    }
+    let all = points.points();
+    for (i, (name, q)) in all.iter().enumerate() {
+        println!(
+            "point {}/{} {name} ({}, {}) of {}",
+            i + 1,
+            all.len(),
+            q[0],
+            q[1],
+            file.display()
+        );
+        let one = GenerateArgs {
+            query: Some(*q),
+            points: None,
+            start: points.frame_index,
+            out: a.out.as_ref().map(|d| d.join(format!("{name}.mp4"))),
+            save_inputs: a.save_inputs.as_ref().map(|d| d.join(name)),
+            ..a.clone()
+        };
+        run(&one)?;
+    }
     Ok(())
 }
 

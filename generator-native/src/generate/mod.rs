@@ -18,6 +18,7 @@ pub mod da3;
 pub mod manifest;
 pub mod npy;
 pub mod onnx;
+pub mod points;
 pub mod prep;
 pub mod run;
 pub mod sampler;
