@@ -300,9 +300,18 @@ def lora_pairs(lora: dict) -> dict:
     Keys as DiffSynth/PEFT write them: `<module>.lora_A[.default].weight` and
     `<module>.lora_B[.default].weight` (also `lora_down`/`lora_up`), with an
     optional `diffusion_model.` / `pipe.dit.` prefix. An adapter without its A
-    or B matrix is an error."""
+    or B matrix is an error.
+
+    A `<module>.alpha` key (kohya-style files) scales that adapter's A by
+    alpha / rank, as DiffSynth's loader does (2.1.12,
+    `GeneralLoRALoader.convert_state_dict`), so that the model merged here is
+    the one the released pipeline loads."""
     pairs = {}
+    alphas = {}
     for key, value in lora.items():
+        if key.endswith(".alpha"):
+            alphas[key[: -len(".alpha")]] = float(value)
+            continue
         for a_tag, b_tag in ((".lora_A", ".lora_B"), (".lora_down", ".lora_up")):
             if a_tag in key:
                 base = key.split(a_tag)[0]
@@ -318,12 +327,18 @@ def lora_pairs(lora: dict) -> dict:
                 name = name[len(prefix):]
         if "A" not in ab or "B" not in ab:
             raise SystemExit(f"LoRA: adapter {base} lacks its A or B matrix")
-        out[name + ".weight"] = (base, ab["A"], ab["B"])
+        a = ab["A"]
+        if base in alphas:
+            a = a.float() * (alphas[base] / a.shape[0])
+        out[name + ".weight"] = (base, a, ab["B"])
     return out
 
 
 def lora_delta(base, a, b, shape, alpha_over_rank):
-    """(alpha / r) B A in float32, checked against the weight's shape."""
+    """(alpha / r) B A in float32, checked against the weight's shape;
+    `alpha_over_rank` is the loader's scale (DiffSynth's `alpha` argument,
+    1.0 in the released configuration), on top of any per-adapter
+    `.alpha` the file has (`lora_pairs`)."""
     delta = b.float() @ a.float()
     if delta.shape != shape:
         raise SystemExit(f"LoRA: {base} has shape {tuple(delta.shape)}, the weight {tuple(shape)}")
@@ -722,8 +737,12 @@ def main():
     p.add_argument("--tiny", action="store_true", help="random tiny Wan for tests")
     p.add_argument("--wan", help="folder with the Wan2.1-T2V-14B DiT shards and Wan2.1_VAE.pth")
     p.add_argument("--lora", help="the ProxyPose LoRA (.safetensors)")
-    p.add_argument("--lora-rank", type=float, default=64.0)
-    p.add_argument("--lora-alpha", type=float, default=64.0)
+    p.add_argument("--lora-rank", type=float, default=64.0,
+                   help="with --lora-alpha, the loader's scale alpha / rank for every adapter "
+                        "(default 64 / 64 = 1, DiffSynth's load_lora(alpha=1.0) of the released "
+                        "configuration); a file's own .alpha keys scale their adapters by "
+                        "alpha / rank on top, as DiffSynth does")
+    p.add_argument("--lora-alpha", type=float, default=64.0, help="see --lora-rank")
     p.add_argument("--prompt-embedding", help="precomputed T5 embedding of the prompt (.npy)")
     p.add_argument("--t5", help="models_t5_umt5-xxl-enc-bf16.pth, to compute the embedding")
     p.add_argument("--tokenizer", help="the umt5-xxl tokenizer folder")
