@@ -349,6 +349,18 @@ impl CropResize {
         })
     }
 
+    /// The query in output pixels as the released pipeline renders the
+    /// first proxy frame from it: `int((u − x0) · sx)`, truncated toward
+    /// zero, likewise v. The model was trained on first frames rendered at
+    /// such integer pixels, so generation uses this, not [`Self::forward`].
+    pub fn released_query(&self, q: &Vector2<f64>) -> Vector2<f64> {
+        let (sx, sy) = self.scale();
+        Vector2::new(
+            ((q.x - f64::from(self.x0)) * sx).trunc(),
+            ((q.y - f64::from(self.y0)) * sy).trunc(),
+        )
+    }
+
     /// Scale factors `(sx, sy)` from source to output pixels.
     pub fn scale(&self) -> (f64, f64) {
         (
@@ -420,6 +432,10 @@ mod tests {
         assert_eq!((m.x0, m.y0, m.width), (0, 560, 720));
         let m = CropResize::square_around(721, 1280, Vector2::new(0.2, 359.5), 512).unwrap();
         assert_eq!((m.x0, m.y0), (0, 0));
+        // The released query: (660 · 512/1080, 300 · 512/1080) truncated.
+        let m = CropResize::square_around(1920, 1080, Vector2::new(1500.0, 300.0), 512).unwrap();
+        let q = m.released_query(&Vector2::new(1500.0, 300.0));
+        assert_eq!((q.x, q.y), (312.0, 142.0));
     }
 
     /// One set of rules whatever the shell: each refusal names its field.

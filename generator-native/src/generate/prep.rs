@@ -2,9 +2,9 @@
 //! (docs/generation.md, Fidelity): the square crop around the query
 //! ([`CropResize::square_around`]), resized to the model's side with
 //! OpenCV's `INTER_LINEAR` ([`resize_linear`]), pixel values in [−1, 1] laid
-//! out `[3, F, H, W]`, the query in proxy pixels ([`proxy_query`]), the
-//! canonical first proxy frame, and decoded clips back to RGB frames
-//! ([`clip_frame`], truncating).
+//! out `[3, F, H, W]`, the canonical first proxy frame, and decoded clips
+//! back to RGB frames ([`clip_frame`], truncating). The query in proxy
+//! pixels is the solver's [`CropResize::released_query`].
 
 use nalgebra::Vector2;
 use proxypose_solver::{canonical_pose, AntiAlias, CropResize, Cube, Intrinsics, RgbImage};
@@ -128,18 +128,6 @@ pub fn crop_resize(frame: &RgbImage, crop: &CropResize) -> Result<RgbImage> {
         crop.out_width,
         crop.out_height,
     ))
-}
-
-/// The query in proxy pixels as the released pipeline renders the first
-/// proxy frame from it: `int((u − x0) · s)`, truncated toward zero (and
-/// likewise v), with `s` the crop's scale. The model was trained with first
-/// frames rendered at such integer pixels.
-pub fn proxy_query(crop: &CropResize, q: Vector2<f64>) -> Vector2<f64> {
-    let (sx, sy) = crop.scale();
-    Vector2::new(
-        ((q.x - f64::from(crop.x0)) * sx).trunc(),
-        ((q.y - f64::from(crop.y0)) * sy).trunc(),
-    )
 }
 
 /// Writes `img` as channel planes in [−1, 1] into frame `f` of a
@@ -357,15 +345,6 @@ mod tests {
         let img = gradient(40, 30);
         let same = resize_linear(&img, (5, 3, 20, 20), 20, 20);
         assert_eq!(&same.data[..3], &img.data[3 * (3 * 40 + 5)..][..3]);
-    }
-
-    #[test]
-    fn proxy_query_truncates() {
-        let crop = CropResize::square_around(1920, 1080, Vector2::new(1500.0, 300.0), 512).unwrap();
-        assert_eq!(crop.x0, 840);
-        let q = proxy_query(&crop, Vector2::new(1500.0, 300.0));
-        // (660 · 512/1080, 300 · 512/1080) = (312.89, 142.22).
-        assert_eq!((q.x, q.y), (312.0, 142.0));
     }
 
     #[test]

@@ -11,7 +11,7 @@ use proxypose_solver::{CropResize, Intrinsics, RgbImage, TrackFile};
 
 use super::manifest::Manifest;
 use super::onnx::{OnnxVelocity, Runtime, SessionOptions};
-use super::prep::{clip_frame, first_proxy_frame, frame_tensor, proxy_query, read_clip, ShortClip};
+use super::prep::{clip_frame, first_proxy_frame, frame_tensor, read_clip, ShortClip};
 use super::sampler::Sampler;
 use super::schedule::Schedule;
 use super::vae::Vae;
@@ -282,7 +282,7 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
         info.height,
         &crop,
     )?;
-    let pq = proxy_query(&crop, q);
+    let pq = crop.released_query(&q);
 
     let models = match &sampler {
         None => None,
