@@ -495,4 +495,21 @@ fn start_frame_and_da3_focal() {
     args.extend(["--da3", s(&npz)]);
     let stdout = ok(&args, &lib);
     assert!(stdout.contains("proxy camera: focal 200.00 px"), "{stdout}");
+
+    // --save-inputs beside a model run: the frames read, the first frame and
+    // the camera, written with the proxy.
+    std::fs::remove_file(&out).unwrap();
+    let inputs = dir.path().join("inputs");
+    let mut args = base.clone();
+    args.extend(["--save-inputs", s(&inputs)]);
+    let stdout = ok(&args, &lib);
+    assert!(stdout.contains("inputs"), "{stdout}");
+    assert!(out.is_file());
+    assert_eq!(std::fs::read_dir(inputs.join("clip")).unwrap().count(), 12);
+    assert!(inputs.join("first_proxy_frame.png").is_file());
+    let cam: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(inputs.join("camera.json")).unwrap())
+            .unwrap();
+    assert_eq!(cam["crop_box"], serde_json::json!([0, 0, 64, 64]));
+    assert_eq!(cam["query"], serde_json::json!([32.0, 32.0]));
 }
