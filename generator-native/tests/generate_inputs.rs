@@ -362,6 +362,22 @@ fn a_points_file_gives_one_input_folder_per_point() {
         assert_eq!(cam["crop_box"], serde_json::json!(want), "{name}");
         assert_eq!(cam["frames"], 49, "{name}: frames 2..51");
     }
+    // Again: every point is done, so every point is skipped; --force redoes.
+    let o = proxypose(&args);
+    let stdout = String::from_utf8(o.stdout).unwrap();
+    assert_eq!(
+        stdout.matches("skipped: its outputs exist").count(),
+        3,
+        "{stdout}"
+    );
+    let mut forced = args.clone();
+    forced.push("--force");
+    let stdout = String::from_utf8(proxypose(&forced).stdout).unwrap();
+    assert!(!stdout.contains("skipped"), "{stdout}");
+    assert!(
+        stdout.contains("prepared the inputs of 49 frames"),
+        "{stdout}"
+    );
     // Broken files: one error naming the file, nothing written.
     for (text, needle) in [
         (r#"{"frame_index": 0, "groups": {}}"#, "no groups"),

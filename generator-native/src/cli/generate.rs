@@ -62,6 +62,10 @@ pub struct GenerateArgs {
     /// before any work. Not yet with --track or --vis.
     #[arg(long, value_name = "points.json", conflicts_with_all = ["query", "start"])]
     pub points: Option<PathBuf>,
+    /// With --points: redo a point whose outputs all exist already (by
+    /// default it is skipped, so that an interrupted run can be resumed).
+    #[arg(long, requires = "points")]
+    pub force: bool,
     /// The model folder (manifest.json, the ONNX graphs, the prompt
     /// embedding), e.g. one made by generator-native/export/export_wan.py.
     #[arg(long, value_name = "DIR")]
@@ -494,11 +498,23 @@ fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
         let one = GenerateArgs {
             query: Some(*q),
             points: None,
+            force: false,
             start: points.frame_index,
             out: a.out.as_ref().map(|d| d.join(format!("{name}.mp4"))),
             save_inputs: a.save_inputs.as_ref().map(|d| d.join(name)),
             ..a.clone()
         };
+        // Outputs are written whole or not at all, so existing ones are
+        // complete.
+        let done = one.out.as_ref().is_none_or(|p| p.is_file())
+            && one
+                .save_inputs
+                .as_ref()
+                .is_none_or(|d| d.join("camera.json").is_file());
+        if done && !a.force {
+            println!("  skipped: its outputs exist (--force redoes it)");
+            continue;
+        }
         run(&one)?;
     }
     Ok(())
