@@ -12,11 +12,14 @@ use proxypose_solver::{
 use super::args::{check_distinct, check_output_file, check_parent, is_inside, parse_pixel};
 use super::Flat;
 use crate::generate::onnx::{Device, SessionOptions};
+use crate::generate::points::PointsFile;
+use crate::generate::prep::ShortClip;
 use crate::generate::run::{
-    generate, track_in_source, CameraChoice, GenerateRequest, Generated, Stage,
+    generate, track_in_source, CameraChoice, GenerateRequest, Generated, Inputs, PrincipalPoint,
+    Stage,
 };
 use crate::overlay::{write_overlay, SourcePanel};
-use crate::video::{write_atomic, OutputKind, Quality, VideoWriter, WriterOptions};
+use crate::video::{open_video, write_atomic, OutputKind, Quality, VideoWriter, WriterOptions};
 
 /// Where the graphs run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -28,6 +31,17 @@ pub enum DeviceArg {
     Cuda,
 }
 
+/// Where the proxy camera's principal point is (see [`PrincipalPoint`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum PrincipalPointArg {
+    /// The released pipeline's rule.
+    Released,
+    /// The crop's centre.
+    CropCentre,
+    /// The source's centre mapped through the crop.
+    SourceCentre,
+}
+
 /// Arguments of `proxypose generate`.
 #[derive(Debug, Clone, Args)]
 #[command(allow_negative_numbers = true)]
@@ -37,8 +51,21 @@ pub struct GenerateArgs {
     pub video: PathBuf,
     /// The marked pixel, "U,V" in source-video pixels (x right, y down, pixel
     /// centres at integers). The proxy cube's corner sits there in frame 1.
-    #[arg(long, value_name = "U,V", value_parser = parse_pixel, allow_hyphen_values = true)]
-    pub query: [f64; 2],
+    #[arg(long, value_name = "U,V", value_parser = parse_pixel, allow_hyphen_values = true,
+          required_unless_present = "points")]
+    pub query: Option<[f64; 2]>,
+    /// Instead of --query: the released annotator's points file
+    /// ({"video_path": ..., "frame_index": N, "groups": {"group_0": [[u, v],
+    /// ...], ...}}). One proxy per point, each with its own crop, from frame
+    /// N on; --out and --save-inputs are then folders, holding GROUP-K.mp4
+    /// and GROUP-K/ for point K of each group. The whole file is checked
+    /// before any work. Not yet with --track or --vis.
+    #[arg(long, value_name = "points.json", conflicts_with_all = ["query", "start"])]
+    pub points: Option<PathBuf>,
+    /// With --points: redo a point whose outputs all exist already (by
+    /// default it is skipped, so that an interrupted run can be resumed).
+    #[arg(long, requires = "points")]
+    pub force: bool,
     /// The model folder (manifest.json, the ONNX graphs, the prompt
     /// embedding), e.g. one made by generator-native/export/export_wan.py.
     #[arg(long, value_name = "DIR")]
@@ -50,22 +77,50 @@ pub struct GenerateArgs {
     /// Focal length of the source video, source pixels (instead of --fov-deg).
     #[arg(long, value_name = "PX", conflicts_with = "da3")]
     pub focal: Option<f64>,
-    /// Read the focal length from a Depth Anything 3 result (.npz with
-    /// "intrinsics" and "depth"), rescaled to the source video's size.
+    /// Read the camera from a Depth Anything 3 result (.npz with
+    /// "intrinsics" and "depth"): frame 0's, rescaled to the source video's
+    /// size, as the released pipeline does (fx and fy averaged).
     #[arg(long, value_name = "FILE.npz")]
     pub da3: Option<PathBuf>,
-    /// Frames to generate, from --start on; at most the model's
-    /// clip length (49), which is the default. A shorter video is padded with
-    /// its last frame and only its own frames are written.
+    /// Proxy frames to write, from --start on; at most the model's clip
+    /// length (49), which is the default. The model still sees 49 source
+    /// frames (see --pad-short for a shorter video).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub frames: Option<u32>,
     /// Source frames to skip: the clip starts at this frame (0-based), and
     /// the query pixel is where the surface is in that frame.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub start: usize,
-    /// Flow-matching sampling steps. Default: the manifest's (50).
-    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1000))]
+    /// A video with fewer frames than the model's clip (49) from --start on
+    /// is refused by default (the graphs have a fixed length and the
+    /// released pipeline never pads); with this the last frame is repeated
+    /// to fill the clip, and only the video's own frames are written. Not
+    /// the released pipeline.
+    #[arg(long)]
+    pub pad_short: bool,
+    /// The proxy camera's principal point. "released" (default, reproduces
+    /// the released pipeline): the crop's centre, (256, 256) at 512, or with
+    /// --da3 DA3's principal point mapped through the crop. "crop-centre":
+    /// always the crop's centre. "source-centre": the source video's centre
+    /// mapped through the crop, the geometric camera of a crop of a centred
+    /// camera (off the proxy's centre when the query is near the source's
+    /// edge; choose it when the source's principal point is known to be its
+    /// centre and the poses must be in that camera, not the model's).
+    #[arg(long, value_enum, value_name = "RULE", default_value = "released")]
+    pub proxy_principal_point: PrincipalPointArg,
+    /// Flow-matching sampling steps. Default: the manifest's (50). 0: only
+    /// prepare the model's inputs (needs --save-inputs; no --out, no ONNX
+    /// Runtime).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=1000))]
     pub steps: Option<u32>,
+    /// Write what the model is given into this folder: clip/000.png, ...
+    /// (the source clip as the VAE encoder receives it: RGB8 after crop and
+    /// resize), first_proxy_frame.png (the canonical first proxy frame) and
+    /// camera.json (crop_box [x1, y1, x2, y2] in source pixels, intrinsics
+    /// {fx, fy, cx, cy, width, height} at the model's size, query [u, v] in
+    /// proxy pixels as the first frame is rendered from it).
+    #[arg(long, value_name = "DIR")]
+    pub save_inputs: Option<PathBuf>,
     /// Classifier-free guidance scale, >= 0 (1: conditional branch only, half
     /// the cost). Default: the manifest's (3.0).
     #[arg(long, value_name = "S", value_parser = guidance_scale)]
@@ -89,9 +144,10 @@ pub struct GenerateArgs {
     /// onnxruntime or onnxruntime-gpu wheel). Default: $ORT_DYLIB_PATH.
     #[arg(long, value_name = "PATH")]
     pub ort_lib: Option<PathBuf>,
-    /// The proxy video to write (.mp4, .webm, or a folder for PNG frames).
+    /// The proxy video to write (.mp4, .webm, or a folder for PNG frames);
+    /// required unless --steps 0.
     #[arg(long, value_name = "PROXY.mp4")]
-    pub out: PathBuf,
+    pub out: Option<PathBuf>,
     /// Also track the proxy and write the track here, in the source video's
     /// camera (proxypose.track/1 JSON).
     #[arg(long, value_name = "TRACK.json")]
@@ -155,11 +211,35 @@ fn bar() -> ProgressBar {
 }
 
 pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
+    if let Some(points) = &a.points {
+        return run_points(a, points);
+    }
+    let Some(query) = a.query else {
+        anyhow::bail!("give --query U,V or --points FILE");
+    };
+    let prepare_only = a.steps == Some(0);
+    if prepare_only && a.save_inputs.is_none() {
+        anyhow::bail!(
+            "--steps 0 prepares the model's inputs only; give --save-inputs DIR to write them"
+        );
+    }
+    let out_path = match (&a.out, prepare_only) {
+        (Some(p), _) => Some(p.as_path()),
+        (None, true) => None,
+        (None, false) => anyhow::bail!(
+            "--out PROXY.mp4 is required (only --steps 0 with --save-inputs runs without it)"
+        ),
+    };
+    if prepare_only && (a.track.is_some() || out_path.is_some()) {
+        anyhow::bail!("--steps 0 runs no model, so there is no proxy for --out or --track");
+    }
     // Outputs are checked before any work, so a long run cannot end in a
     // path error.
-    let mut outputs = vec![(a.out.as_path(), "--out")];
+    let mut outputs = vec![];
+    outputs.extend(out_path.map(|p| (p, "--out")));
     outputs.extend(a.track.as_deref().map(|p| (p, "--track")));
     outputs.extend(a.vis.as_deref().map(|p| (p, "--vis")));
+    outputs.extend(a.save_inputs.as_deref().map(|p| (p, "--save-inputs")));
     check_distinct(
         &[
             (a.video.as_path(), "the source video"),
@@ -169,7 +249,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     )?;
     // The model folder's files are the user's, and expensive to remake.
     for (p, what) in &outputs {
-        if is_inside(p, &a.models) {
+        if is_inside(p, &a.models) || is_inside(&a.models, p) {
             anyhow::bail!(
                 "{}: {what} would write into the --models folder {}; choose another output name",
                 p.display(),
@@ -177,8 +257,10 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
             );
         }
     }
-    OutputKind::from_path(&a.out).flat()?;
-    check_parent(&a.out, "proxy video")?;
+    if let Some(out) = out_path {
+        OutputKind::from_path(out).flat()?;
+        check_parent(out, "proxy video")?;
+    }
     if let Some(t) = &a.track {
         check_output_file(t, "track")?;
     }
@@ -186,14 +268,28 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         OutputKind::from_path(v).flat()?;
         check_parent(v, "overlay video")?;
     }
+    if let Some(d) = &a.save_inputs {
+        check_inputs_dir(d)?;
+    }
     if !a.video.exists() {
         anyhow::bail!("{}: no such file or folder", a.video.display());
     }
     let req = GenerateRequest {
         video: a.video.clone(),
-        query: a.query,
+        query,
         models: a.models.clone(),
         camera: a.camera(),
+        principal_point: match a.proxy_principal_point {
+            PrincipalPointArg::Released => PrincipalPoint::Released,
+            PrincipalPointArg::CropCentre => PrincipalPoint::CropCentre,
+            PrincipalPointArg::SourceCentre => PrincipalPoint::SourceCentre,
+        },
+        short: if a.pad_short {
+            ShortClip::PadLast
+        } else {
+            ShortClip::Refuse
+        },
+        keep_inputs: a.save_inputs.is_some(),
         frames: a.frames.map(|n| n as usize),
         start: a.start,
         steps: a.steps.map(|n| n as usize),
@@ -230,9 +326,41 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     });
     bar.finish_and_clear();
     let g = g.flat()?;
+    let c = g.crop;
+    let crop_line = format!(
+        "  crop: {}x{} at ({}, {}) -> {}x{}; proxy camera: focal {:.2} px, centre ({:.2}, {:.2}); query ({:.2}, {:.2})",
+        c.width,
+        c.height,
+        c.x0,
+        c.y0,
+        c.out_width,
+        c.out_height,
+        g.proxy_camera.fx,
+        g.proxy_camera.cx,
+        g.proxy_camera.cy,
+        g.proxy_query[0],
+        g.proxy_query[1]
+    );
+    if let (Some(dir), Some(inputs)) = (&a.save_inputs, &g.inputs) {
+        save_inputs(dir, &g, inputs)?;
+    }
+    let Some(out_path) = out_path else {
+        println!(
+            "prepared the inputs of {} frames of {}x{} from {} (no model run)",
+            g.frames_read,
+            g.proxy_camera.width,
+            g.proxy_camera.height,
+            a.video.display()
+        );
+        println!("{crop_line}");
+        if let Some(d) = &a.save_inputs {
+            println!("  wrote: {}", d.display());
+        }
+        return Ok(());
+    };
 
     let mut writer = VideoWriter::create(
-        &a.out,
+        out_path,
         WriterOptions {
             fps: g.fps,
             quality: Quality::Crf(a.crf),
@@ -258,7 +386,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
             if let Some(vis) = &a.vis {
                 let panel = SourcePanel {
                     path: a.video.clone(),
-                    query: Some(a.query),
+                    query: Some(query),
                 };
                 write_overlay(&result, &out, Some(&panel), vis, g.fps, |_| {})
                     .flat()
@@ -279,21 +407,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         a.seed,
         g.frames_read
     );
-    let c = g.crop;
-    println!(
-        "  crop: {}x{} at ({}, {}) -> {}x{}; proxy camera: focal {:.2} px, centre ({:.2}, {:.2}); query ({:.2}, {:.2})",
-        c.width,
-        c.height,
-        c.x0,
-        c.y0,
-        c.out_width,
-        c.out_height,
-        g.proxy_camera.fx,
-        g.proxy_camera.cx,
-        g.proxy_camera.cy,
-        g.proxy_query[0],
-        g.proxy_query[1]
-    );
+    println!("{crop_line}");
     println!(
         "  time: load {:.1} s, read {:.1} s, encode {:.1} s, sample {:.1} s ({:.2} s/step), decode {:.1} s",
         t.load_s,
@@ -324,7 +438,188 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
         wrote.push(p.display().to_string());
     }
     wrote.extend(a.vis.as_ref().map(|p| p.display().to_string()));
+    wrote.extend(a.save_inputs.as_ref().map(|p| p.display().to_string()));
     println!("  wrote: {}", wrote.join(", "));
+    Ok(())
+}
+
+/// `generate --points FILE`: the file checked whole against the video, then
+/// one run per point with its own outputs.
+fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
+    if a.track.is_some() || a.vis.is_some() {
+        anyhow::bail!(
+            "{}: --points does not take --track or --vis yet; generate the proxies, then \
+             track each with proxypose track and bundle a group with proxypose bundle",
+            file.display()
+        );
+    }
+    for (dir, what) in [(&a.out, "--out"), (&a.save_inputs, "--save-inputs")] {
+        if let Some(d) = dir {
+            if d.exists() && !d.is_dir() || !d.exists() && d.extension().is_some() {
+                anyhow::bail!(
+                    "{}: with --points, {what} is a folder (one output per point)",
+                    d.display()
+                );
+            }
+        }
+    }
+    if !a.video.exists() {
+        anyhow::bail!("{}: no such file or folder", a.video.display());
+    }
+    let points = PointsFile::load(file)?;
+    let mut source = open_video(&a.video).flat()?;
+    let (w, h) = (source.info().width, source.info().height);
+    points.check(file, w, h)?;
+    for n in 0..=points.frame_index {
+        if source.next_frame().flat()?.is_none() {
+            anyhow::bail!(
+                "{}: frame_index {}: the video {} has only {n} frames",
+                file.display(),
+                points.frame_index,
+                a.video.display()
+            );
+        }
+    }
+    drop(source);
+    for d in [&a.out, &a.save_inputs].into_iter().flatten() {
+        std::fs::create_dir_all(d)
+            .map_err(|e| anyhow::anyhow!("{}: cannot create the folder ({e})", d.display()))?;
+    }
+    let all = points.points();
+    for (i, (name, q)) in all.iter().enumerate() {
+        println!(
+            "point {}/{} {name} ({}, {}) of {}",
+            i + 1,
+            all.len(),
+            q[0],
+            q[1],
+            file.display()
+        );
+        let one = GenerateArgs {
+            query: Some(*q),
+            points: None,
+            force: false,
+            start: points.frame_index,
+            out: a.out.as_ref().map(|d| d.join(format!("{name}.mp4"))),
+            save_inputs: a.save_inputs.as_ref().map(|d| d.join(name)),
+            ..a.clone()
+        };
+        // Outputs are written whole or not at all, so existing ones are
+        // complete.
+        let done = one.out.as_ref().is_none_or(|p| p.is_file())
+            && one
+                .save_inputs
+                .as_ref()
+                .is_none_or(|d| d.join("camera.json").is_file());
+        if done && !a.force {
+            println!("  skipped: its outputs exist (--force redoes it)");
+            continue;
+        }
+        run(&one)?;
+    }
+    Ok(())
+}
+
+/// Refuses a `--save-inputs` folder that exists and holds anything but a
+/// previous run's inputs (so that a typo cannot replace a folder of other
+/// files), or whose parent cannot take it.
+fn check_inputs_dir(dir: &Path) -> anyhow::Result<()> {
+    if dir.exists() {
+        if !dir.is_dir() {
+            anyhow::bail!(
+                "{}: --save-inputs is a file, expected a folder",
+                dir.display()
+            );
+        }
+        let ours = ["clip", "first_proxy_frame.png", "camera.json"];
+        let entries = std::fs::read_dir(dir)
+            .map_err(|e| anyhow::anyhow!("{}: cannot read the folder: {e}", dir.display()))?;
+        for e in entries {
+            let name = e?.file_name();
+            if !ours.iter().any(|o| name == *o) {
+                anyhow::bail!(
+                    "{}: --save-inputs folder exists and holds {}, not only a previous run's \
+                     inputs; refusing to replace it",
+                    dir.display(),
+                    name.to_string_lossy()
+                );
+            }
+        }
+    }
+    check_parent(dir, "--save-inputs folder")
+}
+
+/// `camera.json` of `--save-inputs`: the crop, the proxy camera and the query
+/// as the model's inputs were made from them.
+#[derive(serde::Serialize)]
+struct SavedCamera {
+    format: &'static str,
+    /// `[x1, y1, x2, y2]`, source px (x2, y2 exclusive).
+    crop_box: [u32; 4],
+    /// The proxy camera at the model's size.
+    intrinsics: proxypose_solver::track_file::FileIntrinsics,
+    /// The query in proxy pixels, as the first proxy frame is rendered.
+    query: [f64; 2],
+    /// The source video's size, px.
+    source_size: [u32; 2],
+    /// Source frames in `clip/`.
+    frames: usize,
+}
+
+/// Writes `--save-inputs`: the folder is built under a temporary name beside
+/// `dir` and renamed into place, so `dir` is a whole set or untouched.
+fn save_inputs(dir: &Path, g: &Generated, inputs: &Inputs) -> anyhow::Result<()> {
+    let parent = match dir.parent() {
+        Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
+        _ => PathBuf::from("."),
+    };
+    let err = |what: &str, e: &dyn std::fmt::Display| {
+        anyhow::anyhow!("{}: writing {what}: {e}", dir.display())
+    };
+    let tmp = tempfile::Builder::new()
+        .prefix(".save-inputs-")
+        .suffix(".partial")
+        .tempdir_in(&parent)
+        .map_err(|e| err("a temporary folder", &e))?;
+    let png = |path: &Path, img: &proxypose_solver::RgbImage| -> anyhow::Result<()> {
+        image::save_buffer(
+            path,
+            &img.data,
+            img.width,
+            img.height,
+            image::ExtendedColorType::Rgb8,
+        )
+        .map_err(|e| err(&path.display().to_string(), &e))
+    };
+    let clip = tmp.path().join("clip");
+    std::fs::create_dir(&clip).map_err(|e| err("clip/", &e))?;
+    for (i, f) in inputs.clip.iter().enumerate() {
+        png(&clip.join(format!("{i:03}.png")), f)?;
+    }
+    png(
+        &tmp.path().join("first_proxy_frame.png"),
+        &inputs.first_proxy_frame,
+    )?;
+    let c = g.crop;
+    let cam = SavedCamera {
+        format: "proxypose.inputs/1",
+        crop_box: [c.x0, c.y0, c.x0 + c.width, c.y0 + c.height],
+        intrinsics: g.proxy_camera.into(),
+        query: g.proxy_query,
+        source_size: [g.source_camera.width, g.source_camera.height],
+        frames: inputs.clip.len(),
+    };
+    let json = serde_json::to_string_pretty(&cam).map_err(|e| err("camera.json", &e))?;
+    std::fs::write(tmp.path().join("camera.json"), json + "\n")
+        .map_err(|e| err("camera.json", &e))?;
+    if dir.exists() {
+        std::fs::remove_dir_all(dir).map_err(|e| err("(removing the previous inputs)", &e))?;
+    }
+    let tmp = tmp.keep();
+    std::fs::rename(&tmp, dir).map_err(|e| {
+        let _ = std::fs::remove_dir_all(&tmp);
+        err("(renaming the folder into place)", &e)
+    })?;
     Ok(())
 }
 
@@ -375,7 +670,14 @@ mod tests {
     fn generated(poses_out: &mut Vec<Pose>) -> Generated {
         let q = Vector2::new(520.0, 120.0);
         let crop = CropResize::square_around(640, 400, q, 256).unwrap();
-        let (source, proxy) = cameras(&CameraChoice::CropFovDeg(45.0), 640, 400, &crop).unwrap();
+        let (source, proxy) = cameras(
+            &CameraChoice::CropFovDeg(45.0),
+            PrincipalPoint::Released,
+            640,
+            400,
+            &crop,
+        )
+        .unwrap();
         let pq = crop.forward(&q);
         let cube = Cube::for_image(proxy.height, proxy.fy);
         let p0 = canonical_pose(&proxy, pq);
@@ -392,6 +694,7 @@ mod tests {
             .collect();
         Generated {
             frames,
+            inputs: None,
             proxy_camera: proxy,
             source_camera: source,
             crop,

@@ -11,7 +11,7 @@ use proxypose_solver::{CropResize, Intrinsics, RgbImage, TrackFile};
 
 use super::manifest::Manifest;
 use super::onnx::{OnnxVelocity, Runtime, SessionOptions};
-use super::prep::{clip_frame, first_proxy_frame, frame_tensor, read_clip};
+use super::prep::{clip_frame, first_proxy_frame, frame_tensor, read_clip, ShortClip};
 use super::sampler::Sampler;
 use super::schedule::Schedule;
 use super::vae::Vae;
@@ -28,6 +28,22 @@ pub enum CameraChoice {
     SourceFocalPx(f64),
     /// A Depth Anything 3 `.npz` of the source video ([`da3`]).
     Da3(PathBuf),
+}
+
+/// Where the proxy camera's principal point is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PrincipalPoint {
+    /// The released pipeline's: the crop's centre `(W/2, H/2)` without
+    /// `--da3`; with it, DA3's frame-0 principal point `c` mapped through
+    /// the crop as the released code maps it, `(c − x0) · s` (no half-pixel
+    /// term).
+    #[default]
+    Released,
+    /// The crop's centre `(W/2, H/2)` whatever the camera.
+    CropCentre,
+    /// The source video's centre mapped through the crop: the geometric
+    /// camera of a crop of a centred source camera.
+    SourceCentre,
 }
 
 impl Default for CameraChoice {
@@ -47,12 +63,19 @@ pub struct GenerateRequest {
     pub models: PathBuf,
     /// The camera.
     pub camera: CameraChoice,
+    /// The proxy camera's principal point.
+    pub principal_point: PrincipalPoint,
+    /// What to do with a video shorter than the model's clip.
+    pub short: ShortClip,
+    /// Keep the model's inputs ([`Generated::inputs`]).
+    pub keep_inputs: bool,
     /// Frames to generate (at most the model's clip length); `None`: the
     /// model's.
     pub frames: Option<usize>,
     /// Source frames to skip before the clip (0: start at the first).
     pub start: usize,
-    /// Sampling steps; `None`: the manifest's.
+    /// Sampling steps; `None`: the manifest's; 0: prepare the inputs only
+    /// (no model, no ONNX Runtime).
     pub steps: Option<usize>,
     /// Guidance scale; `None`: the manifest's.
     pub cfg: Option<f32>,
@@ -96,11 +119,24 @@ pub struct GenerateTiming {
     pub decode_s: f64,
 }
 
+/// What the model is given: the clip as the VAE encoder receives it (RGB8
+/// after crop and resize) and the canonical first proxy frame.
+#[derive(Debug, Clone)]
+pub struct Inputs {
+    /// The source frames read, cropped and resized (padding not repeated).
+    pub clip: Vec<RgbImage>,
+    /// The canonical first proxy frame.
+    pub first_proxy_frame: RgbImage,
+}
+
 /// A generated proxy clip and the cameras that relate it to its source.
 #[derive(Debug, Clone)]
 pub struct Generated {
-    /// The proxy frames (as many as were asked for and the video had).
+    /// The proxy frames (as many as were asked for and the video had; none
+    /// when the run prepared the inputs only).
     pub frames: Vec<RgbImage>,
+    /// The model's inputs, when asked for.
+    pub inputs: Option<Inputs>,
     /// The proxy video's camera (the crop's intrinsics).
     pub proxy_camera: Intrinsics,
     /// The source video's camera.
@@ -122,10 +158,13 @@ pub struct Generated {
 }
 
 /// The source and proxy cameras for a `width × height` source cropped with
-/// `crop`. Principal points sit at image centres of the source; the proxy's
-/// follows the crop.
+/// `crop`: the focal length from `choice`, the proxy's principal point by
+/// `pp`, and a source camera that maps onto the proxy camera through the
+/// crop (`source.through(crop) == proxy` up to rounding), so that poses are
+/// the same in both.
 pub fn cameras(
     choice: &CameraChoice,
+    pp: PrincipalPoint,
     width: u32,
     height: u32,
     crop: &CropResize,
@@ -137,20 +176,51 @@ pub fn cameras(
         CameraChoice::Da3(path) => format!("{} (focal length)", path.display()),
     };
     let invalid = |e: proxypose_solver::SolveError| GenerateError::Invalid(format!("{what}: {e}"));
+    // DA3: frame 0's camera, as the released pipeline takes it, with fx and
+    // fy averaged (the project's cameras have square pixels).
+    let mut da3_centre = None;
     let focal = match choice {
         CameraChoice::SourceFocalPx(f) => *f,
-        CameraChoice::Da3(path) => da3::focal_from_da3(path, width, height)?.focal,
+        CameraChoice::Da3(path) => {
+            let [fx, fy, cx, cy] = da3::focal_from_da3(path, width, height)?.frame0;
+            da3_centre = Some((cx, cy));
+            0.5 * (fx + fy)
+        }
         CameraChoice::CropFovDeg(d) => {
             let k =
                 Intrinsics::from_fov_deg(crop.out_width, crop.out_height, *d).map_err(invalid)?;
             k.fx / crop.scale().0
         }
     };
-    let source = Intrinsics::from_focal(width, height, focal).map_err(invalid)?;
-    Ok((source, source.through(crop)))
+    let centred = Intrinsics::from_focal(width, height, focal).map_err(invalid)?;
+    let through = centred.through(crop);
+    let (sx, sy) = crop.scale();
+    let (cx, cy) = match (pp, da3_centre) {
+        (PrincipalPoint::SourceCentre, _) => return Ok((centred, through)),
+        (PrincipalPoint::Released, Some((cx, cy))) => (
+            (cx - f64::from(crop.x0)) * sx,
+            (cy - f64::from(crop.y0)) * sy,
+        ),
+        _ => (
+            0.5 * f64::from(through.width),
+            0.5 * f64::from(through.height),
+        ),
+    };
+    let proxy = Intrinsics { cx, cy, ..through };
+    let c = crop.inverse(&Vector2::new(proxy.cx, proxy.cy));
+    Ok((
+        Intrinsics {
+            cx: c.x,
+            cy: c.y,
+            ..centred
+        },
+        proxy,
+    ))
 }
 
-/// Runs generation; `progress` hears about each stage.
+/// Runs generation; `progress` hears about each stage. With `steps` 0 it
+/// prepares the inputs only: no graph is opened and ONNX Runtime is not
+/// needed.
 pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Result<Generated> {
     let t0 = Instant::now();
     progress(Stage::Loading);
@@ -177,8 +247,14 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
     let steps = req.steps.unwrap_or(settings.steps);
     let cfg = req.cfg.unwrap_or(settings.cfg);
     let offset = req.noise_offset.unwrap_or(settings.first_frame_offset);
-    let schedule = Schedule::new(steps, settings.shift, offset)?;
-    let sampler = Sampler::new(schedule, cfg)?;
+    let sampler = if steps == 0 {
+        None
+    } else {
+        Some(Sampler::new(
+            Schedule::new(steps, settings.shift, offset)?,
+            cfg,
+        )?)
+    };
 
     let mut source = open_video(&req.video).map_err(|e| GenerateError::Invalid(e.to_string()))?;
     let info = source.info().clone();
@@ -199,64 +275,90 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
     }
     let crop = CropResize::square_around(info.width, info.height, q, spec.width as u32)
         .map_err(|e| GenerateError::Invalid(e.to_string()))?;
-    let (source_camera, proxy_camera) = cameras(&req.camera, info.width, info.height, &crop)?;
-    let pq = crop.forward(&q);
+    let (source_camera, proxy_camera) = cameras(
+        &req.camera,
+        req.principal_point,
+        info.width,
+        info.height,
+        &crop,
+    )?;
+    let pq = crop.released_query(&q);
 
-    let runtime = Runtime::from_env(req.ort_lib.as_deref())?;
-    let mut vae = Vae::open(&runtime, &manifest, req.session)?;
-    let mut velocity = OnnxVelocity::open(&runtime, &manifest, req.session)?;
+    let models = match &sampler {
+        None => None,
+        Some(_) => {
+            let runtime = Runtime::from_env(req.ort_lib.as_deref())?;
+            let vae = Vae::open(&runtime, &manifest, req.session)?;
+            let velocity = OnnxVelocity::open(&runtime, &manifest, req.session)?;
+            Some((vae, velocity))
+        }
+    };
     let mut timing = GenerateTiming {
         load_s: t0.elapsed().as_secs_f64(),
         ..Default::default()
     };
 
     let t = Instant::now();
-    let clip = read_clip(source.as_mut(), &crop, req.start, spec.frames, |n| {
-        progress(Stage::Reading(n, spec.frames))
-    })?;
+    let mut clip = read_clip(
+        source.as_mut(),
+        &crop,
+        req.start,
+        spec.frames,
+        req.short,
+        req.keep_inputs,
+        |n| progress(Stage::Reading(n, spec.frames)),
+    )?;
     drop(source);
     timing.read_s = t.elapsed().as_secs_f64();
-
-    let t = Instant::now();
-    progress(Stage::Encoding);
     let first = first_proxy_frame(&proxy_camera, pq);
-    let first_latent = vae.encode_first(&frame_tensor(&first))?;
-    let y = vae.encode_clip(&clip.data)?;
-    drop(clip.data);
-    timing.encode_s = t.elapsed().as_secs_f64();
+    let frames_read = clip.frames_read;
 
-    let t = Instant::now();
-    let total = sampler.schedule().len();
-    let x = sampler.sample(&mut velocity, &y, first_latent.view(), req.seed, |s, _| {
-        progress(Stage::Step(s.index + 1, total))
-    })?;
-    timing.sample_s = t.elapsed().as_secs_f64();
+    let mut out = vec![];
+    if let (Some(sampler), Some((mut vae, mut velocity))) = (&sampler, models) {
+        let t = Instant::now();
+        progress(Stage::Encoding);
+        let first_latent = vae.encode_first(&frame_tensor(&first))?;
+        let y = vae.encode_clip(&clip.data)?;
+        timing.encode_s = t.elapsed().as_secs_f64();
 
-    let t = Instant::now();
-    progress(Stage::Decoding);
-    let video = vae.decode(&x)?;
-    let n = frames.min(clip.frames_read);
-    let out = (0..n)
-        .map(|f| {
-            clip_frame(
-                &video,
-                spec.frames,
-                f,
-                spec.width as u32,
-                spec.height as u32,
-            )
-        })
-        .collect();
-    timing.decode_s = t.elapsed().as_secs_f64();
+        let t = Instant::now();
+        let total = sampler.schedule().len();
+        let x = sampler.sample(&mut velocity, &y, first_latent.view(), req.seed, |s, _| {
+            progress(Stage::Step(s.index + 1, total))
+        })?;
+        timing.sample_s = t.elapsed().as_secs_f64();
+
+        let t = Instant::now();
+        progress(Stage::Decoding);
+        let video = vae.decode(&x)?;
+        let n = frames.min(frames_read);
+        out = (0..n)
+            .map(|f| {
+                clip_frame(
+                    &video,
+                    spec.frames,
+                    f,
+                    spec.width as u32,
+                    spec.height as u32,
+                )
+            })
+            .collect();
+        timing.decode_s = t.elapsed().as_secs_f64();
+    }
+    let inputs = req.keep_inputs.then(|| Inputs {
+        clip: std::mem::take(&mut clip.images),
+        first_proxy_frame: first,
+    });
 
     Ok(Generated {
         frames: out,
+        inputs,
         proxy_camera,
         source_camera,
         crop,
         proxy_query: [pq.x, pq.y],
         fps: crate::pipeline::frame_rate(&info).fps(),
-        frames_read: clip.frames_read,
+        frames_read,
         steps,
         cfg,
         timing,
@@ -294,15 +396,49 @@ mod tests {
     #[test]
     fn crop_fov_is_the_proxy_fov() {
         let crop = CropResize::square_around(1920, 1080, Vector2::new(1500.0, 300.0), 512).unwrap();
-        let (s, p) = cameras(&CameraChoice::CropFovDeg(45.0), 1920, 1080, &crop).unwrap();
+        let fov = CameraChoice::CropFovDeg(45.0);
+        let geo = PrincipalPoint::SourceCentre;
+        let (s, p) = cameras(&fov, geo, 1920, 1080, &crop).unwrap();
         assert!((p.fov_deg() - 45.0).abs() < 1e-9);
         assert!((s.fx * crop.scale().0 - p.fx).abs() < 1e-9);
         assert_eq!((s.cx, s.cy), (960.0, 540.0));
-        // The proxy's principal point follows the crop: the source centre.
+        // The geometric principal point follows the crop: the source centre.
         let c = crop.forward(&Vector2::new(960.0, 540.0));
         assert!((p.cx - c.x).abs() < 1e-12 && (p.cy - c.y).abs() < 1e-12);
-        let (s, _) = cameras(&CameraChoice::SourceFocalPx(1500.0), 1920, 1080, &crop).unwrap();
+        // The released one is the crop's centre, and the source camera
+        // follows it back.
+        let (s, p) = cameras(&fov, PrincipalPoint::Released, 1920, 1080, &crop).unwrap();
+        assert_eq!((p.cx, p.cy, p.width), (256.0, 256.0, 512));
+        let back = s.through(&crop);
+        assert!((back.cx - 256.0).abs() < 1e-9 && (back.cy - 256.0).abs() < 1e-9);
+        assert!((back.fx - p.fx).abs() < 1e-9);
+        // DA3: frame 0's camera; its principal point mapped as the released
+        // code maps it, (c − x0) · s.
+        let dir = tempfile::tempdir().unwrap();
+        let npz = dir.path().join("da3.npz");
+        let mut w = ndarray_npy::NpzWriter::new(std::fs::File::create(&npz).unwrap());
+        let mut k = ndarray::Array3::<f32>::zeros((2, 3, 3));
+        for (f, fx) in [(0, 500.0), (1, 700.0)] {
+            k[[f, 0, 0]] = fx;
+            k[[f, 1, 1]] = fx;
+            k[[f, 0, 2]] = 250.0;
+            k[[f, 1, 2]] = 130.0;
+            k[[f, 2, 2]] = 1.0;
+        }
+        w.add_array("intrinsics", &k).unwrap();
+        w.add_array("depth", &ndarray::Array3::<f32>::ones((2, 270, 480)))
+            .unwrap();
+        w.finish().unwrap();
+        let da3 = CameraChoice::Da3(npz);
+        let (s, p) = cameras(&da3, PrincipalPoint::Released, 1920, 1080, &crop).unwrap();
+        let sc = 512.0 / 1080.0;
+        assert!((s.fx - 2000.0).abs() < 1e-9 && (p.fx - 2000.0 * sc).abs() < 1e-9);
+        assert!((p.cx - (1000.0 - 840.0) * sc).abs() < 1e-9, "{p:?}");
+        assert!((p.cy - 520.0 * sc).abs() < 1e-9, "{p:?}");
+        let (_, p) = cameras(&da3, PrincipalPoint::CropCentre, 1920, 1080, &crop).unwrap();
+        assert_eq!((p.cx, p.cy), (256.0, 256.0));
+        let (s, _) = cameras(&CameraChoice::SourceFocalPx(1500.0), geo, 1920, 1080, &crop).unwrap();
         assert_eq!(s.fx, 1500.0);
-        assert!(cameras(&CameraChoice::SourceFocalPx(-3.0), 1920, 1080, &crop).is_err());
+        assert!(cameras(&CameraChoice::SourceFocalPx(-3.0), geo, 1920, 1080, &crop).is_err());
     }
 }
