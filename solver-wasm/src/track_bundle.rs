@@ -118,18 +118,15 @@ impl BundledTracks {
     }
 }
 
-/// Relative tolerance of [`same_camera`]: far below any real difference of
+/// Relative tolerance of [`same_lens`]: far below any real difference of
 /// two cameras, far above the rounding of a number written to JSON and read.
 const CAMERA_RTOL: f64 = 1e-6;
 
-fn same_camera(a: &Intrinsics, b: &Intrinsics) -> bool {
+/// Whether two tracks' cameras can be bundled: the same image size and focal
+/// lengths. The principal points may differ (see [`bundle_tracks`]).
+fn same_lens(a: &Intrinsics, b: &Intrinsics) -> bool {
     let close = |p: f64, q: f64| (p - q).abs() <= CAMERA_RTOL * p.abs().max(1.0);
-    a.width == b.width
-        && a.height == b.height
-        && close(a.fx, b.fx)
-        && close(a.fy, b.fy)
-        && close(a.cx, b.cx)
-        && close(a.cy, b.cy)
+    a.width == b.width && a.height == b.height && close(a.fx, b.fx) && close(a.fy, b.fy)
 }
 
 fn describe(k: &Intrinsics) -> String {
@@ -156,10 +153,10 @@ fn check_track(r: &TrackResult, first: &TrackResult, init: BundleInit) -> Result
     if r.frames.is_empty() {
         return bad("the track has no frames".into());
     }
-    if !same_camera(&r.intrinsics, &first.intrinsics) {
+    if !same_lens(&r.intrinsics, &first.intrinsics) {
         return bad(format!(
-            "its camera ({}) differs from track 0's ({}); bundle adjustment needs tracks of \
-             proxies of one video",
+            "its camera ({}) differs from track 0's ({}) in size or focal length; bundle \
+             adjustment needs tracks of proxies of one video",
             describe(&r.intrinsics),
             describe(&first.intrinsics)
         ));
@@ -200,8 +197,8 @@ fn check_track(r: &TrackResult, first: &TrackResult, init: BundleInit) -> Result
 /// Bundle adjustment of tracks of one rigid surface: proxies generated from
 /// the same source video for different query pixels, tracked separately
 /// (paper Sec. 3.3). Track 0 sets the scale; every other track gets a depth
-/// scalar. Needs two or more tracks, all with the same camera and frame
-/// count and with their per-frame face corners.
+/// scalar. Needs two or more tracks, all with the same image size, focal
+/// length and frame count and with their per-frame face corners.
 ///
 /// `options.smooth` gives the motion prior and the losses (`None`: the
 /// default [`SmoothOptions`], since without a prior a frame no track detected
@@ -211,10 +208,22 @@ fn check_track(r: &TrackResult, first: &TrackResult, init: BundleInit) -> Result
 /// [`TrackerOptions::clean_prior_reference_px`]): the weights are px², so
 /// the same numbers assume smoother motion on cleaner corners.
 ///
-/// Each proxy video has its own pixel registration
-/// ([`TrackResult::registration_px`]); every track's corners are moved by the
-/// difference to track 0's, so that the one camera of the adjustment (track
-/// 0's registered camera) projects them all.
+/// Each track is projected by its own camera: the principal points may
+/// differ, as they do for the released pipeline's proxies (each proxy's at
+/// its own crop's centre, so each track's source camera has its principal
+/// point at its own crop's centre). All those cameras share one optical
+/// centre, axes and focal length, so the poses of every track are in one 3D
+/// frame and the rigid-surface model holds there unchanged; only the pixel
+/// mapping differs, by a translation of the image. Re-solving every track in
+/// one common camera instead would reinterpret its corners as other poses
+/// (a principal point moved by `d` px turns the view by about
+/// `atan(d / f)`) than the ones the model drew the proxy for. Since a
+/// principal-point difference is an image translation, every track's corners
+/// are moved by the difference of its registered camera
+/// ([`TrackResult::video_intrinsics`]: intrinsics plus its own pixel
+/// registration [`TrackResult::registration_px`]) to track 0's, and track
+/// 0's registered camera projects them all: exactly the per-track
+/// projection, with the same residuals and Jacobians.
 ///
 /// Starts from [`BundleInit::Smoothed`]: the smoothed poses are already near
 /// the optimum of the same prior, while per-frame poses of weak single-face
@@ -256,13 +265,15 @@ pub fn bundle_tracks_from(
     let smooth =
         pooled(tracks).noise_scaled_smooth_options(options.smooth.unwrap_or_default(), options);
     let k = first.video_intrinsics();
-    let reg0 = first.registration_px;
+    let (reg0, c0) = (first.registration_px, &first.intrinsics);
     let input: Vec<BundleTrack> = tracks
         .iter()
         .map(|r| {
+            // Registration and principal point differences apart, so that
+            // tracks of one camera are shifted exactly as before (+ 0.0).
             let shift = Vector2::new(
-                reg0[0] - r.registration_px[0],
-                reg0[1] - r.registration_px[1],
+                (reg0[0] - r.registration_px[0]) + (c0.cx - r.intrinsics.cx),
+                (reg0[1] - r.registration_px[1]) + (c0.cy - r.intrinsics.cy),
             );
             let mut correspondences = r.correspondences();
             for c in correspondences.iter_mut().flatten() {
@@ -434,6 +445,10 @@ mod tests {
         other.intrinsics.fx *= 1.01;
         let (i, m) = index(&[ta.clone(), other]);
         assert!(i == 1 && m.contains("camera"), "{m}");
+        let mut wide = tb.clone();
+        wide.intrinsics.width += 2;
+        let (i, m) = index(&[ta.clone(), wide]);
+        assert!(i == 1 && m.contains("size or focal"), "{m}");
         let mut bare = tb.clone();
         bare.frames.iter_mut().for_each(|f| f.faces.clear());
         let (i, m) = index(&[ta.clone(), bare]);
@@ -445,5 +460,47 @@ mod tests {
             i == 0 && m.contains("frame 2") && m.contains("behind"),
             "{m}"
         );
+    }
+
+    /// `track` described in a camera whose principal point is `d` px
+    /// further: the same observations, as a track of the released
+    /// pipeline's crop-centre camera is to one of another crop.
+    fn moved_principal_point(track: &TrackResult, d: [f64; 2]) -> TrackResult {
+        let mut r = track.clone();
+        r.intrinsics.cx += d[0];
+        r.intrinsics.cy += d[1];
+        let d = Vector2::new(d[0], d[1]);
+        for f in &mut r.frames {
+            for face in &mut f.faces {
+                face.corners = face.corners.map(|c| c + d);
+            }
+        }
+        r
+    }
+
+    #[test]
+    fn tracks_in_cameras_with_different_principal_points_bundle_as_one() {
+        let (a, b) = truth(10, 1.2);
+        let (ta, tb) = (track(&a, QUERY), track(&b, QUERY_2));
+        let o = TrackerOptions::default();
+        let same = bundle_tracks(&[ta.clone(), tb.clone()], &o).unwrap();
+        // Track 1 in a camera whose principal point is elsewhere (its pixels
+        // moved with it): the same adjustment, its own camera kept.
+        let moved = moved_principal_point(&tb, [37.5, -21.25]);
+        let out = bundle_tracks(&[ta.clone(), moved.clone()], &o).unwrap();
+        assert!(
+            (out.scales[1] - same.scales[1]).abs() < 1e-9,
+            "{:?}",
+            out.scales
+        );
+        assert!((out.scales[1] - 1.2).abs() < 0.01);
+        assert_eq!(out.tracks[1].intrinsics, moved.intrinsics);
+        for (f, g) in out.tracks[1].frames.iter().zip(&same.tracks[1].frames) {
+            assert!((f.pose.t - g.pose.t).norm() < 1e-9);
+            assert!(rotation_angle(&f.pose.r, &g.pose.r) < 1e-9);
+        }
+        // Either track may set the scale.
+        let swapped = bundle_tracks(&[moved, ta], &o).unwrap();
+        assert!((swapped.scales[1] * out.scales[1] - 1.0).abs() < 0.01);
     }
 }

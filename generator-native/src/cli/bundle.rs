@@ -19,8 +19,9 @@ use crate::video::write_atomic;
 #[derive(Debug, Clone, Args)]
 pub struct BundleArgs {
     /// Tracks (proxypose.track/1 JSON, with their corners, as `proxypose track`
-    /// writes them) of proxies of one rigid surface, same source video and
-    /// camera; the first sets the scale (depth scalar 1).
+    /// writes them) of proxies of one rigid surface, same source video, image
+    /// size and focal length (principal points may differ, as each released
+    /// crop-centre proxy's does); the first sets the scale (depth scalar 1).
     #[arg(value_name = "TRACK.json", num_args = 2.., required = true)]
     pub inputs: Vec<PathBuf>,
     /// Folder for the refined tracks, one per input under its file name
@@ -111,9 +112,9 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
         }
     }
 
-    // The checks (one camera, frame counts, corners, cube in front), the
-    // registration shift, the start and the noise-scaled prior are the
-    // solver's, shared with the page.
+    // The checks (one image size and focal length, frame counts, corners,
+    // cube in front), the principal-point and registration shift, the start
+    // and the noise-scaled prior are the solver's, shared with the page.
     let results: Vec<TrackResult> = files.iter().map(TrackFile::to_result).collect();
     let ba = bundle_tracks(&results, &options(a))
         .map_err(|e| anyhow::anyhow!("{}", explain(&e, &a.inputs)))?;
