@@ -6,7 +6,8 @@ use std::path::{Path, PathBuf};
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 use proxypose_solver::{
-    track_json, CameraSpec, SolveError, TrackFile, TrackResult, TrackSession, TrackSettings,
+    bundle_tracks, track_json, BundledTracks, CameraSpec, SolveError, TrackFile, TrackResult,
+    TrackSession, TrackSettings, TrackerOptions,
 };
 
 use super::args::{check_distinct, check_output_file, check_parent, is_inside, parse_pixel};
@@ -57,13 +58,16 @@ pub struct GenerateArgs {
     /// Instead of --query: the released annotator's points file
     /// ({"video_path": ..., "frame_index": N, "groups": {"group_0": [[u, v],
     /// ...], ...}}). One proxy per point, each with its own crop, from frame
-    /// N on; --out and --save-inputs are then folders, holding GROUP-K.mp4
-    /// and GROUP-K/ for point K of each group. The whole file is checked
-    /// before any work. Not yet with --track or --vis.
+    /// N on; --out, --save-inputs, --track and --vis are then folders,
+    /// holding GROUP-K.mp4, GROUP-K/, GROUP-K.json and GROUP-K.mp4 for point
+    /// K of each group, and --track also GROUP.bundle.json for every group
+    /// of two or more points (their multi-query bundle adjustment). The
+    /// whole file is checked before any work.
     #[arg(long, value_name = "points.json", conflicts_with_all = ["query", "start"])]
     pub points: Option<PathBuf>,
     /// With --points: redo a point whose outputs all exist already (by
-    /// default it is skipped, so that an interrupted run can be resumed).
+    /// default it is skipped, so that an interrupted run can be resumed; a
+    /// point whose proxy exists but not its track is only tracked).
     #[arg(long, requires = "points")]
     pub force: bool,
     /// The model folder (manifest.json, the ONNX graphs, the prompt
@@ -149,7 +153,7 @@ pub struct GenerateArgs {
     #[arg(long, value_name = "PROXY.mp4")]
     pub out: Option<PathBuf>,
     /// Also track the proxy and write the track here, in the source video's
-    /// camera (proxypose.track/1 JSON).
+    /// camera (proxypose.track/1 JSON). With --points a folder (see there).
     #[arg(long, value_name = "TRACK.json")]
     pub track: Option<PathBuf>,
     /// Also write an overlay video (with --track): the proxy frames with the
@@ -274,37 +278,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     if !a.video.exists() {
         anyhow::bail!("{}: no such file or folder", a.video.display());
     }
-    let req = GenerateRequest {
-        video: a.video.clone(),
-        query,
-        models: a.models.clone(),
-        camera: a.camera(),
-        principal_point: match a.proxy_principal_point {
-            PrincipalPointArg::Released => PrincipalPoint::Released,
-            PrincipalPointArg::CropCentre => PrincipalPoint::CropCentre,
-            PrincipalPointArg::SourceCentre => PrincipalPoint::SourceCentre,
-        },
-        short: if a.pad_short {
-            ShortClip::PadLast
-        } else {
-            ShortClip::Refuse
-        },
-        keep_inputs: a.save_inputs.is_some(),
-        frames: a.frames.map(|n| n as usize),
-        start: a.start,
-        steps: a.steps.map(|n| n as usize),
-        cfg: a.cfg,
-        noise_offset: a.noise_offset,
-        seed: a.seed,
-        session: SessionOptions {
-            device: match a.device {
-                DeviceArg::Cpu => Device::Cpu,
-                DeviceArg::Cuda => Device::Cuda,
-            },
-            threads: a.threads,
-        },
-        ort_lib: a.ort_lib.clone(),
-    };
+    let req = request(a, query);
     let bar = bar();
     let g = generate(&req, |stage| match stage {
         Stage::Loading => bar.set_prefix("loading"),
@@ -379,22 +353,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     let kept = |e: anyhow::Error| {
         anyhow::anyhow!("{e} (the proxy video was written to {})", out.display())
     };
-    let detected = match &a.track {
-        None => None,
-        Some(path) => {
-            let (result, detected) = track_proxy(&g, path).map_err(kept)?;
-            if let Some(vis) = &a.vis {
-                let panel = SourcePanel {
-                    path: a.video.clone(),
-                    query: Some(query),
-                };
-                write_overlay(&result, &out, Some(&panel), vis, g.fps, |_| {})
-                    .flat()
-                    .map_err(kept)?;
-            }
-            Some(detected)
-        }
-    };
+    let detected = track_and_vis(a, &g, &out, query).map_err(kept)?;
     let t = g.timing;
     println!(
         "generated {} proxy frames of {}x{} from {} ({} steps, cfg {}, seed {}; {} source frames used)",
@@ -443,17 +402,132 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
-/// `generate --points FILE`: the file checked whole against the video, then
-/// one run per point with its own outputs.
-fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
-    if a.track.is_some() || a.vis.is_some() {
-        anyhow::bail!(
-            "{}: --points does not take --track or --vis yet; generate the proxies, then \
-             track each with proxypose track and bundle a group with proxypose bundle",
-            file.display()
-        );
+/// The generation request of one query from the command's arguments.
+fn request(a: &GenerateArgs, query: [f64; 2]) -> GenerateRequest {
+    GenerateRequest {
+        video: a.video.clone(),
+        query,
+        models: a.models.clone(),
+        camera: a.camera(),
+        principal_point: match a.proxy_principal_point {
+            PrincipalPointArg::Released => PrincipalPoint::Released,
+            PrincipalPointArg::CropCentre => PrincipalPoint::CropCentre,
+            PrincipalPointArg::SourceCentre => PrincipalPoint::SourceCentre,
+        },
+        short: if a.pad_short {
+            ShortClip::PadLast
+        } else {
+            ShortClip::Refuse
+        },
+        keep_inputs: a.save_inputs.is_some(),
+        frames: a.frames.map(|n| n as usize),
+        start: a.start,
+        steps: a.steps.map(|n| n as usize),
+        cfg: a.cfg,
+        noise_offset: a.noise_offset,
+        seed: a.seed,
+        session: SessionOptions {
+            device: match a.device {
+                DeviceArg::Cpu => Device::Cpu,
+                DeviceArg::Cuda => Device::Cuda,
+            },
+            threads: a.threads,
+        },
+        ort_lib: a.ort_lib.clone(),
     }
-    for (dir, what) in [(&a.out, "--out"), (&a.save_inputs, "--save-inputs")] {
+}
+
+/// `--track` and `--vis` of one query: tracks `g`'s frames (the proxy
+/// written to `out`) and writes the track and the overlay; returns the frames
+/// where the cube was found (`None` without `--track`).
+fn track_and_vis(
+    a: &GenerateArgs,
+    g: &Generated,
+    out: &Path,
+    query: [f64; 2],
+) -> anyhow::Result<Option<usize>> {
+    let Some(path) = &a.track else {
+        return Ok(None);
+    };
+    let (result, detected) = track_proxy(g, path)?;
+    if let Some(vis) = &a.vis {
+        let panel = SourcePanel {
+            path: a.video.clone(),
+            query: Some(query),
+        };
+        write_overlay(&result, out, Some(&panel), vis, g.fps, |_| {}).flat()?;
+    }
+    Ok(Some(detected))
+}
+
+/// Tracks a proxy that an earlier run wrote (`one.out`) without running the
+/// model again: the crop and cameras are prepared as for generation (they
+/// follow from the video, the query and the options alone) and the frames are
+/// read from the proxy video.
+fn track_existing(one: &GenerateArgs, query: [f64; 2]) -> anyhow::Result<()> {
+    let (Some(out), Some(track)) = (&one.out, &one.track) else {
+        return Ok(());
+    };
+    let req = GenerateRequest {
+        steps: Some(0),
+        keep_inputs: false,
+        ..request(one, query)
+    };
+    let mut g = generate(&req, |_| {}).flat()?;
+    let mut video = open_video(out).flat()?;
+    while let Some(f) = video.next_frame().flat()? {
+        g.frames.push(f);
+    }
+    let detected = track_and_vis(one, &g, out, query)?.unwrap_or(0);
+    println!(
+        "  tracked the existing proxy {}: cube found in {detected} of {} frames; wrote {}",
+        out.display(),
+        g.frames.len(),
+        track.display()
+    );
+    Ok(())
+}
+
+/// The multi-query bundle adjustment of one group's tracks (`tracks`, in the
+/// group's order: its first point sets the scale), written to `out`: the
+/// first point's bundled track, whose `bundle` block says how many tracks
+/// took part. The solver's [`bundle_tracks`] with the default options, the
+/// function `proxypose bundle` runs on the same files (which writes every
+/// point's bundled track), so that both give the same numbers.
+pub(super) fn bundle_group(tracks: &[PathBuf], out: &Path) -> anyhow::Result<BundledTracks> {
+    let results: Vec<TrackResult> = tracks
+        .iter()
+        .map(|p| super::load_track(p).map(|f| f.to_result()))
+        .collect::<anyhow::Result<_>>()?;
+    let ba = bundle_tracks(&results, &TrackerOptions::default()).map_err(|e| match e {
+        SolveError::Track { index, error } if index < tracks.len() => anyhow::anyhow!(
+            "{}: bundle adjustment: {}",
+            tracks[index].display(),
+            error.reason()
+        ),
+        e => anyhow::anyhow!(
+            "{}: bundle adjustment failed: {}",
+            out.display(),
+            e.reason()
+        ),
+    })?;
+    let doc = ba.documents().swap_remove(0);
+    let json = track_json(&doc, None).flat()?;
+    write_atomic(out, json.as_bytes()).flat()?;
+    Ok(ba)
+}
+
+/// `generate --points FILE`: the file checked whole against the video, then
+/// one run per point with its own outputs, then with `--track` one bundle
+/// adjustment per group of two or more points.
+fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
+    let folders = [
+        (&a.out, "--out"),
+        (&a.save_inputs, "--save-inputs"),
+        (&a.track, "--track"),
+        (&a.vis, "--vis"),
+    ];
+    for (dir, what) in folders {
         if let Some(d) = dir {
             if d.exists() && !d.is_dir() || !d.exists() && d.extension().is_some() {
                 anyhow::bail!(
@@ -462,6 +536,21 @@ fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
                 );
             }
         }
+    }
+    if let (Some(o), Some(v)) = (&a.out, &a.vis) {
+        if super::args::same_path(o, v) {
+            anyhow::bail!(
+                "{}: --out and --vis are the same folder, and both write GROUP-K.mp4; choose \
+                 another --vis folder",
+                v.display()
+            );
+        }
+    }
+    if a.steps == Some(0) && a.track.is_some() {
+        anyhow::bail!("--steps 0 runs no model, so there is no proxy for --track");
+    }
+    if a.track.is_some() && a.out.is_none() {
+        anyhow::bail!("--track with --points needs --out PROXIES/ (the proxies it tracks)");
     }
     if !a.video.exists() {
         anyhow::bail!("{}: no such file or folder", a.video.display());
@@ -481,11 +570,14 @@ fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
         }
     }
     drop(source);
-    for d in [&a.out, &a.save_inputs].into_iter().flatten() {
-        std::fs::create_dir_all(d)
-            .map_err(|e| anyhow::anyhow!("{}: cannot create the folder ({e})", d.display()))?;
+    for (d, _) in folders {
+        if let Some(d) = d {
+            std::fs::create_dir_all(d)
+                .map_err(|e| anyhow::anyhow!("{}: cannot create the folder ({e})", d.display()))?;
+        }
     }
     let all = points.points();
+    let mut ran = std::collections::HashSet::new();
     for (i, (name, q)) in all.iter().enumerate() {
         println!(
             "point {}/{} {name} ({}, {}) of {}",
@@ -502,20 +594,61 @@ fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
             start: points.frame_index,
             out: a.out.as_ref().map(|d| d.join(format!("{name}.mp4"))),
             save_inputs: a.save_inputs.as_ref().map(|d| d.join(name)),
+            track: a.track.as_ref().map(|d| d.join(format!("{name}.json"))),
+            vis: a.vis.as_ref().map(|d| d.join(format!("{name}.mp4"))),
             ..a.clone()
         };
         // Outputs are written whole or not at all, so existing ones are
         // complete.
-        let done = one.out.as_ref().is_none_or(|p| p.is_file())
+        let proxy_done = one.out.as_ref().is_none_or(|p| p.is_file())
             && one
                 .save_inputs
                 .as_ref()
                 .is_none_or(|d| d.join("camera.json").is_file());
-        if done && !a.force {
-            println!("  skipped: its outputs exist (--force redoes it)");
+        let tracked = [&one.track, &one.vis]
+            .iter()
+            .all(|p| p.as_ref().is_none_or(|p| p.is_file()));
+        if proxy_done && !a.force {
+            if tracked {
+                println!("  skipped: its outputs exist (--force redoes it)");
+            } else {
+                ran.insert(name.clone());
+                track_existing(&one, *q)?;
+            }
             continue;
         }
+        ran.insert(name.clone());
         run(&one)?;
+    }
+    let Some(track_dir) = &a.track else {
+        return Ok(());
+    };
+    for (group, pts) in points.groups.iter().filter(|(_, p)| p.len() >= 2) {
+        let names: Vec<String> = (0..pts.len()).map(|k| format!("{group}-{k}")).collect();
+        let out = track_dir.join(format!("{group}.bundle.json"));
+        if out.is_file() && !a.force && !names.iter().any(|n| ran.contains(n)) {
+            println!("group {group}: skipped: its bundle track exists (--force redoes it)");
+            continue;
+        }
+        let tracks: Vec<PathBuf> = names
+            .iter()
+            .map(|n| track_dir.join(format!("{n}.json")))
+            .collect();
+        let ba = bundle_group(&tracks, &out)?;
+        let scales: Vec<String> = ba.scales.iter().map(|s| format!("{s:.4}")).collect();
+        println!(
+            "group {group}: bundle adjustment of {} tracks: {} iterations, {}, depth scalars [{}]; \
+             wrote {}",
+            tracks.len(),
+            ba.iterations,
+            if ba.converged {
+                "converged"
+            } else {
+                "not converged"
+            },
+            scales.join(", "),
+            out.display()
+        );
     }
     Ok(())
 }
@@ -668,7 +801,27 @@ mod tests {
     /// A rendered stand-in for a generated proxy, cut off-centre from a
     /// 640x400 source.
     fn generated(poses_out: &mut Vec<Pose>) -> Generated {
-        let q = Vector2::new(520.0, 120.0);
+        stand_in(
+            [520.0, 120.0],
+            |p0, n| {
+                let w = Vector3::new(0.1, 1.0, 0.2).normalize() * (1.5f64.to_radians() * n as f64);
+                Pose::new(
+                    so3_exp(&w) * p0.r,
+                    p0.t + Vector3::new(0.0, 0.002 * n as f64, 0.01 * n as f64),
+                )
+            },
+            poses_out,
+        )
+    }
+
+    /// A rendered stand-in for the proxy of query `q` of a 640x400 source:
+    /// frame `n` shows the cube at `pose(canonical pose, n)`.
+    fn stand_in(
+        q: [f64; 2],
+        pose: impl Fn(&Pose, usize) -> Pose,
+        poses_out: &mut Vec<Pose>,
+    ) -> Generated {
+        let q = Vector2::new(q[0], q[1]);
         let crop = CropResize::square_around(640, 400, q, 256).unwrap();
         let (source, proxy) = cameras(
             &CameraChoice::CropFovDeg(45.0),
@@ -683,11 +836,7 @@ mod tests {
         let p0 = canonical_pose(&proxy, pq);
         let frames = (0..10)
             .map(|n| {
-                let w = Vector3::new(0.1, 1.0, 0.2).normalize() * (1.5f64.to_radians() * n as f64);
-                let p = Pose::new(
-                    so3_exp(&w) * p0.r,
-                    p0.t + Vector3::new(0.0, 0.002 * n as f64, 0.01 * n as f64),
-                );
+                let p = pose(&p0, n);
                 poses_out.push(p);
                 render(&cube, &p, &proxy, AntiAlias::Supersample(2))
             })
@@ -740,5 +889,59 @@ mod tests {
         let e = track_proxy(&g, &path).unwrap_err().to_string();
         assert!(e.contains("no cube face in frame 1"), "{e}");
         assert!(!path.exists());
+    }
+
+    /// Two proxies of one rigid surface, each cut around its own query with
+    /// the released crop-centre camera, so that their tracks in the source
+    /// camera have different principal points: the group's bundle adjustment
+    /// takes them and finds the second proxy's true depth.
+    #[test]
+    fn a_group_of_crop_centre_tracks_is_bundled() {
+        let dir = tempfile::tempdir().unwrap();
+        let motion = |n: usize| {
+            let w = Vector3::new(0.3, 1.0, 0.2).normalize() * (2f64.to_radians() * n as f64);
+            Pose::new(so3_exp(&w), Vector3::new(0.02, -0.01, 0.03) * n as f64)
+        };
+        let scale = 1.25;
+        // Track 0's poses: the motion applied to its canonical pose.
+        let mut truth_a = vec![];
+        let a = stand_in(
+            [520.0, 120.0],
+            |p0, n| {
+                let m = motion(n);
+                Pose::new(m.r * p0.r, m.r * p0.t + m.t)
+            },
+            &mut truth_a,
+        );
+        // Track 1: the same motion of its cube at `scale` times the depth,
+        // drawn at unit depth.
+        let b = stand_in(
+            [200.0, 250.0],
+            |p0, n| {
+                let m = motion(n);
+                let real = Pose::new(m.r * p0.r, m.r * (p0.t * scale) + m.t);
+                Pose::new(real.r, real.t / scale)
+            },
+            &mut vec![],
+        );
+        let paths = [dir.path().join("g-0.json"), dir.path().join("g-1.json")];
+        track_proxy(&a, &paths[0]).unwrap();
+        track_proxy(&b, &paths[1]).unwrap();
+        let files: Vec<TrackFile> = paths
+            .iter()
+            .map(|p| serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap())
+            .collect();
+        assert!((files[0].intrinsics.cx - files[1].intrinsics.cx).abs() > 100.0);
+        let out = dir.path().join("g.bundle.json");
+        let ba = bundle_group(&paths, &out).unwrap();
+        assert!((ba.scales[1] - scale).abs() < 0.02, "{:?}", ba.scales);
+        let doc: TrackFile = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
+        doc.validate().unwrap();
+        let m = doc.bundle.unwrap();
+        assert_eq!((m.track, m.tracks), (0, 2));
+        for (f, p) in doc.poses().iter().zip(&truth_a) {
+            let e = proxypose_solver::pose::rotation_angle(&f.r, &p.r).to_degrees();
+            assert!(e < 0.5, "{e}");
+        }
     }
 }
