@@ -2,8 +2,9 @@
 //! (`fixtures/tiny`, made by `export/export_wan.py --tiny`): a randomly
 //! initialised Wan, so its proxies are noise, but every graph, shape and
 //! step of the real pipeline runs. Also: the graphs through `ort` against
-//! PyTorch's outputs saved by the exporter, broken folders, bad inputs, and
-//! a track mapped back to the source camera.
+//! PyTorch's outputs saved by the exporter, broken folders, bad inputs, a
+//! track mapped back to the source camera, and a points file's tracks and
+//! bundle.
 //!
 //! Needs the ONNX Runtime library (see `common::ort_lib`); without it the
 //! tests print a line and pass.
@@ -512,4 +513,145 @@ fn start_frame_and_da3_focal() {
             .unwrap();
     assert_eq!(cam["crop_box"], serde_json::json!([0, 0, 64, 64]));
     assert_eq!(cam["query"], serde_json::json!([32.0, 32.0]));
+}
+
+/// A stand-in proxy for the point whose prepared inputs are in `inputs`
+/// (`--steps 0 --save-inputs`): `n` frames of the cube in the proxy camera
+/// written there, moving with `motion` as part of one rigid surface at
+/// `scale` times the depth it is drawn at (the tiny model's proxies show no
+/// cube, so the tracks need these).
+fn stand_in_proxy(inputs: &Path, out: &Path, n: usize, scale: f64) {
+    let cam: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(inputs.join("camera.json")).unwrap())
+            .unwrap();
+    let i = &cam["intrinsics"];
+    let f = |k: &str| i[k].as_f64().unwrap();
+    let k = proxypose_solver::Intrinsics {
+        fx: f("fx"),
+        fy: f("fy"),
+        cx: f("cx"),
+        cy: f("cy"),
+        width: i["width"].as_u64().unwrap() as u32,
+        height: i["height"].as_u64().unwrap() as u32,
+    };
+    let q = Vector2::new(
+        cam["query"][0].as_f64().unwrap(),
+        cam["query"][1].as_f64().unwrap(),
+    );
+    let cube = Cube::for_image(k.height, k.fy);
+    let p0 = canonical_pose(&k, q);
+    let mut wr = VideoWriter::create(
+        out,
+        WriterOptions {
+            quality: proxypose::video::Quality::Crf(0),
+            ..WriterOptions::default()
+        },
+    )
+    .unwrap();
+    for n in 0..n {
+        let w = Vector3::new(0.3, 1.0, 0.2).normalize() * (2f64.to_radians() * n as f64);
+        let m = Pose::new(so3_exp(&w), Vector3::new(0.01, -0.005, 0.03) * n as f64);
+        let real = Pose::new(m.r * p0.r, m.r * (p0.t * scale) + m.t);
+        let p = Pose::new(real.r, real.t / scale);
+        wr.write_frame(&render(&cube, &p, &k, AntiAlias::Supersample(2)))
+            .unwrap();
+    }
+    wr.finish().unwrap();
+}
+
+/// `--points` with `--track`: a file of two groups (two points and one)
+/// gives three proxies, three tracks and one bundle track; a broken file is
+/// one error and writes nothing. (At 64 px and 8 frames the depth scalar is
+/// loosely determined; its accuracy is checked at 256 px by
+/// `cli::generate::tests::a_group_of_crop_centre_tracks_is_bundled`.)
+#[test]
+fn a_points_file_gives_tracks_and_a_bundle_per_group() {
+    let Some(lib) = ort_lib() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    let video = source_video(dir.path(), "v.mp4", 8, 160, 90);
+    let points = dir.path().join("points.json");
+    std::fs::write(
+        &points,
+        r#"{"frame_index": 0, "groups": {"group_0": [[40, 40], [120, 50]], "group_1": [[80, 45]]}}"#,
+    )
+    .unwrap();
+    let (proxies, tracks, inputs) = (
+        dir.path().join("proxies"),
+        dir.path().join("tracks"),
+        dir.path().join("inputs"),
+    );
+    let t = tiny();
+    let common = [
+        "generate",
+        s(&video),
+        "--points",
+        s(&points),
+        "--models",
+        s(&t),
+        "--pad-short",
+    ];
+    let mut args = common.to_vec();
+    args.extend(["--out", s(&proxies), "--track", s(&tracks)]);
+    args.extend(["--steps", "1", "--cfg", "1"]);
+    // The tiny model's proxies show no cube: the first track fails, saying
+    // so, and its proxy is kept.
+    fails(&args, &lib, &["group_0-0.json", "no cube face in frame 1"]);
+    assert!(proxies.join("group_0-0.mp4").is_file());
+    assert!(!tracks.join("group_0-0.json").exists());
+    // Stand-ins with a cube replace the proxies; the run again tracks each
+    // existing proxy (no model run) and bundles group_0.
+    let mut prep = common.to_vec();
+    prep.extend(["--steps", "0", "--save-inputs", s(&inputs)]);
+    ok(&prep, &lib);
+    for (name, scale) in [("group_0-0", 1.0), ("group_0-1", 1.3), ("group_1-0", 1.0)] {
+        stand_in_proxy(
+            &inputs.join(name),
+            &proxies.join(format!("{name}.mp4")),
+            8,
+            scale,
+        );
+    }
+    let stdout = ok(&args, &lib);
+    assert_eq!(
+        stdout.matches("tracked the existing proxy").count(),
+        3,
+        "{stdout}"
+    );
+    for name in ["group_0-0", "group_0-1", "group_1-0"] {
+        let tf: TrackFile = serde_json::from_str(
+            &std::fs::read_to_string(tracks.join(format!("{name}.json"))).unwrap(),
+        )
+        .unwrap();
+        tf.validate().unwrap();
+        assert_eq!((tf.intrinsics.width, tf.intrinsics.height), (160, 90));
+    }
+    let bundle: TrackFile =
+        serde_json::from_str(&std::fs::read_to_string(tracks.join("group_0.bundle.json")).unwrap())
+            .unwrap();
+    let m = bundle.bundle.unwrap();
+    assert_eq!((m.track, m.tracks), (0, 2));
+    assert!(!tracks.join("group_1.bundle.json").exists());
+    assert!(
+        stdout.contains("group group_0: bundle adjustment of 2 tracks"),
+        "{stdout}"
+    );
+    // Everything exists: all skipped.
+    let stdout = ok(&args, &lib);
+    assert_eq!(stdout.matches("skipped").count(), 4, "{stdout}");
+    // A broken file: one error, nothing written.
+    let bad = dir.path().join("bad.json");
+    std::fs::write(&bad, r#"{"groups": {"g": [[10, 10], [160, 10]]}}"#).unwrap();
+    let never = dir.path().join("never");
+    let never_t = dir.path().join("never_t");
+    let mut b = vec![
+        "generate",
+        s(&video),
+        "--points",
+        s(&bad),
+        "--models",
+        s(&t),
+    ];
+    b.extend(["--out", s(&never), "--track", s(&never_t), "--pad-short"]);
+    fails(&b, &lib, &["bad.json", "outside the 160x90 video"]);
+    assert!(!never.exists() && !never_t.exists());
 }
