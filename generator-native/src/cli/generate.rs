@@ -578,6 +578,10 @@ fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
     }
     let all = points.points();
     let mut ran = std::collections::HashSet::new();
+    // The estimate of the time left is the mean time of the points run so
+    // far (skipped ones take none) times the points left: every point runs
+    // the same graphs on a clip of the same size.
+    let (mut spent, mut timed) = (0.0f64, 0usize);
     for (i, (name, q)) in all.iter().enumerate() {
         println!(
             "point {}/{} {name} ({}, {}) of {}",
@@ -618,7 +622,18 @@ fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
             continue;
         }
         ran.insert(name.clone());
+        let t = std::time::Instant::now();
         run(&one)?;
+        spent += t.elapsed().as_secs_f64();
+        timed += 1;
+        let left = all.len() - i - 1;
+        if left > 0 {
+            println!(
+                "  {:.1} s; {left} point(s) left, about {:.0} s",
+                t.elapsed().as_secs_f64(),
+                spent / timed as f64 * left as f64
+            );
+        }
     }
     let Some(track_dir) = &a.track else {
         return Ok(());
@@ -934,6 +949,10 @@ mod tests {
         assert!((files[0].intrinsics.cx - files[1].intrinsics.cx).abs() > 100.0);
         let out = dir.path().join("g.bundle.json");
         let ba = bundle_group(&paths, &out).unwrap();
+        eprintln!(
+            "depth scalar {:.4} ± {:.4} (true {scale}), {} iterations",
+            ba.scales[1], ba.scale_std[1], ba.iterations
+        );
         assert!((ba.scales[1] - scale).abs() < 0.02, "{:?}", ba.scales);
         let doc: TrackFile = serde_json::from_str(&std::fs::read_to_string(&out).unwrap()).unwrap();
         doc.validate().unwrap();
