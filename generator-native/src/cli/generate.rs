@@ -158,7 +158,7 @@ pub struct GenerateArgs {
     pub track: Option<PathBuf>,
     /// Also write an overlay video (with --track): the proxy frames with the
     /// detected faces, the reprojected cube and its axes, beside the source
-    /// video with the axes at the tracked point.
+    /// video with the axes at the tracked point. With --points a folder.
     #[arg(long, value_name = "OVERLAY.mp4", requires = "track")]
     pub vis: Option<PathBuf>,
     /// H.264/VP9 quality of the proxy video (constant rate factor, 0 to 51;
