@@ -4,13 +4,14 @@
 //! the video's length.
 
 use std::path::{Path, PathBuf};
+use std::sync::mpsc::sync_channel;
 use std::time::{Duration, Instant};
 
 pub use proxypose_solver::{CameraSpec, FrameRate, TrackSettings};
 use proxypose_solver::{SolveError, TrackResult, TrackSession};
 use serde::Serialize;
 
-use crate::video::{open_video, FrameSource, VideoError, VideoInfo};
+use crate::video::{open_video_with_threads, FrameSource, RgbImage, VideoError, VideoInfo};
 
 /// Frame rate assumed where the input does not tell (a frame folder).
 pub const DEFAULT_FPS: f64 = 24.0;
@@ -163,39 +164,107 @@ pub fn prepare(
     path: &Path,
     settings: &TrackSettings,
 ) -> Result<(Box<dyn FrameSource>, TrackSession), TrackError> {
-    let source = open_video(path)?;
+    prepare_with(path, settings, Parallel::default())
+}
+
+fn prepare_with(
+    path: &Path,
+    settings: &TrackSettings,
+    parallel: Parallel,
+) -> Result<(Box<dyn FrameSource>, TrackSession), TrackError> {
+    let source = open_video_with_threads(path, parallel.decoder_threads)?;
     let info = source.info();
     let session = TrackSession::new(info.width, info.height, settings)
         .map_err(|e| TrackError::solve(path, settings, e))?;
     Ok((source, session))
 }
 
+/// How [`track_video_with`] spreads a run over the machine's cores. Every
+/// choice gives the same track, bit for bit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Parallel {
+    /// FFmpeg's decoding threads ([`decoder_threading`](crate::video::decoder_threading):
+    /// 0 lets FFmpeg pick, 1 decodes on the thread that reads).
+    pub decoder_threads: usize,
+    /// Decode and detect on threads of their own, ahead of the matching and
+    /// PnP (which need the previous pose, so stay in frame order): decoding
+    /// and detection then overlap with matching instead of adding to it.
+    pub overlap: bool,
+}
+
+impl Default for Parallel {
+    fn default() -> Self {
+        Parallel::threads(0)
+    }
+}
+
+impl Parallel {
+    /// The command line's `--threads N`: 1 runs everything on the calling
+    /// thread (FFmpeg's included), as before threads were used; any other
+    /// count (0: as many as the machine has) decodes with that many FFmpeg
+    /// threads and overlaps decoding and detection with matching.
+    pub fn threads(n: usize) -> Self {
+        Parallel {
+            decoder_threads: n,
+            overlap: n != 1,
+        }
+    }
+}
+
+/// Frames a stage may run ahead of the next, decoded or detected: a bound on
+/// memory (a few frames, whatever the video's length) with room to absorb one
+/// slow frame.
+const AHEAD: usize = 4;
+
 /// Tracks the video or frame folder at `path` with the solver's
 /// [`TrackSession`] (the frame loop every shell shares): decode a frame, push
-/// it, drop it. `progress` is called after every frame with the number of
-/// frames done and the input's description.
+/// it, drop it, with decoding and detection overlapped with matching
+/// ([`Parallel::default`]). `progress` is called after every frame with the
+/// number of frames done and the input's description.
 pub fn track_video(
     path: &Path,
     settings: &TrackSettings,
+    progress: impl FnMut(u64, &VideoInfo),
+) -> Result<TrackRun, TrackError> {
+    track_video_with(path, settings, Parallel::default(), progress)
+}
+
+/// [`track_video`] spread over threads as `parallel` says.
+///
+/// Overlapped, a decoding thread feeds a detecting thread, which feeds this
+/// one's matching through channels of [`AHEAD`] frames; frame 1 is tracked
+/// here first, since it calibrates the detector. Errors come in frame order,
+/// as without threads: the first frame that fails decides the error.
+pub fn track_video_with(
+    path: &Path,
+    settings: &TrackSettings,
+    parallel: Parallel,
     mut progress: impl FnMut(u64, &VideoInfo),
 ) -> Result<TrackRun, TrackError> {
     let start = Instant::now();
-    let (mut source, mut session) = prepare(path, settings)?;
+    let (mut source, mut session) = prepare_with(path, settings, parallel)?;
     let info = source.info().clone();
-    let mut decode = start.elapsed();
-    let mut track = Duration::ZERO;
+    let opened = start.elapsed();
     let solve = |e| TrackError::solve(path, settings, e);
-    loop {
-        let t0 = Instant::now();
-        let Some(frame) = source.next_frame()? else {
-            break;
-        };
-        let t1 = Instant::now();
-        decode += t1 - t0;
-        session.push(&frame.as_frame()).map_err(solve)?;
-        track += t1.elapsed();
-        progress(session.frames() as u64, &info);
-    }
+    let (decode, track) = if parallel.overlap {
+        track_overlapped(source, &mut session, &info, &solve, &mut progress)?
+    } else {
+        let mut decode = Duration::ZERO;
+        let mut track = Duration::ZERO;
+        loop {
+            let t0 = Instant::now();
+            let Some(frame) = source.next_frame()? else {
+                break;
+            };
+            let t1 = Instant::now();
+            decode += t1 - t0;
+            session.push(&frame.as_frame()).map_err(solve)?;
+            track += t1.elapsed();
+            progress(session.frames() as u64, &info);
+        }
+        (decode, track)
+    };
+    let decode = decode + opened;
     let frames = session.frames() as u64;
     if frames == 0 {
         return Err(VideoError::NoFrames {
@@ -224,6 +293,79 @@ pub fn track_video(
         info,
         timing,
     })
+}
+
+/// The overlapped frame loop of [`track_video_with`]; returns the busy time
+/// of decoding and of tracking (detection on its thread plus matching on
+/// this one), which overlap in wall-clock time.
+fn track_overlapped(
+    mut source: Box<dyn FrameSource>,
+    session: &mut TrackSession,
+    info: &VideoInfo,
+    solve: &dyn Fn(SolveError) -> TrackError,
+    progress: &mut dyn FnMut(u64, &VideoInfo),
+) -> Result<(Duration, Duration), TrackError> {
+    std::thread::scope(|scope| {
+        let (frames_tx, frames_rx) = sync_channel::<Result<RgbImage, VideoError>>(AHEAD);
+        let decoder = scope.spawn(move || {
+            let mut busy = Duration::ZERO;
+            loop {
+                let t0 = Instant::now();
+                let next = source.next_frame().transpose();
+                busy += t0.elapsed();
+                // Stops at the end, at an error, or when the reader has gone.
+                let Some(next) = next else { break };
+                let failed = next.is_err();
+                if frames_tx.send(next).is_err() || failed {
+                    break;
+                }
+            }
+            busy
+        });
+        let mut track = Duration::ZERO;
+        // Frame 1 here, before any detection runs ahead: it calibrates the
+        // detector the later frames are detected with.
+        let Ok(first) = frames_rx.recv() else {
+            return Ok((join(decoder), track));
+        };
+        let t0 = Instant::now();
+        session.push(&first?.as_frame()).map_err(solve)?;
+        track += t0.elapsed();
+        progress(session.frames() as u64, info);
+        let mut detector = session
+            .frame_detector()
+            .expect("a session that took frame 1 detects frames 2 onwards");
+        let (detected_tx, detected_rx) = sync_channel(AHEAD);
+        let detecting = scope.spawn(move || {
+            let mut busy = Duration::ZERO;
+            for next in frames_rx {
+                let t0 = Instant::now();
+                let next = next.map(|f| detector.detect(&f.as_frame()));
+                busy += t0.elapsed();
+                let failed = next.is_err();
+                if detected_tx.send(next).is_err() || failed {
+                    break;
+                }
+            }
+            busy
+        });
+        for next in &detected_rx {
+            let t0 = Instant::now();
+            session.push_detected(next?).map_err(solve)?;
+            track += t0.elapsed();
+            progress(session.frames() as u64, info);
+        }
+        drop(detected_rx);
+        let detect = join(detecting);
+        Ok((join(decoder), track + detect))
+    })
+}
+
+/// Waits for a pipeline thread, passing its panic on as this thread's.
+fn join<T>(handle: std::thread::ScopedJoinHandle<'_, T>) -> T {
+    handle
+        .join()
+        .unwrap_or_else(|panic| std::panic::resume_unwind(panic))
 }
 
 #[cfg(test)]

@@ -73,7 +73,7 @@ pub use refine::{
 pub use track::{InitSource, TrackResult, TrackedFrame, Tracker, TrackerOptions};
 
 pub use options::{option_table, OptionInfo};
-pub use session::{FrameReport, TrackSession, TrackSettings};
+pub use session::{DetectedFrame, FrameDetector, FrameReport, TrackSession, TrackSettings};
 pub use track_bundle::{bundle_tracks, BundleMembership, BundledTracks};
 pub use track_file::TrackFile;
 pub use track_text::{track_csv, track_json, track_tum, FrameRate};

@@ -12,7 +12,7 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::{CameraSpec, Intrinsics};
-use crate::detect::Detector;
+use crate::detect::{Detector, Quad};
 use crate::error::SolveError;
 use crate::frame::FrameStatus;
 use crate::image::{rotate_clockwise, FrameRef, PixelFormat, RgbImage};
@@ -76,6 +76,34 @@ impl FrameReport {
             rms_px: f.rms_px.is_finite().then_some(f.rms_px),
         }
     }
+}
+
+/// Detection of a session's frames 2 onwards on any thread
+/// ([`TrackSession::frame_detector`]): a clone of the session's calibrated
+/// detector, so that it finds the quads the session itself would.
+#[derive(Debug, Clone)]
+pub struct FrameDetector {
+    detector: Detector,
+}
+
+impl FrameDetector {
+    /// Detects the faces of one frame, for [`TrackSession::push_detected`].
+    pub fn detect(&mut self, frame: &FrameRef<'_>) -> DetectedFrame {
+        DetectedFrame {
+            width: frame.width,
+            height: frame.height,
+            quads: self.detector.detect(frame),
+        }
+    }
+}
+
+/// The faces a [`FrameDetector`] found in one frame, with the frame's size
+/// (which the session checks as it checks a pushed frame's).
+#[derive(Debug, Clone)]
+pub struct DetectedFrame {
+    width: u32,
+    height: u32,
+    quads: Vec<Quad>,
 }
 
 /// A streaming tracking run: [`new`](Self::new), [`push`](Self::push) each
@@ -200,6 +228,30 @@ impl TrackSession {
         self.tracker = None;
         self.failed = Some(refused.clone());
         Err(refused)
+    }
+
+    /// A detector for frames 2 onwards, to run on another thread while the
+    /// session matches earlier frames; `None` before frame 1 is tracked (it
+    /// calibrates the detector) and once the session is closed. Detection
+    /// needs no earlier pose, so it can run ahead; only
+    /// [`push_detected`](Self::push_detected) must come in frame order.
+    pub fn frame_detector(&self) -> Option<FrameDetector> {
+        let tracker = self.tracker.as_ref()?;
+        (!tracker.frames().is_empty()).then(|| FrameDetector {
+            detector: tracker.detector().clone(),
+        })
+    }
+
+    /// Tracks the next frame (2 onwards) from what a
+    /// [`frame_detector`](Self::frame_detector) found in it: the same result
+    /// as [`push`](Self::push) of its pixels.
+    pub fn push_detected(&mut self, frame: DetectedFrame) -> Result<FrameReport, SolveError> {
+        let Some(tracker) = self.tracker.as_mut() else {
+            return Err(self.closed());
+        };
+        tracker
+            .push_quads(frame.width, frame.height, frame.quads)
+            .map(FrameReport::of)
     }
 
     /// Tracks a frame whose rows are `stride` bytes apart (≥ `width ×
@@ -363,6 +415,42 @@ mod tests {
         let cube = Cube::for_image(256, k.fy);
         let pose = canonical_pose(&k, Vector2::new(query[0], query[1]));
         render(&cube, &pose, &k, AntiAlias::Supersample(2))
+    }
+
+    /// Frames 2 onwards detected by a `FrameDetector` (as on another thread)
+    /// track to the same bits as pushed pixels.
+    #[test]
+    fn detected_frames_track_like_pushed_ones() {
+        let frames: Vec<RgbImage> = (0..5)
+            .map(|i| canonical([Q[0] + 3.0 * i as f64, Q[1] + 1.5 * i as f64]))
+            .chain([RgbImage::new(256, 256)])
+            .collect();
+        let mut a = TrackSession::new(256, 256, &settings(Some(Q))).unwrap();
+        let mut b = a.clone();
+        assert!(b.frame_detector().is_none());
+        for f in &frames {
+            a.push(&f.as_frame()).unwrap();
+        }
+        b.push(&frames[0].as_frame()).unwrap();
+        let mut d = b.frame_detector().unwrap();
+        let detected: Vec<DetectedFrame> = frames[1..]
+            .iter()
+            .map(|f| d.detect(&f.as_frame()))
+            .collect();
+        for f in detected {
+            b.push_detected(f).unwrap();
+        }
+        let wrong = FrameDetector {
+            detector: Detector::default(),
+        }
+        .detect(&RgbImage::new(8, 8).as_frame());
+        assert!(matches!(
+            b.clone().push_detected(wrong),
+            Err(SolveError::InvalidFrame(_))
+        ));
+        let (ra, rb) = (a.finish().unwrap(), b.finish().unwrap());
+        assert_eq!(format!("{ra:?}"), format!("{rb:?}"));
+        assert!(b.frame_detector().is_none());
     }
 
     #[test]

@@ -64,7 +64,14 @@ pub(super) fn run(a: &DemoArgs) -> anyhow::Result<()> {
         vis: Some(&vis),
         timing: None,
     };
-    let run = track_and_write(&video, &settings, &outputs, None, None)?;
+    let run = track_and_write(
+        &video,
+        &settings,
+        &outputs,
+        None,
+        None,
+        crate::pipeline::Parallel::default(),
+    )?;
     print_summary(&run, &video);
     let e = evaluate_track(
         &TrackFile::from_result(&run.result),

@@ -16,7 +16,7 @@ use super::args::{
 };
 use super::{progress_bar, Flat};
 use crate::overlay::{write_overlay, SourcePanel};
-use crate::pipeline::{track_video, TrackRun, TrackSettings};
+use crate::pipeline::{track_video_with, Parallel, TrackRun, TrackSettings};
 use crate::video::{write_atomic, OutputKind};
 
 /// Arguments of `proxypose track`.
@@ -76,6 +76,12 @@ pub struct TrackArgs {
     /// Keep the per-frame poses: skip temporal smoothing.
     #[arg(long)]
     pub no_smooth: bool,
+    /// Threads: 1 decodes and tracks on one thread; any other count decodes
+    /// with that many FFmpeg threads (0: one a core) and overlaps decoding
+    /// and detection with the matching of earlier frames. The track is the
+    /// same whatever the count.
+    #[arg(long, value_name = "N", default_value_t = 0)]
+    pub threads: usize,
     /// Detector and per-frame solver settings.
     #[command(flatten)]
     pub detect: DetectArgs,
@@ -253,6 +259,7 @@ pub fn track_and_write(
     out: &Outputs<'_>,
     fps_override: Option<FrameRate>,
     source: Option<&SourcePanel>,
+    parallel: Parallel,
 ) -> anyhow::Result<TrackRun> {
     out.check(input, source.map(|s| s.path.as_path()))?;
     if let Some(s) = source {
@@ -261,7 +268,7 @@ pub fn track_and_write(
         }
     }
     let bar = progress_bar(None, "tracking");
-    let run = track_video(input, settings, |n, info| {
+    let run = track_video_with(input, settings, parallel, |n, info| {
         if n == 1 {
             for w in &info.warnings {
                 bar.suspend(|| eprintln!("proxypose: warning: {w}"));
@@ -325,7 +332,14 @@ pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
         vis: a.vis.as_deref(),
         timing: a.timing.as_deref(),
     };
-    let run = track_and_write(&a.input, &settings, &outputs, a.fps, source.as_ref())?;
+    let run = track_and_write(
+        &a.input,
+        &settings,
+        &outputs,
+        a.fps,
+        source.as_ref(),
+        Parallel::threads(a.threads),
+    )?;
     print_summary(&run, &a.input);
     let mut wrote = vec![a.out.display().to_string()];
     wrote.extend(outputs.csv.map(|p| p.display().to_string()));

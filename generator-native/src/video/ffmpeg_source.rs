@@ -11,7 +11,8 @@ use proxypose_solver::Yuv420Ref;
 
 use super::scaler::{Plane, Scaler, YuvColour, DECODE_SCALE_FLAGS};
 use super::{
-    ffmpeg_url, init_ffmpeg, rgb_len, FrameSource, Result, RgbImage, VideoError, VideoInfo,
+    decoder_threading, ffmpeg_url, init_ffmpeg, rgb_len, FrameSource, Result, RgbImage, VideoError,
+    VideoInfo,
 };
 
 /// Frames of a video file, decoded by FFmpeg and converted to RGB8 by swscale.
@@ -38,8 +39,15 @@ pub struct FfmpegSource {
 
 impl FfmpegSource {
     /// Opens `path` with FFmpeg, picks its best video stream and decodes the first
-    /// frame.
+    /// frame, with as many decoding threads as FFmpeg picks for the machine.
     pub fn open(path: impl AsRef<Path>) -> Result<FfmpegSource> {
+        Self::open_with_threads(path, 0)
+    }
+
+    /// [`open`](Self::open) with `threads` decoding threads
+    /// ([`decoder_threading`]: 0 lets FFmpeg pick, 1 decodes on the calling
+    /// thread); every count gives the same pixels.
+    pub fn open_with_threads(path: impl AsRef<Path>, threads: usize) -> Result<FfmpegSource> {
         init_ffmpeg();
         let path = path.as_ref();
         if !path.exists() {
@@ -75,12 +83,7 @@ impl FfmpegSource {
 
         let mut ctx =
             codec::context::Context::from_parameters(stream.parameters()).map_err(unreadable)?;
-        // Frame threads cost one frame of memory each, a bounded amount.
-        ctx.set_threading(codec::threading::Config {
-            kind: codec::threading::Type::Frame,
-            count: 0,
-            ..Default::default()
-        });
+        ctx.set_threading(decoder_threading(threads));
         let decoder = ctx.decoder().video().map_err(unreadable)?;
         let format = format!(
             "{} in {}",

@@ -88,6 +88,15 @@ pub trait FrameSource: Send {
 /// image, ...). The first frame is decoded before this returns, so a file that
 /// opens but yields no frame is an error here, not later.
 pub fn open_video(path: impl AsRef<Path>) -> Result<Box<dyn FrameSource>> {
+    open_video_with_threads(path, 0)
+}
+
+/// [`open_video`] with `threads` FFmpeg decoding threads for a video file
+/// ([`decoder_threading`]; a frame folder is read on the calling thread).
+pub fn open_video_with_threads(
+    path: impl AsRef<Path>,
+    threads: usize,
+) -> Result<Box<dyn FrameSource>> {
     let path = path.as_ref();
     let meta = std::fs::metadata(path).map_err(|e| match e.kind() {
         std::io::ErrorKind::NotFound => VideoError::NotFound {
@@ -98,7 +107,26 @@ pub fn open_video(path: impl AsRef<Path>) -> Result<Box<dyn FrameSource>> {
     if meta.is_dir() {
         Ok(Box::new(ImageFolderSource::open(path)?))
     } else {
-        Ok(Box::new(FfmpegSource::open(path)?))
+        Ok(Box::new(FfmpegSource::open_with_threads(path, threads)?))
+    }
+}
+
+/// FFmpeg's decoder threading for `threads` threads (0: as many as FFmpeg
+/// picks for the machine, one a core plus one; 1: none).
+///
+/// Frame threads, not slice threads: the proxies' encoder writes one slice a
+/// frame, so only frame threads run in parallel on them. Each costs one frame
+/// of memory, a bounded amount, and they give the same pixels as one thread
+/// (decoding is exact), which `tests/video_io.rs` checks.
+pub fn decoder_threading(threads: usize) -> ffmpeg_next::codec::threading::Config {
+    ffmpeg_next::codec::threading::Config {
+        kind: if threads == 1 {
+            ffmpeg_next::codec::threading::Type::None
+        } else {
+            ffmpeg_next::codec::threading::Type::Frame
+        },
+        count: threads,
+        ..Default::default()
     }
 }
 

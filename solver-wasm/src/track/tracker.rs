@@ -107,32 +107,63 @@ impl Tracker {
 
     /// Detects, matches and solves the next frame.
     pub fn push(&mut self, frame: &FrameRef<'_>) -> Result<&TrackedFrame, SolveError> {
+        self.check_size(frame.width, frame.height)?;
+        let quads = self.detector.detect(frame);
+        if !self.frames.is_empty() {
+            return self.push_quads(frame.width, frame.height, quads);
+        }
+        let calibrated = self.calibrate(&quads);
+        let quads = if calibrated {
+            self.detector.detect(frame)
+        } else {
+            quads
+        };
+        let tracked = self.first_frame(quads)?;
+        self.frames.push(tracked);
+        Ok(self.frames.last().unwrap())
+    }
+
+    /// The detector frames after the first are detected with (frame 1 may
+    /// recalibrate it): a clone detects any later frame on another thread to
+    /// the same quads [`push`](Self::push) would find.
+    pub fn detector(&self) -> &Detector {
+        &self.detector
+    }
+
+    /// Matches and solves the next frame from the quads [`detector`](Self::detector)
+    /// found in its `width × height` pixels, elsewhere. Frame 1 must come
+    /// through [`push`](Self::push), since it calibrates the detector on its
+    /// own pixels; with the same quads the result is that of `push`.
+    pub fn push_quads(
+        &mut self,
+        width: u32,
+        height: u32,
+        quads: Vec<Quad>,
+    ) -> Result<&TrackedFrame, SolveError> {
+        self.check_size(width, height)?;
+        if self.frames.is_empty() {
+            return Err(SolveError::InvalidInput(
+                "frame 1 calibrates the detector on its pixels: push it, not its quads".into(),
+            ));
+        }
+        let tracked = self.next_frame(quads);
+        self.frames.push(tracked);
+        Ok(self.frames.last().unwrap())
+    }
+
+    fn check_size(&self, width: u32, height: u32) -> Result<(), SolveError> {
         let k = &self.intrinsics;
-        if frame.width != k.width || frame.height != k.height {
+        if width != k.width || height != k.height {
             return Err(SolveError::InvalidFrame(format!(
                 "frame {} is {}x{} but the video is {}x{}",
                 self.frames.len(),
-                frame.width,
-                frame.height,
+                width,
+                height,
                 k.width,
                 k.height
             )));
         }
-        let quads = self.detector.detect(frame);
-        let index = self.frames.len();
-        let tracked = if index == 0 {
-            let calibrated = self.calibrate(&quads);
-            let quads = if calibrated {
-                self.detector.detect(frame)
-            } else {
-                quads
-            };
-            self.first_frame(quads)?
-        } else {
-            self.next_frame(quads)
-        };
-        self.frames.push(tracked);
-        Ok(self.frames.last().unwrap())
+        Ok(())
     }
 
     fn first_frame(&mut self, quads: Vec<Quad>) -> Result<TrackedFrame, SolveError> {
