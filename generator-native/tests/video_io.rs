@@ -9,7 +9,8 @@ use std::process::Command;
 use std::sync::Mutex;
 
 use proxypose::video::{
-    open_video, FrameSource, OutputKind, Quality, VideoError, VideoWriter, WriterOptions,
+    decoder_threading, open_video, open_video_with_threads, FrameSource, OutputKind, Quality,
+    VideoError, VideoWriter, WriterOptions,
 };
 use proxypose::RgbImage;
 
@@ -822,4 +823,67 @@ fn deterministic_encodes_do_not_depend_on_old_heap_contents() {
         "the same frames encoded to different bytes: sizes {:?}",
         outs.iter().map(Vec::len).collect::<Vec<_>>()
     );
+}
+
+/// Every Y, U and V byte a decoder gives for `path`, with `threads` threads
+/// as [`decoder_threading`] sets them.
+fn decoded_planes(path: &Path, threads: usize) -> (usize, Vec<u8>) {
+    use ffmpeg_next::{codec, format, frame, media};
+    let mut input = format::input(&path).unwrap();
+    let stream = input.streams().best(media::Type::Video).unwrap();
+    let index = stream.index();
+    let mut ctx = codec::context::Context::from_parameters(stream.parameters()).unwrap();
+    ctx.set_threading(decoder_threading(threads));
+    let mut decoder = ctx.decoder().video().unwrap();
+    let (mut frames, mut bytes) = (0, Vec::new());
+    let mut f = frame::Video::empty();
+    let mut drain = |d: &mut ffmpeg_next::decoder::Video, frames: &mut usize| {
+        while d.receive_frame(&mut f).is_ok() {
+            *frames += 1;
+            for p in 0..3 {
+                let (w, h) = (f.plane_width(p) as usize, f.plane_height(p) as usize);
+                for row in f.data(p).chunks(f.stride(p)).take(h) {
+                    bytes.extend_from_slice(&row[..w]);
+                }
+            }
+        }
+    };
+    for (s, packet) in input.packets() {
+        if s.index() == index {
+            decoder.send_packet(&packet).unwrap();
+            drain(&mut decoder, &mut frames);
+        }
+    }
+    decoder.send_eof().unwrap();
+    drain(&mut decoder, &mut frames);
+    (frames, bytes)
+}
+
+/// Threaded decoding gives the planes (and so the frames) of one-thread
+/// decoding, byte for byte: the command line and the page must track the
+/// same pixels whatever the thread count.
+#[test]
+fn threaded_decoding_gives_the_same_bytes() {
+    let _g = heavy();
+    let demo = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/demo/proxy.mp4");
+    let mut videos = vec![demo];
+    videos.extend(sample_videos().into_iter().take(2));
+    for path in &videos {
+        let (n1, one) = decoded_planes(path, 1);
+        assert!(n1 > 1, "{}", path.display());
+        for threads in [0, 2, 3] {
+            let (n, many) = decoded_planes(path, threads);
+            assert_eq!(n, n1, "{} with {threads} threads", path.display());
+            assert!(one == many, "{} with {threads} threads", path.display());
+        }
+        let frames = |threads| {
+            let mut src = open_video_with_threads(path, threads).unwrap();
+            let mut v = Vec::new();
+            while let Some(f) = src.next_frame().unwrap() {
+                v.extend_from_slice(&f.data);
+            }
+            v
+        };
+        assert!(frames(1) == frames(3), "{}", path.display());
+    }
 }
