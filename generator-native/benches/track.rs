@@ -1,17 +1,25 @@
 //! End-to-end tracking time per frame: decode (in-process FFmpeg), detect,
-//! solve, smooth, for 49-frame 512x512 H.264 proxy videos.
+//! solve, smooth, for 512x512 H.264 proxy videos, in three ways in one run:
+//! `1 thread` (`--threads 1`: decoding and tracking on one thread),
+//! `ffmpeg threads` (FFmpeg's frame threads, tracking after each frame on the
+//! calling thread: the path before overlapping) and `overlapped` (the
+//! default: decoding and detection on threads of their own, ahead of the
+//! matching), plus decoding alone with one thread and with FFmpeg's.
 //!
 //! `cargo bench -p proxypose --bench track [-- VIDEO...]`: the bundled example
 //! and the sample cases in `../shared/data/cases` when present (or the videos
-//! given). Prints the median of 7 runs per video and the stage split.
+//! given). Prints the median of 5 runs per video and way (the ways
+//! interleaved, so that load from other processes falls on all of them),
+//! ms a frame, and the overlapped run's speed-up over one thread.
 
 use std::path::{Path, PathBuf};
+use std::time::Instant;
 
-use proxypose::pipeline::{track_video, TrackSettings};
+use proxypose::pipeline::{track_video_with, Parallel, Timing, TrackSettings};
+use proxypose::video::open_video_with_threads;
 use proxypose_solver::TrackerOptions;
 
-const RUNS: usize = 7;
-
+const RUNS: usize = 5;
 fn videos() -> Vec<PathBuf> {
     let args: Vec<PathBuf> = std::env::args()
         .skip(1)
@@ -46,53 +54,93 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
+/// Seconds to decode every frame of `path` with `threads` FFmpeg threads.
+fn decode_only(path: &Path, threads: usize) -> f64 {
+    let t0 = Instant::now();
+    let mut src = open_video_with_threads(path, threads).unwrap_or_else(|e| fail(e));
+    while src.next_frame().unwrap_or_else(|e| fail(e)).is_some() {}
+    t0.elapsed().as_secs_f64()
+}
+
+fn fail(e: impl std::fmt::Display) -> ! {
+    eprintln!("{e}");
+    std::process::exit(1);
+}
+
 fn main() {
     let settings = TrackSettings {
         camera: Default::default(),
         query: None,
         tracker: TrackerOptions::default(),
     };
+    let ways = [
+        ("1 thread", Parallel::threads(1)),
+        (
+            "ffmpeg threads",
+            Parallel {
+                decoder_threads: 0,
+                overlap: false,
+            },
+        ),
+        ("overlapped", Parallel::default()),
+    ];
     println!(
-        "{:<48} {:>6} {:>9} {:>8} {:>8} {:>8}",
-        "video", "frames", "ms/frame", "decode", "track", "smooth"
+        "{:<40} {:>6} {:>14} {:>9} {:>9} {:>9} {:>9} {:>9}",
+        "video", "frames", "way", "ms/frame", "decode", "track", "smooth", "speed-up"
     );
-    let mut all = Vec::new();
+    let mut speedups = Vec::new();
     for path in videos() {
         // The query is found in frame 1, so any proxy video runs as it is.
-        let mut runs = Vec::new();
+        let mut runs: Vec<Vec<Timing>> = vec![Vec::new(); ways.len()];
+        let mut decodes = [Vec::new(), Vec::new()];
         for _ in 0..RUNS {
-            match track_video(&path, &settings, |_, _| {}) {
-                Ok(r) => runs.push(r.timing),
-                Err(e) => {
-                    eprintln!("{e}");
-                    std::process::exit(1);
-                }
+            for (i, (_, parallel)) in ways.iter().enumerate() {
+                let r = track_video_with(&path, &settings, *parallel, |_, _| {})
+                    .unwrap_or_else(|e| fail(e));
+                runs[i].push(r.timing);
             }
+            decodes[0].push(decode_only(&path, 1));
+            decodes[1].push(decode_only(&path, 0));
         }
-        let n = runs[0].frames as f64;
-        let per = |f: fn(&proxypose::pipeline::Timing) -> f64| {
-            median(runs.iter().map(|t| 1e3 * f(t) / n).collect())
-        };
-        let total = per(|t| t.total_s);
-        all.push(total);
+        let n = runs[0][0].frames as f64;
         let name = path.display().to_string();
-        let short = if name.len() > 48 {
-            &name[name.len() - 48..]
+        let short = if name.len() > 40 {
+            &name[name.len() - 40..]
         } else {
             &name
         };
-        println!(
-            "{short:<48} {:>6} {:>9.2} {:>8.2} {:>8.2} {:>8.3}",
-            runs[0].frames,
-            total,
-            per(|t| t.decode_s),
-            per(|t| t.track_s),
-            per(|t| t.smooth_s)
-        );
+        let base = median(runs[0].iter().map(|t| t.total_s).collect());
+        for ((way, _), timings) in ways.iter().zip(&runs) {
+            let per =
+                |f: fn(&Timing) -> f64| median(timings.iter().map(|t| 1e3 * f(t) / n).collect());
+            let total = median(timings.iter().map(|t| t.total_s).collect());
+            println!(
+                "{short:<40} {:>6} {way:>14} {:>9.2} {:>9.2} {:>9.2} {:>9.3} {:>8.2}x",
+                timings[0].frames,
+                per(|t| t.total_s),
+                per(|t| t.decode_s),
+                per(|t| t.track_s),
+                per(|t| t.smooth_s),
+                base / total
+            );
+        }
+        speedups.push(base / median(runs[2].iter().map(|t| t.total_s).collect()));
+        for (way, d) in ["decode, 1 thread", "decode, ffmpeg"].iter().zip(decodes) {
+            println!(
+                "{short:<40} {:>6} {way:>14} {:>9.2}",
+                runs[0][0].frames,
+                1e3 * median(d) / n
+            );
+        }
     }
     println!(
-        "mean end-to-end: {:.2} ms per frame over {} videos (median of {RUNS} runs each)",
-        all.iter().sum::<f64>() / all.len() as f64,
-        all.len()
+        "(decode and track are each stage's busy time; overlapped, they run at once, so they \
+         add up to more than ms/frame)"
+    );
+    println!(
+        "mean speed-up of overlapped over 1 thread, end to end: {:.2}x over {} videos \
+         (median of {RUNS} runs each)",
+        speedups.iter().sum::<f64>() / speedups.len() as f64,
+        speedups.len()
     );
 }
