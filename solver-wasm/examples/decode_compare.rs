@@ -9,8 +9,7 @@ mod common;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use proxypose_solver::metrics::{evaluate, EvalOptions};
-use proxypose_solver::track::{Tracker, TrackerOptions};
+use proxypose_solver::track::TrackerOptions;
 use proxypose_solver::{RgbImage, Yuv420Ref, YuvColour};
 
 fn raw(path: &Path, pix: &str, extra: &[&str]) -> Vec<u8> {
@@ -38,30 +37,8 @@ fn raw_vf(path: &Path, vf: &str) -> Vec<u8> {
 }
 
 fn score(case: &common::Case, frames: &[RgbImage]) -> (f64, f64, f64, f64) {
-    let mut t = Tracker::new(
-        case.intrinsics,
-        case.cube,
-        Some(case.query),
-        TrackerOptions::default(),
-    )
-    .unwrap();
-    for f in frames {
-        t.push(&f.as_frame()).unwrap();
-    }
-    let r = t.finish().unwrap();
-    let m = evaluate(
-        &r.poses(),
-        &case.poses,
-        &case.intrinsics,
-        &EvalOptions::default(),
-    )
-    .unwrap();
-    let unflagged = m
-        .per_frame
-        .iter()
-        .zip(&r.frames)
-        .filter(|(e, f)| e.rot_deg.unwrap_or(0.0) > 5.0 && !f.suspect)
-        .count();
+    let (r, m) = common::track_and_score(case, frames, TrackerOptions::default());
+    let unflagged = common::unflagged_beyond(&r, &m, 5.0).len();
     if unflagged > 0 {
         eprintln!("  {unflagged} frame(s) beyond 5 deg not flagged suspect");
     }

@@ -20,8 +20,7 @@ mod synth_seq;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-use proxypose_solver::metrics::{evaluate, EvalOptions};
-use proxypose_solver::track::{Tracker, TrackerOptions};
+use proxypose_solver::track::TrackerOptions;
 use proxypose_solver::{RgbImage, Yuv420Ref, YuvColour};
 
 fn case_dirs() -> Vec<PathBuf> {
@@ -103,31 +102,8 @@ fn decodings(case: &common::Case, yuv: &[u8]) -> Vec<(String, Vec<RgbImage>)> {
 
 /// (worst frame error, frames beyond 5° not flagged) of one decoding.
 fn score(case: &common::Case, frames: &[RgbImage]) -> (f64, Vec<usize>) {
-    let mut t = Tracker::new(
-        case.intrinsics,
-        case.cube,
-        Some(case.query),
-        TrackerOptions::default(),
-    )
-    .unwrap();
-    for f in frames {
-        t.push(&f.as_frame()).unwrap();
-    }
-    let r = t.finish().unwrap();
-    let m = evaluate(
-        &r.poses(),
-        &case.poses,
-        &case.intrinsics,
-        &EvalOptions::default(),
-    )
-    .unwrap();
-    let unflagged = m
-        .per_frame
-        .iter()
-        .zip(&r.frames)
-        .filter(|(e, f)| e.rot_deg.unwrap_or(0.0) > 5.0 && !f.suspect)
-        .map(|(_, f)| f.index)
-        .collect();
+    let (r, m) = common::track_and_score(case, frames, TrackerOptions::default());
+    let unflagged = common::unflagged_beyond(&r, &m, 5.0);
     (m.max_rot_err_deg, unflagged)
 }
 

@@ -12,29 +12,9 @@
 
 mod common;
 
-use proxypose_solver::metrics::{evaluate, EvalOptions, Metrics};
-use proxypose_solver::track::{Tracker, TrackerOptions};
-use proxypose_solver::TrackResult;
+use proxypose_solver::track::TrackerOptions;
 
-fn run(
-    case: &common::Case,
-    frames: &[proxypose_solver::RgbImage],
-    opts: TrackerOptions,
-) -> (TrackResult, Metrics) {
-    let mut t = Tracker::new(case.intrinsics, case.cube, Some(case.query), opts).unwrap();
-    for f in frames {
-        t.push(&f.as_frame()).unwrap();
-    }
-    let r = t.finish().unwrap();
-    let m = evaluate(
-        &r.poses(),
-        &case.poses,
-        &case.intrinsics,
-        &EvalOptions::default(),
-    )
-    .unwrap();
-    (r, m)
-}
+use common::track_and_score as run;
 
 #[test]
 fn sample_cases_meet_the_tracking_bounds() {

@@ -288,3 +288,46 @@ pub fn convert_kernel(
     }
     out
 }
+
+/// Tracks `frames` of `case` from its true query and scores the track against
+/// its ground truth: what the sample tests, the decoding test and
+/// `decode_compare` all measure.
+pub fn track_and_score(
+    case: &Case,
+    frames: &[RgbImage],
+    opts: proxypose_solver::track::TrackerOptions,
+) -> (
+    proxypose_solver::TrackResult,
+    proxypose_solver::metrics::Metrics,
+) {
+    use proxypose_solver::metrics::{evaluate, EvalOptions};
+    let mut t =
+        proxypose_solver::track::Tracker::new(case.intrinsics, case.cube, Some(case.query), opts)
+            .unwrap();
+    for f in frames {
+        t.push(&f.as_frame()).unwrap();
+    }
+    let r = t.finish().unwrap();
+    let m = evaluate(
+        &r.poses(),
+        &case.poses,
+        &case.intrinsics,
+        &EvalOptions::default(),
+    )
+    .unwrap();
+    (r, m)
+}
+
+/// Indices of the frames more than `deg` off that are not flagged suspect.
+pub fn unflagged_beyond(
+    r: &proxypose_solver::TrackResult,
+    m: &proxypose_solver::metrics::Metrics,
+    deg: f64,
+) -> Vec<usize> {
+    m.per_frame
+        .iter()
+        .zip(&r.frames)
+        .filter(|(e, f)| e.rot_deg.unwrap_or(0.0) > deg && !f.suspect)
+        .map(|(_, f)| f.index)
+        .collect()
+}
