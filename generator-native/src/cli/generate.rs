@@ -16,8 +16,8 @@ use crate::generate::onnx::{Device, SessionOptions};
 use crate::generate::points::PointsFile;
 use crate::generate::prep::ShortClip;
 use crate::generate::run::{
-    generate, track_in_source, CameraChoice, GenerateRequest, Generated, Inputs, PrincipalPoint,
-    Stage,
+    generate, generate_cached, track_in_source, CameraChoice, GenerateRequest, Generated, Inputs,
+    ModelCache, PrincipalPoint, Stage,
 };
 use crate::overlay::{write_overlay, SourcePanel};
 use crate::video::{open_video, write_atomic, OutputKind, Quality, VideoWriter, WriterOptions};
@@ -215,8 +215,13 @@ fn bar() -> ProgressBar {
 }
 
 pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
+    run_cached(a, &mut ModelCache::new())
+}
+
+/// [`run`] with the model's sessions kept in `cache` for the next call.
+pub(crate) fn run_cached(a: &GenerateArgs, cache: &mut ModelCache) -> anyhow::Result<()> {
     if let Some(points) = &a.points {
-        return run_points(a, points);
+        return run_points(a, points, cache);
     }
     let Some(query) = a.query else {
         anyhow::bail!("give --query U,V or --points FILE");
@@ -280,7 +285,7 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
     }
     let req = request(a, query);
     let bar = bar();
-    let g = generate(&req, |stage| match stage {
+    let g = generate_cached(&req, cache, |stage| match stage {
         Stage::Loading => bar.set_prefix("loading"),
         Stage::Reading(n, total) => {
             bar.set_prefix("reading");
@@ -520,7 +525,7 @@ pub(super) fn bundle_group(tracks: &[PathBuf], out: &Path) -> anyhow::Result<Bun
 /// `generate --points FILE`: the file checked whole against the video, then
 /// one run per point with its own outputs, then with `--track` one bundle
 /// adjustment per group of two or more points.
-fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
+fn run_points(a: &GenerateArgs, file: &Path, cache: &mut ModelCache) -> anyhow::Result<()> {
     let folders = [
         (&a.out, "--out"),
         (&a.save_inputs, "--save-inputs"),
@@ -623,7 +628,7 @@ fn run_points(a: &GenerateArgs, file: &Path) -> anyhow::Result<()> {
         }
         ran.insert(name.clone());
         let t = std::time::Instant::now();
-        run(&one)?;
+        run_cached(&one, cache)?;
         spent += t.elapsed().as_secs_f64();
         timed += 1;
         let left = all.len() - i - 1;

@@ -131,7 +131,7 @@ impl Device {
 }
 
 /// How sessions are built.
-#[derive(Debug, Clone, Copy, Default)]
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
 pub struct SessionOptions {
     /// Execution provider.
     pub device: Device,

@@ -3,7 +3,7 @@
 //! canonical first proxy frame, encode the clip, sample, decode. And the way
 //! back: a track of the proxy expressed in the source video's camera.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use nalgebra::Vector2;
@@ -221,7 +221,76 @@ pub fn cameras(
 /// Runs generation; `progress` hears about each stage. With `steps` 0 it
 /// prepares the inputs only: no graph is opened and ONNX Runtime is not
 /// needed.
-pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Result<Generated> {
+/// The model's sessions kept between runs of one process, so that a batch or
+/// the windows of a long video pay the loading (minutes for the 14B
+/// transformer) once. It holds the sessions of one model folder and session
+/// configuration; a run that asks for another replaces them.
+#[derive(Default)]
+pub struct ModelCache {
+    loaded: Option<LoadedModels>,
+}
+
+struct LoadedModels {
+    manifest: PathBuf,
+    session: SessionOptions,
+    ort_lib: Option<PathBuf>,
+    vae: Vae,
+    velocity: OnnxVelocity,
+}
+
+impl ModelCache {
+    /// An empty cache: the first run loads.
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    /// Whether sessions are loaded.
+    pub fn is_loaded(&self) -> bool {
+        self.loaded.is_some()
+    }
+
+    fn get(
+        &mut self,
+        manifest: &Manifest,
+        session: SessionOptions,
+        ort_lib: Option<&Path>,
+    ) -> Result<(&mut Vae, &mut OnnxVelocity)> {
+        let same = self.loaded.as_ref().is_some_and(|l| {
+            l.manifest == manifest.path && l.session == session && l.ort_lib.as_deref() == ort_lib
+        });
+        if !same {
+            // Drop the old sessions first: two 14B transformers do not fit
+            // on one GPU.
+            self.loaded = None;
+            let runtime = Runtime::from_env(ort_lib)?;
+            let vae = Vae::open(&runtime, manifest, session)?;
+            let velocity = OnnxVelocity::open(&runtime, manifest, session)?;
+            self.loaded = Some(LoadedModels {
+                manifest: manifest.path.clone(),
+                session,
+                ort_lib: ort_lib.map(Path::to_path_buf),
+                vae,
+                velocity,
+            });
+        }
+        let l = self.loaded.as_mut().expect("loaded above");
+        Ok((&mut l.vae, &mut l.velocity))
+    }
+}
+
+/// Runs one generation, loading the model for this run only (see
+/// [`generate_cached`] to keep it between runs).
+pub fn generate(req: &GenerateRequest, progress: impl FnMut(Stage)) -> Result<Generated> {
+    generate_cached(req, &mut ModelCache::new(), progress)
+}
+
+/// Runs one generation with the sessions in `cache`, loading them there
+/// when it holds none for this model folder and session configuration.
+pub fn generate_cached(
+    req: &GenerateRequest,
+    cache: &mut ModelCache,
+    mut progress: impl FnMut(Stage),
+) -> Result<Generated> {
     let t0 = Instant::now();
     progress(Stage::Loading);
     let manifest = Manifest::load(&req.models)?;
@@ -286,12 +355,7 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
 
     let models = match &sampler {
         None => None,
-        Some(_) => {
-            let runtime = Runtime::from_env(req.ort_lib.as_deref())?;
-            let vae = Vae::open(&runtime, &manifest, req.session)?;
-            let velocity = OnnxVelocity::open(&runtime, &manifest, req.session)?;
-            Some((vae, velocity))
-        }
+        Some(_) => Some(cache.get(&manifest, req.session, req.ort_lib.as_deref())?),
     };
     let mut timing = GenerateTiming {
         load_s: t0.elapsed().as_secs_f64(),
@@ -314,7 +378,7 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
     let frames_read = clip.frames_read;
 
     let mut out = vec![];
-    if let (Some(sampler), Some((mut vae, mut velocity))) = (&sampler, models) {
+    if let (Some(sampler), Some((vae, velocity))) = (&sampler, models) {
         let t = Instant::now();
         progress(Stage::Encoding);
         let first_latent = vae.encode_first(&frame_tensor(&first))?;
@@ -323,7 +387,7 @@ pub fn generate(req: &GenerateRequest, mut progress: impl FnMut(Stage)) -> Resul
 
         let t = Instant::now();
         let total = sampler.schedule().len();
-        let x = sampler.sample(&mut velocity, &y, first_latent.view(), req.seed, |s, _| {
+        let x = sampler.sample(velocity, &y, first_latent.view(), req.seed, |s, _| {
             progress(Stage::Step(s.index + 1, total))
         })?;
         timing.sample_s = t.elapsed().as_secs_f64();
