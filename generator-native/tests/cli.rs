@@ -696,6 +696,51 @@ fn long_video(path: &Path, frames: usize) {
     w.finish().unwrap();
 }
 
+/// Ctrl-C while the overlay video is being encoded: the half-written
+/// overlay is removed, no track is written, the exit status is 130, and the
+/// input is untouched.
+#[test]
+fn an_interrupted_run_leaves_no_partial_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let video = tmp.path().join("long.mp4");
+    long_video(&video, 1500);
+    let (out, vis) = (tmp.path().join("t.json"), tmp.path().join("overlay.mp4"));
+    let mut child = Command::new(BIN)
+        .args(["track", s(&video), "--out", s(&out), "--vis", s(&vis)])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .unwrap();
+    // Wait for the overlay's temporary file: then the run is half way
+    // through writing an output.
+    let t0 = std::time::Instant::now();
+    let partial = loop {
+        let found = std::fs::read_dir(tmp.path())
+            .unwrap()
+            .map(|e| e.unwrap().path())
+            .find(|p| p.to_string_lossy().ends_with(".partial"));
+        if let Some(p) = found {
+            break p;
+        }
+        assert!(
+            child.try_wait().unwrap().is_none(),
+            "the run ended before writing the overlay"
+        );
+        assert!(t0.elapsed().as_secs() < 300, "no overlay after 300 s");
+        std::thread::sleep(std::time::Duration::from_millis(2));
+    };
+    // SAFETY: kill(2) on the child's own PID.
+    let id = i32::try_from(child.id()).unwrap();
+    assert_eq!(unsafe { libc::kill(id, libc::SIGINT) }, 0);
+    let done = child.wait_with_output().unwrap();
+    let err = String::from_utf8_lossy(&done.stderr);
+    assert_eq!(done.status.code(), Some(130), "{err}");
+    assert!(err.contains("interrupted: 1 output(s)"), "{err}");
+    assert!(!partial.exists());
+    only(tmp.path(), &["long.mp4"]);
+    assert_eq!(open_video(&video).unwrap().info().frame_count, Some(1500));
+}
+
 /// Peak memory (MiB) of `proxypose track` on `video`, as it records it.
 fn peak_mib(video: &Path, out: &Path) -> f64 {
     let timing = out.with_extension("timing.json");

@@ -638,6 +638,63 @@ fn a_points_file_gives_tracks_and_a_bundle_per_group() {
     // Everything exists: all skipped.
     let stdout = ok(&args, &lib);
     assert_eq!(stdout.matches("skipped").count(), 4, "{stdout}");
+    // `track --points` re-solves the same proxies into the same bytes, and
+    // `bundle --points` bundles those tracks into the same bundle track.
+    let (tracks2, bundles) = (dir.path().join("tracks2"), dir.path().join("bundles"));
+    let tp = [
+        "track",
+        s(&proxies),
+        "--points",
+        s(&points),
+        "--source",
+        s(&video),
+        "--out",
+        s(&tracks2),
+    ];
+    let stdout = ok(&tp, &lib);
+    assert_eq!(stdout.matches("cube found in").count(), 3, "{stdout}");
+    for name in [
+        "group_0-0.json",
+        "group_0-1.json",
+        "group_1-0.json",
+        "group_0.bundle.json",
+    ] {
+        assert_eq!(
+            std::fs::read(tracks.join(name)).unwrap(),
+            std::fs::read(tracks2.join(name)).unwrap(),
+            "{name}"
+        );
+    }
+    assert!(ok(&tp, &lib).contains("point group_1-0: skipped"));
+    ok(
+        &[
+            "bundle",
+            s(&tracks2),
+            "--points",
+            s(&points),
+            "--out",
+            s(&bundles),
+        ],
+        &lib,
+    );
+    assert_eq!(
+        std::fs::read(tracks.join("group_0.bundle.json")).unwrap(),
+        std::fs::read(bundles.join("group_0.bundle.json")).unwrap()
+    );
+    assert!(!bundles.join("group_1.bundle.json").exists());
+    // A missing proxy or a file for --out: one error before any work.
+    let lone = dir.path().join("lone");
+    std::fs::create_dir(&lone).unwrap();
+    std::fs::copy(proxies.join("group_0-0.mp4"), lone.join("group_0-0.mp4")).unwrap();
+    let never3 = dir.path().join("never3");
+    let mut tl = tp.to_vec();
+    tl[1] = s(&lone);
+    tl[7] = s(&never3);
+    fails(&tl, &lib, &["no proxy for point group_0-1"]);
+    assert!(!never3.exists());
+    let mut tf = tp.to_vec();
+    tf[7] = "t.json";
+    fails(&tf, &lib, &["t.json: with --points, --out is a folder"]);
     // A broken file: one error, nothing written.
     let bad = dir.path().join("bad.json");
     std::fs::write(&bad, r#"{"groups": {"g": [[10, 10], [160, 10]]}}"#).unwrap();

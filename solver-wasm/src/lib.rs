@@ -24,6 +24,7 @@ pub mod yuv; // Decoded YUV 4:2:0 frames and the one YUV → RGB conversion ever
 
 // The proxy (Sec. 3.1).
 pub mod canonical; // The canonical first-frame pose of a query pixel.
+pub mod proxy_geometry; // A proxy's crop, cameras and query from its source's size and the marked pixel.
 pub mod render; // The proxy renderer: visible faces in flat colours on black.
 
 // Per frame (Supp. A.2).
@@ -60,6 +61,7 @@ pub use pose::{Pose, Velocity};
 pub use yuv::{Yuv420Ref, YuvColour, YuvMatrix};
 
 pub use canonical::canonical_pose;
+pub use proxy_geometry::{PrincipalPointRule, ProxyGeometry, SourceFocal};
 pub use render::{polygon_coverage, render, visible_faces, AntiAlias, Renderer};
 
 pub use detect::{DetectOptions, Detector, Quad};

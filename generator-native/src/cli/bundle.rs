@@ -2,7 +2,7 @@
 //! surface (paper Sec. 3.3).
 
 use std::collections::HashSet;
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use anyhow::bail;
@@ -13,6 +13,7 @@ use proxypose_solver::{
 
 use super::args::{positive, same_path, SmoothArgs};
 use super::{load_track, Flat};
+use crate::generate::points::PointsFile;
 use crate::video::write_atomic;
 
 /// Arguments of `proxypose bundle`.
@@ -22,8 +23,20 @@ pub struct BundleArgs {
     /// writes them) of proxies of one rigid surface, same source video, image
     /// size and focal length (principal points may differ, as each released
     /// crop-centre proxy's does); the first sets the scale (depth scalar 1).
-    #[arg(value_name = "TRACK.json", num_args = 2.., required = true)]
+    ///
+    /// With --points: one folder of tracks GROUP-K.json (as `track --points`
+    /// and `generate --points --track` write them).
+    #[arg(value_name = "TRACK.json", num_args = 1.., required = true)]
     pub inputs: Vec<PathBuf>,
+    /// The released annotator's points file (points.json): the tracks of
+    /// each group of two or more points are bundled, and each group's
+    /// bundle track (its first point's refined track) is written to
+    /// OUT/GROUP.bundle.json, the file `generate --points --track` writes.
+    #[arg(long, value_name = "points.json")]
+    pub points: Option<PathBuf>,
+    /// With --points: redo a group whose bundle track exists.
+    #[arg(long, requires = "points")]
+    pub force: bool,
     /// Folder for the refined tracks, one per input under its file name
     /// (created if missing). Each has a "bundle" block with its depth scale.
     #[arg(long, value_name = "DIR")]
@@ -59,9 +72,15 @@ fn output_names(inputs: &[PathBuf]) -> Vec<String> {
 /// The tracker options of the adjustment: the smoothing asked for, and the
 /// prior's noise scaling.
 pub fn options(a: &BundleArgs) -> TrackerOptions {
-    let t = a.smooth.apply_prior_scale(TrackerOptions::default());
+    options_of(&a.smooth, a.huber_px)
+}
+
+/// The tracker options of an adjustment with these smoothing settings and
+/// Huber transition (px; `None`: the default).
+pub fn options_of(smooth: &SmoothArgs, huber_px: Option<f64>) -> TrackerOptions {
+    let t = smooth.apply_prior_scale(TrackerOptions::default());
     TrackerOptions {
-        smooth: Some(a.smooth.apply(t.smooth.unwrap_or_default(), a.huber_px)),
+        smooth: Some(smooth.apply(t.smooth.unwrap_or_default(), huber_px)),
         ..t
     }
 }
@@ -81,6 +100,16 @@ fn explain(e: &SolveError, inputs: &[PathBuf]) -> String {
 }
 
 pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
+    if let Some(points) = &a.points {
+        return run_points(a, points);
+    }
+    if a.inputs.len() < 2 {
+        bail!(
+            "{}: bundle adjustment needs two or more tracks (or --points FILE and a folder of \
+             tracks)",
+            a.inputs[0].display()
+        );
+    }
     let t0 = Instant::now();
     for (i, p) in a.inputs.iter().enumerate() {
         if let Some(q) = a.inputs[..i].iter().find(|q| same_path(p, q)) {
@@ -156,6 +185,34 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
     }
     println!("wrote {} tracks to {}", docs.len(), a.out.display());
     Ok(())
+}
+
+/// `bundle TRACKS --points FILE --out DIR`: one bundle track per group.
+fn run_points(a: &BundleArgs, file: &Path) -> anyhow::Result<()> {
+    let points = PointsFile::load(file)?;
+    let [dir] = a.inputs.as_slice() else {
+        bail!(
+            "{}: with --points, give one folder of tracks GROUP-K.json, not {} paths",
+            file.display(),
+            a.inputs.len()
+        );
+    };
+    if !dir.is_dir() {
+        bail!(
+            "{}: with --points, the input is the folder of tracks GROUP-K.json",
+            dir.display()
+        );
+    }
+    super::points::check_folder(&a.out, "--out")?;
+    std::fs::create_dir_all(&a.out)
+        .map_err(|e| anyhow::anyhow!("{}: cannot create the folder ({e})", a.out.display()))?;
+    super::points::bundle_groups(
+        &points,
+        (dir, &a.out),
+        &options(a),
+        a.force,
+        &HashSet::new(),
+    )
 }
 
 #[cfg(test)]

@@ -5,22 +5,21 @@ use std::path::{Path, PathBuf};
 
 use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
-use proxypose_solver::{
-    bundle_tracks, track_json, BundledTracks, CameraSpec, SolveError, TrackFile, TrackResult,
-    TrackSession, TrackSettings, TrackerOptions,
-};
 
 use super::args::{check_distinct, check_output_file, check_parent, is_inside, parse_pixel};
-use super::Flat;
+use super::{points, Flat};
 use crate::generate::onnx::{Device, SessionOptions};
 use crate::generate::points::PointsFile;
 use crate::generate::prep::ShortClip;
 use crate::generate::run::{
-    generate, generate_cached, track_in_source, CameraChoice, GenerateRequest, Generated, Inputs,
-    ModelCache, PrincipalPoint, Stage,
+    generate_cached, proxy_geometry, CameraChoice, GenerateRequest, Generated, Inputs, ModelCache,
+    PrincipalPoint, Stage,
 };
 use crate::overlay::{write_overlay, SourcePanel};
-use crate::video::{open_video, write_atomic, OutputKind, Quality, VideoWriter, WriterOptions};
+use crate::video::{
+    open_video, while_locked, OutputKind, PartialGuard, Quality, VideoWriter, WriterOptions,
+};
+use proxypose_solver::TrackerOptions;
 
 /// Where the graphs run.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -454,7 +453,8 @@ fn track_and_vis(
     let Some(path) = &a.track else {
         return Ok(None);
     };
-    let (result, detected) = track_proxy(g, path)?;
+    let (result, detected) =
+        points::track_proxy(&g.geometry(), &TrackerOptions::default(), &g.frames, path)?;
     if let Some(vis) = &a.vis {
         let panel = SourcePanel {
             path: a.video.clone(),
@@ -466,60 +466,45 @@ fn track_and_vis(
 }
 
 /// Tracks a proxy that an earlier run wrote (`one.out`) without running the
-/// model again: the crop and cameras are prepared as for generation (they
-/// follow from the video, the query and the options alone) and the frames are
-/// read from the proxy video.
-fn track_existing(one: &GenerateArgs, query: [f64; 2]) -> anyhow::Result<()> {
+/// model again: the crop and cameras follow from the source's size, the
+/// query and the options alone, and the frames are read from the proxy.
+fn track_existing(one: &GenerateArgs, query: [f64; 2], source: (u32, u32)) -> anyhow::Result<()> {
     let (Some(out), Some(track)) = (&one.out, &one.track) else {
         return Ok(());
     };
-    let req = GenerateRequest {
-        steps: Some(0),
-        keep_inputs: false,
-        ..request(one, query)
+    let req = request(one, query);
+    let size = {
+        let video = open_video(out).flat()?;
+        video.info().width
     };
-    let mut g = generate(&req, |_| {}).flat()?;
-    let mut video = open_video(out).flat()?;
-    while let Some(f) = video.next_frame().flat()? {
-        g.frames.push(f);
-    }
-    let detected = track_and_vis(one, &g, out, query)?.unwrap_or(0);
+    let geometry = proxy_geometry(
+        &req.video,
+        &req.camera,
+        req.principal_point,
+        source,
+        query,
+        size,
+    )
+    .flat()?;
+    let panel = SourcePanel {
+        path: one.video.clone(),
+        query: Some(query),
+    };
+    let fps = crate::pipeline::frame_rate(open_video(&one.video).flat()?.info()).fps();
+    let (frames, detected) = points::track_proxy_file(
+        &geometry,
+        &TrackerOptions::default(),
+        out,
+        track,
+        one.vis.as_deref().map(|v| (v, &panel)),
+        fps,
+    )?;
     println!(
-        "  tracked the existing proxy {}: cube found in {detected} of {} frames; wrote {}",
+        "  tracked the existing proxy {}: cube found in {detected} of {frames} frames; wrote {}",
         out.display(),
-        g.frames.len(),
         track.display()
     );
     Ok(())
-}
-
-/// The multi-query bundle adjustment of one group's tracks (`tracks`, in the
-/// group's order: its first point sets the scale), written to `out`: the
-/// first point's bundled track, whose `bundle` block says how many tracks
-/// took part. The solver's [`bundle_tracks`] with the default options, the
-/// function `proxypose bundle` runs on the same files (which writes every
-/// point's bundled track), so that both give the same numbers.
-pub(super) fn bundle_group(tracks: &[PathBuf], out: &Path) -> anyhow::Result<BundledTracks> {
-    let results: Vec<TrackResult> = tracks
-        .iter()
-        .map(|p| super::load_track(p).map(|f| f.to_result()))
-        .collect::<anyhow::Result<_>>()?;
-    let ba = bundle_tracks(&results, &TrackerOptions::default()).map_err(|e| match e {
-        SolveError::Track { index, error } if index < tracks.len() => anyhow::anyhow!(
-            "{}: bundle adjustment: {}",
-            tracks[index].display(),
-            error.reason()
-        ),
-        e => anyhow::anyhow!(
-            "{}: bundle adjustment failed: {}",
-            out.display(),
-            e.reason()
-        ),
-    })?;
-    let doc = ba.documents().swap_remove(0);
-    let json = track_json(&doc, None).flat()?;
-    write_atomic(out, json.as_bytes()).flat()?;
-    Ok(ba)
 }
 
 /// `generate --points FILE`: the file checked whole against the video, then
@@ -534,12 +519,7 @@ fn run_points(a: &GenerateArgs, file: &Path, cache: &mut ModelCache) -> anyhow::
     ];
     for (dir, what) in folders {
         if let Some(d) = dir {
-            if d.exists() && !d.is_dir() || !d.exists() && d.extension().is_some() {
-                anyhow::bail!(
-                    "{}: with --points, {what} is a folder (one output per point)",
-                    d.display()
-                );
-            }
+            points::check_folder(d, what)?;
         }
     }
     if let (Some(o), Some(v)) = (&a.out, &a.vis) {
@@ -622,7 +602,7 @@ fn run_points(a: &GenerateArgs, file: &Path, cache: &mut ModelCache) -> anyhow::
                 println!("  skipped: its outputs exist (--force redoes it)");
             } else {
                 ran.insert(name.clone());
-                track_existing(&one, *q)?;
+                track_existing(&one, *q, (w, h))?;
             }
             continue;
         }
@@ -643,34 +623,13 @@ fn run_points(a: &GenerateArgs, file: &Path, cache: &mut ModelCache) -> anyhow::
     let Some(track_dir) = &a.track else {
         return Ok(());
     };
-    for (group, pts) in points.groups.iter().filter(|(_, p)| p.len() >= 2) {
-        let names: Vec<String> = (0..pts.len()).map(|k| format!("{group}-{k}")).collect();
-        let out = track_dir.join(format!("{group}.bundle.json"));
-        if out.is_file() && !a.force && !names.iter().any(|n| ran.contains(n)) {
-            println!("group {group}: skipped: its bundle track exists (--force redoes it)");
-            continue;
-        }
-        let tracks: Vec<PathBuf> = names
-            .iter()
-            .map(|n| track_dir.join(format!("{n}.json")))
-            .collect();
-        let ba = bundle_group(&tracks, &out)?;
-        let scales: Vec<String> = ba.scales.iter().map(|s| format!("{s:.4}")).collect();
-        println!(
-            "group {group}: bundle adjustment of {} tracks: {} iterations, {}, depth scalars [{}]; \
-             wrote {}",
-            tracks.len(),
-            ba.iterations,
-            if ba.converged {
-                "converged"
-            } else {
-                "not converged"
-            },
-            scales.join(", "),
-            out.display()
-        );
-    }
-    Ok(())
+    points::bundle_groups(
+        &points,
+        (track_dir, track_dir),
+        &TrackerOptions::default(),
+        a.force,
+        &ran,
+    )
 }
 
 /// Refuses a `--save-inputs` folder that exists and holds anything but a
@@ -729,23 +688,32 @@ fn save_inputs(dir: &Path, g: &Generated, inputs: &Inputs) -> anyhow::Result<()>
     let err = |what: &str, e: &dyn std::fmt::Display| {
         anyhow::anyhow!("{}: writing {what}: {e}", dir.display())
     };
-    let tmp = tempfile::Builder::new()
-        .prefix(".save-inputs-")
-        .suffix(".partial")
-        .tempdir_in(&parent)
-        .map_err(|e| err("a temporary folder", &e))?;
+    let (tmp, _partial) = PartialGuard::create(
+        || {
+            tempfile::Builder::new()
+                .prefix(".save-inputs-")
+                .suffix(".partial")
+                .tempdir_in(&parent)
+        },
+        |t| t.path().to_path_buf(),
+    )
+    .map_err(|e| err("a temporary folder", &e))?;
+    // Each file appears with the interrupt handler held off (see
+    // `while_locked`).
     let png = |path: &Path, img: &proxypose_solver::RgbImage| -> anyhow::Result<()> {
-        image::save_buffer(
-            path,
-            &img.data,
-            img.width,
-            img.height,
-            image::ExtendedColorType::Rgb8,
-        )
+        while_locked(|| {
+            image::save_buffer(
+                path,
+                &img.data,
+                img.width,
+                img.height,
+                image::ExtendedColorType::Rgb8,
+            )
+        })
         .map_err(|e| err(&path.display().to_string(), &e))
     };
     let clip = tmp.path().join("clip");
-    std::fs::create_dir(&clip).map_err(|e| err("clip/", &e))?;
+    while_locked(|| std::fs::create_dir(&clip)).map_err(|e| err("clip/", &e))?;
     for (i, f) in inputs.clip.iter().enumerate() {
         png(&clip.join(format!("{i:03}.png")), f)?;
     }
@@ -763,7 +731,7 @@ fn save_inputs(dir: &Path, g: &Generated, inputs: &Inputs) -> anyhow::Result<()>
         frames: inputs.clip.len(),
     };
     let json = serde_json::to_string_pretty(&cam).map_err(|e| err("camera.json", &e))?;
-    std::fs::write(tmp.path().join("camera.json"), json + "\n")
+    while_locked(|| std::fs::write(tmp.path().join("camera.json"), json + "\n"))
         .map_err(|e| err("camera.json", &e))?;
     if dir.exists() {
         std::fs::remove_dir_all(dir).map_err(|e| err("(removing the previous inputs)", &e))?;
@@ -776,47 +744,13 @@ fn save_inputs(dir: &Path, g: &Generated, inputs: &Inputs) -> anyhow::Result<()>
     Ok(())
 }
 
-/// Tracks the generated frames in the proxy camera and writes the track in
-/// the source camera; returns the track (proxy camera) and the number of
-/// frames where the cube was found.
-fn track_proxy(g: &Generated, path: &Path) -> anyhow::Result<(TrackResult, usize)> {
-    let k = g.proxy_camera;
-    // The solver's frame loop, as `proxypose track` and the page run it; the
-    // camera is the crop's, computed here rather than typed by a user.
-    let settings = TrackSettings {
-        camera: CameraSpec::focal_centre(k.fx, k.cx, k.cy),
-        query: Some(g.proxy_query),
-        ..TrackSettings::default()
-    };
-    let fail = |e: SolveError| match e {
-        SolveError::FirstFrame { faces: 0, .. } => anyhow::anyhow!(
-            "{}: the generated proxy shows no cube face in frame 1, so it cannot be tracked",
-            path.display()
-        ),
-        e => anyhow::anyhow!("{}: tracking the proxy: {e}", path.display()),
-    };
-    let mut session = TrackSession::with_intrinsics(k, &settings).map_err(fail)?;
-    for f in &g.frames {
-        session.push(&f.as_frame()).map_err(fail)?;
-    }
-    session.finish().map_err(fail)?;
-    let result = session.into_result().map_err(fail)?;
-    let tf = track_in_source(&TrackFile::from_result(&result), &g.crop, &g.source_camera);
-    // In the source camera the proxy's settings no longer describe the
-    // numbers, so none are recorded.
-    let json = track_json(&tf, None).map_err(fail)?;
-    write_atomic(path, json.as_bytes()).flat()?;
-    let detected = result.frames.iter().filter(|f| !f.faces.is_empty()).count();
-    Ok((result, detected))
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
     use crate::generate::run::{cameras, GenerateTiming};
     use nalgebra::{Vector2, Vector3};
     use proxypose_solver::pose::so3_exp;
-    use proxypose_solver::{canonical_pose, render, AntiAlias, CropResize, Cube, Pose};
+    use proxypose_solver::{canonical_pose, render, AntiAlias, CropResize, Cube, Pose, TrackFile};
 
     /// A rendered stand-in for a generated proxy, cut off-centre from a
     /// 640x400 source.
@@ -882,7 +816,9 @@ mod tests {
         let path = dir.path().join("t.json");
         let mut truth = vec![];
         let g = generated(&mut truth);
-        let (result, detected) = track_proxy(&g, &path).unwrap();
+        let (result, detected) =
+            points::track_proxy(&g.geometry(), &TrackerOptions::default(), &g.frames, &path)
+                .unwrap();
         assert_eq!(detected, 10);
         assert_eq!(result.intrinsics, g.proxy_camera);
         let tf: TrackFile = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
@@ -906,7 +842,9 @@ mod tests {
         for f in &mut g.frames {
             f.data.iter_mut().for_each(|v| *v = 0);
         }
-        let e = track_proxy(&g, &path).unwrap_err().to_string();
+        let e = points::track_proxy(&g.geometry(), &TrackerOptions::default(), &g.frames, &path)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no cube face in frame 1"), "{e}");
         assert!(!path.exists());
     }
@@ -945,15 +883,27 @@ mod tests {
             &mut vec![],
         );
         let paths = [dir.path().join("g-0.json"), dir.path().join("g-1.json")];
-        track_proxy(&a, &paths[0]).unwrap();
-        track_proxy(&b, &paths[1]).unwrap();
+        points::track_proxy(
+            &a.geometry(),
+            &TrackerOptions::default(),
+            &a.frames,
+            &paths[0],
+        )
+        .unwrap();
+        points::track_proxy(
+            &b.geometry(),
+            &TrackerOptions::default(),
+            &b.frames,
+            &paths[1],
+        )
+        .unwrap();
         let files: Vec<TrackFile> = paths
             .iter()
             .map(|p| serde_json::from_str(&std::fs::read_to_string(p).unwrap()).unwrap())
             .collect();
         assert!((files[0].intrinsics.cx - files[1].intrinsics.cx).abs() > 100.0);
         let out = dir.path().join("g.bundle.json");
-        let ba = bundle_group(&paths, &out).unwrap();
+        let ba = points::bundle_group(&paths, &TrackerOptions::default(), &out).unwrap();
         eprintln!(
             "depth scalar {:.4} ± {:.4} (true {scale}), {} iterations",
             ba.scales[1], ba.scale_std[1], ba.iterations

@@ -10,6 +10,7 @@ mod eval;
 mod generate;
 mod init;
 mod page;
+mod points;
 mod render;
 mod track;
 
@@ -94,6 +95,17 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
 /// error), runs, and turns any error, or a panic, into one line and exit code 1.
 pub fn main() -> ExitCode {
     let cli = Cli::parse();
+    // Ctrl-C or a scheduler's SIGTERM: outputs half written are removed and
+    // finished ones kept, so that a rerun redoes exactly what is missing.
+    // Exit status 128 + the signal's number, as a shell reports it.
+    let _ = ctrlc::set_handler(|| {
+        let n = crate::video::remove_partial_outputs();
+        eprintln!(
+            "\nproxypose: interrupted: {n} output(s) being written were removed; finished outputs \
+             are kept"
+        );
+        std::process::exit(130);
+    });
     // The default hook would print a multi-line report; the message goes out
     // below as the one error line instead.
     std::panic::set_hook(Box::new(|_| {}));

@@ -12,7 +12,7 @@ use proxypose_solver::TrackFile;
 
 use super::args::check_parent;
 use super::{load_track, Flat};
-use crate::video::open_video;
+use crate::video::{open_video, while_locked, PartialGuard};
 
 /// Arguments of `proxypose page`.
 #[derive(Debug, Clone, Args)]
@@ -428,11 +428,19 @@ pub(super) fn run(a: &PageArgs) -> anyhow::Result<()> {
         Some(p) if !p.as_os_str().is_empty() => p.to_path_buf(),
         _ => PathBuf::from("."),
     };
-    let tmp = tempfile::Builder::new()
-        .prefix(".proxypose-page-")
-        .tempdir_in(&parent)
-        .with_context(|| format!("{}: cannot create a temporary folder", parent.display()))?;
+    let (tmp, _partial) = PartialGuard::create(
+        || {
+            tempfile::Builder::new()
+                .prefix(".proxypose-page-")
+                .tempdir_in(&parent)
+        },
+        |t| t.path().to_path_buf(),
+    )
+    .with_context(|| format!("{}: cannot create a temporary folder", parent.display()))?;
     let site = tmp.path();
+    // Files appear in the temporary site with the interrupt handler held
+    // off, so that it never removes the folder while one is being made.
+    let copy_tree = |from: &Path, to: &Path| while_locked(|| copy_tree(from, to));
     for f in VIEWER_FILES {
         let from = viewer.join(f);
         if !from.exists() {
@@ -467,7 +475,7 @@ pub(super) fn run(a: &PageArgs) -> anyhow::Result<()> {
             copy_tree(f, &dir.join(file_name(f)))?;
         }
         if let Some(img) = &poster {
-            img.save_with_format(dir.join("poster.jpg"), image::ImageFormat::Jpeg)
+            while_locked(|| img.save_with_format(dir.join("poster.jpg"), image::ImageFormat::Jpeg))
                 .with_context(|| format!("{}: cannot write the poster frame", dir.display()))?;
         }
         let caption = captions
@@ -494,9 +502,9 @@ pub(super) fn run(a: &PageArgs) -> anyhow::Result<()> {
                 .unwrap_or_default()
         );
     }
-    std::fs::write(site.join("index.html"), page_html(&a.title, &figures))
+    while_locked(|| std::fs::write(site.join("index.html"), page_html(&a.title, &figures)))
         .with_context(|| format!("{}: cannot write index.html", site.display()))?;
-    std::fs::write(site.join(MARKER), "written by proxypose page\n")?;
+    while_locked(|| std::fs::write(site.join(MARKER), "written by proxypose page\n"))?;
     if a.out.exists() {
         std::fs::remove_dir_all(&a.out)
             .with_context(|| format!("{}: cannot replace it", a.out.display()))?;

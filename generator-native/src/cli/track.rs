@@ -1,5 +1,6 @@
 //! `proxypose track`: video in; track JSON, CSV, TUM and an overlay video out.
 
+use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
@@ -11,12 +12,15 @@ use proxypose_solver::{
 };
 
 use super::args::{
-    check_distinct, check_output_file, check_parent, parse_pixel, CameraArgs, DetectArgs,
-    SmoothArgs,
+    check_distinct, check_output_file, check_parent, parse_pixel, same_path, CameraArgs,
+    DetectArgs, SmoothArgs,
 };
-use super::{progress_bar, Flat};
+use super::{points, progress_bar, Flat};
+use crate::generate::points::PointsFile;
+use crate::generate::run::{proxy_geometry, CameraChoice, PrincipalPoint};
 use crate::overlay::{write_overlay, SourcePanel};
 use crate::pipeline::{track_video_with, Parallel, TrackRun, TrackSettings};
+use crate::video::open_video;
 use crate::video::{write_atomic, OutputKind};
 
 /// Arguments of `proxypose track`.
@@ -65,9 +69,27 @@ pub struct TrackArgs {
     #[arg(long, value_name = "FILE")]
     pub vis: Option<PathBuf>,
     /// The source video the proxy was generated from: the overlay shows it
-    /// beside the proxy with the cube's axes at the tracked point.
-    #[arg(long, value_name = "SOURCE_VIDEO", requires = "vis")]
+    /// beside the proxy with the cube's axes at the tracked point. With
+    /// --points, the video the points were marked on (default: the file's
+    /// "video_path", relative to the file's folder).
+    #[arg(long, value_name = "SOURCE_VIDEO")]
     pub source: Option<PathBuf>,
+    /// The released annotator's points file (points.json: {"frame_index": N,
+    /// "groups": {"group_0": [[u, v], ...], ...}}, source pixels). INPUT is
+    /// then the folder of proxies GROUP-K.mp4 that `generate --points --out`
+    /// writes, and --out (and --vis) are folders: one track per point in the
+    /// source camera, GROUP-K.json, and one bundle track per group of two or
+    /// more points, GROUP.bundle.json — the files `generate --points --track`
+    /// writes. The camera options describe the proxy camera as without
+    /// --points (--fov-deg of the proxy, default 45; --focal in proxy
+    /// pixels); the principal point is the crop's centre, as generated.
+    #[arg(long, value_name = "points.json",
+          conflicts_with_all = ["query", "source_query", "csv", "tum", "timing", "principal_point"])]
+    pub points: Option<PathBuf>,
+    /// With --points: track again a point whose track exists (by default it
+    /// is kept, so an interrupted run goes on where it stopped).
+    #[arg(long, requires = "points")]
+    pub force: bool,
     /// The marked pixel in source-video pixels, "U,V": it fixes the square crop
     /// the proxy was cut from. Default: a centred crop.
     #[arg(long, value_name = "U,V", value_parser = parse_pixel, requires = "source",
@@ -320,6 +342,12 @@ pub fn track_and_write(
 }
 
 pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
+    if let Some(points) = &a.points {
+        return run_points(a, points);
+    }
+    if a.source.is_some() && a.vis.is_none() {
+        anyhow::bail!("--source is shown beside the proxy in the --vis overlay; give --vis too");
+    }
     let settings = a.settings();
     let source = a.source.as_ref().map(|p| SourcePanel {
         path: p.clone(),
@@ -348,4 +376,129 @@ pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
     wrote.extend(outputs.timing.map(|p| p.display().to_string()));
     println!("  wrote: {}", wrote.join(", "));
     Ok(())
+}
+
+/// `track PROXIES --points FILE --out TRACKS`: the proxy of every point of
+/// the file tracked in its source's camera, then one bundle track per group,
+/// as `generate --points --track` does after generating.
+fn run_points(a: &TrackArgs, file: &Path) -> anyhow::Result<()> {
+    let points = PointsFile::load(file)?;
+    let source = match (&a.source, &points.video_path) {
+        (Some(s), _) => s.clone(),
+        (None, Some(v)) => file.parent().unwrap_or(Path::new("")).join(v),
+        (None, None) => anyhow::bail!(
+            "{}: the points file names no \"video_path\"; give --source VIDEO (the video the \
+             points were marked on)",
+            file.display()
+        ),
+    };
+    if !a.input.is_dir() {
+        anyhow::bail!(
+            "{}: with --points, INPUT is the folder of proxies GROUP-K.mp4 (as `generate --points \
+             --out` writes them)",
+            a.input.display()
+        );
+    }
+    points::check_folder(&a.out, "--out")?;
+    if let Some(v) = &a.vis {
+        points::check_folder(v, "--vis")?;
+        if same_path(v, &a.out) || same_path(v, &a.input) {
+            anyhow::bail!(
+                "{}: --vis must be a folder of its own (it writes GROUP-K.mp4)",
+                v.display()
+            );
+        }
+    }
+    if !source.exists() {
+        anyhow::bail!(
+            "{}: no such file or folder (the source video of {})",
+            source.display(),
+            file.display()
+        );
+    }
+    let video = open_video(&source).flat()?;
+    let (w, h) = (video.info().width, video.info().height);
+    let fps = a
+        .fps
+        .unwrap_or_else(|| crate::pipeline::frame_rate(video.info()))
+        .fps();
+    drop(video);
+    points.check(file, w, h)?;
+    // Every proxy is looked for before any work, so a missing one cannot end
+    // a long run half way.
+    let all = points.points();
+    let mut proxies = vec![];
+    for (name, _) in &all {
+        let found = ["mp4", "webm", "gif"]
+            .iter()
+            .map(|e| a.input.join(format!("{name}.{e}")))
+            .chain([a.input.join(name)])
+            .find(|p| p.exists());
+        match found {
+            Some(p) => proxies.push(p),
+            None => anyhow::bail!(
+                "{}: no proxy for point {name} of {} (looked for {name}.mp4, .webm, .gif and a \
+                 frame folder {name}/)",
+                a.input.display(),
+                file.display()
+            ),
+        }
+    }
+    let size = {
+        let v = open_video(&proxies[0]).flat()?;
+        v.info().width
+    };
+    let choice = match (a.camera.focal, a.camera.fov_deg) {
+        // The proxy's focal length, px, as the source's: the crop scales
+        // every focal length by the same factor.
+        (Some(f), _) => CameraChoice::SourceFocalPx(f * f64::from(w.min(h)) / f64::from(size)),
+        (None, Some(d)) => CameraChoice::CropFovDeg(d),
+        (None, None) => CameraChoice::default(),
+    };
+    let settings = a.settings();
+    for d in std::iter::once(&a.out).chain(a.vis.as_ref()) {
+        std::fs::create_dir_all(d)
+            .map_err(|e| anyhow::anyhow!("{}: cannot create the folder ({e})", d.display()))?;
+    }
+    let mut retracked = HashSet::new();
+    let bar = progress_bar(Some(all.len() as u64), "points");
+    for ((name, q), proxy) in all.iter().zip(&proxies) {
+        let track = a.out.join(format!("{name}.json"));
+        let vis = a.vis.as_ref().map(|d| d.join(format!("{name}.mp4")));
+        let done = track.is_file() && vis.as_ref().is_none_or(|v| v.is_file());
+        if done && !a.force {
+            bar.suspend(|| println!("point {name}: skipped: its track exists (--force redoes it)"));
+            bar.inc(1);
+            continue;
+        }
+        let geometry =
+            proxy_geometry(&source, &choice, PrincipalPoint::Released, (w, h), *q, size).flat()?;
+        let panel = SourcePanel {
+            path: source.clone(),
+            query: Some(*q),
+        };
+        let (frames, detected) = points::track_proxy_file(
+            &geometry,
+            &settings.tracker,
+            proxy,
+            &track,
+            vis.as_deref().map(|v| (v, &panel)),
+            fps,
+        )?;
+        retracked.insert(name.clone());
+        bar.suspend(|| {
+            println!(
+                "point {name} ({}, {}): cube found in {detected} of {frames} frames of {}; wrote {}",
+                q[0],
+                q[1],
+                proxy.display(),
+                track.display()
+            )
+        });
+        bar.inc(1);
+    }
+    bar.finish_and_clear();
+    // The bundle's smoothing is the one asked for the tracks.
+    let options = crate::cli::bundle::options_of(&a.smooth, a.detect.huber_px);
+    points::bundle_groups(&points, (&a.out, &a.out), &options, a.force, &retracked)
 }

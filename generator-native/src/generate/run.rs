@@ -30,21 +30,9 @@ pub enum CameraChoice {
     Da3(PathBuf),
 }
 
-/// Where the proxy camera's principal point is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
-pub enum PrincipalPoint {
-    /// The released pipeline's: the crop's centre `(W/2, H/2)` without
-    /// `--da3`; with it, DA3's frame-0 principal point `c` mapped through
-    /// the crop as the released code maps it, `(c − x0) · s` (no half-pixel
-    /// term).
-    #[default]
-    Released,
-    /// The crop's centre `(W/2, H/2)` whatever the camera.
-    CropCentre,
-    /// The source video's centre mapped through the crop: the geometric
-    /// camera of a crop of a centred source camera.
-    SourceCentre,
-}
+/// Where the proxy camera's principal point is (the solver's rule, shared
+/// with the page).
+pub use proxypose_solver::PrincipalPointRule as PrincipalPoint;
 
 impl Default for CameraChoice {
     fn default() -> Self {
@@ -157,6 +145,18 @@ pub struct Generated {
     pub timing: GenerateTiming,
 }
 
+impl Generated {
+    /// The crop, cameras and query of this proxy.
+    pub fn geometry(&self) -> ProxyGeometry {
+        ProxyGeometry {
+            crop: self.crop,
+            source_camera: self.source_camera,
+            proxy_camera: self.proxy_camera,
+            proxy_query: self.proxy_query,
+        }
+    }
+}
+
 /// The source and proxy cameras for a `width × height` source cropped with
 /// `crop`: the focal length from `choice`, the proxy's principal point by
 /// `pp`, and a source camera that maps onto the proxy camera through the
@@ -169,58 +169,11 @@ pub fn cameras(
     height: u32,
     crop: &CropResize,
 ) -> Result<(Intrinsics, Intrinsics)> {
-    // Errors name the option (or file) the camera came from.
-    let what = match choice {
-        CameraChoice::SourceFocalPx(f) => format!("--focal {f}"),
-        CameraChoice::CropFovDeg(d) => format!("--fov-deg {d}"),
-        CameraChoice::Da3(path) => format!("{} (focal length)", path.display()),
-    };
-    let invalid = |e: proxypose_solver::SolveError| GenerateError::Invalid(format!("{what}: {e}"));
-    // DA3: frame 0's camera, as the released pipeline takes it, with fx and
-    // fy averaged (the project's cameras have square pixels).
-    let mut da3_centre = None;
-    let focal = match choice {
-        CameraChoice::SourceFocalPx(f) => *f,
-        CameraChoice::Da3(path) => {
-            let [fx, fy, cx, cy] = da3::focal_from_da3(path, width, height)?.frame0;
-            da3_centre = Some((cx, cy));
-            0.5 * (fx + fy)
-        }
-        CameraChoice::CropFovDeg(d) => {
-            let k =
-                Intrinsics::from_fov_deg(crop.out_width, crop.out_height, *d).map_err(invalid)?;
-            k.fx / crop.scale().0
-        }
-    };
-    let centred = Intrinsics::from_focal(width, height, focal).map_err(invalid)?;
-    let through = centred.through(crop);
-    let (sx, sy) = crop.scale();
-    let (cx, cy) = match (pp, da3_centre) {
-        (PrincipalPoint::SourceCentre, _) => return Ok((centred, through)),
-        (PrincipalPoint::Released, Some((cx, cy))) => (
-            (cx - f64::from(crop.x0)) * sx,
-            (cy - f64::from(crop.y0)) * sy,
-        ),
-        _ => (
-            0.5 * f64::from(through.width),
-            0.5 * f64::from(through.height),
-        ),
-    };
-    let proxy = Intrinsics { cx, cy, ..through };
-    let c = crop.inverse(&Vector2::new(proxy.cx, proxy.cy));
-    Ok((
-        Intrinsics {
-            cx: c.x,
-            cy: c.y,
-            ..centred
-        },
-        proxy,
-    ))
+    let (focal, centre) = resolve_camera(choice, width, height)?;
+    proxypose_solver::proxy_geometry::proxy_cameras((width, height), crop, focal, pp, centre)
+        .map_err(|e| GenerateError::Invalid(format!("{}: {e}", camera_name(choice))))
 }
 
-/// Runs generation; `progress` hears about each stage. With `steps` 0 it
-/// prepares the inputs only: no graph is opened and ONNX Runtime is not
-/// needed.
 /// The model's sessions kept between runs of one process, so that a batch or
 /// the windows of a long video pay the loading (minutes for the 14B
 /// transformer) once. It holds the sessions of one model folder and session
@@ -278,6 +231,58 @@ impl ModelCache {
     }
 }
 
+pub use proxypose_solver::ProxyGeometry;
+
+/// The geometry of a `size × size` proxy of a `width × height` source
+/// queried at `query` (source px): the solver's [`ProxyGeometry::new`] with
+/// the focal length and principal point `choice` gives. `what` names the
+/// source in the error of a query outside it.
+pub fn proxy_geometry(
+    what: &Path,
+    choice: &CameraChoice,
+    pp: PrincipalPoint,
+    (width, height): (u32, u32),
+    query: [f64; 2],
+    size: u32,
+) -> Result<ProxyGeometry> {
+    // The query is checked first: its error names the video, the camera's
+    // the option it came from.
+    proxypose_solver::proxy_geometry::check_query((width, height), query)
+        .map_err(|e| GenerateError::Invalid(format!("{}: {e}", what.display())))?;
+    let (focal, centre) = resolve_camera(choice, width, height)?;
+    ProxyGeometry::new((width, height), query, size, focal, pp, centre)
+        .map_err(|e| GenerateError::Invalid(format!("{}: {e}", camera_name(choice))))
+}
+
+/// What names a camera choice in its errors.
+fn camera_name(choice: &CameraChoice) -> String {
+    match choice {
+        CameraChoice::SourceFocalPx(f) => format!("--focal {f}"),
+        CameraChoice::CropFovDeg(d) => format!("--fov-deg {d}"),
+        CameraChoice::Da3(path) => format!("{} (focal length)", path.display()),
+    }
+}
+
+/// The focal length and, with DA3, the source's principal point (source
+/// px) that `choice` gives. DA3: frame 0's camera, as the released pipeline
+/// takes it, with fx and fy averaged (the project's cameras have square
+/// pixels).
+fn resolve_camera(
+    choice: &CameraChoice,
+    width: u32,
+    height: u32,
+) -> Result<(proxypose_solver::SourceFocal, Option<[f64; 2]>)> {
+    use proxypose_solver::SourceFocal;
+    Ok(match choice {
+        CameraChoice::SourceFocalPx(f) => (SourceFocal::Px(*f), None),
+        CameraChoice::CropFovDeg(d) => (SourceFocal::CropFovDeg(*d), None),
+        CameraChoice::Da3(path) => {
+            let [fx, fy, cx, cy] = da3::focal_from_da3(path, width, height)?.frame0;
+            (SourceFocal::Px(0.5 * (fx + fy)), Some([cx, cy]))
+        }
+    })
+}
+
 /// Runs one generation, loading the model for this run only (see
 /// [`generate_cached`] to keep it between runs).
 pub fn generate(req: &GenerateRequest, progress: impl FnMut(Stage)) -> Result<Generated> {
@@ -285,7 +290,9 @@ pub fn generate(req: &GenerateRequest, progress: impl FnMut(Stage)) -> Result<Ge
 }
 
 /// Runs one generation with the sessions in `cache`, loading them there
-/// when it holds none for this model folder and session configuration.
+/// when it holds none for this model folder and session configuration;
+/// `progress` hears about each stage. With `steps` 0 it prepares the inputs
+/// only: no graph is opened and ONNX Runtime is not needed.
 pub fn generate_cached(
     req: &GenerateRequest,
     cache: &mut ModelCache,
@@ -327,31 +334,21 @@ pub fn generate_cached(
 
     let mut source = open_video(&req.video).map_err(|e| GenerateError::Invalid(e.to_string()))?;
     let info = source.info().clone();
-    let q = Vector2::new(req.query[0], req.query[1]);
-    let inside = q.x > -0.5
-        && q.y > -0.5
-        && q.x < f64::from(info.width) - 0.5
-        && q.y < f64::from(info.height) - 0.5;
-    if !inside {
-        return Err(GenerateError::Invalid(format!(
-            "{}: query pixel ({}, {}) is outside the {}x{} video",
-            req.video.display(),
-            q.x,
-            q.y,
-            info.width,
-            info.height
-        )));
-    }
-    let crop = CropResize::square_around(info.width, info.height, q, spec.width as u32)
-        .map_err(|e| GenerateError::Invalid(e.to_string()))?;
-    let (source_camera, proxy_camera) = cameras(
+    let geometry = proxy_geometry(
+        &req.video,
         &req.camera,
         req.principal_point,
-        info.width,
-        info.height,
-        &crop,
+        (info.width, info.height),
+        req.query,
+        spec.width as u32,
     )?;
-    let pq = crop.released_query(&q);
+    let ProxyGeometry {
+        crop,
+        source_camera,
+        proxy_camera,
+        proxy_query,
+    } = geometry;
+    let pq = Vector2::new(proxy_query[0], proxy_query[1]);
 
     let models = match &sampler {
         None => None,

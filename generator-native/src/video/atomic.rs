@@ -5,13 +5,84 @@
 //! into place when complete. A failure, or a writer dropped early, removes the
 //! temporary file and leaves whatever was at the final path untouched.
 
+use std::collections::BTreeMap;
 use std::io::Write;
 use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
 
 use super::{Result, VideoError};
 
 /// Suffix of every temporary output, so stray ones (after a crash) are easy to spot.
 pub(crate) const TEMP_SUFFIX: &str = ".partial";
+
+/// Temporary outputs being written now, by registration number. A signal
+/// (Ctrl-C, a cluster's SIGTERM) ends the process without running the
+/// destructors that would delete them, so the handler removes them from here
+/// ([`remove_partial_outputs`]).
+static PARTIAL: Mutex<BTreeMap<u64, PathBuf>> = Mutex::new(BTreeMap::new());
+static NEXT: AtomicU64 = AtomicU64::new(0);
+
+/// A temporary output (file or folder) registered for removal on
+/// interruption while the guard lives; dropping it (after the rename into
+/// place, or with the temporary itself) takes it off the list.
+#[derive(Debug)]
+pub struct PartialGuard(u64);
+
+impl PartialGuard {
+    /// Makes a temporary output with `make` and registers the path `path`
+    /// gives for it, both with the list locked: an interrupt then finds it
+    /// registered or not yet made, never made and unlisted.
+    pub fn create<T, E>(
+        make: impl FnOnce() -> std::result::Result<T, E>,
+        path: impl FnOnce(&T) -> PathBuf,
+    ) -> std::result::Result<(T, PartialGuard), E> {
+        let mut list = lock();
+        let t = make()?;
+        let id = NEXT.fetch_add(1, Ordering::Relaxed);
+        list.insert(id, path(&t));
+        Ok((t, PartialGuard(id)))
+    }
+}
+
+impl Drop for PartialGuard {
+    fn drop(&mut self) {
+        lock().remove(&self.0);
+    }
+}
+
+fn lock() -> std::sync::MutexGuard<'static, BTreeMap<u64, PathBuf>> {
+    // A panic elsewhere must not stop the clean-up.
+    PARTIAL.lock().unwrap_or_else(|e| e.into_inner())
+}
+
+/// Runs `step`, one that creates files inside or at a registered temporary
+/// output (FFmpeg opening it, a frame written into a folder), with the list
+/// locked, so that the interrupt handler never removes an output while a
+/// file appears in it.
+pub fn while_locked<T>(step: impl FnOnce() -> T) -> T {
+    let _list = lock();
+    step()
+}
+
+/// Removes every registered temporary output and returns how many were
+/// there. For the interrupt handler just before the process exits: the list
+/// stays locked, so no thread can start another output. Finished outputs
+/// are never registered, so they stay.
+pub fn remove_partial_outputs() -> usize {
+    let mut list = lock();
+    let mut n = 0;
+    for p in std::mem::take(&mut *list).into_values() {
+        let gone = if p.is_dir() {
+            std::fs::remove_dir_all(&p)
+        } else {
+            std::fs::remove_file(&p)
+        };
+        n += usize::from(gone.is_ok());
+    }
+    std::mem::forget(list);
+    n
+}
 
 /// Writes `bytes` to `path` through a temporary file and a rename: readers see the
 /// old content or the new, never a mix or a truncated file.
@@ -21,11 +92,16 @@ pub(crate) const TEMP_SUFFIX: &str = ".partial";
 pub fn write_atomic(path: impl AsRef<Path>, bytes: &[u8]) -> Result<()> {
     let path = path.as_ref();
     let (dir, prefix) = temp_location(path)?;
-    let mut tmp = tempfile::Builder::new()
-        .prefix(&prefix)
-        .suffix(TEMP_SUFFIX)
-        .tempfile_in(&dir)
-        .map_err(|e| VideoError::io(&dir, "creating a temporary file", e))?;
+    let (mut tmp, _partial) = PartialGuard::create(
+        || {
+            tempfile::Builder::new()
+                .prefix(&prefix)
+                .suffix(TEMP_SUFFIX)
+                .tempfile_in(&dir)
+        },
+        |t| t.path().to_path_buf(),
+    )
+    .map_err(|e| VideoError::io(&dir, "creating a temporary file", e))?;
     tmp.write_all(bytes)
         .and_then(|()| tmp.as_file().sync_all())
         .map_err(|e| VideoError::io(path, "writing", e))?;

@@ -26,7 +26,7 @@ use std::sync::Once;
 
 pub use proxypose_solver::RgbImage;
 
-pub use atomic::write_atomic;
+pub use atomic::{remove_partial_outputs, while_locked, write_atomic, PartialGuard};
 pub use error::{Result, VideoError};
 pub use ffmpeg_source::FfmpegSource;
 pub use folder::{natural_cmp, ImageFolderSource};

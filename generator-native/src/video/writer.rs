@@ -7,7 +7,9 @@ use ffmpeg_next::util::color;
 use ffmpeg_next::{codec, encoder, ffi, format, frame, Codec, Dictionary, Packet, Rational};
 use tempfile::{TempDir, TempPath};
 
-use super::atomic::{publish_permissions, sync_dir, temp_location, TEMP_SUFFIX};
+use super::atomic::{
+    publish_permissions, sync_dir, temp_location, while_locked, PartialGuard, TEMP_SUFFIX,
+};
 use super::scaler::{Plane, Scaler, YuvColour, ENCODE_SCALE_FLAGS};
 use super::{ffmpeg_url, init_ffmpeg, rgb_len, Result, RgbImage, VideoError};
 
@@ -254,6 +256,7 @@ struct EncodedWriter {
     // Declared before `temp` so the muxer closes the file before it is deleted.
     session: Option<Session>,
     temp: TempPath,
+    _partial: PartialGuard,
     kind: OutputKind,
     codec: Codec,
     options: WriterOptions,
@@ -343,17 +346,23 @@ impl EncodedWriter {
             _ => {}
         }
         let (dir, prefix) = temp_location(path)?;
-        let temp = tempfile::Builder::new()
-            .prefix(&prefix)
-            .suffix(TEMP_SUFFIX)
-            .tempfile_in(&dir)
-            .map_err(|e| VideoError::io(&dir, "creating a temporary file", e))?
-            .into_temp_path();
+        let (temp, partial) = PartialGuard::create(
+            || {
+                tempfile::Builder::new()
+                    .prefix(&prefix)
+                    .suffix(TEMP_SUFFIX)
+                    .tempfile_in(&dir)
+                    .map(|f| f.into_temp_path())
+            },
+            |t| t.to_path_buf(),
+        )
+        .map_err(|e| VideoError::io(&dir, "creating a temporary file", e))?;
         // Refuse a path FFmpeg cannot take now rather than at the first frame.
         ffmpeg_url(&temp)?;
         Ok(EncodedWriter {
             session: None,
             temp,
+            _partial: partial,
             kind,
             codec,
             options,
@@ -425,7 +434,8 @@ impl EncodedWriter {
             OutputKind::WebM => "webm",
             _ => "mp4",
         };
-        let mut octx = format::output_as(&ffmpeg_url(&self.temp)?, container)
+        let url = ffmpeg_url(&self.temp)?;
+        let mut octx = while_locked(|| format::output_as(&url, container))
             .map_err(|e| encode_err("opening the output", e))?;
         let global_header = octx
             .format()
@@ -613,6 +623,7 @@ fn frame_rate(fps: f64) -> Rational {
 /// A folder of numbered PNG files.
 struct PngWriter {
     dir: TempDir,
+    _partial: PartialGuard,
     count: u64,
 }
 
@@ -620,24 +631,35 @@ impl PngWriter {
     fn create(path: &Path) -> Result<PngWriter> {
         check_replaceable_folder(path)?;
         let (parent, prefix) = temp_location(path)?;
-        let dir = tempfile::Builder::new()
-            .prefix(&prefix)
-            .suffix(TEMP_SUFFIX)
-            .tempdir_in(&parent)
-            .map_err(|e| VideoError::io(&parent, "creating a temporary folder", e))?;
-        Ok(PngWriter { dir, count: 0 })
+        let (dir, partial) = PartialGuard::create(
+            || {
+                tempfile::Builder::new()
+                    .prefix(&prefix)
+                    .suffix(TEMP_SUFFIX)
+                    .tempdir_in(&parent)
+            },
+            |d| d.path().to_path_buf(),
+        )
+        .map_err(|e| VideoError::io(&parent, "creating a temporary folder", e))?;
+        Ok(PngWriter {
+            dir,
+            _partial: partial,
+            count: 0,
+        })
     }
 
     fn write(&mut self, frame: &RgbImage) -> Result<()> {
         let file = self.dir.path().join(png_name(self.count));
-        image::save_buffer_with_format(
-            &file,
-            &frame.data,
-            frame.width,
-            frame.height,
-            image::ExtendedColorType::Rgb8,
-            image::ImageFormat::Png,
-        )
+        while_locked(|| {
+            image::save_buffer_with_format(
+                &file,
+                &frame.data,
+                frame.width,
+                frame.height,
+                image::ExtendedColorType::Rgb8,
+                image::ImageFormat::Png,
+            )
+        })
         .map_err(|e| VideoError::Image {
             path: file.clone(),
             reason: e.to_string(),
