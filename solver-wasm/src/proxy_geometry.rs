@@ -171,7 +171,7 @@ mod tests {
         let k = Intrinsics::from_fov_deg(512, 512, 45.0).unwrap();
         assert_eq!(g.proxy_camera.fx, k.fx);
         assert_eq!((g.proxy_camera.cx, g.proxy_camera.cy), (256.0, 256.0));
-        let s = 512.0 / 1080.0;
+        let s: f64 = 512.0 / 1080.0;
         assert_eq!(
             g.proxy_query,
             [((1500.0 - 840.0) * s).trunc(), (300.0 * s).trunc()]
@@ -192,8 +192,12 @@ mod tests {
                 .proxy_camera
         };
         let s = 512.0 / 720.0;
+        // The centred source camera through the crop (x0 = 0, y0 = 0).
         let geo = at(PrincipalPointRule::SourceCentre, None);
-        assert!((geo.cx - 640.0 * s).abs() < 1e-9 && (geo.cy - 360.0 * s).abs() < 1e-9);
+        let crop = CropResize::square_around(1280, 720, Vector2::new(q[0], q[1]), 512).unwrap();
+        let want = Intrinsics::from_focal(1280, 720, 1000.0).unwrap().through(&crop);
+        assert_eq!((geo.cx, geo.cy), (want.cx, want.cy));
+        assert!(geo.cx > 400.0, "{geo:?}");
         let known = at(PrincipalPointRule::Released, Some([650.0, 350.0]));
         assert!((known.cx - 650.0 * s).abs() < 1e-9, "{known:?}");
         let centre = at(PrincipalPointRule::CropCentre, Some([650.0, 350.0]));

@@ -32,7 +32,7 @@ pub(super) fn track_proxy(
     let settings = TrackSettings {
         camera: CameraSpec::focal_centre(k.fx, k.cx, k.cy),
         query: Some(geometry.proxy_query),
-        tracker: tracker.clone(),
+        tracker: *tracker,
     };
     let fail = |e: SolveError| match e {
         SolveError::FirstFrame { faces: 0, .. } => anyhow::anyhow!(
