@@ -195,7 +195,9 @@ mod tests {
         // The centred source camera through the crop (x0 = 0, y0 = 0).
         let geo = at(PrincipalPointRule::SourceCentre, None);
         let crop = CropResize::square_around(1280, 720, Vector2::new(q[0], q[1]), 512).unwrap();
-        let want = Intrinsics::from_focal(1280, 720, 1000.0).unwrap().through(&crop);
+        let want = Intrinsics::from_focal(1280, 720, 1000.0)
+            .unwrap()
+            .through(&crop);
         assert_eq!((geo.cx, geo.cy), (want.cx, want.cy));
         assert!(geo.cx > 400.0, "{geo:?}");
         let known = at(PrincipalPointRule::Released, Some([650.0, 350.0]));

@@ -18,14 +18,16 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use wasm_bindgen::prelude::*;
 
-use crate::camera::{CameraSpec, CropResize};
+use crate::camera::CropResize;
 use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
 use crate::error::SolveError;
 use crate::image::{FrameRef, PixelFormat};
 use crate::metrics::{evaluate, mask_excluding, EvalOptions};
 use crate::options::option_table;
+use crate::points_file::PointsFile;
 use crate::pose::Pose;
+use crate::proxy_geometry::{PrincipalPointRule, ProxyGeometry, SourceFocal};
 use crate::refine::SmoothOptions;
 use crate::render::{render, AntiAlias};
 use crate::session::{TrackSession, TrackSettings};
@@ -451,20 +453,38 @@ pub fn metrics(track: JsValue, gt: JsValue, config: JsValue) -> JsResult<JsValue
 }
 
 /// What a proxy made from a source video sees: the square crop around the
-/// query (docs/conventions.md, Generation: Input preparation), the query and
-/// the camera in proxy pixels.
+/// query, the query and the camera in proxy pixels, and the source camera
+/// (the solver's [`ProxyGeometry`], the rule `proxypose generate` follows).
 #[derive(Serialize)]
 struct ProxyCamera {
     crop: CropResize,
     query: [f64; 2],
     intrinsics: FileIntrinsics,
     fov_deg: f64,
+    source_intrinsics: FileIntrinsics,
+}
+
+/// The camera options of [`proxy_camera`], as `proxypose generate` takes
+/// them.
+#[derive(Deserialize, Default)]
+#[serde(default, deny_unknown_fields)]
+struct ProxyCameraConfig {
+    /// Horizontal field of view of the square crop, degrees (45 when
+    /// neither this nor `focal_px` is given: the released default).
+    fov_deg: Option<f64>,
+    /// Focal length of the source video, source px.
+    focal_px: Option<f64>,
+    /// "released" (default), "crop-centre" or "source-centre".
+    principal_point: PrincipalPointRule,
 }
 
 /// Maps a query pixel clicked on a `width × height` source video to the
-/// `out × out` proxy generated from it: `{crop, query, intrinsics, fov_deg}`.
-/// `config` gives the source camera as a [`CameraSpec`] (`fov_deg` or
-/// `focal_px`).
+/// `out × out` proxy generated from it, by the released rules
+/// (docs/generation.md): `{crop, query, intrinsics, fov_deg,
+/// source_intrinsics}`, the query truncated to whole proxy pixels as the
+/// first proxy frame is rendered. `config`: `{fov_deg}` of the crop or
+/// `{focal_px}` of the source, and `principal_point`, as `proxypose generate
+/// --fov-deg/--focal/--proxy-principal-point` take them.
 #[wasm_bindgen(js_name = proxyCamera)]
 pub fn proxy_camera(
     width: u32,
@@ -474,23 +494,47 @@ pub fn proxy_camera(
     out: u32,
     config: JsValue,
 ) -> JsResult<JsValue> {
-    let c: CameraSpec = from_js(config, "camera settings")?;
-    let k = c.intrinsics(width, height).map_err(js_err)?;
-    let q = Vector2::new(u, v);
-    if !k.contains(&q) {
-        return Err(JsError::new(&format!(
-            "query ({u}, {v}) is outside the {width}x{height} source video"
-        )));
-    }
-    let crop = CropResize::square_around(width, height, q, out).map_err(js_err)?;
-    let kp = k.through(&crop);
-    let qp = crop.forward(&q);
+    let c: ProxyCameraConfig = if config.is_undefined() || config.is_null() {
+        ProxyCameraConfig::default()
+    } else {
+        from_js(config, "camera settings")?
+    };
+    let focal =
+        match (c.focal_px, c.fov_deg) {
+            (Some(_), Some(_)) => return Err(JsError::new(
+                "camera settings: give fov_deg (of the crop) or focal_px (of the source), not both",
+            )),
+            (Some(f), None) => SourceFocal::Px(f),
+            (None, Some(d)) => SourceFocal::CropFovDeg(d),
+            (None, None) => SourceFocal::default(),
+        };
+    let g = ProxyGeometry::new((width, height), [u, v], out, focal, c.principal_point, None)
+        .map_err(js_err)?;
     to_js(&ProxyCamera {
-        crop,
-        query: [qp.x, qp.y],
-        intrinsics: kp.into(),
-        fov_deg: kp.fov_deg(),
+        crop: g.crop,
+        query: g.proxy_query,
+        intrinsics: g.proxy_camera.into(),
+        fov_deg: g.proxy_camera.fov_deg(),
+        source_intrinsics: g.source_camera.into(),
     })
+}
+
+/// Checks a points document (the released annotator's points.json, as
+/// `JSON.parse` gives it: `{video_path, frame_index, groups: {name: [[u, v],
+/// ...]}}`, source px) and returns the file's text as the solver writes it
+/// (groups in name order; `JSON.parse` it back for the document). With
+/// `width` and `height` above 0 (the source video's size) every point must
+/// lie on the video. Errors say what is wrong, as `proxypose generate
+/// --points` says it.
+#[wasm_bindgen(js_name = pointsFile)]
+pub fn points_file(doc: JsValue, width: u32, height: u32) -> JsResult<String> {
+    let v: serde_json::Value = from_js_required(doc, "points")?;
+    let p = PointsFile::from_value(&v).map_err(|e| JsError::new(&e.reason()))?;
+    if width > 0 && height > 0 {
+        p.check(width, height)
+            .map_err(|e| JsError::new(&e.reason()))?;
+    }
+    Ok(p.to_json())
 }
 
 /// Face labels, colours (RGB), outward normals and vertex indices (into

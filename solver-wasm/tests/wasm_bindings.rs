@@ -891,13 +891,16 @@ fn small_bindings_describe_the_solver() {
         [255, 255, 255]
     );
 
-    // proxyCamera: a 1280×720 source clicked at (900, 300) to a 512 proxy.
+    // proxyCamera: a 1280×720 source clicked at (900, 300) to a 512 proxy,
+    // 60° on the crop, by the released rules: the solver's ProxyGeometry,
+    // bit for bit.
     #[derive(Deserialize)]
     struct ProxyCamera {
         crop: CropResize,
         query: [f64; 2],
         intrinsics: proxypose_solver::track_file::FileIntrinsics,
         fov_deg: f64,
+        source_intrinsics: proxypose_solver::track_file::FileIntrinsics,
     }
     let pc: ProxyCamera = from_js(&ok(api::proxy_camera(
         1280,
@@ -907,26 +910,73 @@ fn small_bindings_describe_the_solver() {
         512,
         js(json!({ "fov_deg": 60.0 })),
     )));
-    let src = Intrinsics::from_fov_deg(1280, 720, 60.0).unwrap();
+    let g = proxypose_solver::ProxyGeometry::new(
+        (1280, 720),
+        [900.0, 300.0],
+        512,
+        proxypose_solver::SourceFocal::CropFovDeg(60.0),
+        proxypose_solver::PrincipalPointRule::Released,
+        None,
+    )
+    .unwrap();
     let crop = CropResize::square_around(1280, 720, Vector2::new(900.0, 300.0), 512).unwrap();
     assert_eq!(pc.crop, crop);
+    assert_eq!(g.crop, crop);
     assert_eq!((crop.width, crop.height, crop.out_width), (720, 720, 512));
-    let kp = src.through(&crop);
-    let q = crop.forward(&Vector2::new(900.0, 300.0));
-    assert!(max_abs_diff(&pc.query, &[q.x, q.y]) <= NATIVE_TOL);
-    assert!(
-        max_abs_diff(
-            &[
-                pc.intrinsics.fx,
-                pc.intrinsics.fy,
-                pc.intrinsics.cx,
-                pc.intrinsics.cy
-            ],
-            &[kp.fx, kp.fy, kp.cx, kp.cy]
-        ) <= NATIVE_TOL
+    let s: f64 = 512.0 / 720.0;
+    assert_eq!(
+        pc.query,
+        [((900.0 - 540.0) * s).trunc(), (300.0 * s).trunc()]
     );
-    assert_eq!((pc.intrinsics.width, pc.intrinsics.height), (512, 512));
-    assert!((pc.fov_deg - kp.fov_deg()).abs() <= NATIVE_TOL);
-    // A 720-px-wide crop of a 60° 1280-px view spans less than 60°.
-    assert!(pc.fov_deg > 30.0 && pc.fov_deg < 60.0, "{}", pc.fov_deg);
+    assert_eq!(pc.query, g.proxy_query);
+    let (k, ks) = (&pc.intrinsics, &pc.source_intrinsics);
+    assert_eq!(
+        [k.fx, k.fy, k.cx, k.cy],
+        [g.proxy_camera.fx, g.proxy_camera.fy, 256.0, 256.0]
+    );
+    assert_eq!(
+        [ks.fx, ks.cx, ks.cy],
+        [g.source_camera.fx, g.source_camera.cx, g.source_camera.cy]
+    );
+    assert_eq!((k.width, k.height), (512, 512));
+    assert!((pc.fov_deg - 60.0).abs() < 1e-9, "{}", pc.fov_deg);
+    let pc: ProxyCamera = from_js(&ok(api::proxy_camera(
+        1280,
+        720,
+        900.0,
+        300.0,
+        512,
+        js(json!({ "focal_px": 1000.0, "principal_point": "source-centre" })),
+    )));
+    assert!((pc.intrinsics.fx - 1000.0 * s).abs() < 1e-9);
+    assert!(pc.intrinsics.cx < 256.0, "{}", pc.intrinsics.cx);
+    for bad in [
+        json!({ "fov_deg": 60.0, "focal_px": 900.0 }),
+        json!({ "principal_point": "middle" }),
+    ] {
+        assert!(api::proxy_camera(1280, 720, 900.0, 300.0, 512, js(bad)).is_err());
+    }
+}
+
+/// The annotator's points file through the bindings: checked, against the
+/// video's size too, and given back as the solver's own text of it.
+#[wasm_bindgen_test]
+fn points_files_read_and_write() {
+    let text = r#"{"video_path": "swing.mp4", "frame_index": 0,
+        "groups": {"group_1": [[10, 20]], "group_0": [[651, 150], [700.5, 160]]}}"#;
+    let doc: serde_json::Value = serde_json::from_str(text).unwrap();
+    let back = ok(api::points_file(js(doc.clone()), 1280, 720));
+    let v: serde_json::Value = serde_json::from_str(&back).unwrap();
+    assert_eq!(v["groups"]["group_0"], json!([[651, 150], [700.5, 160]]));
+    assert_eq!(v["video_path"], json!("swing.mp4"));
+    let native = proxypose_solver::points_file::PointsFile::parse(text).unwrap();
+    assert_eq!(back, native.to_json());
+    let e = err(api::points_file(js(doc), 650, 720));
+    assert!(
+        e.contains("group \"group_0\" point 0 (651, 150) is outside the 650x720 video"),
+        "{e}"
+    );
+    assert!(err(api::points_file(js(json!({ "groups": {} })), 0, 0)).contains("no groups"));
+    let bad = json!({ "groups": { "g": [[1]] } });
+    assert!(err(api::points_file(js(bad), 0, 0)).contains("is not [u, v]"));
 }

@@ -46,11 +46,11 @@ async function takeSource(files) {
   }
   try {
     const r = await viewer.firstFrame(f);
-    source = { file: f, width: r.width, height: r.height };
+    source = { file: f, width: r.width, height: r.height, bitmap: r.bitmap };
     const c = document.getElementById('source-frame');
     c.width = r.width;
     c.height = r.height;
-    c.getContext('2d').drawImage(r.bitmap, 0, 0);
+    drawPoints();
     document.querySelector('.source-panel').classList.remove('hidden');
     say(`Source ${f.name} (${r.width}×${r.height}): click the marked pixel on its first frame.`);
   } catch (e) {
@@ -58,24 +58,95 @@ async function takeSource(files) {
   }
 }
 
-document.getElementById('source-frame').addEventListener('click', async (e) => {
+// The points marked on the source, in the released annotator's format
+// (points.json): groups of query pixels, one group a rigid surface. The
+// solver reads and writes the file; the page keeps the document.
+let points = { frame_index: 0, groups: {} };
+let group = 0;
+const groupName = (k) => `group_${k}`;
+const sourceFrame = document.getElementById('source-frame');
+
+function drawPoints() {
+  if (!source) return;
+  const ctx = sourceFrame.getContext('2d');
+  ctx.drawImage(source.bitmap, 0, 0);
+  const colours = ['#ff0', '#0ff', '#f0f', '#0f0', '#f80', '#08f'];
+  const names = Object.keys(points.groups);
+  names.forEach((name, g) => {
+    ctx.strokeStyle = colours[g % colours.length];
+    ctx.lineWidth = Math.max(2, sourceFrame.width / 200);
+    for (const [u, v] of points.groups[name]) {
+      ctx.beginPath();
+      ctx.arc(u + 0.5, v + 0.5, sourceFrame.width / 60, 0, 2 * Math.PI);
+      ctx.stroke();
+    }
+  });
+  const list = names.map((n) => `${n}: ${points.groups[n].map(([u, v]) => `(${u}, ${v})`).join(' ')}`);
+  document.getElementById('points-list').textContent = list.length ? list.join('; ') : 'points: none';
+}
+
+async function markQuery([u, v]) {
+  const fov = Number(document.getElementById('crop-fov').value) || 45;
+  await viewer.setSourceQuery(source.width, source.height, u, v, { fov_deg: fov });
+}
+
+sourceFrame.addEventListener('click', async (e) => {
   if (!source) return;
   const c = e.currentTarget;
   const r = c.getBoundingClientRect();
-  const u = ((e.clientX - r.left) / r.width) * c.width - 0.5;
-  const v = ((e.clientY - r.top) / r.height) * c.height - 0.5;
-  const ctx = c.getContext('2d');
-  ctx.strokeStyle = '#ff0';
-  ctx.lineWidth = Math.max(2, c.width / 200);
-  ctx.beginPath();
-  ctx.arc(u, v, c.width / 60, 0, 2 * Math.PI);
-  ctx.stroke();
+  // The pixel under the pointer, as the annotator (OpenCV's mouse events)
+  // records it: whole pixels, centres at integers.
+  const u = Math.min(c.width - 1, Math.max(0, Math.floor(((e.clientX - r.left) / r.width) * c.width)));
+  const v = Math.min(c.height - 1, Math.max(0, Math.floor(((e.clientY - r.top) / r.height) * c.height)));
+  (points.groups[groupName(group)] ??= []).push([u, v]);
+  drawPoints();
   try {
-    const fov = Number(document.getElementById('source-fov').value) || 45;
-    await viewer.setSourceQuery(source.width, source.height, u, v, fov);
-    say(`Query (${u.toFixed(1)}, ${v.toFixed(1)}) on the source.`);
+    await markQuery([u, v]);
+    say(`Query (${u}, ${v}) on the source, ${groupName(group)}.`);
   } catch (err) {
     say(err.message, true);
+  }
+});
+
+document.getElementById('points-group').addEventListener('click', () => {
+  if ((points.groups[groupName(group)] ?? []).length) group += 1;
+  say(`The next click starts ${groupName(group)}.`);
+});
+document.getElementById('points-clear').addEventListener('click', () => {
+  points = { frame_index: 0, groups: {} };
+  group = 0;
+  drawPoints();
+});
+document.getElementById('points-save').addEventListener('click', async () => {
+  try {
+    if (!Object.keys(points.groups).length) throw new Error('no points to save: click the marked pixels on the source first');
+    const doc = { ...points, video_path: source?.file.name };
+    const text = await viewer.pointsJson(doc);
+    const a = document.createElement('a');
+    a.href = URL.createObjectURL(new Blob([text], { type: 'application/json' }));
+    a.download = 'points.json';
+    a.click();
+    setTimeout(() => URL.revokeObjectURL(a.href), 10000);
+  } catch (err) {
+    say(err.message, true);
+  }
+});
+document.getElementById('points-input').addEventListener('change', async (e) => {
+  const [f] = e.target.files;
+  e.target.value = '';
+  if (!f) return;
+  try {
+    const doc = await viewer.readPoints(await f.text(), source?.width ?? 0, source?.height ?? 0);
+    points = { frame_index: doc.frame_index, groups: doc.groups };
+    const names = Object.keys(points.groups);
+    group = names.length ? Math.max(...names.map((n) => Number(/^group_(\d+)$/.exec(n)?.[1] ?? 0))) + 1 : 0;
+    drawPoints();
+    const first = points.groups[names[0]][0];
+    if (source) await markQuery(first);
+    const n = names.reduce((k, g) => k + points.groups[g].length, 0);
+    say(`${f.name}: ${n} point(s) in ${names.length} group(s)${source ? `; query (${first[0]}, ${first[1]})` : '; drop the source video to see them'}.`);
+  } catch (err) {
+    say(`${f.name}: ${err.message}`, true);
   }
 });
 

@@ -1335,13 +1335,15 @@ export class ProxyPoseViewer extends HTMLElement {
     });
   }
 
-  /** Marks the query on the source video: maps it through the proxy's crop
-   * (docs/conventions.md, Generation: Input preparation) and re-solves with
-   * the proxy's camera. */
-  async setSourceQuery(width, height, u, v, sourceFov = 45) {
+  /** Marks the query on the source video: maps it through the released
+   * crop (docs/generation.md) and re-solves with the proxy's camera.
+   * `camera`: `{fov_deg}` of the crop (default 45, the released camera) or
+   * `{focal_px}` of the source, and `principal_point`, as `proxypose
+   * generate` takes them. */
+  async setSourceQuery(width, height, u, v, camera = {}) {
     await this._ensureClient();
     const out = this._track?.intrinsics.width ?? 512;
-    const r = await this.client.request({ type: 'proxyCamera', width, height, u, v, out, config: { fov_deg: sourceFov } });
+    const r = await this.client.request({ type: 'proxyCamera', width, height, u, v, out, config: camera });
     const p = r.value;
     const f = this.$('.settings').elements;
     f.camera.value = 'focal';
@@ -1349,6 +1351,26 @@ export class ProxyPoseViewer extends HTMLElement {
     f.principal_point.value = `${p.intrinsics.cx},${p.intrinsics.cy}`;
     f.query.value = p.query.map((x) => x.toFixed(2)).join(',');
     return this.jobs.length ? this.apply() : p;
+  }
+
+  /** Reads the released annotator's points file (its text), checked
+   * against a `width × height` source (0: unchecked), by the solver's
+   * reader: `{video_path, frame_index, groups: {name: [[u, v], ...]}}`. */
+  async readPoints(text, width = 0, height = 0) {
+    let doc;
+    try {
+      doc = JSON.parse(text);
+    } catch (e) {
+      throw new Error(`not a points file: invalid JSON (${e.message})`);
+    }
+    return JSON.parse(await this.pointsJson(doc, width, height));
+  }
+
+  /** The annotator's points.json text of a points document, checked and
+   * written by the solver (the bytes `proxypose generate --points` reads). */
+  async pointsJson(doc, width = 0, height = 0) {
+    await this._ensureClient();
+    return (await this.client.request({ type: 'pointsFile', doc, width, height })).value;
   }
 
   /** Decodes the first frame of a video (for marking the query on it). */

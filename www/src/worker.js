@@ -318,6 +318,9 @@ async function handle(msg) {
           },
         });
         break;
+      case 'pointsFile':
+        post({ type: 'result', id: msg.id, value: solver.pointsFile(msg.doc, msg.width ?? 0, msg.height ?? 0) });
+        break;
       case 'proxyCamera':
         post({ type: 'result', id: msg.id, value: solver.proxyCamera(msg.width, msg.height, msg.u, msg.v, msg.out, msg.config) });
         break;

@@ -163,14 +163,79 @@ test('re-smoothing equals solving afresh with the new weights', async () => {
   assert.ok(compareTracks(first.track, withB.track).maxDiff > 1e-6, 'the weights should matter');
 });
 
-test('bindings: source-video query mapped through the proxy crop', async () => {
+test('bindings: source-video query mapped through the proxy crop by the released rules', async () => {
   const p = await withSolver(async (solver) => solver.proxyCamera(1920, 1080, 1500, 400, 512, { fov_deg: 60 }));
-  // 1080x1080 crop as centred on the query as the frame allows: x0 = 840.
+  // The released crop: x0 = clip(u - side div 2) = 840; the query truncated
+  // to whole proxy pixels; 60° on the crop; the principal point at its centre.
   assert.equal(p.crop.x0, 840);
   assert.equal(p.crop.width, 1080);
-  assert.ok(Math.abs(p.query[0] - ((1500 - 840 + 0.5) * 512 / 1080 - 0.5)) < 1e-9);
-  assert.ok(Math.abs(p.intrinsics.fx - (0.5 * 1920 / Math.tan(Math.PI / 6)) * 512 / 1080) < 1e-9);
+  assert.deepEqual(p.query, [Math.trunc((1500 - 840) * 512 / 1080), Math.trunc(400 * 512 / 1080)]);
+  assert.ok(Math.abs(p.intrinsics.fx - 256 / Math.tan(Math.PI / 6)) < 1e-9);
+  assert.deepEqual([p.intrinsics.cx, p.intrinsics.cy], [256, 256]);
+  assert.ok(Math.abs(p.fov_deg - 60) < 1e-9);
   await assert.rejects(withSolver(async (solver) => solver.proxyCamera(100, 100, 200, 5, 512, {})), /outside/);
+});
+
+test('points.json: clicks on the source saved in the annotator\'s format and loaded back', async () => {
+  const c = CASES[0];
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html?no-sw`);
+    await page.waitForFunction(() => customElements.get('proxypose-viewer'));
+    await page.setInputFiles('#source-input', c.video);
+    await page.waitForFunction(() => !document.querySelector('.source-panel').classList.contains('hidden'));
+    const canvas = page.locator('#source-frame');
+    const box = await canvas.boundingBox();
+    const size = await page.evaluate(() => [document.getElementById('source-frame').width, document.getElementById('source-frame').height]);
+    const pixel = (x, y) => [Math.floor((x / box.width) * size[0]), Math.floor((y / box.height) * size[1])];
+    const query = () => page.evaluate(() => document.querySelector('proxypose-viewer').shadowRoot.querySelector('.settings').elements.query.value);
+    const clicks = [[40, 60], [100, 30], [150, 150]];
+    const marked = [];
+    for (const [i, [x, y]] of clicks.entries()) {
+      if (i === 2) await page.click('#points-group');
+      await page.evaluate(() => { document.getElementById('message').textContent = ''; });
+      await canvas.click({ position: { x, y } });
+      await page.waitForFunction((n) => /Query \(/.test(document.getElementById('message').textContent) && document.getElementById('points-list').textContent.split('(').length - 1 === n, i + 1);
+      const m = /Query \((\d+), (\d+)\)/.exec(await page.locator('#message').textContent());
+      const uv = [Number(m[1]), Number(m[2])];
+      // The pixel under the pointer (the browser rounds pointer positions
+      // to its own grid, so within a CSS pixel's worth of source pixels).
+      const want = pixel(x, y);
+      assert.ok(Math.abs(uv[0] - want[0]) <= 3 && Math.abs(uv[1] - want[1]) <= 3, `${uv} vs ${want}`);
+      marked.push(uv);
+    }
+    // The proxy of a square source is the whole frame at scale 1: the
+    // query is the clicked pixel.
+    const last = marked[2];
+    if (size[0] === 512) assert.equal(await query(), `${last[0]}.00,${last[1]}.00`);
+    const [dl] = await Promise.all([page.waitForEvent('download', { timeout: 30000 }), page.click('#points-save')]);
+    assert.equal(dl.suggestedFilename(), 'points.json');
+    const file = path.join(WORK, 'saved-points.json');
+    await dl.saveAs(file);
+    const doc = JSON.parse(fs.readFileSync(file, 'utf8'));
+    assert.deepEqual(doc, {
+      video_path: path.basename(c.video),
+      frame_index: 0,
+      groups: { group_0: [marked[0], marked[1]], group_1: [last] },
+    });
+    // Loading a file marks its points and sets the first as the query.
+    const other = path.join(WORK, 'other-points.json');
+    fs.writeFileSync(other, JSON.stringify({ frame_index: 0, groups: { group_5: [[100, 200]], group_7: [[3, 4], [5, 6]] } }));
+    await page.setInputFiles('#points-input', other);
+    await page.waitForFunction(() => /other-points\.json: 3 point\(s\) in 2 group\(s\)/.test(document.getElementById('message').textContent));
+    if (size[0] === 512) assert.equal(await query(), '100.00,200.00');
+    assert.match(await page.locator('#points-list').textContent(), /group_5: \(100, 200\); group_7: \(3, 4\) \(5, 6\)/);
+    // A broken file is one message naming the problem; the points stay.
+    const bad = path.join(WORK, 'bad-points.json');
+    fs.writeFileSync(bad, JSON.stringify({ groups: { g: [[size[0] + 5, 10]] } }));
+    await page.setInputFiles('#points-input', bad);
+    await page.waitForFunction(() => document.getElementById('message').classList.contains('error'));
+    assert.match(await page.locator('#message').textContent(), new RegExp(`bad-points\\.json: .*outside the ${size[0]}x${size[1]} video`));
+    assert.match(await page.locator('#points-list').textContent(), /group_5/);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
 });
 
 test('bundle adjustment of two tracks of one video', async () => {

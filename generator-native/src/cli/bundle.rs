@@ -13,7 +13,7 @@ use proxypose_solver::{
 
 use super::args::{positive, same_path, SmoothArgs};
 use super::{load_track, Flat};
-use crate::generate::points::PointsFile;
+use crate::generate::points as points_file;
 use crate::video::write_atomic;
 
 /// Arguments of `proxypose bundle`.
@@ -189,7 +189,7 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
 
 /// `bundle TRACKS --points FILE --out DIR`: one bundle track per group.
 fn run_points(a: &BundleArgs, file: &Path) -> anyhow::Result<()> {
-    let points = PointsFile::load(file)?;
+    let points = points_file::load(file)?;
     let [dir] = a.inputs.as_slice() else {
         bail!(
             "{}: with --points, give one folder of tracks GROUP-K.json, not {} paths",

@@ -9,7 +9,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use super::args::{check_distinct, check_output_file, check_parent, is_inside, parse_pixel};
 use super::{points, Flat};
 use crate::generate::onnx::{Device, SessionOptions};
-use crate::generate::points::PointsFile;
+use crate::generate::points as points_file;
 use crate::generate::prep::ShortClip;
 use crate::generate::run::{
     generate_cached, proxy_geometry, CameraChoice, GenerateRequest, Generated, Inputs, ModelCache,
@@ -540,10 +540,10 @@ fn run_points(a: &GenerateArgs, file: &Path, cache: &mut ModelCache) -> anyhow::
     if !a.video.exists() {
         anyhow::bail!("{}: no such file or folder", a.video.display());
     }
-    let points = PointsFile::load(file)?;
+    let points = points_file::load(file)?;
     let mut source = open_video(&a.video).flat()?;
     let (w, h) = (source.info().width, source.info().height);
-    points.check(file, w, h)?;
+    points_file::check(&points, file, w, h)?;
     for n in 0..=points.frame_index {
         if source.next_frame().flat()?.is_none() {
             anyhow::bail!(

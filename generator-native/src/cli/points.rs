@@ -12,10 +12,10 @@ use proxypose_solver::{
 };
 
 use super::Flat;
-use crate::generate::points::PointsFile;
 use crate::generate::run::{track_in_source, ProxyGeometry};
 use crate::overlay::{write_overlay, SourcePanel};
 use crate::video::{open_video, write_atomic};
+use proxypose_solver::points_file::PointsFile;
 
 /// Tracks proxy `frames` in the proxy camera of `geometry` and writes the
 /// track to `path` in the source camera; returns the track (proxy camera)

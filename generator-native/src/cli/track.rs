@@ -16,7 +16,7 @@ use super::args::{
     DetectArgs, SmoothArgs,
 };
 use super::{points, progress_bar, Flat};
-use crate::generate::points::PointsFile;
+use crate::generate::points as points_file;
 use crate::generate::run::{proxy_geometry, CameraChoice, PrincipalPoint};
 use crate::overlay::{write_overlay, SourcePanel};
 use crate::pipeline::{track_video_with, Parallel, TrackRun, TrackSettings};
@@ -382,7 +382,7 @@ pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
 /// the file tracked in its source's camera, then one bundle track per group,
 /// as `generate --points --track` does after generating.
 fn run_points(a: &TrackArgs, file: &Path) -> anyhow::Result<()> {
-    let points = PointsFile::load(file)?;
+    let points = points_file::load(file)?;
     let source = match (&a.source, &points.video_path) {
         (Some(s), _) => s.clone(),
         (None, Some(v)) => file.parent().unwrap_or(Path::new("")).join(v),
@@ -423,7 +423,7 @@ fn run_points(a: &TrackArgs, file: &Path) -> anyhow::Result<()> {
         .unwrap_or_else(|| crate::pipeline::frame_rate(video.info()))
         .fps();
     drop(video);
-    points.check(file, w, h)?;
+    points_file::check(&points, file, w, h)?;
     // Every proxy is looked for before any work, so a missing one cannot end
     // a long run half way.
     let all = points.points();

@@ -248,7 +248,7 @@ pub fn proxy_geometry(
     // The query is checked first: its error names the video, the camera's
     // the option it came from.
     proxypose_solver::proxy_geometry::check_query((width, height), query)
-        .map_err(|e| GenerateError::Invalid(format!("{}: {e}", what.display())))?;
+        .map_err(|e| GenerateError::Invalid(format!("{}: {}", what.display(), e.reason())))?;
     let (focal, centre) = resolve_camera(choice, width, height)?;
     ProxyGeometry::new((width, height), query, size, focal, pp, centre)
         .map_err(|e| GenerateError::Invalid(format!("{}: {e}", camera_name(choice))))
