@@ -104,11 +104,19 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
         return run_points(a, points);
     }
     if a.inputs.len() < 2 {
-        bail!(
-            "{}: bundle adjustment needs two or more tracks (or --points FILE and a folder of \
-             tracks)",
-            a.inputs[0].display()
-        );
+        // A usage error, as clap reports one (exit code 2): clap alone cannot
+        // say "two or more unless --points".
+        use clap::CommandFactory;
+        crate::cli::Cli::command()
+            .error(
+                clap::error::ErrorKind::TooFewValues,
+                format!(
+                    "bundle adjustment needs two or more tracks, got {} (or --points FILE and \
+                     one folder of tracks)",
+                    a.inputs[0].display()
+                ),
+            )
+            .exit();
     }
     let t0 = Instant::now();
     for (i, p) in a.inputs.iter().enumerate() {
