@@ -9,6 +9,8 @@
 //! command line ([`cli`]); the core of the proxy generator ([`generate`]: sampler,
 //! manifest, ONNX Runtime model). The geometry lives in
 //! `proxypose-solver`, whose [`RgbImage`] is the frame type used here too.
+//! [`batch`] spreads many generate/track jobs over the tasks of a Slurm
+//! array and resumes them.
 //!
 //! Building needs the FFmpeg development files, bindgen's libclang and
 //! pkg-config; on Debian 12: `libavcodec-dev libavformat-dev libavutil-dev
@@ -19,6 +21,7 @@
 
 #![warn(missing_docs)]
 
+pub mod batch;
 pub mod cli;
 pub mod draw;
 pub mod eval;

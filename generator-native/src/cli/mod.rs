@@ -4,6 +4,7 @@
 //! clap's (exit code 2).
 
 pub mod args;
+mod batch;
 pub mod bundle;
 pub(crate) mod demo;
 mod eval;
@@ -21,6 +22,7 @@ use clap::{Parser, Subcommand};
 use indicatif::{ProgressBar, ProgressStyle};
 use proxypose_solver::TrackFile;
 
+pub use batch::BatchArgs;
 pub use bundle::BundleArgs;
 pub use demo::DemoArgs;
 pub use eval::EvalArgs;
@@ -74,6 +76,9 @@ pub enum Command {
     /// Write a static results page: the tracks, their proxy and source
     /// videos, and the <proxypose-viewer> element that shows them.
     Page(PageArgs),
+    /// Run the jobs of a jobs file (generate or re-solve, one JSON object a
+    /// line), one shard per process or Slurm array task, resumable.
+    Batch(Box<BatchArgs>),
 }
 
 /// Runs one parsed command line.
@@ -87,6 +92,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::Demo(a) => demo::run(&a),
         Command::Generate(a) => generate::run(&a),
         Command::Page(a) => page::run(&a),
+        Command::Batch(a) => batch::run(&a),
     }
 }
 

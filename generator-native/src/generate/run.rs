@@ -228,6 +228,7 @@ pub fn cameras(
 #[derive(Default)]
 pub struct ModelCache {
     loaded: Option<LoadedModels>,
+    loads: usize,
 }
 
 struct LoadedModels {
@@ -249,6 +250,12 @@ impl ModelCache {
         self.loaded.is_some()
     }
 
+    /// How many times sessions were opened: `proxypose batch` reports it, so
+    /// that a shard that reloaded the model for every job is seen.
+    pub fn loads(&self) -> usize {
+        self.loads
+    }
+
     fn get(
         &mut self,
         manifest: &Manifest,
@@ -265,6 +272,7 @@ impl ModelCache {
             let runtime = Runtime::from_env(ort_lib)?;
             let vae = Vae::open(&runtime, manifest, session)?;
             let velocity = OnnxVelocity::open(&runtime, manifest, session)?;
+            self.loads += 1;
             self.loaded = Some(LoadedModels {
                 manifest: manifest.path.clone(),
                 session,
