@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # The project's test command: sets up a fresh Debian machine (apt packages, the
 # wasm32 target, ONNX Runtime from PyPI's wheel for the generator's tests), then
-# runs every test of the workspace and the browser tests. Tests that need ../shared (sample cases)
+# runs every test of the workspace, the browser tests, the Python package's
+# tests and the Slurm test. Tests that need ../shared (sample cases)
 # say so and skip when it is absent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
@@ -20,4 +21,9 @@ fi
 # pytest against the command line (SKIP_PYTHON=1 skips).
 if [ -z "${SKIP_PYTHON:-}" ]; then
   scripts/test-python.sh
+fi
+# proxypose batch as Slurm array jobs on a one-node cluster of this machine
+# (installs slurm-wlm and munge; SKIP_SLURM=1 skips).
+if [ -z "${SKIP_SLURM:-}" ]; then
+  scripts/test-slurm.sh
 fi
