@@ -171,15 +171,19 @@ fn shards_run_their_jobs_and_a_second_run_redoes_nothing() {
         stdout.contains("shard 1/2: 2 done, 0 failed, 0 skipped of 2 jobs; model loaded once"),
         "{stdout}"
     );
+    // Names not hidden (batch's own: partial folders, locks).
     let listing = |p: &Path| {
         let mut v: Vec<String> = std::fs::read_dir(p)
             .unwrap()
             .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .filter(|n| !n.starts_with('.'))
             .collect();
         v.sort();
         v
     };
     assert_eq!(listing(&out), ["g1", "g2", "g4", "p5", "status"]);
+    // The failed job wrote nothing, so it left no partial folder either.
+    assert!(!out.join(".g3.partial").exists());
     assert_eq!(listing(&out.join("g1")), ["proxy.mp4"]);
     assert_eq!(listing(&out.join("g2")), ["inputs", "proxy.mp4"]);
     assert!(out.join("g2/inputs/camera.json").is_file());

@@ -90,8 +90,12 @@ pub fn run_shard(
             job.id,
             job.line
         );
+        // Held until the job's record is written (the end of this turn).
+        let lock = lock_job(out, &job.id)?;
         recover_old(out, &job.id)?;
-        let skip = if opts.force {
+        let skip = if matches!(lock, JobLock::Busy) {
+            Some("another process is running it (its lock DIR/.locks/ID is held)".to_string())
+        } else if opts.force {
             None
         } else if final_dir.is_dir() {
             Some("complete: its folder exists (--force redoes it)".to_string())
@@ -135,6 +139,48 @@ pub fn run_shard(
         }
     }
     Ok(report)
+}
+
+/// The lock of one job ([`lock_job`]).
+enum JobLock {
+    /// Held by this process while the file is open.
+    Held(#[allow(dead_code)] std::fs::File), // open for its lock, never read
+    /// The file system has no locks: the job runs unlocked.
+    Unsupported,
+    /// Another process holds it.
+    Busy,
+}
+
+/// Takes the lock of job `id`: `flock` on `DIR/.locks/ID`. `None` when
+/// another process holds it (two arrays over one folder, or a requeued task
+/// started while the old one is still being killed): that job is left to
+/// it, since two runs of one job would remove each other's partial folder.
+/// The kernel releases the lock when the process ends, however it ends, so
+/// a killed shard leaves no stale lock. Where the file system has no locks
+/// (`ENOLCK`, some network file systems) jobs run unlocked.
+fn lock_job(out: &Path, id: &str) -> Result<JobLock> {
+    use std::os::fd::AsRawFd;
+    let dir = out.join(".locks");
+    std::fs::create_dir_all(&dir)
+        .map_err(|e| anyhow!("{}: cannot create the lock folder ({e})", dir.display()))?;
+    let path = dir.join(id);
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .map_err(|e| anyhow!("{}: cannot open the job's lock ({e})", path.display()))?;
+    // SAFETY: flock on a file descriptor this function owns.
+    let rc = unsafe { libc::flock(file.as_raw_fd(), libc::LOCK_EX | libc::LOCK_NB) };
+    if rc == 0 {
+        return Ok(JobLock::Held(file));
+    }
+    let e = std::io::Error::last_os_error();
+    match e.raw_os_error() {
+        Some(libc::EWOULDBLOCK) => Ok(JobLock::Busy),
+        Some(libc::ENOLCK) | Some(libc::EOPNOTSUPP) => Ok(JobLock::Unsupported),
+        _ => Err(anyhow!("{}: cannot lock ({e})", path.display())),
+    }
 }
 
 /// One attempt at `job`: the partial folder, the run, the check, the rename.
@@ -370,6 +416,42 @@ mod tests {
         assert_eq!(count(Event::Skipped), 4);
         assert!(out.join("status/0-of-1.jsonl").is_file());
         assert!(out.join("status/0-of-2.jsonl").is_file());
+    }
+
+    /// A job whose lock another process holds is left to it, even with
+    /// `--force`; the others run.
+    #[test]
+    fn a_job_locked_by_another_process_is_left_to_it() {
+        let dir = tempfile::tempdir().unwrap();
+        let jobs_path = dir.path().join("jobs.jsonl");
+        std::fs::write(
+            &jobs_path,
+            "{\"id\": \"a\", \"proxy\": \"a.mp4\"}\n{\"id\": \"b\", \"proxy\": \"b.mp4\"}\n",
+        )
+        .unwrap();
+        let jobs = load(&jobs_path, &Defaults::default()).unwrap();
+        let out = dir.path().join("out");
+        std::fs::create_dir_all(&out).unwrap();
+        // flock locks belong to open files, so a second open in this
+        // process is "another process".
+        let held = lock_job(&out, "a").unwrap();
+        assert!(matches!(held, JobLock::Held(_)));
+        let force = Options {
+            force: true,
+            ..Options::default()
+        };
+        let write =
+            |_: &Job, f: &Path| -> Result<()> { Ok(std::fs::write(f.join("track.json"), "")?) };
+        let r = run_shard(&out, &jobs, Shard::WHOLE, force, write).unwrap();
+        assert_eq!(r.done, ["b"]);
+        assert!(
+            r.skipped[0].1.contains("another process"),
+            "{:?}",
+            r.skipped
+        );
+        drop(held);
+        let r = run_shard(&out, &jobs, Shard::WHOLE, Options::default(), write).unwrap();
+        assert_eq!(r.done, ["a"]);
     }
 
     /// A `--force` run killed between its two renames left `.ID.old` and no
