@@ -401,3 +401,47 @@ fn a_job_killed_midway_leaves_no_output_and_is_redone() {
     assert_eq!(count(&r, "slow", "done"), 1);
     assert_eq!(count(&r, "fast", "skipped"), 1);
 }
+
+/// A points job resumes in its partial folder: a point whose proxy an
+/// interrupted attempt finished is not generated again (its file is kept as
+/// it is), the others are, and the folder is published whole.
+#[test]
+fn a_points_job_resumes_its_finished_points() {
+    let Some(lib) = ort_lib() else { return };
+    let dir = tempfile::tempdir().unwrap();
+    source_video(&dir.path().join("v.mp4"), 6);
+    std::fs::write(
+        dir.path().join("points.json"),
+        r#"{"frame_index": 0, "groups": {"g": [[20, 20], [44, 40]]}}"#,
+    )
+    .unwrap();
+    let jobs = dir.path().join("jobs.jsonl");
+    std::fs::write(
+        &jobs,
+        r#"{"id": "pts", "video": "v.mp4", "points": "points.json", "steps": 1, "cfg": 1, "pad_short": true}"#,
+    )
+    .unwrap();
+    let out = dir.path().join("out");
+    // What a killed attempt left: point 0's proxy, and a writer's temporary.
+    let partial = out.join(".pts.partial/proxies");
+    std::fs::create_dir_all(&partial).unwrap();
+    std::fs::write(partial.join("g-0.mp4"), "finished before").unwrap();
+    std::fs::write(partial.join(".g-1.mp4.x7Yz.partial"), "cut").unwrap();
+    let t = tiny();
+    let o = batch(&[s(&jobs), "--out", s(&out), "--models", s(&t)], &lib, &[]);
+    let (stdout, stderr) = text(&o);
+    assert!(o.status.success(), "{stdout}\n{stderr}");
+    assert_eq!(
+        stdout.matches("skipped: its outputs exist").count(),
+        1,
+        "{stdout}"
+    );
+    let proxies = out.join("pts/proxies");
+    assert_eq!(
+        std::fs::read_to_string(proxies.join("g-0.mp4")).unwrap(),
+        "finished before"
+    );
+    assert_eq!(frames(&proxies.join("g-1.mp4")), 6);
+    assert_eq!(std::fs::read_dir(&proxies).unwrap().count(), 2);
+    assert!(!out.join(".pts.partial").exists());
+}

@@ -15,28 +15,7 @@ use crate::batch::status::{self, JobState};
 use crate::batch::{job, run_shard, Defaults, JobArgs, Options, Shard};
 use crate::generate::run::ModelCache;
 
-/// Arguments of `proxypose batch`.
-///
-/// JOBS.jsonl holds one JSON object a line. A generate job: {"id": "cup",
-/// "video": "cup.mp4", "query": [300, 200], "models": "models/", ...} (or
-/// "points": "points.json" instead of "query"); a re-solve job: {"id":
-/// "cup-again", "proxy": "cup/proxy.mp4", ...}. Every other key is an option
-/// of `proxypose generate` (or `track` for a "proxy" job) without its
-/// dashes ("fov_deg": 50, "pad_short": true, "principal_point": [256, 256]);
-/// relative paths are relative to the jobs file's folder. Outputs are
-/// batch's to name, in DIR/ID/: a query job writes proxy.mp4, and with
-/// "track": true track.json, "vis": true overlay.mp4, "save_inputs": true
-/// inputs/; a points job proxies/, tracks/, overlays/, inputs/ (GROUP-K
-/// files as `generate --points` writes them); a proxy job track.json, and
-/// with "csv", "tum", "vis", "timing": true track.csv, track.tum,
-/// overlay.mp4, timing.json. The whole file is checked before any job runs.
-///
-/// A job is built in DIR/.ID.partial/ and renamed to DIR/ID/ when
-/// complete, so DIR/ID/ exists only whole; a job whose folder exists is
-/// skipped (--force redoes it), so a resubmitted or pre-empted array redoes
-/// only what is missing. A failing job is recorded and the shard goes on;
-/// the process then exits with status 1. Each event goes to
-/// DIR/status/I-of-N.jsonl. See docs/batch.md.
+/// Arguments of `proxypose batch` (its help text is on `Command::Batch`).
 #[derive(Debug, Clone, Args)]
 pub struct BatchArgs {
     /// The jobs file (one JSON object a line; see above).

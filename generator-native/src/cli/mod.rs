@@ -78,6 +78,30 @@ pub enum Command {
     Page(PageArgs),
     /// Run the jobs of a jobs file (generate or re-solve, one JSON object a
     /// line), one shard per process or Slurm array task, resumable.
+    ///
+    /// JOBS.jsonl holds one JSON object a line. A generate job: {"id": "cup",
+    /// "video": "cup.mp4", "query": [300, 200], "models": "models/", ...} (or
+    /// "points": "points.json" instead of "query"); a re-solve job: {"id":
+    /// "cup-again", "proxy": "cup/proxy.mp4", ...}. Every other key is an
+    /// option of `proxypose generate` (of `track` for a "proxy" job) without
+    /// its dashes ("fov_deg": 50, "pad_short": true, "seed": 3; for a proxy
+    /// job "principal_point": [256, 256]); relative paths are relative to
+    /// the jobs file's folder.
+    /// The outputs are batch's to name, in DIR/ID/: a query job writes
+    /// proxy.mp4, and with "track": true track.json, "vis": true
+    /// overlay.mp4, "save_inputs": true inputs/; a points job proxies/,
+    /// tracks/, overlays/, inputs/ (the GROUP-K files of `generate
+    /// --points`); a proxy job track.json, and with "csv", "tum", "vis",
+    /// "timing": true track.csv, track.tum, overlay.mp4, timing.json. The
+    /// whole file is checked before any job runs.
+    ///
+    /// A job is built in DIR/.ID.partial/ and renamed to DIR/ID/ when
+    /// complete, so DIR/ID/ exists only whole; a job whose folder exists is
+    /// skipped (--force redoes it), so a resubmitted or pre-empted array
+    /// redoes only what is missing. A failing job is recorded and the shard
+    /// goes on; the process then exits with status 1. Every event goes to
+    /// DIR/status/I-of-N.jsonl. The model is loaded once per process. See
+    /// docs/batch.md.
     Batch(Box<BatchArgs>),
 }
 
