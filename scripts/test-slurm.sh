@@ -60,7 +60,10 @@ if [ -z "${ORT_DYLIB_PATH:-}" ]; then
   ORT_DYLIB_PATH="$(ORT_VENV="${ORT_VENV:-$ROOT/.ort/venv}" scripts/setup-ort.sh)"
 fi
 export ORT_DYLIB_PATH
-cargo build --release -p proxypose --bin proxypose
+# Built with the Python package selected too, as scripts/test-python.sh
+# builds it (which scripts/test.sh runs first): the same features, so the
+# binary is not compiled a second time (only the binary's crates are built).
+cargo build --release -p proxypose -p proxypose-python --bin proxypose
 BIN=$ROOT/target/release/proxypose
 
 WORK=$(mktemp -d /tmp/proxypose-slurm.XXXXXX)
