@@ -380,7 +380,15 @@ fn parse_job(
         words,
         outputs,
     };
-    job.args_in(&Path::new("DIR").join(id))?;
+    if let JobArgs::Generate(g) = job.args_in(&Path::new("DIR").join(id))? {
+        if g.steps == Some(0) {
+            return Err(
+                "\"steps\": 0 only prepares the model's inputs; a batch job makes a proxy \
+                 (use proxypose generate --steps 0 --save-inputs DIR)"
+                    .into(),
+            );
+        }
+    }
     Ok(job)
 }
 
@@ -417,7 +425,7 @@ mod tests {
             "\n\n",
             r#"{"id": "b", "video": "/abs/v.mp4", "points": "pts.json", "models": "m", "fov-deg": 50, "vis": false}"#,
             "\n",
-            r#"{"id": "c", "proxy": "p.mp4", "query": "300,200", "csv": true, "no_smooth": true}"#,
+            r#"{"id": "c", "proxy": "p.mp4", "query": "300,200", "csv": true, "no_smooth": true, "focal": 600, "principal_point": [250.5, -3]}"#,
             "\n"
         ));
         let jobs = load(&p, &Defaults::default()).unwrap();
@@ -455,6 +463,8 @@ mod tests {
         assert_eq!(c.input, dir.path().join("p.mp4"));
         assert_eq!(c.query, Some([300.0, 200.0]));
         assert!(c.no_smooth);
+        assert_eq!(c.camera.focal, Some(600.0));
+        assert_eq!(c.camera.principal_point, Some([250.5, -3.0]));
         assert_eq!(c.out, folder.join("track.json"));
         assert_eq!(c.csv.as_deref(), Some(folder.join("track.csv").as_path()));
     }
@@ -559,6 +569,11 @@ mod tests {
                 vec!["unknown key \"steps\"", "proxypose track"],
             ),
             (r#"{"id": "a"}"#.to_string(), vec!["give \"video\""]),
+            (
+                r#"{"id": "a", "video": "v.mp4", "query": [3, 2], "models": "m", "steps": 0}"#
+                    .to_string(),
+                vec!["\"steps\": 0 only prepares"],
+            ),
             ("\n\n".to_string(), vec!["no jobs"]),
         ] {
             let e = load_err(&text);
