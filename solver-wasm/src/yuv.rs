@@ -310,6 +310,12 @@ const CHROMA_BITS: u32 = 4;
 /// (chroma at the centre of each 2×2 luma block, as swscale encodes it),
 /// edges repeated; the arithmetic is integer, so native and WebAssembly
 /// builds give the same bytes.
+///
+/// Written as whole-row passes over contiguous slices (each tap one
+/// multiply-add over a shifted row) rather than per-pixel tap loops, so that
+/// the compiler vectorises them: the sums are exact integers, so the order of
+/// the passes cannot change a byte (a test holds it to the per-pixel
+/// definition).
 pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
     let (w, h) = (f.width as usize, f.height as usize);
     // Reuses the buffer's allocation: a shell converts every frame into one.
@@ -323,10 +329,36 @@ pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
     // repeated samples on each side so the horizontal taps need no clamping.
     let mut vu = vec![0i32; cw + 6];
     let mut vv = vec![0i32; cw + 6];
+    // The chroma planes minus 128, packed (stride cw) and de-interleaved
+    // once: each chroma row is read by six taps of two luma rows.
+    let centred = |plane: &[u8]| -> Vec<i32> {
+        let mut out = Vec::with_capacity(cw * ch as usize);
+        for r in 0..ch as usize {
+            let src = &plane[r * f.uv_stride..];
+            if f.uv_step == 1 {
+                out.extend(src[..cw].iter().map(|&p| i32::from(p) - 128));
+            } else {
+                let src = &src[..(cw - 1) * f.uv_step + 1];
+                out.extend((0..cw).map(|i| i32::from(src[i * f.uv_step]) - 128));
+            }
+        }
+        out
+    };
+    let (pu, pv) = (centred(f.u), centred(f.v));
+    // After the horizontal pass (×2^20): the chroma of the even luma columns
+    // (2i, a quarter sample before chroma i) and of the odd ones (2i + 1).
+    let mut ue = vec![0i32; cw];
+    let mut uo = vec![0i32; cw];
+    let mut ve = vec![0i32; cw];
+    let mut vo = vec![0i32; cw];
+    // One row's chroma per luma column (×2^CHROMA_BITS; two spare columns
+    // for an odd width) and its R, G, B.
+    let mut cu = vec![0i32; 2 * cw];
+    let mut cv = vec![0i32; 2 * cw];
+    let (mut rr, mut gg, mut bb) = (vec![0u8; w], vec![0u8; w], vec![0u8; w]);
     let round = 1i32 << (COEF_BITS + CHROMA_BITS - 1);
     let shift = COEF_BITS + CHROMA_BITS;
     let chroma_round = 1i32 << (20 - CHROMA_BITS - 1);
-    let step = f.uv_step;
     for yy in 0..h {
         let j = (yy / 2) as isize;
         let (first, weights) = if yy % 2 == 0 {
@@ -334,45 +366,62 @@ pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
         } else {
             (j - 2, &LANCZOS_AFTER)
         };
-        for (dst, plane) in [(&mut vu, f.u), (&mut vv, f.v)] {
+        for (dst, plane) in [(&mut vu, &pu), (&mut vv, &pv)] {
             let acc = &mut dst[3..3 + cw];
             acc.fill(0);
             for (t, &wt) in weights.iter().enumerate() {
-                let row = (first + t as isize).clamp(0, ch - 1) as usize * f.uv_stride;
-                for (a, i) in acc.iter_mut().zip(0..cw) {
-                    *a += wt * (i32::from(plane[row + i * step]) - 128);
+                let row = (first + t as isize).clamp(0, ch - 1) as usize * cw;
+                for (a, &c) in acc.iter_mut().zip(&plane[row..row + cw]) {
+                    *a += wt * c;
                 }
             }
             let (lo, hi) = (dst[3], dst[2 + cw]);
             dst[..3].fill(lo);
             dst[3 + cw..].fill(hi);
         }
-        let yrow = &f.y[yy * f.y_stride..yy * f.y_stride + w];
-        let orow = &mut out.data[yy * w * 3..(yy + 1) * w * 3];
-        for (x, (px, &luma)) in orow.chunks_exact_mut(3).zip(yrow).enumerate() {
-            let i = x / 2;
-            // Padded index of the first tap: i − 3 (before) or i − 2 (after).
-            let (at, weights) = if x % 2 == 0 {
-                (i, &LANCZOS_BEFORE)
-            } else {
-                (i + 1, &LANCZOS_AFTER)
-            };
-            let mut u = 0i32;
-            let mut v = 0i32;
+        // Horizontal taps: column 2i reads padded samples i .. i + 5 with the
+        // "before" weights, column 2i + 1 samples i + 1 .. i + 6 with "after".
+        for (src, even, odd) in [(&vu, &mut ue, &mut uo), (&vv, &mut ve, &mut vo)] {
+            even.fill(0);
+            odd.fill(0);
             for t in 0..6 {
-                u += weights[t] * vu[at + t];
-                v += weights[t] * vv[at + t];
+                let (wb, wa) = (LANCZOS_BEFORE[t], LANCZOS_AFTER[t]);
+                for (e, &s) in even.iter_mut().zip(&src[t..t + cw]) {
+                    *e += wb * s;
+                }
+                for (o, &s) in odd.iter_mut().zip(&src[t + 1..t + 1 + cw]) {
+                    *o += wa * s;
+                }
             }
-            // ×2^20 from the two passes down to ×2^CHROMA_BITS.
-            let u = (u + chroma_round) >> (20 - CHROMA_BITS);
-            let v = (v + chroma_round) >> (20 - CHROMA_BITS);
+        }
+        // The matrix on whole rows (chroma de-interleaved into luma
+        // columns), then one interleaving pass into RGB.
+        for (dst, even, odd) in [(&mut cu, &ue, &uo), (&mut cv, &ve, &vo)] {
+            for (pair, (&e, &o)) in dst.chunks_exact_mut(2).zip(even.iter().zip(odd.iter())) {
+                // ×2^20 from the two passes down to ×2^CHROMA_BITS.
+                pair[0] = (e + chroma_round) >> (20 - CHROMA_BITS);
+                pair[1] = (o + chroma_round) >> (20 - CHROMA_BITS);
+            }
+        }
+        let yrow = &f.y[yy * f.y_stride..yy * f.y_stride + w];
+        for (((((r, g), b), &luma), &u), &v) in rr
+            .iter_mut()
+            .zip(gg.iter_mut())
+            .zip(bb.iter_mut())
+            .zip(yrow)
+            .zip(&cu[..w])
+            .zip(&cv[..w])
+        {
             let l = ((i32::from(luma) - k.y0) * k.cy) << CHROMA_BITS;
-            let r = (l + k.crv * v + round) >> shift;
-            let g = (l - k.cgu * u - k.cgv * v + round) >> shift;
-            let b = (l + k.cbu * u + round) >> shift;
-            px[0] = r.clamp(0, 255) as u8;
-            px[1] = g.clamp(0, 255) as u8;
-            px[2] = b.clamp(0, 255) as u8;
+            *r = ((l + k.crv * v + round) >> shift).clamp(0, 255) as u8;
+            *g = ((l - k.cgu * u - k.cgv * v + round) >> shift).clamp(0, 255) as u8;
+            *b = ((l + k.cbu * u + round) >> shift).clamp(0, 255) as u8;
+        }
+        let orow = &mut out.data[yy * w * 3..(yy + 1) * w * 3];
+        for (px, ((&r, &g), &b)) in orow.chunks_exact_mut(3).zip(rr.iter().zip(&gg).zip(&bb)) {
+            px[0] = r;
+            px[1] = g;
+            px[2] = b;
         }
     }
 }
@@ -380,6 +429,122 @@ pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    /// The conversion as first written, tap by tap per pixel: the definition
+    /// the row passes must reproduce byte for byte.
+    ///
+    /// Chroma is upsampled with a separable Lanczos-3 filter at its siting
+    /// (chroma at the centre of each 2×2 luma block, as swscale encodes it),
+    /// edges repeated; the arithmetic is integer, so native and WebAssembly
+    /// builds give the same bytes.
+    fn per_pixel_definition(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
+        let (w, h) = (f.width as usize, f.height as usize);
+        // Reuses the buffer's allocation: a shell converts every frame into one.
+        out.width = f.width;
+        out.height = f.height;
+        out.data.resize(w * h * 3, 0);
+        let cw = w.div_ceil(2);
+        let ch = h.div_ceil(2) as isize;
+        let k = Coefficients::new(f.colour);
+        // One luma row's chroma after the vertical pass (×1024), with three
+        // repeated samples on each side so the horizontal taps need no clamping.
+        let mut vu = vec![0i32; cw + 6];
+        let mut vv = vec![0i32; cw + 6];
+        let round = 1i32 << (COEF_BITS + CHROMA_BITS - 1);
+        let shift = COEF_BITS + CHROMA_BITS;
+        let chroma_round = 1i32 << (20 - CHROMA_BITS - 1);
+        let step = f.uv_step;
+        for yy in 0..h {
+            let j = (yy / 2) as isize;
+            let (first, weights) = if yy % 2 == 0 {
+                (j - 3, &LANCZOS_BEFORE)
+            } else {
+                (j - 2, &LANCZOS_AFTER)
+            };
+            for (dst, plane) in [(&mut vu, f.u), (&mut vv, f.v)] {
+                let acc = &mut dst[3..3 + cw];
+                acc.fill(0);
+                for (t, &wt) in weights.iter().enumerate() {
+                    let row = (first + t as isize).clamp(0, ch - 1) as usize * f.uv_stride;
+                    for (a, i) in acc.iter_mut().zip(0..cw) {
+                        *a += wt * (i32::from(plane[row + i * step]) - 128);
+                    }
+                }
+                let (lo, hi) = (dst[3], dst[2 + cw]);
+                dst[..3].fill(lo);
+                dst[3 + cw..].fill(hi);
+            }
+            let yrow = &f.y[yy * f.y_stride..yy * f.y_stride + w];
+            let orow = &mut out.data[yy * w * 3..(yy + 1) * w * 3];
+            for (x, (px, &luma)) in orow.chunks_exact_mut(3).zip(yrow).enumerate() {
+                let i = x / 2;
+                // Padded index of the first tap: i − 3 (before) or i − 2 (after).
+                let (at, weights) = if x % 2 == 0 {
+                    (i, &LANCZOS_BEFORE)
+                } else {
+                    (i + 1, &LANCZOS_AFTER)
+                };
+                let mut u = 0i32;
+                let mut v = 0i32;
+                for t in 0..6 {
+                    u += weights[t] * vu[at + t];
+                    v += weights[t] * vv[at + t];
+                }
+                // ×2^20 from the two passes down to ×2^CHROMA_BITS.
+                let u = (u + chroma_round) >> (20 - CHROMA_BITS);
+                let v = (v + chroma_round) >> (20 - CHROMA_BITS);
+                let l = ((i32::from(luma) - k.y0) * k.cy) << CHROMA_BITS;
+                let r = (l + k.crv * v + round) >> shift;
+                let g = (l - k.cgu * u - k.cgv * v + round) >> shift;
+                let b = (l + k.cbu * u + round) >> shift;
+                px[0] = r.clamp(0, 255) as u8;
+                px[1] = g.clamp(0, 255) as u8;
+                px[2] = b.clamp(0, 255) as u8;
+            }
+        }
+    }
+
+    /// The row passes give the per-pixel definition's bytes: I420 and NV12,
+    /// odd sizes, padded strides, both ranges.
+    #[test]
+    fn row_passes_equal_the_per_pixel_definition() {
+        for (w, h, pad, seed) in [
+            (512u32, 512u32, 0usize, 1u32),
+            (31, 17, 5, 2),
+            (1, 1, 0, 3),
+            (2, 3, 1, 4),
+            (97, 64, 3, 5),
+        ] {
+            let (cw, chh) = (w.div_ceil(2) as usize, h.div_ceil(2) as usize);
+            let ys = w as usize + pad;
+            let cs = cw + pad;
+            let y = bytes(ys * h as usize, seed);
+            let u = bytes(cs * chh, seed + 10);
+            let v = bytes(cs * chh, seed + 20);
+            let uv: Vec<u8> = (0..chh)
+                .flat_map(|r| (0..cs).flat_map(move |i| [r * cs + i, r * cs + i]))
+                .enumerate()
+                .map(|(n, idx)| if n % 2 == 0 { u[idx] } else { v[idx] })
+                .collect();
+            for colour in [
+                YuvColour::default(),
+                YuvColour {
+                    full_range: true,
+                    ..YuvColour::default()
+                },
+            ] {
+                let i420 = Yuv420Ref::new(w, h, &y, ys, &u, &v, cs, colour).unwrap();
+                let nv12 = Yuv420Ref::nv12(w, h, &y, ys, &uv, 2 * cs, colour).unwrap();
+                for f in [i420, nv12] {
+                    let (mut a, mut b) = (RgbImage::new(1, 1), RgbImage::new(1, 1));
+                    yuv420_to_rgb(&f, &mut a);
+                    per_pixel_definition(&f, &mut b);
+                    assert_eq!((a.width, a.height), (b.width, b.height));
+                    assert!(a.data == b.data, "{w}x{h} pad {pad} step {}", f.uv_step);
+                }
+            }
+        }
+    }
     use crate::math;
 
     /// BT.601 limited YUV of an RGB colour (floating point, the textbook formula).
