@@ -38,6 +38,7 @@ pub mod refine; // Temporal smoothing and multi-query bundle adjustment.
 pub mod track; // The streaming tracker, frame-1 calibration, post-processing.
 
 // What every shell calls: one implementation of each track-level operation.
+pub mod chain; // Tracks of consecutive generation windows chained into one track of a long video.
 pub mod options; // The user-facing options: keys, defaults, ranges, help (CLI and page).
 pub mod session; // The frame loop of every shell: settings in, frames pushed, frame-1 checks, track out.
 pub mod track_bundle; // Bundle adjustment of finished tracks of one surface.
@@ -72,6 +73,7 @@ pub use refine::{
 };
 pub use track::{InitSource, TrackResult, TrackedFrame, Tracker, TrackerOptions};
 
+pub use chain::{chain_tracks, ChainedTrack};
 pub use options::{option_table, OptionInfo};
 pub use session::{DetectedFrame, FrameDetector, FrameReport, TrackSession, TrackSettings};
 pub use track_bundle::{bundle_tracks, BundleMembership, BundledTracks};

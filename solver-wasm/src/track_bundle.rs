@@ -124,12 +124,13 @@ const CAMERA_RTOL: f64 = 1e-6;
 
 /// Whether two tracks' cameras can be bundled: the same image size and focal
 /// lengths. The principal points may differ (see [`bundle_tracks`]).
-fn same_lens(a: &Intrinsics, b: &Intrinsics) -> bool {
+pub(crate) fn same_lens(a: &Intrinsics, b: &Intrinsics) -> bool {
     let close = |p: f64, q: f64| (p - q).abs() <= CAMERA_RTOL * p.abs().max(1.0);
     a.width == b.width && a.height == b.height && close(a.fx, b.fx) && close(a.fy, b.fy)
 }
 
-fn describe(k: &Intrinsics) -> String {
+/// A camera in words, for error messages.
+pub(crate) fn describe_camera(k: &Intrinsics) -> String {
     format!(
         "{}x{}, f {:.3}, centre ({:.3}, {:.3})",
         k.width, k.height, k.fx, k.cx, k.cy
@@ -157,8 +158,8 @@ fn check_track(r: &TrackResult, first: &TrackResult, init: BundleInit) -> Result
         return bad(format!(
             "its camera ({}) differs from track 0's ({}) in size or focal length; bundle \
              adjustment needs tracks of proxies of one video",
-            describe(&r.intrinsics),
-            describe(&first.intrinsics)
+            describe_camera(&r.intrinsics),
+            describe_camera(&first.intrinsics)
         ));
     }
     if r.frames.len() != first.frames.len() {

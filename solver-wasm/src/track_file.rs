@@ -6,6 +6,7 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Intrinsics;
+use crate::chain::ChainInfo;
 use crate::cube::{Cube, Face};
 use crate::error::SolveError;
 use crate::frame::{FaceObservation, FrameStatus};
@@ -115,6 +116,14 @@ pub struct FileFrame {
     /// Observed face corners (what bundle adjustment and re-smoothing need).
     #[serde(default)]
     pub corners: Vec<FileFace>,
+    /// In a chained track ([`TrackFile::chain`]): the window the frame came
+    /// from (the earlier one for a frame two windows see).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub window: Option<usize>,
+    /// In a chained track: whether two windows see the frame (the last of
+    /// one, the first of the next).
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub overlap: bool,
 }
 
 /// A whole `proxypose.track/1` document. Unknown fields are accepted and
@@ -147,6 +156,13 @@ pub struct TrackFile {
     /// bundled ones and its depth scale.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub bundle: Option<BundleMembership>,
+    /// Present when the track chains windows of a long video
+    /// ([`crate::chain::chain_tracks`]): the windows and the drift
+    /// statistics. Its frames' corners are each window's observations of its
+    /// own cube, so the track is re-solved by chaining the windows again,
+    /// not by re-smoothing it.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub chain: Option<ChainInfo>,
     /// Per-frame poses.
     pub frames: Vec<FileFrame>,
 }
@@ -180,6 +196,7 @@ impl TrackFile {
             silhouette_shift_px: r.silhouette_shift_px,
             smoothed: r.smoothed,
             bundle: None,
+            chain: None,
             frames: r
                 .frames
                 .iter()
@@ -208,6 +225,8 @@ impl TrackFile {
                             refined: o.refined,
                         })
                         .collect(),
+                    window: None,
+                    overlap: false,
                 })
                 .collect(),
         }
