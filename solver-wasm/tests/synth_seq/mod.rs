@@ -107,11 +107,11 @@ pub struct Sequence {
     pub params: Params,
 }
 
-fn range(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
+pub fn range(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
     lo + (hi - lo) * rng.uniform()
 }
 
-fn unit(rng: &mut Rng) -> Vector3<f64> {
+pub fn unit(rng: &mut Rng) -> Vector3<f64> {
     loop {
         let v = Vector3::new(rng.normal(), rng.normal(), rng.normal());
         if v.norm() > 1e-3 {
@@ -122,7 +122,7 @@ fn unit(rng: &mut Rng) -> Vector3<f64> {
 
 /// A smooth random scalar path on `0..FRAMES`: a sum of two sinusoids with
 /// random phases and periods of 25–120 frames, amplitude about 1.
-fn wave(rng: &mut Rng) -> impl Fn(f64) -> f64 {
+pub fn wave(rng: &mut Rng) -> impl Fn(f64) -> f64 {
     let p = [
         range(rng, 25.0, 60.0),
         range(rng, 60.0, 120.0),
@@ -235,40 +235,70 @@ pub fn generate(kind: Kind, seed: u64) -> Sequence {
     let mut params = Params::default();
     let truth = motion(&mut rng, kind, &p0, &mut params);
 
+    let (frames, dropped) = render_proxy(&mut rng, kind, seed, &k, &cube, &truth, &mut params);
+    Sequence {
+        kind,
+        seed,
+        intrinsics: k,
+        cube,
+        query,
+        truth,
+        frames,
+        dropped,
+        params,
+    }
+}
+
+/// Renders the proxy frames of the true poses `truth` (frame 1 the
+/// canonical render, later frames jittered and wobbled) and degrades them as
+/// `kind` does, drawing from `rng` (`seed` seeds the per-frame noise):
+/// the frames and the faded ones. The sequences of [`generate`] are this on
+/// their 49 true poses; the long trajectories of `chain_seq` call it once per
+/// window, as each window is its own generation.
+pub fn render_proxy(
+    rng: &mut Rng,
+    kind: Kind,
+    seed: u64,
+    k: &Intrinsics,
+    cube: &Cube,
+    truth: &[Pose],
+    params: &mut Params,
+) -> (Vec<RgbImage>, Vec<usize>) {
+    let n_frames = truth.len();
     // Degradations in the ranges of the sample kinds.
     let (blur, noise, face_drift, global_drift, jitter_deg, wobble_px) = match kind {
         Kind::Clean => (0.0, 0.0, 0.0, 0.0, 0.0, 0.0),
         Kind::Soft => (
-            range(&mut rng, 0.4, 1.0),
-            range(&mut rng, 1.0, 3.0),
-            range(&mut rng, 0.0, 10.0),
+            range(rng, 0.4, 1.0),
+            range(rng, 1.0, 3.0),
+            range(rng, 0.0, 10.0),
             1.0,
-            range(&mut rng, 0.0, 0.1),
+            range(rng, 0.0, 0.1),
             0.0,
         ),
         Kind::Diffusion => (
-            range(&mut rng, 1.0, 2.0),
-            range(&mut rng, 2.0, 5.0),
-            range(&mut rng, 10.0, 30.0),
+            range(rng, 1.0, 2.0),
+            range(rng, 2.0, 5.0),
+            range(rng, 10.0, 30.0),
             1.0,
-            range(&mut rng, 0.1, 0.35),
-            range(&mut rng, 0.1, 0.5),
+            range(rng, 0.1, 0.35),
+            range(rng, 0.1, 0.5),
         ),
         Kind::Slow => (
-            range(&mut rng, 0.3, 1.0),
-            range(&mut rng, 0.5, 2.5),
-            range(&mut rng, 0.0, 10.0),
+            range(rng, 0.3, 1.0),
+            range(rng, 0.5, 2.5),
+            range(rng, 0.0, 10.0),
             0.5,
-            range(&mut rng, 0.0, 0.1),
+            range(rng, 0.0, 0.1),
             0.0,
         ),
         _ => (
-            range(&mut rng, 0.3, 1.5),
-            range(&mut rng, 0.5, 3.5),
-            range(&mut rng, 0.0, 15.0),
+            range(rng, 0.3, 1.5),
+            range(rng, 0.5, 3.5),
+            range(rng, 0.0, 15.0),
             0.7,
-            range(&mut rng, 0.0, 0.15),
-            range(&mut rng, 0.0, 0.2),
+            range(rng, 0.0, 0.15),
+            range(rng, 0.0, 0.2),
         ),
     };
     params.blur = blur;
@@ -280,7 +310,7 @@ pub fn generate(kind: Kind, seed: u64) -> Sequence {
     // Per-face colour: a fixed offset plus a drift to a second offset over the
     // sequence, each of norm up to `face_drift` levels.
     let offsets: Vec<[Vector3<f64>; 2]> = (0..6)
-        .map(|_| [0, 1].map(|_| unit(&mut rng) * face_drift * rng.uniform().sqrt()))
+        .map(|_| [0, 1].map(|_| unit(rng) * face_drift * rng.uniform().sqrt()))
         .collect();
     // Global drift: gains and offsets moving linearly from one draw to another.
     let draw_global = |rng: &mut Rng| -> ([f64; 3], [f64; 3]) {
@@ -289,12 +319,15 @@ pub fn generate(kind: Kind, seed: u64) -> Sequence {
             [0; 3].map(|_| global_drift * range(rng, -8.0, 8.0)),
         )
     };
-    let g0 = draw_global(&mut rng);
-    let g1 = draw_global(&mut rng);
+    let g0 = draw_global(rng);
+    let g1 = draw_global(rng);
 
     // Dropout: 2–4 faded frames (sometimes two in a row), away from frame 1.
     let mut dropped = Vec::new();
-    let fades = if kind == Kind::Dropout {
+    // (A short last window of a long trajectory has no room for them.)
+    let fades = if n_frames < 40 {
+        0
+    } else if kind == Kind::Dropout {
         2 + (rng.next_u64() % 3) as usize
     } else if kind == Kind::Far && rng.uniform() < 0.3 {
         1
@@ -302,7 +335,7 @@ pub fn generate(kind: Kind, seed: u64) -> Sequence {
         0
     };
     while dropped.len() < fades {
-        let f = 4 + (rng.next_u64() % (FRAMES as u64 - 6)) as usize;
+        let f = 4 + (rng.next_u64() % (n_frames as u64 - 6)) as usize;
         if dropped.iter().any(|&d: &usize| d.abs_diff(f) < 4) {
             continue;
         }
@@ -312,19 +345,19 @@ pub fn generate(kind: Kind, seed: u64) -> Sequence {
         }
     }
     dropped.sort_unstable();
-    let fade: Vec<f64> = (0..FRAMES)
+    let fade: Vec<f64> = (0..n_frames)
         .map(|n| {
             if dropped.contains(&n) {
-                range(&mut rng, 0.06, 0.3)
+                range(rng, 0.06, 0.3)
             } else {
                 1.0
             }
         })
         .collect();
 
-    let mut frames = Vec::with_capacity(FRAMES);
+    let mut frames = Vec::with_capacity(n_frames);
     for (n, truth_n) in truth.iter().enumerate() {
-        let e = n as f64 / (FRAMES - 1) as f64;
+        let e = n as f64 / (n_frames - 1) as f64;
         // Frame 1 is the canonical render: no wobble there.
         let (pose, nudge) = if n == 0 {
             (*truth_n, [Vector2::zeros(); 8])
@@ -344,7 +377,7 @@ pub fn generate(kind: Kind, seed: u64) -> Sequence {
             let off = offsets[i][0] * (1.0 - e) + offsets[i][1] * e;
             std::array::from_fn(|c| (base[c] + off[c]).clamp(0.0, 255.0) * fade[n])
         });
-        let mut img = render_faces(&cube, &pose, &k, &colors, &nudge);
+        let mut img = render_faces(cube, &pose, k, &colors, &nudge);
         if global_drift > 0.0 {
             let gain: [f64; 3] = std::array::from_fn(|c| g0.0[c] * (1.0 - e) + g1.0[c] * e);
             let off: [f64; 3] = std::array::from_fn(|c| g0.1[c] * (1.0 - e) + g1.1[c] * e);
@@ -360,15 +393,5 @@ pub fn generate(kind: Kind, seed: u64) -> Sequence {
         img = add_gaussian_noise(&img, noise, seed.wrapping_mul(1000).wrapping_add(n as u64));
         frames.push(chroma_420_round_trip(&img));
     }
-    Sequence {
-        kind,
-        seed,
-        intrinsics: k,
-        cube,
-        query,
-        truth,
-        frames,
-        dropped,
-        params,
-    }
+    (frames, dropped)
 }
