@@ -27,5 +27,6 @@ pub mod gt;
 pub mod overlay;
 pub mod pipeline;
 pub mod video;
+pub mod windows;
 
 pub use proxypose_solver::RgbImage;

@@ -5,6 +5,7 @@
 
 pub mod args;
 pub mod bundle;
+mod chain;
 pub(crate) mod demo;
 mod eval;
 mod generate;
@@ -22,6 +23,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use proxypose_solver::TrackFile;
 
 pub use bundle::BundleArgs;
+pub use chain::ChainArgs;
 pub use demo::DemoArgs;
 pub use eval::EvalArgs;
 pub use generate::GenerateArgs;
@@ -59,6 +61,9 @@ pub enum Command {
     /// Jointly refine tracks of several proxies of one rigid surface
     /// (multi-query bundle adjustment).
     Bundle(BundleArgs),
+    /// Chain the proxies of consecutive generation windows of one long video
+    /// into one track.
+    Chain(ChainArgs),
     /// Render a proxy video from a pose track or a ground truth.
     Render(RenderArgs),
     /// Render the canonical first proxy frame of a query pixel.
@@ -81,6 +86,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Track(a) => track::run(&a),
         Command::Bundle(a) => bundle::run(&a),
+        Command::Chain(a) => chain::run(&a),
         Command::Render(a) => render::run(&a),
         Command::Init(a) => init::run(&a),
         Command::Eval(a) => eval::run(&a),

@@ -1,0 +1,266 @@
+//! Videos longer than one generation window (issue #13; docs/long-videos.md):
+//! the windows manifest that `proxypose generate --frames N` writes beside
+//! its window proxies, the tracking of one window's proxy, and the chaining
+//! of the windows' tracks with the solver's [`chain_tracks`] (the one
+//! implementation, shared with the page), used by `proxypose chain` and by
+//! the windowed `proxypose generate`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::{bail, Context};
+use proxypose_solver::chain::check_window_camera;
+use proxypose_solver::frame::FrameStatus;
+use proxypose_solver::track_file::FileIntrinsics;
+use proxypose_solver::{
+    chain_tracks, CameraSpec, ChainedTrack, CropResize, Intrinsics, RgbImage, SolveError,
+    TrackFile, TrackResult, TrackSession, TrackSettings, TrackerOptions,
+};
+use serde::{Deserialize, Serialize};
+
+use crate::generate::run::track_in_source;
+use crate::pipeline::{track_video, TrackRun};
+use crate::video::open_video;
+
+/// Format tag of a windows manifest.
+pub const WINDOWS_FORMAT: &str = "proxypose.windows/1";
+
+/// One window of a windows manifest.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WindowEntry {
+    /// 0-based window index.
+    pub index: usize,
+    /// Source frames `[first, last]` (inclusive, 0-based) the window covers;
+    /// it starts on the last frame of the window before.
+    pub frames: [usize; 2],
+    /// The window's proxy video, relative to the manifest's folder.
+    pub proxy: String,
+    /// The window's query in source pixels: where the tracked surface point
+    /// was at its first frame (window 0's is the user's).
+    pub query: [f64; 2],
+    /// The same query in the window's proxy pixels (its canonical first
+    /// frame is drawn from it).
+    pub proxy_query: [f64; 2],
+    /// The crop from source to proxy pixels.
+    pub crop: CropResize,
+    /// The window proxy's camera.
+    pub camera: FileIntrinsics,
+}
+
+/// The windows manifest (`proxypose.windows/1`) of a long video.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct WindowsManifest {
+    /// Always [`WINDOWS_FORMAT`].
+    pub format: String,
+    /// The source video, as given to `generate`.
+    #[serde(default)]
+    pub source: Option<String>,
+    /// Source frames the windows cover.
+    pub source_frames: usize,
+    /// Frames of one window (the model's clip length).
+    pub window_frames: usize,
+    /// The source video's camera: the chained track's.
+    pub source_camera: FileIntrinsics,
+    /// The windows, in order.
+    pub windows: Vec<WindowEntry>,
+}
+
+impl WindowsManifest {
+    /// Reads and checks a manifest: its format, one window after another
+    /// overlapping by one frame, each window's proxy file present (paths
+    /// relative to the manifest's folder). Errors name the manifest.
+    pub fn load(path: &Path) -> anyhow::Result<(WindowsManifest, Vec<PathBuf>)> {
+        let text = std::fs::read_to_string(path)
+            .with_context(|| format!("{}: cannot read", path.display()))?;
+        let m: WindowsManifest = serde_json::from_str(&text).map_err(|e| {
+            anyhow::anyhow!("{}: not a {WINDOWS_FORMAT} file ({e})", path.display())
+        })?;
+        if m.format != WINDOWS_FORMAT {
+            bail!(
+                "{}: format is {:?}, expected {WINDOWS_FORMAT:?}",
+                path.display(),
+                m.format
+            );
+        }
+        if m.windows.is_empty() {
+            bail!("{}: the manifest lists no windows", path.display());
+        }
+        let dir = path.parent().unwrap_or(Path::new("."));
+        let mut files = Vec::with_capacity(m.windows.len());
+        let mut next = 0;
+        for (i, w) in m.windows.iter().enumerate() {
+            if w.index != i || w.frames[0] != next || w.frames[1] <= w.frames[0] {
+                bail!(
+                    "{}: window {i} covers frames {:?} (index {}); window {i} must start on \
+                     frame {next}, the last frame of the window before, and cover two or more",
+                    path.display(),
+                    w.frames,
+                    w.index
+                );
+            }
+            next = w.frames[1];
+            let file = dir.join(&w.proxy);
+            if !file.exists() {
+                bail!(
+                    "{}: window {i}'s proxy {} does not exist",
+                    path.display(),
+                    file.display()
+                );
+            }
+            files.push(file);
+        }
+        Ok((m, files))
+    }
+}
+
+/// How a window's first frame that shows no cube is reported: the file and
+/// why a chain cannot go on without it.
+fn no_cube(path: &Path) -> anyhow::Error {
+    anyhow::anyhow!(
+        "{}: the window's proxy shows no cube face in frame 1, so it cannot be tracked (each \
+         window's track starts from its own first frame)",
+        path.display()
+    )
+}
+
+/// Tracks one window's proxy video at `path` with the solver's frame loop
+/// (as `proxypose track` does): camera `camera`, query `query` (`None`: found
+/// in its first frame).
+pub fn track_window_file(
+    path: &Path,
+    camera: CameraSpec,
+    query: Option<[f64; 2]>,
+    tracker: TrackerOptions,
+) -> anyhow::Result<TrackRun> {
+    let settings = TrackSettings {
+        camera,
+        query,
+        tracker,
+    };
+    track_video(path, &settings, |_, _| {}).map_err(|e| match e {
+        crate::pipeline::TrackError::Solve {
+            source: SolveError::FirstFrame { faces: 0, .. },
+            ..
+        } => no_cube(path),
+        e => anyhow::anyhow!("{e}"),
+    })
+}
+
+/// Tracks a window's frames held in memory (a proxy just generated, written
+/// to `path`) in camera `k` from `query`.
+pub fn track_window_frames(
+    frames: &[RgbImage],
+    k: Intrinsics,
+    query: [f64; 2],
+    tracker: TrackerOptions,
+    path: &Path,
+) -> anyhow::Result<TrackResult> {
+    let settings = TrackSettings {
+        camera: CameraSpec::focal_centre(k.fx, k.cx, k.cy),
+        query: Some(query),
+        tracker,
+    };
+    let fail = |e: SolveError| match e {
+        SolveError::FirstFrame { faces: 0, .. } => no_cube(path),
+        e => anyhow::anyhow!("{}: tracking the window's proxy: {e}", path.display()),
+    };
+    let mut session = TrackSession::with_intrinsics(k, &settings).map_err(fail)?;
+    for f in frames {
+        session.push(&f.as_frame()).map_err(fail)?;
+    }
+    session.finish().map_err(fail)?;
+    session.into_result().map_err(fail)
+}
+
+/// A window's proxy track in the source camera (the windows' proxies are
+/// crops of their own, the chain is solved in the one camera they share).
+pub fn window_in_source(r: &TrackResult, w: &WindowEntry, source: &Intrinsics) -> TrackResult {
+    track_in_source(&TrackFile::from_result(r), &w.crop, source).to_result()
+}
+
+/// The source pixel of the cube centre of a window's track (in its proxy
+/// camera) at its last frame: the next window's query.
+pub fn next_query(r: &TrackResult, crop: &CropResize) -> [f64; 2] {
+    let last = r.frames.last().expect("a track has frames");
+    let p = r.intrinsics.project(&last.pose.t);
+    let s = crop.inverse(&p);
+    [s.x, s.y]
+}
+
+/// Checks that the windows' proxies at `files` have one size: what
+/// chaining them needs before any is tracked. Errors name the file.
+pub fn check_window_sizes(files: &[PathBuf]) -> anyhow::Result<(u32, u32)> {
+    let mut first: Option<(u32, u32)> = None;
+    for f in files {
+        let v = open_video(f).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let size = (v.info().width, v.info().height);
+        match first {
+            None => first = Some(size),
+            Some(s) if s != size => bail!(
+                "{}: {}x{}, but the first window {} is {}x{}; the windows of one video share \
+                 one size and camera",
+                f.display(),
+                size.0,
+                size.1,
+                files[0].display(),
+                s.0,
+                s.1
+            ),
+            Some(_) => {}
+        }
+    }
+    first.ok_or_else(|| anyhow::anyhow!("no windows given"))
+}
+
+/// Checks the windows' cameras of a manifest against window 0's (size and
+/// focal length), naming the manifest and the window.
+pub fn check_manifest_cameras(m: &WindowsManifest, path: &Path) -> anyhow::Result<()> {
+    let k0: Intrinsics = m.windows[0].camera.into();
+    for w in &m.windows {
+        let k: Intrinsics = w.camera.into();
+        check_window_camera(&k, &k0).map_err(|e| {
+            anyhow::anyhow!("{}: window {}: {}", path.display(), w.index, e.reason())
+        })?;
+    }
+    Ok(())
+}
+
+/// Chains the windows' tracks with the solver, an error naming the window's
+/// file (`files[w]`) at fault.
+pub fn chain_window_tracks(
+    tracks: &[TrackResult],
+    files: &[PathBuf],
+    options: &TrackerOptions,
+) -> anyhow::Result<ChainedTrack> {
+    chain_tracks(tracks, options).map_err(|e| match e {
+        SolveError::Track { index, error } if index < files.len() => {
+            anyhow::anyhow!("{}: {}", files[index].display(), error.reason())
+        }
+        e => anyhow::anyhow!(
+            "{}: chaining the windows failed: {}",
+            files[0].display(),
+            e.reason()
+        ),
+    })
+}
+
+/// One line of what a chained track is: windows, frames, detections,
+/// suspects, the drift the windows' uncertainties predict.
+pub fn chain_summary(c: &ChainedTrack) -> String {
+    let frames = &c.track.frames;
+    let detected = frames
+        .iter()
+        .filter(|f| f.status == FrameStatus::Detected)
+        .count();
+    let suspect = frames.iter().filter(|f| f.suspect).count();
+    format!(
+        "{} windows, {} frames: {detected} detected, {suspect} suspect; drift (1-σ from the \
+         windows' uncertainties) {:.3}° and {:.2} % of depth at the end, {:.3}° per 100 frames; \
+         largest seam {:.3}°",
+        c.windows.len(),
+        frames.len(),
+        c.drift.rot_std_deg,
+        100.0 * c.drift.depth_rel_std,
+        c.drift.rot_std_deg_per_100,
+        c.drift.max_seam_deg
+    )
+}
