@@ -119,9 +119,12 @@ fn write_chain_overlay(
 
 pub(super) fn run(a: &ChainArgs) -> anyhow::Result<()> {
     let t0 = std::time::Instant::now();
-    let tracker = TrackerOptions {
+    // Each window is tracked (and smoothed) as `proxypose track` would;
+    // --no-smooth skips only the pass over the whole chain.
+    let tracker = TrackerOptions::default();
+    let chain_options = TrackerOptions {
         smooth: (!a.no_smooth).then(Default::default),
-        ..TrackerOptions::default()
+        ..tracker
     };
     let manifest = match &a.windows {
         Some(p) => {
@@ -185,7 +188,7 @@ pub(super) fn run(a: &ChainArgs) -> anyhow::Result<()> {
         own.push((f.clone(), r));
     }
     let fps = fps.unwrap_or_else(|| FrameRate::from_estimate_or_default(None));
-    let c = chain_window_tracks(&chained_in, &files, &tracker)?;
+    let c = chain_window_tracks(&chained_in, &files, &chain_options)?;
     let doc = c.document();
     let json = track_json(&doc, None).flat()?;
     let csv = a.csv.as_ref().map(|_| track_csv(&doc));
