@@ -86,9 +86,12 @@ pub struct GenerateArgs {
     /// size, as the released pipeline does (fx and fy averaged).
     #[arg(long, value_name = "FILE.npz")]
     pub da3: Option<PathBuf>,
-    /// Proxy frames to write, from --start on; at most the model's clip
-    /// length (49), which is the default. The model still sees 49 source
-    /// frames (see --pad-short for a shorter video).
+    /// Proxy frames to write, from --start on; default the model's clip
+    /// length (49). The model still sees 49 source frames (see --pad-short
+    /// for a shorter video). More than that (with --query): windows of 49
+    /// frames overlapping by one, generated in order, each from the track
+    /// so far; --out is then a folder of window proxies and windows.json,
+    /// and --track the chained track (docs/long-videos.md).
     #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=10_000))]
     pub frames: Option<u32>,
     /// Source frames to skip: the clip starts at this frame (0-based), and
@@ -222,6 +225,9 @@ pub(super) fn run(a: &GenerateArgs) -> anyhow::Result<()> {
 pub(crate) fn run_cached(a: &GenerateArgs, cache: &mut ModelCache) -> anyhow::Result<()> {
     if let Some(points) = &a.points {
         return run_points(a, points, cache);
+    }
+    if let Some(clip) = super::generate_windows::windowed(a)? {
+        return super::generate_windows::run(a, cache, clip);
     }
     let Some(query) = a.query else {
         anyhow::bail!("give --query U,V or --points FILE");
@@ -408,7 +414,7 @@ pub(crate) fn run_cached(a: &GenerateArgs, cache: &mut ModelCache) -> anyhow::Re
 }
 
 /// The generation request of one query from the command's arguments.
-fn request(a: &GenerateArgs, query: [f64; 2]) -> GenerateRequest {
+pub(super) fn request(a: &GenerateArgs, query: [f64; 2]) -> GenerateRequest {
     GenerateRequest {
         video: a.video.clone(),
         query,

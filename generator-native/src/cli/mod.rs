@@ -9,6 +9,7 @@ mod chain;
 pub(crate) mod demo;
 mod eval;
 mod generate;
+mod generate_windows;
 mod init;
 mod page;
 mod render;
