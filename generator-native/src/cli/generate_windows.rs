@@ -71,10 +71,11 @@ pub(super) fn run(a: &GenerateArgs, cache: &mut ModelCache, clip: usize) -> anyh
     let Some(dir) = &a.out else {
         bail!("--frames beyond the model's {clip}: give --out DIR, the folder for the window proxies and {MANIFEST_NAME}");
     };
+    let want = a.frames.map(|n| n as usize).unwrap_or(clip);
     if dir.exists() && !dir.is_dir() || !dir.exists() && dir.extension().is_some() {
         bail!(
-            "{}: with --frames beyond the model's {clip}, --out is a folder (one proxy per window \
-             and {MANIFEST_NAME})",
+            "{}: --frames {want} is beyond the model's clip of {clip} frames, so it runs windows \
+             and --out is a folder (one proxy per window and {MANIFEST_NAME})",
             dir.display()
         );
     }
@@ -105,7 +106,6 @@ pub(super) fn run(a: &GenerateArgs, cache: &mut ModelCache, clip: usize) -> anyh
     if !a.video.exists() {
         bail!("{}: no such file or folder", a.video.display());
     }
-    let want = a.frames.map(|n| n as usize).unwrap_or(clip);
     let total = want.min(frames_from(&a.video, a.start)?);
     let ranges = window_ranges(clip, total);
     std::fs::create_dir_all(dir)
@@ -167,10 +167,11 @@ pub(super) fn run(a: &GenerateArgs, cache: &mut ModelCache, clip: usize) -> anyh
                 let mut req = request(a, q);
                 req.start = first;
                 req.frames = Some(last - first + 1);
-                // The last window may have fewer source frames than the
-                // model's clip: its last frame fills the clip, and only its
-                // own frames are written.
-                if last - first + 1 < clip {
+                // The last window of several may have fewer source frames
+                // than the model's clip: its last frame fills the clip, and
+                // only its own frames are written. (A video shorter than one
+                // clip is refused without --pad-short, as without windows.)
+                if last - first + 1 < clip && ranges.len() > 1 {
                     req.short = ShortClip::PadLast;
                 }
                 let g = generate_cached(&req, cache, |_| {}).flat()?;
