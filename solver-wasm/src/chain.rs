@@ -221,7 +221,7 @@ fn check_window(r: &TrackResult, first: &TrackResult) -> Result<(), SolveError> 
         ));
     }
     let rel = (r.cube_edge - first.cube_edge).abs() / first.cube_edge;
-    if !(rel <= 1e-6) {
+    if rel.is_nan() || rel > 1e-6 {
         return bad(format!(
             "its cube edge {} differs from window 0's {}",
             r.cube_edge, first.cube_edge
