@@ -20,6 +20,7 @@ use wasm_bindgen::prelude::*;
 
 use crate::camera::{CameraSpec, CropResize};
 use crate::canonical::canonical_pose;
+use crate::chain::chain_tracks;
 use crate::cube::{Cube, Face};
 use crate::error::SolveError;
 use crate::image::{FrameRef, PixelFormat};
@@ -306,6 +307,34 @@ pub fn bundle(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
         converged: out.converged,
         sigma_px: out.sigma_px,
     })
+}
+
+/// Tracks of consecutive generation windows of one long video chained into
+/// one track: [`chain_tracks`], as `proxypose chain` runs it. `tracks` is an
+/// array of the windows' `proxypose.track/1` documents in order (each window
+/// starting on the last frame of the one before, with per-frame corners as
+/// [`JsTracker::finish`] returns them), `tracker` a [`TrackerOptions`]
+/// object (its `smooth` is the pass over the whole track, `null` in it keeps
+/// the composed poses; `null`: all defaults). Returns the chained
+/// `proxypose.track/1` document: every frame with its `window` and
+/// `overlap`, and the `chain` block (windows, drift statistics). Errors
+/// about one window start with `"track i: "` (0-based).
+#[wasm_bindgen]
+pub fn chain(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
+    let docs: Vec<TrackFile> = from_js_required(tracks, "tracks")?;
+    let opts: TrackerOptions = from_js(tracker, "tracker settings")?;
+    let results: Vec<TrackResult> = docs
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            d.validate()
+                .map(|_| d.to_result())
+                .map_err(|e| e.in_track(i))
+        })
+        .collect::<Result<_, _>>()
+        .map_err(js_err)?;
+    let out = chain_tracks(&results, &opts).map_err(js_err)?;
+    to_js(&out.document())
 }
 
 /// The JSON file of a track document, as the command line writes it

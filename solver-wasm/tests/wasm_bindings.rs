@@ -27,8 +27,8 @@ mod golden_track;
 mod synth_seq;
 
 use proxypose_solver::{
-    bundle_tracks, canonical_pose, option_table, render, track_csv, track_json, track_tum,
-    AntiAlias, CropResize, Cube, Face, FrameRate, Intrinsics, Pose, RgbImage, TrackFile,
+    bundle_tracks, canonical_pose, chain_tracks, option_table, render, track_csv, track_json,
+    track_tum, AntiAlias, CropResize, Cube, Face, FrameRate, Intrinsics, Pose, RgbImage, TrackFile,
     TrackSettings,
 };
 
@@ -640,6 +640,59 @@ fn bundle_of_two_tracks_recovers_the_depth_scale() {
         js(json!({ "smooth": { "w_at": 1e9 } })),
     )));
     assert!((stiff.scales[1] - out.scales[1]).abs() > 1e-9);
+}
+
+/// Two generation windows of one video, chained through the binding: the
+/// solver's one chain function, the same document natively, every frame
+/// with its window, and the whole motion recovered.
+#[wasm_bindgen_test]
+fn chain_of_two_windows_is_the_native_chain() {
+    let video = main_video();
+    let (k, _) = camera();
+    let split = 7;
+    // Window 1 re-canonicalised at the true centre's pixel at its first
+    // frame, at unit depth there.
+    let ps = video.poses[split];
+    let q = k.project(&ps.t);
+    let c0 = canonical_pose(&k, q);
+    let off = ps.r.transpose() * c0.r;
+    let w1 = Video::new(
+        video.poses[split..]
+            .iter()
+            .enumerate()
+            .map(|(j, p)| {
+                if j == 0 {
+                    c0
+                } else {
+                    Pose::new(p.r * off, p.t / ps.t.z)
+                }
+            })
+            .collect(),
+    );
+    let w0 = Video::new(video.poses[..=split].to_vec());
+    let (_, d0) = track_js(&w0, config(QUERY));
+    let (_, d1) = track_js(&w1, config([q.x, q.y]));
+    let out: TrackFile = from_js(&ok(api::chain(
+        js_sys::Array::of2(&d0, &d1).into(),
+        js(json!({})),
+    )));
+    assert_eq!(out.frames.len(), FRAMES);
+    assert_eq!(out.frames[split].window, Some(0));
+    assert!(out.frames[split].overlap);
+    assert_eq!(out.frames[split + 1].window, Some(1));
+    assert_eq!(out.chain.as_ref().unwrap().windows.len(), 2);
+    let (rot, trans) = pose_errors(&out, &video.poses);
+    assert!(
+        rot < 0.5 && trans < 5e-3,
+        "chained errors {rot:.3} deg, {trans:.5}"
+    );
+    let docs: [TrackFile; 2] = [from_js(&d0), from_js(&d1)];
+    let results: Vec<TrackResult> = docs.iter().map(TrackFile::to_result).collect();
+    let native = chain_tracks(&results, &TrackerOptions::default())
+        .unwrap()
+        .document();
+    assert_docs_close(&out, &native, NATIVE_TOL);
+    assert_eq!(out.chain, native.chain);
 }
 
 /// The page's downloads are the command line's files: the wasm writers give
