@@ -212,4 +212,30 @@ fn a_150_frame_source_runs_four_windows_end_to_end() {
     assert!(o.status.success());
     let stdout = String::from_utf8_lossy(&o.stdout);
     assert_eq!(stdout.matches("its proxy exists").count(), 4, "{stdout}");
+    // `proxypose chain --windows` re-solves the same windows to the same
+    // track, byte for byte: one implementation behind both commands.
+    let again = dir.path().join("again.json");
+    let o = proxypose(
+        &["chain", "--windows", s(&manifest), "--out", s(&again)],
+        &lib,
+    );
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    assert_eq!(
+        std::fs::read_to_string(&again).unwrap(),
+        std::fs::read_to_string(&track).unwrap()
+    );
+    // The manifest gives the cameras: --fov-deg with it is refused.
+    let o = proxypose(
+        &[
+            "chain",
+            "--windows",
+            s(&manifest),
+            "--fov-deg",
+            "50",
+            "--out",
+            s(&again),
+        ],
+        &lib,
+    );
+    assert_eq!(o.status.code(), Some(1));
 }
