@@ -264,3 +264,103 @@ pub fn chain_summary(c: &ChainedTrack) -> String {
         c.drift.max_seam_deg
     )
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Vector2;
+    use proxypose_solver::{canonical_pose, render, AntiAlias, Cube, Tracker};
+
+    fn entry(index: usize, frames: [usize; 2], proxy: &str) -> WindowEntry {
+        let k = Intrinsics::from_fov_deg(64, 64, 45.0).unwrap();
+        WindowEntry {
+            index,
+            frames,
+            proxy: proxy.into(),
+            query: [30.0, 30.0],
+            proxy_query: [30.0, 30.0],
+            crop: CropResize::square_around(64, 64, Vector2::new(30.0, 30.0), 64).unwrap(),
+            camera: k.into(),
+        }
+    }
+
+    fn manifest(windows: Vec<WindowEntry>) -> WindowsManifest {
+        let k = Intrinsics::from_fov_deg(64, 64, 45.0).unwrap();
+        WindowsManifest {
+            format: WINDOWS_FORMAT.into(),
+            source: None,
+            source_frames: 60,
+            window_frames: 49,
+            source_camera: k.into(),
+            windows,
+        }
+    }
+
+    fn write(dir: &Path, m: &WindowsManifest) -> PathBuf {
+        let p = dir.join("windows.json");
+        std::fs::write(&p, serde_json::to_string(m).unwrap()).unwrap();
+        p
+    }
+
+    #[test]
+    fn manifests_are_checked_whole() {
+        let dir = tempfile::tempdir().unwrap();
+        for f in ["a.mp4", "b.mp4"] {
+            std::fs::write(dir.path().join(f), b"x").unwrap();
+        }
+        let good = manifest(vec![
+            entry(0, [0, 48], "a.mp4"),
+            entry(1, [48, 59], "b.mp4"),
+        ]);
+        let (m, files) = WindowsManifest::load(&write(dir.path(), &good)).unwrap();
+        assert_eq!(m, good);
+        assert_eq!(files[1], dir.path().join("b.mp4"));
+        // A window that does not start on the last frame of the one before.
+        let gap = manifest(vec![
+            entry(0, [0, 48], "a.mp4"),
+            entry(1, [49, 59], "b.mp4"),
+        ]);
+        let e = WindowsManifest::load(&write(dir.path(), &gap)).unwrap_err();
+        assert!(e.to_string().contains("must start on frame 48"), "{e}");
+        let missing = manifest(vec![
+            entry(0, [0, 48], "a.mp4"),
+            entry(1, [48, 59], "c.mp4"),
+        ]);
+        let e = WindowsManifest::load(&write(dir.path(), &missing)).unwrap_err();
+        assert!(e.to_string().contains("c.mp4") && e.to_string().contains("does not exist"));
+        let mut other = good.clone();
+        other.format = "proxypose.track/1".into();
+        let e = WindowsManifest::load(&write(dir.path(), &other)).unwrap_err();
+        assert!(e.to_string().contains("expected"), "{e}");
+        // A window camera of another focal length.
+        let mut wide = good;
+        wide.windows[1].camera.fx *= 1.1;
+        let p = write(dir.path(), &wide);
+        let e = check_manifest_cameras(&wide, &p).unwrap_err();
+        assert!(e.to_string().contains("window 1"), "{e}");
+    }
+
+    /// The next window's query is the source pixel of the last cube centre.
+    #[test]
+    fn next_query_is_the_last_centre_in_source_pixels() {
+        let k = Intrinsics::from_fov_deg(128, 128, 45.0).unwrap();
+        let cube = Cube::for_image(128, k.fy);
+        let mut t = Tracker::new(k, cube, Some([60.0, 70.0]), TrackerOptions::default()).unwrap();
+        let p0 = canonical_pose(&k, Vector2::new(60.0, 70.0));
+        t.push(&render(&cube, &p0, &k, AntiAlias::Supersample(2)).as_frame())
+            .unwrap();
+        let r = t.finish().unwrap();
+        // A crop of a 256x200 source scaled by 2 (128 px out of 64).
+        let crop = CropResize {
+            x0: 40,
+            y0: 10,
+            width: 64,
+            height: 64,
+            out_width: 128,
+            out_height: 128,
+        };
+        let q = next_query(&r, &crop);
+        let back = crop.forward(&Vector2::new(q[0], q[1]));
+        assert!((back - Vector2::new(60.0, 70.0)).norm() < 1e-9);
+    }
+}
