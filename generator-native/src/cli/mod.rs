@@ -6,9 +6,11 @@
 pub mod args;
 mod batch;
 pub mod bundle;
+mod chain;
 pub(crate) mod demo;
 mod eval;
 mod generate;
+mod generate_windows;
 mod init;
 mod page;
 mod points;
@@ -25,6 +27,7 @@ use proxypose_solver::TrackFile;
 
 pub use batch::BatchArgs;
 pub use bundle::BundleArgs;
+pub use chain::ChainArgs;
 pub use demo::DemoArgs;
 pub use eval::EvalArgs;
 pub use generate::GenerateArgs;
@@ -62,6 +65,9 @@ pub enum Command {
     /// Jointly refine tracks of several proxies of one rigid surface
     /// (multi-query bundle adjustment).
     Bundle(BundleArgs),
+    /// Chain the proxies of consecutive generation windows of one long video
+    /// into one track.
+    Chain(ChainArgs),
     /// Render a proxy video from a pose track or a ground truth.
     Render(RenderArgs),
     /// Render the canonical first proxy frame of a query pixel.
@@ -111,6 +117,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     match cli.command {
         Command::Track(a) => track::run(&a),
         Command::Bundle(a) => bundle::run(&a),
+        Command::Chain(a) => chain::run(&a),
         Command::Render(a) => render::run(&a),
         Command::Init(a) => init::run(&a),
         Command::Eval(a) => eval::run(&a),
