@@ -455,13 +455,35 @@ pub fn metrics(track: JsValue, gt: JsValue, config: JsValue) -> JsResult<JsValue
 /// What a proxy made from a source video sees: the square crop around the
 /// query, the query and the camera in proxy pixels, and the source camera
 /// (the solver's [`ProxyGeometry`], the rule `proxypose generate` follows).
-#[derive(Serialize)]
+#[derive(Serialize, Deserialize)]
 struct ProxyCamera {
     crop: CropResize,
     query: [f64; 2],
     intrinsics: FileIntrinsics,
+    #[serde(default)]
     fov_deg: f64,
     source_intrinsics: FileIntrinsics,
+}
+
+impl ProxyCamera {
+    fn of(g: &ProxyGeometry) -> ProxyCamera {
+        ProxyCamera {
+            crop: g.crop,
+            query: g.proxy_query,
+            intrinsics: g.proxy_camera.into(),
+            fov_deg: g.proxy_camera.fov_deg(),
+            source_intrinsics: g.source_camera.into(),
+        }
+    }
+
+    fn geometry(&self) -> ProxyGeometry {
+        ProxyGeometry {
+            crop: self.crop,
+            source_camera: self.source_intrinsics.into(),
+            proxy_camera: self.intrinsics.into(),
+            proxy_query: self.query,
+        }
+    }
 }
 
 /// The camera options of [`proxy_camera`], as `proxypose generate` takes
@@ -510,13 +532,57 @@ pub fn proxy_camera(
         };
     let g = ProxyGeometry::new((width, height), [u, v], out, focal, c.principal_point, None)
         .map_err(js_err)?;
-    to_js(&ProxyCamera {
-        crop: g.crop,
-        query: g.proxy_query,
-        intrinsics: g.proxy_camera.into(),
-        fov_deg: g.proxy_camera.fov_deg(),
-        source_intrinsics: g.source_camera.into(),
-    })
+    to_js(&ProxyCamera::of(&g))
+}
+
+/// The geometry of a track in the source camera (as `proxypose generate
+/// --track` writes it) of a `width × height` proxy video, in the form of
+/// [`proxy_camera`]: the crop, the proxy's camera and query (the ones to
+/// re-solve the proxy with) and the source camera
+/// ([`ProxyGeometry::of_source_track`]). Errors say why no released crop
+/// explains the track.
+#[wasm_bindgen(js_name = sourceTrackGeometry)]
+pub fn source_track_geometry(track: JsValue, width: u32, height: u32) -> JsResult<JsValue> {
+    let d = doc_from_js(track)?;
+    let g = ProxyGeometry::of_source_track(&d, (width, height)).map_err(js_err)?;
+    to_js(&ProxyCamera::of(&g))
+}
+
+/// The geometry of a track in the proxy camera (as `proxypose track` writes
+/// it) of a proxy generated from a `width × height` source queried at
+/// `(u, v)` (source px), in the form of [`proxy_camera`]
+/// ([`ProxyGeometry::of_proxy_track`]).
+#[wasm_bindgen(js_name = proxyTrackGeometry)]
+pub fn proxy_track_geometry(
+    track: JsValue,
+    width: u32,
+    height: u32,
+    u: f64,
+    v: f64,
+) -> JsResult<JsValue> {
+    let d = doc_from_js(track)?;
+    let g = ProxyGeometry::of_proxy_track(&d, (width, height), [u, v]).map_err(js_err)?;
+    to_js(&ProxyCamera::of(&g))
+}
+
+/// A track in the proxy camera of `geometry` (as [`proxy_camera`] and
+/// [`source_track_geometry`] return it) expressed in its source camera, as
+/// `proxypose generate --track` writes it
+/// ([`crate::proxy_geometry::track_in_source`]).
+#[wasm_bindgen(js_name = trackInSource)]
+pub fn track_in_source_js(track: JsValue, geometry: JsValue) -> JsResult<JsValue> {
+    let d = doc_from_js(track)?;
+    let g: ProxyCamera = from_js_required(geometry, "proxy geometry")?;
+    to_js(&g.geometry().track_in_source(&d))
+}
+
+/// The inverse of [`track_in_source_js`]: a track in the source camera of
+/// `geometry` expressed in its proxy camera.
+#[wasm_bindgen(js_name = trackInProxy)]
+pub fn track_in_proxy_js(track: JsValue, geometry: JsValue) -> JsResult<JsValue> {
+    let d = doc_from_js(track)?;
+    let g: ProxyCamera = from_js_required(geometry, "proxy geometry")?;
+    to_js(&g.geometry().track_in_proxy(&d))
 }
 
 /// Checks a points document (the released annotator's points.json, as

@@ -980,3 +980,83 @@ fn points_files_read_and_write() {
     let bad = json!({ "groups": { "g": [[1]] } });
     assert!(err(api::points_file(js(bad), 0, 0)).contains("is not [u, v]"));
 }
+
+/// trackInSource, sourceTrackGeometry, proxyTrackGeometry and trackInProxy:
+/// a proxy track taken to its source camera (as `generate --track` writes
+/// it) and back, bit for bit what the native ProxyGeometry gives, and the
+/// source track's geometry the generation's (its released camera exactly).
+#[wasm_bindgen_test]
+fn tracks_move_between_the_source_and_proxy_cameras() {
+    let g = proxypose_solver::ProxyGeometry::new(
+        (1920, 1080),
+        [1500.0, 300.0],
+        512,
+        proxypose_solver::SourceFocal::default(),
+        proxypose_solver::PrincipalPointRule::Released,
+        None,
+    )
+    .unwrap();
+    let k = g.proxy_camera;
+    let doc = json!({
+        "format": "proxypose.track/1",
+        "intrinsics": {"fx": k.fx, "fy": k.fy, "cx": k.cx, "cy": k.cy, "width": 512, "height": 512},
+        "cube_edge": 0.12, "query": g.proxy_query, "registration_px": [0.25, -0.5],
+        "frames": [{"index": 0, "status": "detected",
+            "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "t": [0.01, -0.02, 1.0], "faces": 1, "rms_px": 0.1,
+            "corners": [{"face": "-z", "color": "white", "area": 900.5, "refined": true,
+                "corners": [[100.5, 120.25], [130.0, 121.0], [131.0, 150.0], [99.0, 149.5]]}]}]
+    });
+    let geometry = ok(api::proxy_camera(
+        1920,
+        1080,
+        1500.0,
+        300.0,
+        512,
+        JsValue::NULL,
+    ));
+    let source_js = ok(api::track_in_source_js(js(doc.clone()), geometry.clone()));
+    let tf: TrackFile = serde_json::from_value(doc.clone()).unwrap();
+    let native = g.track_in_source(&tf);
+    let source: TrackFile = from_js(&source_js);
+    assert_eq!(source, native, "the wasm mapping is the native one");
+    assert_eq!(
+        (source.intrinsics.width, source.intrinsics.height),
+        (1920, 1080)
+    );
+
+    let back_geometry = ok(api::source_track_geometry(source_js.clone(), 512, 512));
+    assert_eq!(
+        stringify(&back_geometry),
+        stringify(&geometry),
+        "the generation's geometry"
+    );
+    let again = ok(api::proxy_track_geometry(
+        js(doc.clone()),
+        1920,
+        1080,
+        1500.0,
+        300.0,
+    ));
+    let (a, b) = (stringify(&again), stringify(&geometry));
+    assert_eq!((&a["crop"], &a["query"]), (&b["crop"], &b["query"]));
+    let proxy: TrackFile = from_js(&ok(api::track_in_proxy_js(
+        source_js.clone(),
+        back_geometry,
+    )));
+    assert_eq!(proxy.intrinsics, tf.intrinsics);
+    assert_eq!(proxy.query, tf.query);
+    for (p, q) in proxy.frames[0].corners[0]
+        .corners
+        .iter()
+        .zip(&tf.frames[0].corners[0].corners)
+    {
+        assert!((p[0] - q[0]).abs() < 1e-9 && (p[1] - q[1]).abs() < 1e-9);
+    }
+    let e = err(api::source_track_geometry(source_js.clone(), 512, 400));
+    assert!(e.contains("square"), "{e}");
+    let e = err(api::source_track_geometry(js(doc.clone()), 500, 500));
+    assert!(e.contains("released crop"), "{e}");
+    let e = err(api::proxy_track_geometry(js(doc), 1920, 1080, 100.0, 300.0));
+    assert!(e.contains("another point"), "{e}");
+    assert!(api::track_in_source_js(source_js, js(json!({ "crop": 1 }))).is_err());
+}

@@ -375,10 +375,12 @@ export class ProxyPoseViewer extends HTMLElement {
   }
 
   /** Solves `src` with the attributes' settings (or `settings`, the form's
-   * fields, given by re-solving a track). */
-  _solveAttributes(settings = null) {
+   * fields, given by re-solving a track; `sourceTrack`: that track, mapped
+   * back to it when it is in the source camera, see resolve()). */
+  _solveAttributes(settings = null, sourceTrack = null) {
     if (!this._checkAttributes()) return;
     this._started = true;
+    this._sourceDoc = sourceTrack;
     const src = this.getAttribute('src');
     this._attrs = settings ? {} : this._attrValues;
     this._pendingSettings = settings ?? this._attrSettings;
@@ -394,6 +396,7 @@ export class ProxyPoseViewer extends HTMLElement {
       return;
     }
     this.source = source;
+    this._sourceDoc = null;
     if (query) this._pendingSettings = { ...(this._pendingSettings ?? SETTINGS_DEFAULT), query: query.join(',') };
     return this.solveJobs(jobs);
   }
@@ -420,10 +423,19 @@ export class ProxyPoseViewer extends HTMLElement {
     this._status(`Solving ${this.jobs.map((j) => j.name).join(', ')}…`);
     try {
       const r = await this.client.request(
-        { type: 'solve', owner: this.owner, jobs: this.jobs, config, sendFrames },
+        { type: 'solve', owner: this.owner, jobs: this.jobs, config, sendFrames, sourceTrack: this._sourceDoc ?? undefined },
         { onEvent: (m) => this._onWorkerEvent(m) },
       );
       this.lastConfig = config;
+      if (r.geometry) {
+        // The proxy camera and query it was solved in, shown in the form
+        // (the worker takes them from the source-camera track again).
+        const k = r.geometry.intrinsics;
+        this._applySettings({ camera: 'focal', focal_px: k.fx, principal_point: `${k.cx},${k.cy}`, query: r.geometry.query.join(',') });
+        this.lastConfig = this._config();
+      } else {
+        this._sourceDoc = null;
+      }
       this._finish(r, performance.now() - t0);
     } catch (e) {
       this._fail(e);
@@ -512,22 +524,23 @@ export class ProxyPoseViewer extends HTMLElement {
     if (this.sourceVideo && !this.hasAttribute('aspect') && !this.sourceVideo.videoWidth) {
       this._setAspect('.v-source', doc.intrinsics.width / doc.intrinsics.height);
     }
+    this._sourceDoc = null;
+    this._other = null;
     this._stageTrack();
+    this._updateOther();
   }
 
   /** Re-solves the proxy (`src`) in this browser: with the camera and query
-   * of the attributes, else of the shown track when it is in the proxy's
-   * camera. Loads the solver. */
+   * of the attributes, else of the shown track. A track in the source
+   * camera (as `proxypose generate --track` writes it: its camera is not
+   * the proxy's size) is re-solved in the proxy camera and query that the
+   * solver recovers from it, and the new track is mapped back to the
+   * source camera, so `.track` stays in the file's camera. Loads the
+   * solver. */
   async resolve() {
     if (!this.getAttribute('src')) return;
     const named = this._attrValues && Object.keys(this._attrValues).length;
     const t = this._track;
-    const pv = this.$('.vid-proxy');
-    const fits = t && pv && (!pv?.videoWidth || (pv.videoWidth === t.intrinsics.width && pv.videoHeight === t.intrinsics.height));
-    if (!named && t && !fits) {
-      return this._fail(new Error(`re-solving needs the proxy's camera: the track is in a ${t.intrinsics.width}×${t.intrinsics.height} camera, ` +
-        `the proxy is ${pv.videoWidth}×${pv.videoHeight}; give query="U,V" and fov-deg= or focal-px= for the proxy`));
-    }
     let settings = null;
     if (!named && t) {
       const k = t.intrinsics;
@@ -536,10 +549,53 @@ export class ProxyPoseViewer extends HTMLElement {
     }
     this.$('.c-resolve').disabled = true;
     try {
-      await this._solveAttributes(settings);
+      // The worker tells the cameras apart by the proxy's frame size.
+      await this._solveAttributes(settings, !named && t ? (this._sourceDoc ?? t) : null);
     } finally {
       this.$('.c-resolve').disabled = false;
     }
+  }
+
+  /** What the source panel and the proxy panel draw besides `.track`: the
+   * same track in the other camera. After re-solving a source-camera track
+   * it is the proxy-camera one the worker sent; for a proxy-camera track
+   * with `source-query="U,V"` (the pixel the proxy was generated from, on
+   * the source) it is the track in the source camera, mapped by the solver
+   * (which this loads) through the released crop around that pixel. */
+  async _updateOther(r = null) {
+    this._other = r?.proxy?.[0] ?? null;
+    if (this._other) return this._stageDraw();
+    const t = this._track;
+    const sq = this.getAttribute('source-query');
+    if (!sq || !t || !this.sourceVideo) return;
+    const report = (why) => {
+      const message = `source-query="${sq}": ${why}`;
+      this._status(message, true);
+      this.dispatchEvent(new CustomEvent('solve-error', { detail: message, bubbles: true, composed: true }));
+    };
+    const q = sq.split(',').map((x) => x.trim());
+    if (!(q.length === 2 && q.every((x) => x !== '' && Number.isFinite(Number(x))))) return report('expected "U,V", two numbers in source pixels');
+    const v = this.sourceVideo;
+    if (v.readyState < 1) {
+      if (v.preload === 'none') v.preload = 'metadata';
+      await new Promise((resolve) => {
+        v.addEventListener('loadedmetadata', resolve, { once: true });
+        v.addEventListener('error', resolve, { once: true });
+      });
+    }
+    const [w, h] = [v.videoWidth, v.videoHeight];
+    if (!w || !h || (t.intrinsics.width === w && t.intrinsics.height === h)) return;
+    await this._ensureClient();
+    try {
+      const geometry = (await this.client.request({ type: 'proxyTrackGeometry', track: t, width: w, height: h, u: Number(q[0]), v: Number(q[1]) })).value;
+      const other = (await this.client.request({ type: 'trackInSource', track: t, geometry })).value;
+      if (this._track !== t) return;
+      this._other = other;
+      this._geometry = geometry;
+    } catch (e) {
+      return report(e.message);
+    }
+    this._stageDraw();
   }
 
   // ---- the compact player (layout, source, track) ----
@@ -747,11 +803,14 @@ export class ProxyPoseViewer extends HTMLElement {
         ctx.fillRect(0, 0, w, h);
       }
       if (!t || i >= n) continue;
-      if (t.intrinsics.width === w && t.intrinsics.height === h) drawPose(ctx, t, i, this.overlay, this._palette());
-      else if (video === this.sourceVideo && !this._warnedCamera) {
+      // The track, or the same track in the other camera (_updateOther).
+      const fits = [t, this._other].find((x) => x && x.intrinsics.width === w && x.intrinsics.height === h);
+      if (fits) drawPose(ctx, fits, i, this.overlay, this._palette());
+      else if (video === this.sourceVideo && !this._warnedCamera && !this.hasAttribute('source-query')) {
         this._warnedCamera = true;
         this._status(`${this.getAttribute('track') ?? 'the track'} is in a ${t.intrinsics.width}×${t.intrinsics.height} camera but ` +
-          `source="${this.getAttribute('source')}" is ${w}×${h}: no pose drawn on it (proxypose generate --track writes the track in the source's camera)`, true);
+          `source="${this.getAttribute('source')}" is ${w}×${h}: no pose drawn on it (proxypose generate --track writes the track in the source's camera; ` +
+          'for a track in the proxy camera give source-query="U,V", the pixel the proxy was generated from)', true);
       }
     }
     const scrub = this.$('.c-scrub');
@@ -877,6 +936,7 @@ export class ProxyPoseViewer extends HTMLElement {
     this.dispatchEvent(new CustomEvent('track', { detail: this._track, bubbles: true, composed: true }));
     if (this.gt) this._showMetrics(this.gt);
     this._stageTrack();
+    this._updateOther(r);
   }
 
   _summary() {

@@ -7,20 +7,31 @@
 // kept apart for re-smoothing, and messages are handled one at a time, so a
 // page of a dozen clips solves them in turn instead of all at once.
 //
-// Messages in:  {type: 'solve', id, owner, jobs: [{blob|url, name}], config, sendFrames}
+// Messages in:  {type: 'solve', id, owner, jobs: [{blob|url, name}], config, sendFrames, sourceTrack}
 //               {type: 'resmooth', id, owner, smooth}
 //               {type: 'release', id, owner}
 //               {type: 'metrics', id, track, gt, options}
 //               {type: 'export', id, format: 'json'|'csv'|'tum', track, settings, fps}
 //               {type: 'firstFrame', id, blob|url, name}
 //               {type: 'render', id, width, height, config}
+//               {type: 'proxyTrackGeometry', id, track, width, height, u, v}
+//               {type: 'trackInSource', id, track, geometry}
 // Messages out: {type: 'progress'|'frames'|'track'|'done'|'error'|'result', id, ...}
 //
 // Everything about tracking is the solver's: the frame loop and its frame-1
 // checks (Tracker = the solver's TrackSession), bundle adjustment, the file
 // writers (trackJson/trackCsv/trackTum, byte-identical to the command
-// line's) and the frame-rate rule (frameRate). This file only decodes and
-// passes messages.
+// line's), the frame-rate rule (frameRate) and the source↔proxy mapping
+// (sourceTrackGeometry, trackInSource). This file only decodes and passes
+// messages.
+//
+// A solve with `sourceTrack` whose camera is not the proxy's size (a track
+// in the source camera, as `proxypose generate --track` writes it)
+// re-solves its proxy: the solver recovers the
+// proxy camera and query from that track and the proxy's size, the proxy is
+// tracked in them (the config's camera and query give way), and every track
+// sent back (`tracks`, also after re-smoothing) is mapped to the source
+// camera; `proxy` holds them in the proxy camera, `geometry` the mapping.
 
 import init, * as solver from './pkg/proxypose_solver.js';
 import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediabunny.mjs';
@@ -161,9 +172,40 @@ function bundleTracks(tracks, trackerOptions, jobs) {
   }
 }
 
+/** The config and geometry of re-solving the proxy of `sourceTrack` (a
+ * source-camera track) whose frames are `width × height`: the solver's
+ * proxy camera and query replace the config's. */
+function sourceConfig(config, sourceTrack, width, height, name) {
+  let geometry;
+  try {
+    geometry = solver.sourceTrackGeometry(sourceTrack, width, height);
+  } catch (e) {
+    throw new ReadError(`${name}: cannot re-solve the track in the source camera: ${e.message}`);
+  }
+  const k = geometry.intrinsics;
+  const c = { ...(config ?? {}), focal_px: k.fx, principal_point: [k.cx, k.cy], query: geometry.query };
+  delete c.fov_deg;
+  return { config: c, geometry };
+}
+
+/** The tracks and settings a solve sends back: in the source camera when
+ * it re-solved a source-camera track (no settings then: the proxy's do not
+ * describe those numbers, as `generate --track` records none). */
+function sent(session, tracks, settings) {
+  if (!session.geometry) return { tracks, settings, proxy: null, geometry: null };
+  return {
+    tracks: tracks.map((t) => solver.trackInSource(t, session.geometry)),
+    settings: settings.map(() => null),
+    proxy: tracks,
+    geometry: session.geometry,
+  };
+}
+
 async function solve(msg) {
   await ready;
-  const { id, owner, jobs, config, sendFrames } = msg;
+  const { id, owner, jobs, sendFrames, sourceTrack } = msg;
+  let config = msg.config;
+  let geometry = null;
   release(owner);
   const trackers = [];
   const tracks = [];
@@ -180,6 +222,11 @@ async function solve(msg) {
     try {
       for await (const frame of frames(job, { draw: sendFrames })) {
         if (!tracker) {
+          // A track whose camera is the proxy's size is in the proxy camera.
+          const k = sourceTrack?.intrinsics;
+          if (k && (k.width !== frame.width || k.height !== frame.height)) {
+            ({ config, geometry } = sourceConfig(msg.config, sourceTrack, frame.width, frame.height, job.name));
+          }
           try {
             tracker = new solver.Tracker(frame.width, frame.height, config);
           } catch (e) {
@@ -222,7 +269,7 @@ async function solve(msg) {
     timing.push({ frames: n, total_ms: performance.now() - t0, solve_ms: solveMs, per_frame_ms: solveMs / n });
     if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps }, bitmaps);
   }
-  const session = { trackers, jobs, trackerOptions: config?.tracker ?? {} };
+  const session = { trackers, jobs, trackerOptions: config?.tracker ?? {}, geometry };
   sessions.set(owner, session);
   let out = tracks;
   let bundle = null;
@@ -230,7 +277,7 @@ async function solve(msg) {
     bundle = bundleTracks(tracks, session.trackerOptions, jobs);
     out = bundle.tracks;
   }
-  post({ type: 'done', id, tracks: out, raw: tracks, settings, bundle, timing });
+  post({ type: 'done', id, ...sent(session, out, settings), raw: tracks, bundle, timing });
 }
 
 function resmooth(msg) {
@@ -245,7 +292,7 @@ function resmooth(msg) {
     bundle = bundleTracks(tracks, session.trackerOptions, session.jobs);
     out = bundle.tracks;
   }
-  post({ type: 'done', id: msg.id, tracks: out, raw: tracks, settings, bundle, timing: null });
+  post({ type: 'done', id: msg.id, ...sent(session, out, settings), raw: tracks, bundle, timing: null });
 }
 
 /** A track's file, written by the solver as the command line writes it. */
@@ -320,6 +367,12 @@ async function handle(msg) {
         break;
       case 'pointsFile':
         post({ type: 'result', id: msg.id, value: solver.pointsFile(msg.doc, msg.width ?? 0, msg.height ?? 0) });
+        break;
+      case 'proxyTrackGeometry':
+        post({ type: 'result', id: msg.id, value: solver.proxyTrackGeometry(msg.track, msg.width, msg.height, msg.u, msg.v) });
+        break;
+      case 'trackInSource':
+        post({ type: 'result', id: msg.id, value: solver.trackInSource(msg.track, msg.geometry) });
         break;
       case 'proxyCamera':
         post({ type: 'result', id: msg.id, value: solver.proxyCamera(msg.width, msg.height, msg.u, msg.v, msg.out, msg.config) });

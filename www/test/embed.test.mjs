@@ -54,6 +54,81 @@ function renderedSource() {
   return SOURCE;
 }
 
+let CROPPED = null;
+/** A source the proxy is a released crop of, and the proxy's track in that
+ * source's camera as the command line writes it (`track --points`, the
+ * tracking of `generate --points --track`), made once: the proxy, dimmed,
+ * at (X0, 0) of a 768x512 frame, so that the released square crop around
+ * the source query (the proxy's query shifted by X0) is the proxy itself
+ * (512 px, no resize). */
+function croppedSource() {
+  if (CROPPED) return CROPPED;
+  const [W, H] = [768, 512];
+  const [qu, qv] = CASE.gt.query;
+  // The released crop starts at clip(u - 256, 0, 256): at 0 for a query
+  // left of the proxy's centre column, else at 256.
+  const X0 = qu >= 256 ? 256 : 0;
+  const query = [qu + X0, qv];
+  const source = path.join(DIR, 'source-crop.mp4');
+  execFileSync('ffmpeg', ['-v', 'error', '-y', '-i', path.join(DIR, 'proxy.mp4'), '-vf',
+    `colorchannelmixer=rr=.45:gg=.45:bb=.45,pad=${W}:${H}:${X0}:0:color=0x202020`, '-c:v', 'libx264', '-pix_fmt', 'yuv420p', '-crf', '18', source]);
+  const proxies = path.join(DIR, 'crop-proxies');
+  fs.rmSync(proxies, { recursive: true, force: true });
+  fs.mkdirSync(proxies);
+  fs.copyFileSync(path.join(DIR, 'proxy.mp4'), path.join(proxies, 'group_0-0.mp4'));
+  const points = path.join(DIR, 'crop-points.json');
+  fs.writeFileSync(points, JSON.stringify({ video_path: 'source-crop.mp4', frame_index: 0, groups: { group_0: [query] } }));
+  const tracks = path.join(DIR, 'crop-tracks');
+  fs.rmSync(tracks, { recursive: true, force: true });
+  execFileSync(cliBinary(), ['track', proxies, '--points', points, '--out', tracks], { stdio: 'ignore' });
+  const st = JSON.parse(fs.readFileSync(path.join(tracks, 'group_0-0.json'), 'utf8'));
+  CROPPED = { W, H, X0, query, source, points, st, track: 'crop-tracks/group_0-0.json' };
+  return CROPPED;
+}
+
+/** The largest difference between two tracks' numbers: camera, query,
+ * registration, and every frame's pose and detected corners. */
+function trackDiff(a, b) {
+  let d = 0;
+  const walk = (x, y, where) => {
+    if (typeof x === 'number' || typeof y === 'number') {
+      if (typeof x !== 'number' || typeof y !== 'number') throw new Error(`${where}: ${x} vs ${y}`);
+      d = Math.max(d, Math.abs(x - y));
+    } else if (Array.isArray(x) || Array.isArray(y)) {
+      assert.equal(x?.length, y?.length, `${where}: lengths`);
+      x.forEach((v, i) => walk(v, y[i], `${where}[${i}]`));
+    } else if (x && y && typeof x === 'object') {
+      for (const k of Object.keys(x)) if (k in y) walk(x[k], y[k], `${where}.${k}`);
+    } else {
+      assert.equal(x, y, where);
+    }
+  };
+  for (const k of ['intrinsics', 'query', 'cube_edge', 'registration_px', 'silhouette_shift_px', 'frames']) walk(a[k], b[k], k);
+  return d;
+}
+
+/** Where the overlay's origin dot is on a screenshot of a source panel
+ * showing a `W`-wide dimmed source: the centroid of its near-white pixels,
+ * in source pixels. */
+async function originDot(page, shot, W) {
+  const img = await pngPixels(page, shot);
+  let [sx, sy, n] = [0, 0, 0];
+  for (let y = 0; y < img.height; y++) {
+    for (let x = 0; x < img.width; x++) {
+      const i = (y * img.width + x) * 4;
+      if (Math.min(img.data[i], img.data[i + 1], img.data[i + 2]) > 200) {
+        sx += x;
+        sy += y;
+        n++;
+      }
+    }
+  }
+  assert.ok(n > 3, `no origin dot found (${n} white pixels)`);
+  // Screenshot pixel centres are at +0.5; source pixels map by the box's scale.
+  const scale = img.width / W;
+  return { at: [(sx / n + 0.5) / scale - 0.5, (sy / n + 0.5) / scale - 0.5], scale };
+}
+
 /** Writes /work/embed/NAME.html: the one script tag and `body`. */
 function writePage(name, body, style = '') {
   fs.writeFileSync(path.join(DIR, `${name}.html`), `<!doctype html>
@@ -211,22 +286,7 @@ test('source= with layout="both": the axes\' origin lands on the projected track
     const u = k.fx * f.t[0] / f.t[2] + k.cx + reg[0];
     const v = k.fy * f.t[1] / f.t[2] + k.cy + reg[1];
     // The origin dot: the only near-white pixels of the dimmed source.
-    const img = await pngPixels(page, shot);
-    let [sx, sy, n] = [0, 0, 0];
-    for (let y = 0; y < img.height; y++) {
-      for (let x = 0; x < img.width; x++) {
-        const i = (y * img.width + x) * 4;
-        if (Math.min(img.data[i], img.data[i + 1], img.data[i + 2]) > 200) {
-          sx += x;
-          sy += y;
-          n++;
-        }
-      }
-    }
-    assert.ok(n > 3, `no origin dot found (${n} white pixels)`);
-    // Screenshot pixel centres are at +0.5; source pixels map by the box's scale.
-    const scale = img.width / W;
-    const got = [(sx / n + 0.5) / scale - 0.5, (sy / n + 0.5) / scale - 0.5];
+    const { at: got, scale } = await originDot(page, shot, W);
     const err = Math.hypot(got[0] - u, got[1] - v);
     console.log(`# source overlay: origin at (${got.map((x) => x.toFixed(2)).join(', ')}), projected (${u.toFixed(2)}, ${v.toFixed(2)}): ${err.toFixed(2)} px (display scale ${scale.toFixed(3)})`);
     assert.ok(err <= 2, `origin ${err.toFixed(2)} px from the projected point`);
@@ -319,6 +379,108 @@ test('the display-only cube (track-math.js cubeEdges) is the solver\'s cube', as
   }
 });
 
+/** Waits for element `sel`'s next `track` event (after `act`). */
+async function nextTrack(page, sel, act) {
+  const solved = page.evaluate((s) => new Promise((resolve, reject) => {
+    const v = document.querySelector(s);
+    v.addEventListener('track', (e) => resolve(e.detail), { once: true });
+    v.addEventListener('solve-error', (e) => reject(new Error(e.detail)), { once: true });
+  }), sel);
+  await act();
+  return solved;
+}
+
+test('re-solving a track in the source camera solves the proxy in the recovered proxy camera and maps it back', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
+  const { W, H, st, track } = croppedSource();
+  assert.deepEqual([st.intrinsics.width, st.intrinsics.height], [W, H], 'the CLI wrote the track in the source camera');
+  const { context, page } = await newPage(env.browser, { viewport: { width: 1500, height: 1000 } });
+  const seen = watch(page);
+  try {
+    await page.goto(writePage('resolve-source',
+      `<proxypose-viewer id="r" track="${track}" src="proxy.mp4" source="source-crop.mp4" layout="both" style="width: 1380px"></proxypose-viewer>`));
+    await page.waitForFunction(() => document.getElementById('r')?.state === 'ready');
+    assert.deepEqual(await page.evaluate(() => document.getElementById('r').track), st);
+    assert.deepEqual(seen.wasm, []);
+    // Nothing changed: the file's track, in the file's (source) camera.
+    const again = await nextTrack(page, '#r', () => page.locator('#r .c-resolve').click());
+    assert.deepEqual(again.intrinsics, st.intrinsics);
+    assert.deepEqual(again.query, st.query);
+    const d = trackDiff(again, st);
+    console.log(`# re-solved source-camera track: largest difference from the file ${d.toExponential(2)}`);
+    assert.ok(d <= 1e-9, `re-solved track differs from the file by ${d}`);
+    assert.deepEqual(compareTracks(again, st).mismatches, []);
+    // The form shows the proxy camera it was solved in.
+    const form = await page.evaluate(() => {
+      const f = document.getElementById('r').shadowRoot.querySelector('.settings').elements;
+      return { focal: Number(f.focal_px.value), query: f.query.value };
+    });
+    assert.ok(Math.abs(form.focal - st.intrinsics.fx) < 1e-9, `form focal ${form.focal}`);
+    // A changed setting (stiffer smoothing): another track, still in the source camera.
+    const stiff = await nextTrack(page, '#r', () => page.evaluate(() => {
+      const v = document.getElementById('r');
+      v.shadowRoot.querySelector('.settings').elements.w_t.value = '20000';
+      return v.apply();
+    }));
+    assert.deepEqual(stiff.intrinsics, st.intrinsics);
+    const moved = compareTracks(stiff, st).maxDiff;
+    assert.ok(moved > 1e-6, `a changed setting moved the poses by only ${moved}`);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
+test('a proxy-camera track with source-query= is drawn on the source: the axes\' origin lands on the projected tracked point', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
+  const { W, X0, query } = croppedSource();
+  const { context, page } = await newPage(env.browser, { viewport: { width: 1500, height: 1000 } });
+  const seen = watch(page);
+  try {
+    await page.goto(writePage('source-query',
+      `<proxypose-viewer id="q" track="track.json" src="proxy.mp4" source="source-crop.mp4" source-query="${query.join(',')}" layout="both" overlay="axes" style="width: 1380px"></proxypose-viewer>`));
+    await page.waitForFunction(() => document.getElementById('q').state === 'ready');
+    await page.waitForFunction(() => document.querySelector('#q').shadowRoot.querySelector('.vid-source').readyState >= 2, null, { timeout: 30000 });
+    const N = 20;
+    await page.locator('#q .c-scrub').fill(String(N));
+    await page.waitForFunction((n) => {
+      const v = document.getElementById('q');
+      const s = v.shadowRoot.querySelector('.vid-source');
+      return v.stageFrame === n && v._other && !s.seeking && s.readyState >= 2;
+    }, N);
+    await page.waitForTimeout(300);
+    const box = await page.evaluate(() => {
+      const b = document.getElementById('q').shadowRoot.querySelector('.v-source .frame').getBoundingClientRect();
+      return { x: b.x, y: b.y, width: b.width, height: b.height };
+    });
+    const shot = await page.screenshot({ clip: box });
+    fs.writeFileSync(path.join(OUT, 'embed-source-query.png'), shot);
+    // .track stays the file (the proxy camera); the projection here is the
+    // proxy's camera shifted by the crop (no resize at 512 of 512).
+    assert.deepEqual(await page.evaluate(() => document.getElementById('q').track), TRACK);
+    const f = TRACK.frames[N];
+    const k = TRACK.intrinsics;
+    const reg = TRACK.registration_px ?? [0, 0];
+    const u = k.fx * f.t[0] / f.t[2] + k.cx + reg[0] + X0;
+    const v = k.fy * f.t[1] / f.t[2] + k.cy + reg[1];
+    const { at: got } = await originDot(page, shot, W);
+    const err = Math.hypot(got[0] - u, got[1] - v);
+    console.log(`# source-query overlay: origin at (${got.map((x) => x.toFixed(2)).join(', ')}), projected (${u.toFixed(2)}, ${v.toFixed(2)}): ${err.toFixed(2)} px`);
+    assert.ok(err <= 2, `origin ${err.toFixed(2)} px from the projected point`);
+    assert.ok(seen.wasm.some((x) => x.endsWith('proxypose_solver_bg.wasm')), 'the solver maps the track');
+    // A source query the proxy was not cut around is reported, naming it.
+    const msg = await page.evaluate(() => new Promise((resolve) => {
+      const holder = document.createElement('div');
+      holder.innerHTML = '<proxypose-viewer track="track.json" src="proxy.mp4" source="source-crop.mp4" source-query="5,5" layout="both"></proxypose-viewer>';
+      holder.firstElementChild.addEventListener('solve-error', (e) => resolve(e.detail));
+      document.body.append(holder);
+      setTimeout(() => resolve('no solve-error event'), 20000);
+    }));
+    assert.match(msg, /source-query="5,5": .*another point/);
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
 /** Opens SITE/index.html from a server of that folder alone and waits for
  * every element's track: returns the tracks and what the page requested. */
 async function openSite(site, expect) {
@@ -383,6 +545,8 @@ test('proxypose page: the bundled example, and a folder of three results, as sta
   put('a-proxy', [[path.join(DIR, 'proxy.mp4'), 'proxy.mp4'], [path.join(DIR, 'track.json'), 'track.json']]);
   const src = renderedSource().source;
   put('b source', [[path.join(DIR, 'proxy.mp4'), 'proxy.mp4'], [src, 'source.mp4'], [path.join(DIR, 'source-track.json'), 'track.json']]);
+  const crop = croppedSource();
+  put('d points', [[path.join(DIR, 'proxy.mp4'), 'proxy.mp4'], [crop.source, 'source.mp4'], [path.join(DIR, 'track.json'), 'track.json'], [crop.points, 'points.json']]);
   put('c-demo', [[path.join(demo, 'proxy.mp4'), 'proxy.mp4'], [path.join(demo, 'track.json'), 'track.json'], [path.join(demo, 'gt.json'), 'gt.json'], [path.join(demo, 'overlay.mp4'), 'overlay.mp4']]);
   const captions = path.join(WORK, 'captions.json');
   fs.writeFileSync(captions, JSON.stringify({ 'b source': 'The <rendered> source, pose at the tracked point' }));
@@ -394,7 +558,15 @@ test('proxypose page: the bundled example, and a folder of three results, as sta
   assert.match(html, /The &lt;rendered&gt; source, pose at the tracked point/);
   assert.ok(fs.existsSync(path.join(site, 'results', 'b-source', 'poster.jpg')));
   assert.ok(!fs.existsSync(path.join(site, 'results', 'c-demo', 'overlay.mp4')), 'the overlay video is no source');
-  await openSite(site, [{ layout: 'proxy' }, { layout: 'both' }, { layout: 'proxy' }]);
+  await openSite(site, [{ layout: 'proxy' }, { layout: 'both' }, { layout: 'proxy' }, { layout: 'both' }]);
+  // The proxy-camera track with points.json beside it: written in the
+  // source camera, as the track of `track --points` is.
+  const mapped = JSON.parse(fs.readFileSync(path.join(site, 'results', 'd-points', 'track.json'), 'utf8'));
+  assert.deepEqual([mapped.intrinsics.width, mapped.intrinsics.height], [crop.W, crop.H]);
+  // 512 of 512: the crop is a shift by X0.
+  assert.ok(Math.abs(mapped.intrinsics.cx - (TRACK.intrinsics.cx + crop.X0)) < 1e-9 && Math.abs(mapped.query[0] - (TRACK.query[0] + crop.X0)) < 1e-9,
+    `mapped camera ${JSON.stringify(mapped.intrinsics)}, query ${mapped.query}`);
+  assert.match(out, /d points: .*layout both.*mapped to the source camera/);
   // Written again over itself: replaced; over anything else: refused.
   execFileSync(cli, ['page', results, '--out', site, '--viewer', DIST]);
   assert.throws(() => execFileSync(cli, ['page', results, '--out', path.join(WORK, 'embed'), '--viewer', DIST], { stdio: 'pipe' }),

@@ -8,7 +8,8 @@ use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
 use clap::Args;
-use proxypose_solver::TrackFile;
+use proxypose_solver::points_file::PointsFile;
+use proxypose_solver::{track_json, ProxyGeometry, TrackFile};
 
 use super::args::check_parent;
 use super::{load_track, Flat};
@@ -59,6 +60,9 @@ struct Found {
     track: PathBuf,
     proxy: Option<PathBuf>,
     source: Option<PathBuf>,
+    /// The annotator's points file beside the track (`points.json`): the
+    /// source query of a track in the proxy camera.
+    points: Option<PathBuf>,
 }
 
 fn is_video(p: &Path) -> bool {
@@ -139,6 +143,7 @@ fn find_result(dir: &Path) -> anyhow::Result<Option<Found>> {
         ),
     }
     let name = file_name(dir);
+    let points = Some(dir.join("points.json")).filter(|p| p.is_file());
     Ok(Some(Found {
         name: if name.is_empty() {
             "result".into()
@@ -148,6 +153,7 @@ fn find_result(dir: &Path) -> anyhow::Result<Option<Found>> {
         track,
         proxy,
         source,
+        points,
     }))
 }
 
@@ -221,6 +227,9 @@ struct Shown {
     /// The source's size, when it is shown.
     source_size: Option<(u32, u32)>,
     note: Option<String>,
+    /// The track mapped to the source camera, with the point it was cut
+    /// around, when the result's track is in the proxy camera.
+    mapped: Option<(TrackFile, [f64; 2])>,
 }
 
 /// What `decide` reads of a video: its frame rate, size and first frame.
@@ -240,10 +249,39 @@ fn probe(p: &Path) -> anyhow::Result<Probe> {
     Ok(Probe { fps, size, first })
 }
 
+/// The point of `points.json` a result's proxy was generated from: the
+/// file's only point, else the one named by the track's file name
+/// (`GROUP-K.json`, as `generate --points --track` names them).
+fn source_query(points: &Path, track: &Path) -> anyhow::Result<[f64; 2]> {
+    let text = super::args::read_text(points)?;
+    let file = PointsFile::parse(&text)
+        .map_err(|e| anyhow::anyhow!("{}: {}", points.display(), e.reason()))?;
+    let all = file.points();
+    if let [(_, q)] = all.as_slice() {
+        return Ok(*q);
+    }
+    let stem = track
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    all.iter()
+        .find(|(n, _)| *n == stem)
+        .map(|(_, q)| *q)
+        .ok_or_else(|| {
+            anyhow::anyhow!(
+                "{}: {} points and none named {stem} (GROUP-K, the track's file name)",
+                points.display(),
+                all.len()
+            )
+        })
+}
+
 /// The layout: source and proxy side by side when the track is in the
-/// source's camera (as `generate --track` writes it); the proxy alone when
-/// there is no source or the track is in another camera (the page would not
-/// know where to draw it on the source).
+/// source's camera (as `generate --track` writes it), or is in the proxy
+/// camera and a `points.json` beside it gives the source pixel the proxy was
+/// cut around (the track is then mapped to the source camera by the solver,
+/// so the page still loads no solver); the proxy alone when there is no
+/// source or the page would not know where to draw the track on it.
 fn decide(r: &Found, tf: &TrackFile) -> anyhow::Result<(Shown, Option<image::RgbImage>)> {
     let k = &tf.intrinsics;
     let proxy = r.proxy.as_deref().map(probe).transpose()?;
@@ -259,6 +297,7 @@ fn decide(r: &Found, tf: &TrackFile) -> anyhow::Result<(Shown, Option<image::Rgb
             fps,
             source_size: None,
             note,
+            mapped: None,
         };
         (shown, proxy.and_then(|p| p.first))
     };
@@ -266,15 +305,36 @@ fn decide(r: &Found, tf: &TrackFile) -> anyhow::Result<(Shown, Option<image::Rgb
         return Ok(proxy_only(None, proxy));
     };
     let (w, h) = sp.size;
+    let mut mapped = None;
     if (w, h) != (k.width, k.height) {
-        let note = format!(
-            "{}: the track is in a {}x{} camera, the source {} is {w}x{h}: showing the proxy only (proxypose generate --track writes tracks in the source's camera)",
-            r.name,
-            k.width,
-            k.height,
-            file_name(s)
-        );
-        return Ok(proxy_only(Some(note), proxy));
+        let why = match &r.points {
+            None => "proxypose generate --track writes tracks in the source's camera; for a track \
+                     in the proxy camera put the annotator's points.json with its point beside it"
+                .to_string(),
+            Some(points) => {
+                match source_query(points, &r.track).and_then(|q| {
+                    let g = ProxyGeometry::of_proxy_track(tf, (w, h), q)
+                        .map_err(|e| anyhow::anyhow!("{}: {}", points.display(), e.reason()))?;
+                    Ok((g.track_in_source(tf), q))
+                }) {
+                    Ok(m) => {
+                        mapped = Some(m);
+                        String::new()
+                    }
+                    Err(e) => format!("{e:#}"),
+                }
+            }
+        };
+        if mapped.is_none() {
+            let note = format!(
+                "{}: the track is in a {}x{} camera, the source {} is {w}x{h}: showing the proxy only ({why})",
+                r.name,
+                k.width,
+                k.height,
+                file_name(s)
+            );
+            return Ok(proxy_only(Some(note), proxy));
+        }
     }
     let layout = if r.proxy.is_some() { "both" } else { "source" };
     let shown = Shown {
@@ -282,6 +342,7 @@ fn decide(r: &Found, tf: &TrackFile) -> anyhow::Result<(Shown, Option<image::Rgb
         fps,
         source_size: Some((w, h)),
         note: None,
+        mapped,
     };
     Ok((shown, sp.first))
 }
@@ -464,8 +525,15 @@ pub(super) fn run(a: &PageArgs) -> anyhow::Result<()> {
         let dir = site.join("results").join(&slug);
         std::fs::create_dir_all(&dir)
             .with_context(|| format!("{}: cannot create", dir.display()))?;
+        // A track mapped to the source camera is written in place of the
+        // result's, as `generate --track` would have written it.
+        if let Some((mapped, _)) = &shown.mapped {
+            let json = track_json(mapped, None).flat()?;
+            while_locked(|| std::fs::write(dir.join(file_name(&r.track)), json.as_bytes()))
+                .with_context(|| format!("{}: cannot write the track", dir.display()))?;
+        }
         for f in [
-            Some(&r.track),
+            Some(&r.track).filter(|_| shown.mapped.is_none()),
             r.proxy.as_ref(),
             r.source.as_ref().filter(|_| shown.source_size.is_some()),
         ]
@@ -491,7 +559,7 @@ pub(super) fn run(a: &PageArgs) -> anyhow::Result<()> {
             &caption,
         ));
         println!(
-            "  {}: {} frames, layout {}{}",
+            "  {}: {} frames, layout {}{}{}",
             r.name,
             tf.frames.len(),
             shown.layout,
@@ -499,6 +567,14 @@ pub(super) fn run(a: &PageArgs) -> anyhow::Result<()> {
                 .as_ref()
                 .filter(|_| shown.source_size.is_some())
                 .map(|s| format!(", source {}", file_name(s)))
+                .unwrap_or_default(),
+            shown
+                .mapped
+                .as_ref()
+                .map(|(_, q)| format!(
+                    " (the proxy-camera track mapped to the source camera around ({}, {}) of points.json)",
+                    q[0], q[1]
+                ))
                 .unwrap_or_default()
         );
     }
@@ -590,12 +666,14 @@ mod tests {
             track: "t/track.json".into(),
             proxy: Some("t/proxy.mp4".into()),
             source: Some("t/source.mp4".into()),
+            points: None,
         };
         let shown = Shown {
             layout: "both",
             fps: Some(24.0),
             source_size: Some((640, 360)),
             note: None,
+            mapped: None,
         };
         let f = figure(&r, "results/x", &shown, true, "<b>cup</b>");
         assert!(f.contains(r#"track="results/x/track.json" src="results/x/proxy.mp4" source="results/x/source.mp4" aspect="640:360" layout="both" fps="24" poster="results/x/poster.jpg" autoplay muted loop"#), "{f}");

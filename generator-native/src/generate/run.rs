@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use std::time::Instant;
 
 use nalgebra::Vector2;
-use proxypose_solver::{CropResize, Intrinsics, RgbImage, TrackFile};
+use proxypose_solver::{CropResize, Intrinsics, RgbImage};
 
 use super::manifest::Manifest;
 use super::onnx::{OnnxVelocity, Runtime, SessionOptions};
@@ -434,29 +434,9 @@ pub fn generate_cached(
     })
 }
 
-/// A track of the proxy video (in proxy pixels) expressed in the source
-/// video's camera. Poses are unchanged (the crop and resize move pixels, not
-/// the camera frame); the intrinsics, the query, the registration offset
-/// and every detected corner and area are mapped back through `crop`.
-pub fn track_in_source(tf: &TrackFile, crop: &CropResize, source: &Intrinsics) -> TrackFile {
-    let (sx, sy) = crop.scale();
-    let back = |p: [f64; 2]| {
-        let v = crop.inverse(&Vector2::new(p[0], p[1]));
-        [v.x, v.y]
-    };
-    let mut out = tf.clone();
-    out.intrinsics = (*source).into();
-    out.query = tf.query.map(back);
-    out.registration_px = [tf.registration_px[0] / sx, tf.registration_px[1] / sy];
-    out.silhouette_shift_px = tf.silhouette_shift_px / sx;
-    for f in &mut out.frames {
-        for face in &mut f.corners {
-            face.corners = face.corners.map(back);
-            face.area /= sx * sy;
-        }
-    }
-    out
-}
+/// A track of the proxy video expressed in the source video's camera: the
+/// solver's, so that the page's re-solve maps it back the same way.
+pub use proxypose_solver::proxy_geometry::track_in_source;
 
 #[cfg(test)]
 mod tests {
