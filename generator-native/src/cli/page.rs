@@ -655,6 +655,30 @@ mod tests {
         assert!(e.contains("name them proxy.mp4 and source.mp4"), "{e}");
     }
 
+    /// The source query of a proxy-camera track: points.json's only point,
+    /// else the one its file name names; otherwise a reason.
+    #[test]
+    fn the_source_query_comes_from_points_json() {
+        let d = tempfile::tempdir().unwrap();
+        let p = d.path().join("points.json");
+        touch(&p, r#"{"frame_index": 0, "groups": {"g": [[10, 20]]}}"#);
+        let q = source_query(&p, &d.path().join("track.json")).unwrap();
+        assert_eq!(q, [10.0, 20.0]);
+        touch(
+            &p,
+            r#"{"frame_index": 0, "groups": {"g": [[10, 20], [30, 40]], "h": [[5, 6]]}}"#,
+        );
+        let q = source_query(&p, &d.path().join("g-1.json")).unwrap();
+        assert_eq!(q, [30.0, 40.0]);
+        let e = source_query(&p, &d.path().join("track.json")).unwrap_err();
+        assert!(
+            e.to_string().contains("3 points and none named track"),
+            "{e}"
+        );
+        touch(&p, r#"{"groups": 3}"#);
+        assert!(source_query(&p, &d.path().join("track.json")).is_err());
+    }
+
     #[test]
     fn html_is_escaped_and_names_are_url_safe() {
         assert_eq!(escape(r#"a<b>&"c""#), "a&lt;b&gt;&amp;&quot;c&quot;");
