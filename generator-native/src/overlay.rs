@@ -64,8 +64,7 @@ pub fn draw_proxy_frame(img: &mut RgbImage, track: &TrackResult, f: &TrackedFram
 }
 
 /// The source camera, from the proxy camera and the crop the proxy was cut
-/// with: the crop and resize change pixel coordinates only, not the camera
-/// frame, so the same poses draw in both.
+/// with (the solver's [`proxypose_solver::proxy_geometry::source_camera`]).
 fn source_camera(
     proxy: &Intrinsics,
     sw: u32,
@@ -84,16 +83,11 @@ fn source_camera(
     let q = query.unwrap_or([0.5 * f64::from(sw) - 0.5, 0.5 * f64::from(sh) - 0.5]);
     let crop = CropResize::square_around(sw, sh, Vector2::new(q[0], q[1]), proxy.width)
         .map_err(|e| e.to_string())?;
-    let (sx, sy) = crop.scale();
-    let c = crop.inverse(&Vector2::new(proxy.cx, proxy.cy));
-    Ok(Intrinsics {
-        fx: proxy.fx / sx,
-        fy: proxy.fy / sy,
-        cx: c.x,
-        cy: c.y,
-        width: sw,
-        height: sh,
-    })
+    Ok(proxypose_solver::proxy_geometry::source_camera(
+        proxy,
+        &crop,
+        (sw, sh),
+    ))
 }
 
 /// Intrinsics of an image scaled by `s` (pixel centres map as `(u + 0.5) s − 0.5`).

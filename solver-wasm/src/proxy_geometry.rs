@@ -197,19 +197,9 @@ impl ProxyGeometry {
                 )));
             }
         }
-        let (sx, sy) = crop.scale();
-        let c = crop.inverse(&Vector2::new(proxy.cx, proxy.cy));
-        let source = Intrinsics {
-            fx: proxy.fx / sx,
-            fy: proxy.fy / sy,
-            cx: c.x,
-            cy: c.y,
-            width,
-            height,
-        };
         Ok(ProxyGeometry {
             crop,
-            source_camera: source,
+            source_camera: source_camera(&proxy, &crop, (width, height)),
             proxy_camera: proxy,
             proxy_query: [pq.x, pq.y],
         })
@@ -225,6 +215,26 @@ impl ProxyGeometry {
     /// ([`track_in_proxy`]).
     pub fn track_in_proxy(&self, tf: &TrackFile) -> TrackFile {
         track_in_proxy(tf, &self.crop, &self.proxy_camera)
+    }
+}
+
+/// The camera of a `width × height` source whose `crop` gave a proxy with
+/// camera `proxy`: the crop and resize move pixels, not the camera frame,
+/// so the same poses project alike in both.
+pub fn source_camera(
+    proxy: &Intrinsics,
+    crop: &CropResize,
+    (width, height): (u32, u32),
+) -> Intrinsics {
+    let (sx, sy) = crop.scale();
+    let c = crop.inverse(&Vector2::new(proxy.cx, proxy.cy));
+    Intrinsics {
+        fx: proxy.fx / sx,
+        fy: proxy.fy / sy,
+        cx: c.x,
+        cy: c.y,
+        width,
+        height,
     }
 }
 
