@@ -19,8 +19,10 @@ use crate::video::{open_video, while_locked, PartialGuard};
 #[derive(Debug, Clone, Args)]
 pub struct PageArgs {
     /// A result folder (a track JSON, its proxy video and optionally its
-    /// source video, as `generate --out --track` or `track` wrote them), or a
-    /// folder of such folders (one result each, in name order).
+    /// source video, as `generate --out --track` or `track` wrote them; for a
+    /// track in the proxy camera also the annotator's points.json, which
+    /// gives the source pixel the proxy was cut around), or a folder of such
+    /// folders (one result each, in name order).
     #[arg(value_name = "RESULTS_DIR")]
     pub results: PathBuf,
     /// The site folder to write (created; a page this command wrote before is
