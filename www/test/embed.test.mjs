@@ -424,6 +424,19 @@ test('re-solving a track in the source camera solves the proxy in the recovered 
     assert.deepEqual(stiff.intrinsics, st.intrinsics);
     const moved = compareTracks(stiff, st).maxDiff;
     assert.ok(moved > 1e-6, `a changed setting moved the poses by only ${moved}`);
+    // A source-camera track that no released crop of the proxy explains (the
+    // overlay test's, shifted by hand into a larger frame) is refused with
+    // the reason, not solved in a wrong camera.
+    if (hasFfmpeg()) renderedSource();
+    await page.evaluate(() => {
+      const holder = document.createElement('div');
+      holder.innerHTML = '<proxypose-viewer id="x" track="source-track.json" src="proxy.mp4" layout="proxy"></proxypose-viewer>';
+      document.body.append(holder);
+    });
+    await page.waitForFunction(() => document.getElementById('x')?.state === 'ready');
+    const refused = page.evaluate(() => new Promise((resolve) => document.getElementById('x').addEventListener('solve-error', (e) => resolve(e.detail), { once: true })));
+    await page.locator('#x .c-resolve').click();
+    assert.match(await refused, /proxy\.mp4: cannot re-solve the track in the source camera: .*released crop/);
     assert.deepEqual(page.errors, []);
   } finally {
     await context.close();
@@ -525,7 +538,7 @@ async function openSite(site, expect) {
   }
 }
 
-test('proxypose page: the bundled example, and a folder of three results, as static sites', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
+test('proxypose page: the bundled example, and a folder of four results, as static sites', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
   const cli = cliBinary();
   const demo = path.join(WORK, 'page-demo');
   fs.rmSync(demo, { recursive: true, force: true });
