@@ -833,6 +833,43 @@ mod tests {
         }
     }
 
+    /// What `generate --track` writes names its proxy's geometry: the
+    /// solver recovers the generation's crop, query and camera from the
+    /// file and the proxy's size, and tracking the proxy in them (the page's
+    /// re-solve) writes the same bytes.
+    #[test]
+    fn the_source_track_gives_back_the_generation_geometry() {
+        let dir = tempfile::tempdir().unwrap();
+        let g = crate::generate::run::proxy_geometry(
+            Path::new("source.mp4"),
+            &CameraChoice::CropFovDeg(45.0),
+            PrincipalPoint::Released,
+            (640, 400),
+            [520.3, 120.7],
+            256,
+        )
+        .unwrap();
+        let k = g.proxy_camera;
+        let cube = Cube::for_image(k.height, k.fy);
+        let p0 = canonical_pose(&k, Vector2::new(g.proxy_query[0], g.proxy_query[1]));
+        let frames: Vec<_> = (0..8)
+            .map(|n| {
+                let w = Vector3::new(0.1, 1.0, 0.2).normalize() * (2f64.to_radians() * n as f64);
+                let p = Pose::new(so3_exp(&w) * p0.r, p0.t);
+                render(&cube, &p, &k, AntiAlias::Supersample(2))
+            })
+            .collect();
+        let first = dir.path().join("a.json");
+        points::track_proxy(&g, &TrackerOptions::default(), &frames, &first).unwrap();
+        let text = std::fs::read_to_string(&first).unwrap();
+        let tf: TrackFile = serde_json::from_str(&text).unwrap();
+        let r = proxypose_solver::ProxyGeometry::of_source_track(&tf, (256, 256)).unwrap();
+        assert_eq!(r, g, "the generation's geometry, bit for bit");
+        let again = dir.path().join("b.json");
+        points::track_proxy(&r, &TrackerOptions::default(), &frames, &again).unwrap();
+        assert_eq!(std::fs::read_to_string(&again).unwrap(), text);
+    }
+
     #[test]
     fn a_proxy_without_a_cube_is_an_error_and_no_track() {
         let dir = tempfile::tempdir().unwrap();
