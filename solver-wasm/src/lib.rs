@@ -25,7 +25,7 @@ pub mod yuv; // Decoded YUV 4:2:0 frames and the one YUV → RGB conversion ever
 // The proxy (Sec. 3.1).
 pub mod canonical; // The canonical first-frame pose of a query pixel.
 pub mod points_file; // The released annotator's points file (points.json).
-pub mod proxy_geometry; // A proxy's crop, cameras and query from its source's size and the marked pixel.
+pub mod proxy_geometry; // A proxy's crop, cameras and query from its source's size and the marked pixel; tracks moved between the source and proxy cameras.
 pub mod render; // The proxy renderer: visible faces in flat colours on black.
 
 // Per frame (Supp. A.2).
