@@ -64,6 +64,27 @@ fn from_js_required<T: for<'de> Deserialize<'de>>(v: JsValue, what: &str) -> JsR
     serde_wasm_bindgen::from_value(v).map_err(|e| JsError::new(&format!("{what}: {e}")))
 }
 
+/// An array of track documents and a tracker options object from JS, each
+/// document checked (errors start with `"track i: "`, 0-based).
+fn tracks_and_options(
+    tracks: JsValue,
+    tracker: JsValue,
+) -> JsResult<(Vec<TrackResult>, TrackerOptions)> {
+    let docs: Vec<TrackFile> = from_js_required(tracks, "tracks")?;
+    let opts: TrackerOptions = from_js(tracker, "tracker settings")?;
+    let results = docs
+        .iter()
+        .enumerate()
+        .map(|(i, d)| {
+            d.validate()
+                .map(|_| d.to_result())
+                .map_err(|e| e.in_track(i))
+        })
+        .collect::<Result<_, _>>()
+        .map_err(js_err)?;
+    Ok((results, opts))
+}
+
 /// A track document from JS, checked.
 fn doc_from_js(doc: JsValue) -> JsResult<TrackFile> {
     let d: TrackFile = from_js_required(doc, "track")?;
@@ -286,18 +307,7 @@ struct BundleReport {
 /// start with `"track i: "` (0-based).
 #[wasm_bindgen]
 pub fn bundle(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
-    let docs: Vec<TrackFile> = from_js_required(tracks, "tracks")?;
-    let opts: TrackerOptions = from_js(tracker, "tracker settings")?;
-    let results: Vec<TrackResult> = docs
-        .iter()
-        .enumerate()
-        .map(|(i, d)| {
-            d.validate()
-                .map(|_| d.to_result())
-                .map_err(|e| e.in_track(i))
-        })
-        .collect::<Result<_, _>>()
-        .map_err(js_err)?;
+    let (results, opts) = tracks_and_options(tracks, tracker)?;
     let out = bundle_tracks(&results, &opts).map_err(js_err)?;
     to_js(&BundleReport {
         tracks: out.documents(),
@@ -323,18 +333,7 @@ pub fn bundle(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
 /// about one window start with `"track i: "` (0-based).
 #[wasm_bindgen]
 pub fn chain(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
-    let docs: Vec<TrackFile> = from_js_required(tracks, "tracks")?;
-    let opts: TrackerOptions = from_js(tracker, "tracker settings")?;
-    let results: Vec<TrackResult> = docs
-        .iter()
-        .enumerate()
-        .map(|(i, d)| {
-            d.validate()
-                .map(|_| d.to_result())
-                .map_err(|e| e.in_track(i))
-        })
-        .collect::<Result<_, _>>()
-        .map_err(js_err)?;
+    let (results, opts) = tracks_and_options(tracks, tracker)?;
     let out = chain_tracks(&results, &opts).map_err(js_err)?;
     to_js(&out.document())
 }

@@ -343,21 +343,7 @@ pub(crate) fn run_cached(a: &GenerateArgs, cache: &mut ModelCache) -> anyhow::Re
         return Ok(());
     };
 
-    let mut writer = VideoWriter::create(
-        out_path,
-        WriterOptions {
-            fps: g.fps,
-            quality: Quality::Crf(a.crf),
-            pad_odd: true,
-            // A seed names one video, byte for byte.
-            deterministic: true,
-        },
-    )
-    .flat()?;
-    for f in &g.frames {
-        writer.write_frame(f).flat()?;
-    }
-    let out = writer.finish().flat()?;
+    let out = write_proxy(out_path, &g, a.crf)?;
     // The proxy is kept whatever happens to its track: it is the expensive
     // part, and a track can be redone from it.
     let kept = |e: anyhow::Error| {
@@ -445,6 +431,26 @@ pub(super) fn request(a: &GenerateArgs, query: [f64; 2]) -> GenerateRequest {
         },
         ort_lib: a.ort_lib.clone(),
     }
+}
+
+/// Writes a generated proxy video at `path` (H.264/VP9 at quality `crf`,
+/// or PNG frames); returns the path written.
+pub(super) fn write_proxy(path: &Path, g: &Generated, crf: u8) -> anyhow::Result<PathBuf> {
+    let mut writer = VideoWriter::create(
+        path,
+        WriterOptions {
+            fps: g.fps,
+            quality: Quality::Crf(crf),
+            pad_odd: true,
+            // A seed names one video, byte for byte.
+            deterministic: true,
+        },
+    )
+    .flat()?;
+    for f in &g.frames {
+        writer.write_frame(f).flat()?;
+    }
+    writer.finish().flat()
 }
 
 /// `--track` and `--vis` of one query: tracks `g`'s frames (the proxy

@@ -19,7 +19,7 @@ use super::Flat;
 use crate::generate::manifest::Manifest;
 use crate::generate::prep::ShortClip;
 use crate::generate::run::{generate_cached, ModelCache};
-use crate::video::{open_video, write_atomic, Quality, VideoWriter, WriterOptions};
+use crate::video::{open_video, write_atomic};
 use crate::windows::{
     chain_summary, chain_window_tracks, next_query, track_window_file, track_window_frames,
     window_in_source, WindowEntry, WindowsManifest, WINDOWS_FORMAT,
@@ -175,20 +175,7 @@ pub(super) fn run(a: &GenerateArgs, cache: &mut ModelCache, clip: usize) -> anyh
                     req.short = ShortClip::PadLast;
                 }
                 let g = generate_cached(&req, cache, |_| {}).flat()?;
-                let mut writer = VideoWriter::create(
-                    &path,
-                    WriterOptions {
-                        fps: g.fps,
-                        quality: Quality::Crf(a.crf),
-                        pad_odd: true,
-                        deterministic: true,
-                    },
-                )
-                .flat()?;
-                for f in &g.frames {
-                    writer.write_frame(f).flat()?;
-                }
-                writer.finish().flat()?;
+                super::generate::write_proxy(&path, &g, a.crf)?;
                 let entry = WindowEntry {
                     index: w,
                     frames: [first, last],
