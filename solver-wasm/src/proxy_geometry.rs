@@ -251,12 +251,17 @@ fn crop_starts(q: f64, len: u32, side: u32, out: u32) -> Vec<(u32, f64)> {
         let x = f64::from(x0);
         let p = (q - x + 0.5) * s - 0.5;
         let r = p.round();
-        if (p - r).abs() > 1e-6 || r < 0.0 || r >= f64::from(out) {
+        // A proxy enlarged more than twice can put the query of a source
+        // pixel's left half a whole pixel before its first column.
+        if (p - r).abs() > 1e-6 || r < -(0.5 * s).ceil() || r >= f64::from(out) {
             continue;
         }
         // Source pixels whose released query is r (truncation towards zero).
-        let lo = if r == 0.0 { x - 1.0 / s } else { x + r / s };
-        let hi = x + (r + 1.0) / s;
+        let (lo, hi) = match r {
+            r if r > 0.0 => (x + r / s, x + (r + 1.0) / s),
+            r if r == 0.0 => (x - 1.0 / s, x + 1.0 / s),
+            r => (x + (r - 1.0) / s, x + r / s),
+        };
         // Source pixels whose crop starts at x0.
         let (lo2, hi2) = if len == side {
             (f64::NEG_INFINITY, f64::INFINITY)
@@ -267,9 +272,11 @@ fn crop_starts(q: f64, len: u32, side: u32, out: u32) -> Vec<(u32, f64)> {
         } else {
             (x + half, x + half + 1.0)
         };
+        // Both sets are half-open intervals (truncation and floor), so
+        // intervals that only touch share no pixel.
         let lo = lo.max(lo2).max(-0.5);
         let hi = hi.min(hi2).min(f64::from(len) - 0.5);
-        if lo < hi + 1e-9 {
+        if lo < hi - 1e-9 {
             found.push((x0, r));
         }
     }
@@ -608,7 +615,48 @@ mod tests {
         assert!(e.to_string().contains("outside"), "{e}");
     }
 
+    /// Queries on a fine grid across sources whose crops scale by 1/2 and
+    /// by odd ratios, each recovered: a query at the edge of a proxy pixel
+    /// (e.g. u = 256.15 on a 534-px source cut to 256) has one crop.
+    #[test]
+    fn queries_across_the_frame_are_recovered() {
+        for (w, h, out) in [
+            (534u32, 512u32, 256u32),
+            (1920, 1080, 512),
+            (720, 1280, 512),
+            (333, 300, 832),
+        ] {
+            let mut u = -0.49;
+            while u < f64::from(w) - 0.5 {
+                let q = [u, 0.37 * f64::from(h)];
+                let g = ProxyGeometry::new(
+                    (w, h),
+                    q,
+                    out,
+                    SourceFocal::default(),
+                    PrincipalPointRule::Released,
+                    None,
+                )
+                .unwrap();
+                let st = g.track_in_source(&proxy_track(&g));
+                let r = ProxyGeometry::of_source_track(&st, (out, out))
+                    .unwrap_or_else(|e| panic!("{w}x{h} -> {out}, u = {u}: {e}"));
+                assert_eq!(
+                    (r.crop, r.proxy_query),
+                    (g.crop, g.proxy_query),
+                    "{w}x{h}, u = {u}"
+                );
+                u += 0.05;
+            }
+        }
+    }
+
     proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig {
+            cases: 2048,
+            rng_seed: proptest::test_runner::RngSeed::Fixed(13),
+            ..proptest::prelude::ProptestConfig::default()
+        })]
         /// Every released crop is recovered from its source track.
         #[test]
         fn any_released_crop_is_recovered(
