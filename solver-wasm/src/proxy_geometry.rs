@@ -257,10 +257,12 @@ fn crop_starts(q: f64, len: u32, side: u32, out: u32) -> Vec<(u32, f64)> {
             continue;
         }
         // Source pixels whose released query is r (truncation towards zero).
-        let (lo, hi) = match r {
-            r if r > 0.0 => (x + r / s, x + (r + 1.0) / s),
-            r if r == 0.0 => (x - 1.0 / s, x + 1.0 / s),
-            r => (x + (r - 1.0) / s, x + r / s),
+        let (lo, hi) = if r > 0.0 {
+            (x + r / s, x + (r + 1.0) / s)
+        } else if r == 0.0 {
+            (x - 1.0 / s, x + 1.0 / s)
+        } else {
+            (x + (r - 1.0) / s, x + r / s)
         };
         // Source pixels whose crop starts at x0.
         let (lo2, hi2) = if len == side {
