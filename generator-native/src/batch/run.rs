@@ -202,11 +202,7 @@ fn attempt(
         Ok(Ok(())) => None,
         Ok(Err(e)) => Some(one_line(&format!("{e:#}"))),
         Err(panic) => {
-            let what = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".into());
+            let what = crate::cli::panic_message(panic.as_ref());
             Some(format!(
                 "internal error (please report): {}",
                 one_line(&what)

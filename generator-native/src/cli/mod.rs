@@ -128,6 +128,15 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
     }
 }
 
+/// The text of a caught panic (its `&str` or `String` payload).
+pub(crate) fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    panic
+        .downcast_ref::<&str>()
+        .map(|s| s.to_string())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "unknown panic".into())
+}
+
 /// The binary's entry point: parses the arguments (clap exits 2 on a usage
 /// error), runs, and turns any error, or a panic, into one line and exit code 1.
 pub fn main() -> ExitCode {
@@ -151,11 +160,7 @@ pub fn main() -> ExitCode {
         Ok(Ok(())) => return ExitCode::SUCCESS,
         Ok(Err(e)) => format!("{e:#}"),
         Err(panic) => {
-            let what = panic
-                .downcast_ref::<&str>()
-                .map(|s| s.to_string())
-                .or_else(|| panic.downcast_ref::<String>().cloned())
-                .unwrap_or_else(|| "unknown panic".into());
+            let what = panic_message(panic.as_ref());
             // `proxypose eval ... | head`: the reader went away. Like other
             // Unix tools, stop quietly with SIGPIPE's exit status (128 + 13).
             if what.starts_with("failed printing to stdout") && what.contains("Broken pipe") {
