@@ -10,6 +10,8 @@ use anyhow::{anyhow, Result};
 use super::job::{Job, JobKind};
 use super::shard::Shard;
 use super::status::{self, Event, JobState, Record, StatusLog};
+use crate::cli::one_line;
+use crate::video::{sync_dir, TEMP_SUFFIX};
 
 /// What a shard redoes.
 #[derive(Debug, Clone, Copy, Default)]
@@ -40,7 +42,7 @@ pub struct Report {
 /// The folder a job is built in: `DIR/.ID.partial` (hidden, so that
 /// nothing reading `DIR` mistakes it for a result).
 pub fn partial_dir(out: &Path, id: &str) -> PathBuf {
-    out.join(format!(".{id}.partial"))
+    out.join(format!(".{id}{TEMP_SUFFIX}"))
 }
 
 /// Where a complete job's previous folder waits while `--force` replaces it.
@@ -235,7 +237,7 @@ fn remove_temporaries(dir: &Path) -> std::io::Result<()> {
         let p = e.path();
         let temporary = p
             .file_name()
-            .is_some_and(|n| n.to_string_lossy().ends_with(".partial"));
+            .is_some_and(|n| n.to_string_lossy().ends_with(TEMP_SUFFIX));
         let is_dir = e.file_type()?.is_dir();
         match (temporary, is_dir) {
             (true, true) => std::fs::remove_dir_all(&p)?,
@@ -294,21 +296,6 @@ fn recover_old(out: &Path, id: &str) -> Result<()> {
         })?;
     }
     Ok(())
-}
-
-/// Flushes a folder's entries (the renames) to disk; best effort.
-fn sync_dir(dir: &Path) {
-    if let Ok(f) = std::fs::File::open(dir) {
-        let _ = f.sync_all();
-    }
-}
-
-fn one_line(s: &str) -> String {
-    s.split('\n')
-        .map(str::trim)
-        .filter(|l| !l.is_empty())
-        .collect::<Vec<_>>()
-        .join(" ")
 }
 
 #[cfg(test)]

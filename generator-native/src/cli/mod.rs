@@ -174,7 +174,7 @@ pub fn main() -> ExitCode {
 }
 
 /// Joins a multi-line message into one line.
-fn one_line(s: &str) -> String {
+pub(crate) fn one_line(s: &str) -> String {
     s.split('\n')
         .map(str::trim)
         .filter(|l| !l.is_empty())

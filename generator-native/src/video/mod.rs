@@ -27,6 +27,7 @@ use std::sync::Once;
 pub use proxypose_solver::RgbImage;
 
 pub use atomic::{remove_partial_outputs, while_locked, write_atomic, PartialGuard};
+pub(crate) use atomic::{sync_dir, TEMP_SUFFIX};
 pub use error::{Result, VideoError};
 pub use ffmpeg_source::FfmpegSource;
 pub use folder::{natural_cmp, ImageFolderSource};
