@@ -15,7 +15,7 @@ use crate::generate::run::{
     generate_cached, proxy_geometry, CameraChoice, GenerateRequest, Generated, Inputs, ModelCache,
     PrincipalPoint, Stage,
 };
-use crate::overlay::{write_overlay, SourcePanel};
+use crate::overlay::SourcePanel;
 use crate::video::{
     open_video, while_locked, OutputKind, PartialGuard, Quality, VideoWriter, WriterOptions,
 };
@@ -465,15 +465,21 @@ fn track_and_vis(
     let Some(path) = &a.track else {
         return Ok(None);
     };
-    let (result, detected) =
-        points::track_proxy(&g.geometry(), &TrackerOptions::default(), &g.frames, path)?;
-    if let Some(vis) = &a.vis {
-        let panel = SourcePanel {
-            path: a.video.clone(),
-            query: Some(query),
-        };
-        write_overlay(&result, out, Some(&panel), vis, g.fps, |_| {}).flat()?;
-    }
+    // The proxy is tracked as written (decoded from `out`), not from the
+    // frames before encoding: then this track is the one `track --points`,
+    // the page and the Python package get from the same file.
+    let panel = SourcePanel {
+        path: a.video.clone(),
+        query: Some(query),
+    };
+    let (_, detected) = points::track_proxy_file(
+        &g.geometry(),
+        &TrackerOptions::default(),
+        out,
+        path,
+        a.vis.as_deref().map(|v| (v, &panel)),
+        g.fps,
+    )?;
     Ok(Some(detected))
 }
 

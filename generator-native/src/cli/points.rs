@@ -61,7 +61,7 @@ pub(super) fn track_proxy(
 }
 
 /// The frames of a proxy video file.
-pub(super) fn read_proxy(path: &Path) -> anyhow::Result<Vec<RgbImage>> {
+fn read_proxy(path: &Path) -> anyhow::Result<Vec<RgbImage>> {
     let mut video = open_video(path).flat()?;
     let mut frames = vec![];
     while let Some(f) = video.next_frame().flat()? {

@@ -198,11 +198,6 @@ impl ModelCache {
         Self::default()
     }
 
-    /// Whether sessions are loaded.
-    pub fn is_loaded(&self) -> bool {
-        self.loaded.is_some()
-    }
-
     /// How many times sessions were opened: `proxypose batch` reports it, so
     /// that a shard that reloaded the model for every job is seen.
     pub fn loads(&self) -> usize {
