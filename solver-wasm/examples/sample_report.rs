@@ -163,7 +163,7 @@ fn main() {
         if std::env::var("PP_DEBUG").is_ok_and(|c| case.name.starts_with(&c)) {
             for (e, f) in m.per_frame.iter().zip(&r.frames) {
                 println!(
-                    "  f{:02} {:?} faces {} rms {:.2} std {:.2} rot {:.2} perframe {:.2} t {:.1}mm susp {} rematch {}",
+                    "  f{:02} {:?} faces {} rms {:.2} std {:.2} rot {:.2} perframe {:.2} t {:.1}mm dt {:+.1},{:+.1},{:+.1}mm z {:.3} susp {} rematch {}",
                     f.index,
                     f.status,
                     f.faces.len(),
@@ -172,6 +172,10 @@ fn main() {
                     e.rot_deg.unwrap_or(f64::NAN),
                     proxypose_solver::pose::rotation_angle(&f.frame_pose.r, &case.poses[f.index].r).to_degrees(),
                     e.trans.unwrap_or(f64::NAN) * 1000.0,
+                    (f.pose.t.x - case.poses[f.index].t.x) * 1000.0,
+                    (f.pose.t.y - case.poses[f.index].t.y) * 1000.0,
+                    (f.pose.t.z - case.poses[f.index].t.z) * 1000.0,
+                    case.poses[f.index].t.z,
                     f.suspect,
                     f.rematched
                 );

@@ -4,7 +4,10 @@
 //! how many sequences have a catastrophic frame (> 10°: a flip or a wrong face
 //! assignment), and how many frames beyond 2° were left unflagged:
 //! `cargo run --release -p proxypose-solver --example synthetic_report -- [--n N] [--seed S]
-//! [--kind clean|soft|diffusion|fast|dropout|slow|far] [--threads T] [--worst W] [--no-smooth]`.
+//! [--set sample|hard] [--kind K] [--threads T] [--worst W] [--no-smooth]`: `--set
+//! hard` runs the harder damage kinds (ringing, bleed, wobble, flicker, spin,
+//! motion-blur, partial, lowres, long), the default the sample kinds (clean,
+//! soft, diffusion, fast, dropout, slow, far); `--kind` keeps one of the set.
 //! `PP_DEBUG=I` prints the per-frame errors of sequence index `I`.
 #[path = "../tests/synth_seq/mod.rs"]
 mod synth_seq;
@@ -16,7 +19,7 @@ use proxypose_solver::metrics::{evaluate, EvalOptions, Metrics};
 use proxypose_solver::pose::rotation_angle;
 use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
 use proxypose_solver::visible_faces;
-use synth_seq::{generate, spec, Kind};
+use synth_seq::{generate, spec_in, Kind};
 
 #[derive(Clone)]
 struct Outcome {
@@ -29,8 +32,8 @@ struct Outcome {
     track: TrackResult,
 }
 
-fn run_one(index: usize, base: u64, opts: &TrackerOptions) -> Outcome {
-    let (kind, seed) = spec(base, index);
+fn run_one(index: usize, base: u64, kinds: &[Kind], opts: &TrackerOptions) -> Outcome {
+    let (kind, seed) = spec_in(kinds, base, index);
     let s = generate(kind, seed);
     let mut t = Tracker::new(s.intrinsics, s.cube, Some(s.query), *opts).unwrap();
     for f in &s.frames {
@@ -120,6 +123,7 @@ fn main() {
     let mut n = 70usize;
     let mut base = 1u64;
     let mut kind: Option<Kind> = None;
+    let mut kinds: &[Kind] = &Kind::ALL;
     let mut threads = 2usize;
     let mut worst = 10usize;
     let mut opts = TrackerOptions::default();
@@ -130,6 +134,13 @@ fn main() {
             "--n" => n = val().parse().expect("a count"),
             "--seed" => base = val().parse().expect("a seed"),
             "--kind" => kind = Some(Kind::parse(&val()).expect("a kind")),
+            "--set" => {
+                kinds = match val().as_str() {
+                    "sample" => &Kind::ALL,
+                    "hard" => &Kind::HARD,
+                    s => panic!("--set is sample or hard, not {s}"),
+                }
+            }
             "--threads" => threads = val().parse().expect("a count"),
             "--worst" => worst = val().parse().expect("a count"),
             "--no-smooth" => opts.smooth = None,
@@ -138,7 +149,7 @@ fn main() {
     }
     // Indices are those of the full run, so a filtered run shows the same sequences.
     let todo: Vec<usize> = (0..n)
-        .filter(|&i| kind.is_none_or(|k| spec(base, i).0 == k))
+        .filter(|&i| kind.is_none_or(|k| spec_in(kinds, base, i).0 == k))
         .collect();
     let next = AtomicUsize::new(0);
     let done = Mutex::new(Vec::new());
@@ -148,7 +159,7 @@ fn main() {
             s.spawn(|| loop {
                 let j = next.fetch_add(1, Ordering::Relaxed);
                 let Some(&i) = todo.get(j) else { break };
-                let o = run_one(i, base, &opts);
+                let o = run_one(i, base, kinds, &opts);
                 done.lock().unwrap().push(o);
             });
         }
@@ -173,7 +184,7 @@ fn main() {
         "flag<1deg"
     );
     let mut all = Tally::default();
-    for k in Kind::ALL {
+    for &k in kinds {
         let mut t = Tally::default();
         for o in outs.iter().filter(|o| o.kind == k) {
             t.add(o);
@@ -234,7 +245,7 @@ fn main() {
         // A kind filter may have left it out: then run it alone.
         let o = match outs.iter().find(|o| o.index == i) {
             Some(o) => o.clone(),
-            None => run_one(i, base, &opts),
+            None => run_one(i, base, kinds, &opts),
         };
         println!("sequence #{i} ({}, seed {}):", o.kind.name(), o.seed);
         let s = generate(o.kind, o.seed);

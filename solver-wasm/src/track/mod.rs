@@ -79,6 +79,17 @@ pub struct TrackerOptions {
     /// show, so the prior must not vanish with the RMS (the floors tried:
     /// docs/measurements.md, History of choices, Notes from source comments).
     pub clean_prior_min_scale: f64,
+    /// A quad whose area is below this fraction of the area predicted for the
+    /// face its colour names is left out of the frame, when that face is
+    /// predicted large (at least 3× the detector's minimum area) and the
+    /// previous frame was detected. 0 keeps every quad. Default 0.4.
+    ///
+    /// A face part erased (an occluding blob, a failed generation patch) still
+    /// passes the detector as a smaller quad whose corners are not the face's;
+    /// under a good prediction a real face never shrinks this much in one
+    /// frame, while one such fragment, fitted alone, can throw the pose and
+    /// the velocity off for the frames after it.
+    pub min_area_ratio: f64,
 }
 
 impl Default for TrackerOptions {
@@ -93,6 +104,7 @@ impl Default for TrackerOptions {
             suspect_tail_rot_std_deg: 0.5,
             clean_prior_reference_px: 0.5,
             clean_prior_min_scale: 1.0 / 3.0,
+            min_area_ratio: 0.4,
         }
     }
 }

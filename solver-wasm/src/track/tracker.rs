@@ -8,13 +8,16 @@ use super::{InitSource, TrackResult, TrackedFrame, TrackerOptions};
 use crate::camera::Intrinsics;
 use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
+use crate::detect::polygon::signed_area;
 use crate::detect::{Detector, Quad};
 use crate::error::SolveError;
 use crate::frame::{correspondences, FaceObservation, FrameSolver, FrameStatus};
 use crate::image::FrameRef;
-use crate::matching::{front_winding, identity_colors, project_faces, quad_face_distance};
+use crate::matching::{
+    front_winding, identity_colors, is_front_facing, project_faces, quad_face_distance,
+};
 use crate::pnp::reprojection_rms;
-use crate::pose::Velocity;
+use crate::pose::{Pose, Velocity};
 
 /// Streaming tracker. Create with the camera and (optionally) the query pixel,
 /// [`push`](Tracker::push) every frame, then [`finish`](Tracker::finish).
@@ -62,6 +65,12 @@ impl Tracker {
             return Err(SolveError::InvalidInput(format!(
                 "clean_prior_reference_px must be finite and >= 0 and clean_prior_min_scale \
                  in [0, 1], got {r} and {m}"
+            )));
+        }
+        if !(0.0..1.0).contains(&options.min_area_ratio) {
+            return Err(SolveError::InvalidInput(format!(
+                "min_area_ratio must be in [0, 1), got {}",
+                options.min_area_ratio
             )));
         }
         if options.rematch_factor.is_nan() || options.rematch_factor <= 1.0 {
@@ -248,6 +257,11 @@ impl Tracker {
         let last = self.frames.last().unwrap();
         let (prev_pose, prev_index) = (last.pose, last.index);
         let prior = self.velocity.predict(&prev_pose);
+        let quads = if last.status == FrameStatus::Detected {
+            self.drop_eroded(quads, &prior)
+        } else {
+            quads
+        };
         let mut r = self
             .solver
             .solve_quads(quads.clone(), Some(&prior), &self.colors);
@@ -300,6 +314,33 @@ impl Tracker {
             rematched,
             suspect: false,
         }
+    }
+
+    /// `quads` less those far smaller than the face their colour names is
+    /// predicted to be under `prior` ([`TrackerOptions::min_area_ratio`]).
+    fn drop_eroded(&self, mut quads: Vec<Quad>, prior: &Pose) -> Vec<Quad> {
+        let ratio = self.options.min_area_ratio;
+        if ratio <= 0.0 {
+            return quads;
+        }
+        let proj = project_faces(&self.cube, prior, &self.intrinsics);
+        let large = 3.0
+            * self
+                .options
+                .solve
+                .detect
+                .min_area_for(self.intrinsics.height);
+        quads.retain(|q| {
+            let Some(face) = self.colors[q.color.index()] else {
+                return true;
+            };
+            let predicted = match proj[face.index()] {
+                Some(c) if is_front_facing(&self.cube, prior, face) => signed_area(&c).abs(),
+                _ => 0.0,
+            };
+            predicted < large || q.area >= ratio * predicted
+        });
+        quads
     }
 
     /// Median RMS of the last few detected frames (1 px before there are any).

@@ -9,9 +9,14 @@ use std::process::Command;
 use proxypose_solver::math;
 use proxypose_solver::{Cube, Intrinsics, Pose, RgbImage};
 
-/// The folder of sample cases, or `None` (with a message) when it is absent.
+/// The folder of sample cases (`PP_CASES` names another sub-folder of
+/// `../shared/data`, e.g. `cases-hard`), or `None` (with a message) when it is
+/// absent.
 pub fn cases_dir() -> Option<PathBuf> {
-    let dir = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../shared/data/cases");
+    let sub = std::env::var("PP_CASES").unwrap_or_else(|_| "cases".into());
+    let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../../shared/data")
+        .join(sub);
     if dir.is_dir() {
         Some(dir)
     } else {

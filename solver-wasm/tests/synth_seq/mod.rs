@@ -15,7 +15,7 @@
 
 use nalgebra::{Vector2, Vector3};
 use proxypose_solver::math;
-use proxypose_solver::pose::so3_exp;
+use proxypose_solver::pose::{so3_exp, so3_log};
 use proxypose_solver::synth::{
     add_gaussian_noise, chroma_420_round_trip, color_transform, gaussian_blur, Rng,
 };
@@ -38,6 +38,25 @@ pub enum Kind {
     Dropout,
     Slow,
     Far,
+    /// Decoder-like ringing (overshoot at edges), noise fixed per 4-frame group.
+    Ringing,
+    /// Chroma blurred and desaturated, face colours drifting more.
+    Bleed,
+    /// Temporally smooth corner wobble of 1–2 px: a cube not quite rigid.
+    Wobble,
+    /// Per-frame brightness gain on a dark textured background.
+    Flicker,
+    /// Fast rotation, 12–20°/frame.
+    Spin,
+    /// Directional motion blur over the inter-frame interval at 5–12°/frame
+    /// (the paper's failure case: fast motion blurred by the VAE).
+    MotionBlur,
+    /// A black blob erases part of the cube for 3–6 frames.
+    Partial,
+    /// A 256×256 video.
+    LowRes,
+    /// 121 frames.
+    Long,
 }
 
 impl Kind {
@@ -51,6 +70,21 @@ impl Kind {
         Kind::Far,
     ];
 
+    /// The kinds of harder damage of `../shared/data/cases-hard` (less the
+    /// crf-32 re-encoding, which only an encoder makes) plus motion blur and
+    /// spin up to 20°/frame.
+    pub const HARD: [Kind; 9] = [
+        Kind::Ringing,
+        Kind::Bleed,
+        Kind::Wobble,
+        Kind::Flicker,
+        Kind::Spin,
+        Kind::MotionBlur,
+        Kind::Partial,
+        Kind::LowRes,
+        Kind::Long,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             Kind::Clean => "clean",
@@ -60,11 +94,45 @@ impl Kind {
             Kind::Dropout => "dropout",
             Kind::Slow => "slow",
             Kind::Far => "far",
+            Kind::Ringing => "ringing",
+            Kind::Bleed => "bleed",
+            Kind::Wobble => "wobble",
+            Kind::Flicker => "flicker",
+            Kind::Spin => "spin",
+            Kind::MotionBlur => "motion-blur",
+            Kind::Partial => "partial",
+            Kind::LowRes => "lowres",
+            Kind::Long => "long",
         }
     }
 
     pub fn parse(s: &str) -> Option<Kind> {
-        Kind::ALL.into_iter().find(|k| k.name() == s)
+        Kind::ALL
+            .into_iter()
+            .chain(Kind::HARD)
+            .find(|k| k.name() == s)
+    }
+
+    /// Frames of a sequence of this kind.
+    pub fn frames(self) -> usize {
+        if self == Kind::Long {
+            121
+        } else {
+            FRAMES
+        }
+    }
+
+    /// Image size (square) of a sequence of this kind.
+    pub fn size(self) -> u32 {
+        if self == Kind::LowRes {
+            256
+        } else {
+            512
+        }
+    }
+
+    fn is_hard(self) -> bool {
+        Kind::HARD.contains(&self)
     }
 }
 
@@ -72,7 +140,12 @@ impl Kind {
 /// of a run covers them evenly, and the seed depends on the index alone, so a
 /// sequence is the same whether or not others are generated with it.
 pub fn spec(base_seed: u64, index: usize) -> (Kind, u64) {
-    let kind = Kind::ALL[index % Kind::ALL.len()];
+    spec_in(&Kind::ALL, base_seed, index)
+}
+
+/// [`spec`] over the kinds `kinds` (e.g. [`Kind::HARD`]).
+pub fn spec_in(kinds: &[Kind], base_seed: u64, index: usize) -> (Kind, u64) {
+    let kind = kinds[index % kinds.len()];
     (
         kind,
         base_seed
@@ -104,6 +177,8 @@ pub struct Sequence {
     pub frames: Vec<RgbImage>,
     /// Faded frames.
     pub dropped: Vec<usize>,
+    /// Frames where a blob erases part of the cube ([`Kind::Partial`]).
+    pub occluded: Vec<usize>,
     pub params: Params,
 }
 
@@ -137,8 +212,11 @@ pub fn wave(rng: &mut Rng) -> impl Fn(f64) -> f64 {
 
 /// The smooth true trajectory.
 fn motion(rng: &mut Rng, kind: Kind, p0: &Pose, params: &mut Params) -> Vec<Pose> {
+    let n_frames = kind.frames();
     let speed = match kind {
         Kind::Fast => range(rng, 7.0, 13.0),
+        Kind::Spin => range(rng, 12.0, 20.0),
+        Kind::MotionBlur => range(rng, 5.0, 12.0),
         Kind::Slow => range(rng, 0.8, 2.0),
         _ => range(rng, 2.5, 5.5),
     };
@@ -155,22 +233,26 @@ fn motion(rng: &mut Rng, kind: Kind, p0: &Pose, params: &mut Params) -> Vec<Pose
     // speed that breathes by ±30 %.
     let (a0, a1, a2) = (unit(rng), unit(rng), unit(rng));
     let (w1, w2, w3) = (wave(rng), wave(rng), wave(rng));
-    let lateral = if kind == Kind::Fast { 0.12 } else { 0.06 };
+    let lateral = if matches!(kind, Kind::Fast | Kind::Spin | Kind::MotionBlur) {
+        0.12
+    } else {
+        0.06
+    };
     let (wx, wy, wz) = (wave(rng), wave(rng), wave(rng));
     let a_start = p0.t.x / p0.t.z;
     let b_start = p0.t.y / p0.t.z;
     let da = range(rng, -lateral, lateral);
     let db = range(rng, -lateral, lateral);
     let mut r = p0.r;
-    let mut out = Vec::with_capacity(FRAMES);
-    for n in 0..FRAMES {
+    let mut out = Vec::with_capacity(n_frames);
+    for n in 0..n_frames {
         let s = n as f64;
         if n > 0 {
             let axis = (a0 + 0.6 * w1(s) * a1 + 0.6 * w2(s) * a2).normalize();
             let w = axis * (speed * (1.0 + 0.3 * w3(s))).to_radians();
             r = so3_exp(&w) * r;
         }
-        let e = 0.5 - 0.5 * math::cos(std::f64::consts::PI * s / (FRAMES - 1) as f64);
+        let e = 0.5 - 0.5 * math::cos(std::f64::consts::PI * s / (n_frames - 1) as f64);
         // Depth and image position of the centre relative to where they start,
         // so that frame 1 stays the canonical pose.
         let z = 1.0 + (z_end - 1.0) * e + 0.04 * (wz(s) - wz(0.0));
@@ -195,8 +277,22 @@ fn render_faces(
     colors: &[[f64; 3]; 6],
     nudge: &[Vector2<f64>; 8],
 ) -> RgbImage {
+    to_image(k, &render_faces_over(cube, pose, k, colors, nudge, None))
+}
+
+/// [`render_faces`] unrounded, over `background` (RGB levels per pixel; black
+/// when `None`): faces do not overlap, so each pixel is the background plus
+/// each face's coverage times its difference from it.
+fn render_faces_over(
+    cube: &Cube,
+    pose: &Pose,
+    k: &Intrinsics,
+    colors: &[[f64; 3]; 6],
+    nudge: &[Vector2<f64>; 8],
+    background: Option<&[f64]>,
+) -> Vec<f64> {
     let (w, h) = (k.width as usize, k.height as usize);
-    let mut acc = vec![0.0f64; w * h * 3];
+    let mut acc = background.map_or_else(|| vec![0.0f64; w * h * 3], <[f64]>::to_vec);
     for (face, corners) in visible_faces(cube, pose, k) {
         let v = face.vertices();
         let poly: Vec<Vector2<f64>> = (0..4).map(|i| corners[i] + nudge[v[i]]).collect();
@@ -209,12 +305,17 @@ fn render_faces(
             |x, y, cov| {
                 let i = (y as usize * w + x as usize) * 3;
                 for ch in 0..3 {
-                    acc[i + ch] += cov * c[ch];
+                    let b = background.map_or(0.0, |b| b[i + ch]);
+                    acc[i + ch] += cov * (c[ch] - b);
                 }
             },
         )
         .unwrap();
     }
+    acc
+}
+
+fn to_image(k: &Intrinsics, acc: &[f64]) -> RgbImage {
     RgbImage {
         width: k.width,
         height: k.height,
@@ -228,14 +329,18 @@ fn render_faces(
 /// Generates one sequence; the same `(kind, seed)` gives the same frames.
 pub fn generate(kind: Kind, seed: u64) -> Sequence {
     let mut rng = Rng::new(seed);
-    let k = Intrinsics::from_fov_deg(512, 512, 45.0).unwrap();
-    let cube = Cube::for_image(512, k.fy);
-    let query = [range(&mut rng, 150.0, 362.0), range(&mut rng, 150.0, 362.0)];
+    let size = kind.size();
+    let k = Intrinsics::from_fov_deg(size, size, 45.0).unwrap();
+    let cube = Cube::for_image(size, k.fy);
+    let lo = 150.0 * f64::from(size) / 512.0;
+    let hi = f64::from(size) - lo;
+    let query = [range(&mut rng, lo, hi), range(&mut rng, lo, hi)];
     let p0 = canonical_pose(&k, Vector2::new(query[0], query[1]));
     let mut params = Params::default();
     let truth = motion(&mut rng, kind, &p0, &mut params);
 
-    let (frames, dropped) = render_proxy(&mut rng, kind, seed, &k, &cube, &truth, &mut params);
+    let (frames, dropped, occluded) =
+        render_proxy_damaged(&mut rng, kind, seed, &k, &cube, &truth, &mut params);
     Sequence {
         kind,
         seed,
@@ -245,6 +350,7 @@ pub fn generate(kind: Kind, seed: u64) -> Sequence {
         truth,
         frames,
         dropped,
+        occluded,
         params,
     }
 }
@@ -264,6 +370,22 @@ pub fn render_proxy(
     truth: &[Pose],
     params: &mut Params,
 ) -> (Vec<RgbImage>, Vec<usize>) {
+    let (frames, dropped, _) = render_proxy_damaged(rng, kind, seed, k, cube, truth, params);
+    (frames, dropped)
+}
+
+/// [`render_proxy`] and the frames a blob erases ([`Kind::Partial`]). The
+/// harder kinds' own damage draws from a second generator seeded by `seed`,
+/// so the sample kinds' sequences stay what they were.
+pub fn render_proxy_damaged(
+    rng: &mut Rng,
+    kind: Kind,
+    seed: u64,
+    k: &Intrinsics,
+    cube: &Cube,
+    truth: &[Pose],
+    params: &mut Params,
+) -> (Vec<RgbImage>, Vec<usize>, Vec<usize>) {
     let n_frames = truth.len();
     // Degradations in the ranges of the sample kinds.
     let (blur, noise, face_drift, global_drift, jitter_deg, wobble_px) = match kind {
@@ -283,6 +405,14 @@ pub fn render_proxy(
             1.0,
             range(rng, 0.1, 0.35),
             range(rng, 0.1, 0.5),
+        ),
+        Kind::Bleed => (
+            range(rng, 0.3, 1.5),
+            range(rng, 0.5, 3.5),
+            range(rng, 10.0, 25.0),
+            1.0,
+            range(rng, 0.0, 0.15),
+            range(rng, 0.0, 0.2),
         ),
         Kind::Slow => (
             range(rng, 0.3, 1.0),
@@ -355,11 +485,12 @@ pub fn render_proxy(
         })
         .collect();
 
+    let hard = HardDamage::draw(kind, seed, k, cube, truth);
     let mut frames = Vec::with_capacity(n_frames);
     for (n, truth_n) in truth.iter().enumerate() {
         let e = n as f64 / (n_frames - 1) as f64;
         // Frame 1 is the canonical render: no wobble there.
-        let (pose, nudge) = if n == 0 {
+        let (pose, mut nudge) = if n == 0 {
             (*truth_n, [Vector2::zeros(); 8])
         } else {
             let w =
@@ -377,7 +508,12 @@ pub fn render_proxy(
             let off = offsets[i][0] * (1.0 - e) + offsets[i][1] * e;
             std::array::from_fn(|c| (base[c] + off[c]).clamp(0.0, 255.0) * fade[n])
         });
-        let mut img = render_faces(cube, &pose, k, &colors, &nudge);
+        let mut img = if kind.is_hard() {
+            hard.add_wobble(n, &mut nudge);
+            hard.render(n, truth, &pose, cube, k, &colors, &nudge)
+        } else {
+            render_faces(cube, &pose, k, &colors, &nudge)
+        };
         if global_drift > 0.0 {
             let gain: [f64; 3] = std::array::from_fn(|c| g0.0[c] * (1.0 - e) + g1.0[c] * e);
             let off: [f64; 3] = std::array::from_fn(|c| g0.1[c] * (1.0 - e) + g1.1[c] * e);
@@ -390,8 +526,273 @@ pub fn render_proxy(
             img = color_transform(&img, &m, off);
         }
         img = gaussian_blur(&img, blur);
-        img = add_gaussian_noise(&img, noise, seed.wrapping_mul(1000).wrapping_add(n as u64));
+        if kind.is_hard() {
+            img = hard.after_blur(n, img);
+        }
+        // Ringing's noise is fixed per 4-frame group, as a video VAE decodes
+        // four frames from one latent.
+        let noise_frame = if kind == Kind::Ringing { n / 4 * 4 } else { n };
+        img = add_gaussian_noise(
+            &img,
+            noise,
+            seed.wrapping_mul(1000).wrapping_add(noise_frame as u64),
+        );
         frames.push(chroma_420_round_trip(&img));
     }
-    (frames, dropped)
+    (frames, dropped, hard.occluded_frames())
+}
+
+/// The damage of the harder kinds ([`Kind::HARD`]), drawn once per sequence.
+struct HardDamage {
+    kind: Kind,
+    /// Wobble: per vertex and axis, an amplitude (px) and two smooth paths.
+    wobble: Vec<(f64, Box<dyn Fn(f64) -> f64>, Box<dyn Fn(f64) -> f64>)>,
+    /// Flicker: the background (RGB levels per pixel) and per-frame gains.
+    background: Option<Vec<f64>>,
+    gains: Vec<f64>,
+    /// Motion blur: the shutter as a fraction of the frame interval.
+    shutter: f64,
+    /// Partial: the erased frames and, per frame, the blob's centre and radius.
+    blob: Vec<Option<(Vector2<f64>, f64)>>,
+    /// Ringing: overshoot gain and the width of the blur it is measured against.
+    ring: (f64, f64),
+    /// Bleed: chroma blur (px) and the chroma kept (desaturation).
+    bleed: (f64, f64),
+}
+
+impl HardDamage {
+    fn draw(kind: Kind, seed: u64, k: &Intrinsics, cube: &Cube, truth: &[Pose]) -> HardDamage {
+        let mut rng = Rng::new(seed ^ 0x4841_5244_0000_0001);
+        let n = truth.len();
+        let scale = f64::from(k.height) / 512.0;
+        let mut d = HardDamage {
+            kind,
+            wobble: Vec::new(),
+            background: None,
+            gains: vec![1.0; n],
+            shutter: 0.0,
+            blob: vec![None; n],
+            ring: (0.0, 0.0),
+            bleed: (0.0, 1.0),
+        };
+        match kind {
+            Kind::Wobble => {
+                let amp = range(&mut rng, 1.0, 2.0) * scale;
+                d.wobble = (0..8)
+                    .map(|_| {
+                        let a = amp * range(&mut rng, 0.6, 1.0);
+                        let (wx, wy) = (wave(&mut rng), wave(&mut rng));
+                        (
+                            a,
+                            Box::new(move |s: f64| wx(s) - wx(0.0)) as Box<dyn Fn(f64) -> f64>,
+                            Box::new(move |s: f64| wy(s) - wy(0.0)) as Box<dyn Fn(f64) -> f64>,
+                        )
+                    })
+                    .collect();
+            }
+            Kind::Flicker => {
+                d.background = Some(dark_texture(&mut rng, k));
+                let depth = range(&mut rng, 0.06, 0.15);
+                d.gains = (0..n)
+                    .map(|i| {
+                        if i == 0 {
+                            1.0
+                        } else {
+                            1.0 + depth * (2.0 * rng.uniform() - 1.0)
+                        }
+                    })
+                    .collect();
+            }
+            Kind::MotionBlur => d.shutter = range(&mut rng, 0.5, 1.0),
+            Kind::Partial => {
+                let len = 3 + (rng.next_u64() % 4) as usize;
+                let start = 8 + (rng.next_u64() % (n as u64 - len as u64 - 10)) as usize;
+                let offset = Vector2::new(rng.normal(), rng.normal()) * 0.25;
+                let radius = range(&mut rng, 0.3, 0.55);
+                for (f, b) in d.blob.iter_mut().enumerate().skip(start).take(len) {
+                    let t = truth[f].t;
+                    let c = k.project(&t);
+                    let size = k.fy * cube.edge / t.z;
+                    *b = Some((c + offset * size, radius * size));
+                }
+            }
+            Kind::Ringing => {
+                d.ring = (range(&mut rng, 0.4, 0.9), range(&mut rng, 1.0, 2.0) * scale)
+            }
+            Kind::Bleed => {
+                d.bleed = (
+                    range(&mut rng, 1.5, 3.5) * scale,
+                    range(&mut rng, 0.8, 0.92),
+                )
+            }
+            _ => {}
+        }
+        d
+    }
+
+    fn add_wobble(&self, n: usize, nudge: &mut [Vector2<f64>; 8]) {
+        for (v, (a, wx, wy)) in nudge.iter_mut().zip(&self.wobble) {
+            let s = n as f64;
+            *v += Vector2::new(wx(s), wy(s)) * *a;
+        }
+    }
+
+    /// Frame `n` drawn at `pose` (the true pose, jittered), averaged over the
+    /// shutter for motion blur, over the background, with the frame's gain and
+    /// blob.
+    #[allow(clippy::too_many_arguments)]
+    fn render(
+        &self,
+        n: usize,
+        truth: &[Pose],
+        pose: &Pose,
+        cube: &Cube,
+        k: &Intrinsics,
+        colors: &[[f64; 3]; 6],
+        nudge: &[Vector2<f64>; 8],
+    ) -> RgbImage {
+        let bg = self.background.as_deref().filter(|_| n > 0);
+        let mut acc = if self.shutter > 0.0 && n > 0 {
+            // Sub-frames over a shutter centred on the frame; the jitter of the
+            // frame (`pose` against the truth) moves them all.
+            const SUB: usize = 9;
+            let jitter = pose.compose(&truth[n].inverse());
+            let mut sum = vec![0.0; (k.width * k.height * 3) as usize];
+            for j in 0..SUB {
+                let u = self.shutter * (j as f64 / (SUB - 1) as f64 - 0.5);
+                let p = jitter.compose(&along(truth, n, u));
+                for (s, v) in sum
+                    .iter_mut()
+                    .zip(render_faces_over(cube, &p, k, colors, nudge, bg))
+                {
+                    *s += v / SUB as f64;
+                }
+            }
+            sum
+        } else {
+            render_faces_over(cube, pose, k, colors, nudge, bg)
+        };
+        let g = self.gains[n];
+        if g != 1.0 {
+            acc.iter_mut().for_each(|v| *v *= g);
+        }
+        if let Some((c, r)) = self.blob[n] {
+            let w = k.width as usize;
+            for (i, px) in acc.chunks_exact_mut(3).enumerate() {
+                let p = Vector2::new((i % w) as f64 + 0.5, (i / w) as f64 + 0.5);
+                // Anti-aliased over one pixel.
+                let keep = ((p - c).norm() - r + 0.5).clamp(0.0, 1.0);
+                px.iter_mut().for_each(|v| *v *= keep);
+            }
+        }
+        to_image(k, &acc)
+    }
+
+    fn after_blur(&self, _n: usize, img: RgbImage) -> RgbImage {
+        match self.kind {
+            Kind::Ringing => {
+                let (gain, width) = self.ring;
+                let smooth = gaussian_blur(&img, width);
+                let mut out = img.clone();
+                for ((o, &a), &b) in out.data.iter_mut().zip(&img.data).zip(&smooth.data) {
+                    let v = f64::from(a) + gain * (f64::from(a) - f64::from(b));
+                    *o = (v + 0.5).floor().clamp(0.0, 255.0) as u8;
+                }
+                out
+            }
+            Kind::Bleed => bleed(&img, self.bleed.0, self.bleed.1),
+            _ => img,
+        }
+    }
+
+    fn occluded_frames(&self) -> Vec<usize> {
+        (0..self.blob.len())
+            .filter(|&i| self.blob[i].is_some())
+            .collect()
+    }
+}
+
+/// The true pose `u` frames after frame `n` (|u| ≤ ½), along the geodesic to
+/// the neighbouring frame (the last frame extrapolates from the one before).
+fn along(truth: &[Pose], n: usize, u: f64) -> Pose {
+    let (a, b, s) = if u >= 0.0 && n + 1 < truth.len() {
+        (truth[n], truth[n + 1], u)
+    } else if n > 0 {
+        (truth[n], truth[n - 1], -u)
+    } else {
+        return truth[n];
+    };
+    let w = so3_log(&(b.r * a.r.transpose()));
+    Pose::new(so3_exp(&(w * s)) * a.r, a.t + (b.t - a.t) * s)
+}
+
+/// A dark textured background (mean level 8–14, spread 4–7 per channel, each
+/// channel its own): white noise blurred to blobs of 8–14 px, as the harder
+/// sample's (frame 1 keeps the canonical black).
+fn dark_texture(rng: &mut Rng, k: &Intrinsics) -> Vec<f64> {
+    let noise = RgbImage {
+        width: k.width,
+        height: k.height,
+        data: (0..k.width * k.height * 3)
+            .map(|_| (rng.uniform() * 255.0) as u8)
+            .collect(),
+    };
+    let blurred = gaussian_blur(&noise, range(rng, 8.0, 14.0) * f64::from(k.height) / 512.0);
+    // Blurring shrinks the spread; stretch it back about the mean.
+    let mean = blurred.data.iter().map(|&v| f64::from(v)).sum::<f64>() / blurred.data.len() as f64;
+    let var = blurred
+        .data
+        .iter()
+        .map(|&v| (f64::from(v) - mean).powi(2))
+        .sum::<f64>()
+        / blurred.data.len() as f64;
+    let level = range(rng, 8.0, 14.0);
+    let spread = range(rng, 4.0, 7.0);
+    blurred
+        .data
+        .iter()
+        .map(|&v| (level + spread * (f64::from(v) - mean) / var.sqrt()).clamp(0.0, 60.0))
+        .collect()
+}
+
+/// Chroma blurred by `sigma` px and scaled by `keep` about neutral (BT.601).
+fn bleed(img: &RgbImage, sigma: f64, keep: f64) -> RgbImage {
+    let ycc: Vec<[f64; 3]> = img
+        .data
+        .chunks_exact(3)
+        .map(|p| {
+            let [r, g, b] = [p[0], p[1], p[2]].map(f64::from);
+            let y = 0.299 * r + 0.587 * g + 0.114 * b;
+            [y, b - y, r - y]
+        })
+        .collect();
+    // Chroma differences span −255..255: store them halved about 128.
+    let chroma = RgbImage {
+        width: img.width,
+        height: img.height,
+        data: ycc
+            .iter()
+            .flat_map(|c| {
+                [c[1], c[2], 0.0].map(|v| (128.0 + 0.5 * v + 0.5).floor().clamp(0.0, 255.0) as u8)
+            })
+            .collect(),
+    };
+    let smooth = gaussian_blur(&chroma, sigma);
+    let mut out = img.clone();
+    for ((o, c), s) in out
+        .data
+        .chunks_exact_mut(3)
+        .zip(&ycc)
+        .zip(smooth.data.chunks_exact(3))
+    {
+        let db = keep * 2.0 * (f64::from(s[0]) - 128.0);
+        let dr = keep * 2.0 * (f64::from(s[1]) - 128.0);
+        let y = c[0];
+        let (b, r) = (y + db, y + dr);
+        let g = (y - 0.299 * r - 0.114 * b) / 0.587;
+        for (o, v) in o.iter_mut().zip([r, g, b]) {
+            *o = (v + 0.5).floor().clamp(0.0, 255.0) as u8;
+        }
+    }
+    out
 }

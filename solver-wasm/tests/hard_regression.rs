@@ -1,0 +1,131 @@
+//! The harder damage kinds of tests/synth_seq (`Kind::HARD`: decoder ringing,
+//! chroma bleed, non-rigid wobble, flicker on a textured background, spin to
+//! 20°/frame, motion blur, a blob erasing part of the cube, 256×256, 121
+//! frames), two seeded sequences of each as `examples/synthetic_report --set
+//! hard` makes them, tracked with the default options: each kind's mean ARE
+//! and every frame's rotation error are held, and every frame more than 3°
+//! off must be flagged suspect. Bounds are about 1.5× what the tracker gets
+//! now (docs/measurements.md, Harder damage).
+
+mod synth_seq;
+
+use proxypose_solver::metrics::{evaluate, EvalOptions, Metrics};
+use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
+use synth_seq::{generate, spec_in, Kind};
+
+/// The report's default base seed: sequence `index` is the same as there.
+const BASE_SEED: u64 = 1;
+
+fn run(index: usize) -> (Metrics, TrackResult) {
+    let (kind, seed) = spec_in(&Kind::HARD, BASE_SEED, index);
+    let s = generate(kind, seed);
+    let mut t = Tracker::new(
+        s.intrinsics,
+        s.cube,
+        Some(s.query),
+        TrackerOptions::default(),
+    )
+    .unwrap();
+    for f in &s.frames {
+        t.push(&f.as_frame()).unwrap();
+    }
+    let r = t.finish().unwrap();
+    let m = evaluate(&r.poses(), &s.truth, &s.intrinsics, &EvalOptions::default()).unwrap();
+    println!(
+        "#{index} {}: ATE {:.2} mm, ARE {:.3} deg, RPE-r {:.3} deg, 2D {:.3} px, max {:.2} deg",
+        kind.name(),
+        m.ate_mm,
+        m.are_deg,
+        m.rpe_r_deg,
+        m.dist_2d_px,
+        m.max_rot_err_deg
+    );
+    (m, r)
+}
+
+/// Tracks the first two sequences of `kind` (in the report's order) on two
+/// threads and checks: mean ARE below `are_deg`, mean ATE below `ate_mm`,
+/// every frame within `max_deg`, and no frame beyond 3° unflagged.
+fn check(kind: Kind, ate_mm: f64, are_deg: f64, max_deg: f64) {
+    let p = Kind::HARD.iter().position(|&k| k == kind).unwrap();
+    let idx = [p, p + Kind::HARD.len()];
+    let out: Vec<(Metrics, TrackResult)> = std::thread::scope(|s| {
+        let hs = idx.map(|i| s.spawn(move || run(i)));
+        hs.into_iter().map(|h| h.join().unwrap()).collect()
+    });
+    let mean = |f: fn(&Metrics) -> f64| out.iter().map(|(m, _)| f(m)).sum::<f64>() / 2.0;
+    let (are, ate) = (mean(|m| m.are_deg), mean(|m| m.ate_mm));
+    assert!(are < are_deg, "{}: mean ARE {are:.3}", kind.name());
+    assert!(ate < ate_mm, "{}: mean ATE {ate:.2}", kind.name());
+    for ((m, r), i) in out.iter().zip(idx) {
+        assert!(
+            m.max_rot_err_deg < max_deg,
+            "#{i} {}: max {:.2} deg",
+            kind.name(),
+            m.max_rot_err_deg
+        );
+        for (e, f) in m.per_frame.iter().zip(&r.frames) {
+            let err = e.rot_deg.unwrap_or(0.0);
+            assert!(
+                err <= 3.0 || f.suspect,
+                "#{i} {} frame {}: {err:.2} deg unflagged",
+                kind.name(),
+                f.index
+            );
+        }
+    }
+}
+
+#[test]
+fn ringing() {
+    check(Kind::Ringing, 2.0, 0.2, 2.0);
+}
+
+#[test]
+fn bleed() {
+    check(Kind::Bleed, 3.0, 0.45, 5.0);
+}
+
+/// Non-rigid corners: the rigid fit cannot follow them, so the bounds are
+/// those of what it gets (ARE about 1.1°), not the 0.5°.
+#[test]
+fn wobble() {
+    check(Kind::Wobble, 9.0, 1.7, 4.0);
+}
+
+#[test]
+fn flicker() {
+    check(Kind::Flicker, 2.0, 0.3, 2.0);
+}
+
+#[test]
+fn spin() {
+    check(Kind::Spin, 1.5, 0.3, 3.0);
+}
+
+#[test]
+fn motion_blur() {
+    check(Kind::MotionBlur, 3.0, 0.4, 2.0);
+}
+
+#[test]
+fn lowres() {
+    check(Kind::LowRes, 4.0, 0.8, 5.0);
+}
+
+#[test]
+fn long() {
+    check(Kind::Long, 1.5, 0.2, 1.5);
+}
+
+/// Sequence #33: a blob erases most of the green face for a few frames and
+/// leaves a 561 px² fragment of it; fitted alone it threw the pose 0.6 m off
+/// and the velocity with it, and the track came back 90° turned (ARE 53.8°).
+/// Fragments far smaller than their face's prediction are now left out
+/// (`TrackerOptions::min_area_ratio`): ARE 0.24°, max 2.2°.
+#[test]
+fn partial() {
+    check(Kind::Partial, 2.5, 0.35, 3.5);
+    let (m, _) = run(33);
+    assert!(m.max_rot_err_deg < 3.5, "#33: max {:.2}", m.max_rot_err_deg);
+}
