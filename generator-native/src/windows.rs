@@ -8,108 +8,43 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use proxypose_solver::chain::check_window_camera;
 use proxypose_solver::frame::FrameStatus;
-use proxypose_solver::track_file::FileIntrinsics;
 use proxypose_solver::{
     chain_tracks, CameraSpec, ChainedTrack, CropResize, Intrinsics, RgbImage, SolveError,
     TrackFile, TrackResult, TrackSession, TrackSettings, TrackerOptions,
 };
-use serde::{Deserialize, Serialize};
 
 use crate::generate::run::track_in_source;
 use crate::pipeline::{track_video, TrackRun};
 use crate::video::open_video;
 
-/// Format tag of a windows manifest.
-pub const WINDOWS_FORMAT: &str = "proxypose.windows/1";
+pub use proxypose_solver::windows_manifest::{WindowEntry, WindowsManifest, WINDOWS_FORMAT};
 
-/// One window of a windows manifest.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct WindowEntry {
-    /// 0-based window index.
-    pub index: usize,
-    /// Source frames `[first, last]` (inclusive, 0-based) the window covers;
-    /// it starts on the last frame of the window before.
-    pub frames: [usize; 2],
-    /// The window's proxy video, relative to the manifest's folder.
-    pub proxy: String,
-    /// The window's query in source pixels: where the tracked surface point
-    /// was at its first frame (window 0's is the user's).
-    pub query: [f64; 2],
-    /// The same query in the window's proxy pixels (its canonical first
-    /// frame is drawn from it).
-    pub proxy_query: [f64; 2],
-    /// The crop from source to proxy pixels.
-    pub crop: CropResize,
-    /// The window proxy's camera.
-    pub camera: FileIntrinsics,
-}
-
-/// The windows manifest (`proxypose.windows/1`) of a long video.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct WindowsManifest {
-    /// Always [`WINDOWS_FORMAT`].
-    pub format: String,
-    /// The source video, as given to `generate`.
-    #[serde(default)]
-    pub source: Option<String>,
-    /// Source frames the windows cover.
-    pub source_frames: usize,
-    /// Frames of one window (the model's clip length).
-    pub window_frames: usize,
-    /// The source video's camera: the chained track's.
-    pub source_camera: FileIntrinsics,
-    /// The windows, in order.
-    pub windows: Vec<WindowEntry>,
-}
-
-impl WindowsManifest {
-    /// Reads and checks a manifest: its format, one window after another
-    /// overlapping by one frame, each window's proxy file present (paths
-    /// relative to the manifest's folder). Errors name the manifest.
-    pub fn load(path: &Path) -> anyhow::Result<(WindowsManifest, Vec<PathBuf>)> {
-        let text = std::fs::read_to_string(path)
-            .with_context(|| format!("{}: cannot read", path.display()))?;
-        let m: WindowsManifest = serde_json::from_str(&text).map_err(|e| {
-            anyhow::anyhow!("{}: not a {WINDOWS_FORMAT} file ({e})", path.display())
-        })?;
-        if m.format != WINDOWS_FORMAT {
+/// Reads and checks a manifest file (the solver's
+/// [`WindowsManifest::from_value`]) and that every window's proxy file is
+/// there (paths relative to the manifest's folder). Errors name the
+/// manifest.
+pub fn load_manifest(path: &Path) -> anyhow::Result<(WindowsManifest, Vec<PathBuf>)> {
+    let text = std::fs::read_to_string(path)
+        .with_context(|| format!("{}: cannot read", path.display()))?;
+    let v: serde_json::Value = serde_json::from_str(&text)
+        .map_err(|e| anyhow::anyhow!("{}: not a {WINDOWS_FORMAT} file ({e})", path.display()))?;
+    let m = WindowsManifest::from_value(v)
+        .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.reason()))?;
+    let dir = path.parent().unwrap_or(Path::new("."));
+    let mut files = Vec::with_capacity(m.windows.len());
+    for (i, w) in m.windows.iter().enumerate() {
+        let file = dir.join(&w.proxy);
+        if !file.exists() {
             bail!(
-                "{}: format is {:?}, expected {WINDOWS_FORMAT:?}",
+                "{}: window {i}'s proxy {} does not exist",
                 path.display(),
-                m.format
+                file.display()
             );
         }
-        if m.windows.is_empty() {
-            bail!("{}: the manifest lists no windows", path.display());
-        }
-        let dir = path.parent().unwrap_or(Path::new("."));
-        let mut files = Vec::with_capacity(m.windows.len());
-        let mut next = 0;
-        for (i, w) in m.windows.iter().enumerate() {
-            if w.index != i || w.frames[0] != next || w.frames[1] <= w.frames[0] {
-                bail!(
-                    "{}: window {i} covers frames {:?} (index {}); window {i} must start on \
-                     frame {next}, the last frame of the window before, and cover two or more",
-                    path.display(),
-                    w.frames,
-                    w.index
-                );
-            }
-            next = w.frames[1];
-            let file = dir.join(&w.proxy);
-            if !file.exists() {
-                bail!(
-                    "{}: window {i}'s proxy {} does not exist",
-                    path.display(),
-                    file.display()
-                );
-            }
-            files.push(file);
-        }
-        Ok((m, files))
+        files.push(file);
     }
+    Ok((m, files))
 }
 
 /// How a window's first frame that shows no cube is reported: the file and
@@ -214,14 +149,8 @@ pub fn check_window_sizes(files: &[PathBuf]) -> anyhow::Result<(u32, u32)> {
 /// Checks the windows' cameras of a manifest against window 0's (size and
 /// focal length), naming the manifest and the window.
 pub fn check_manifest_cameras(m: &WindowsManifest, path: &Path) -> anyhow::Result<()> {
-    let k0: Intrinsics = m.windows[0].camera.into();
-    for w in &m.windows {
-        let k: Intrinsics = w.camera.into();
-        check_window_camera(&k, &k0).map_err(|e| {
-            anyhow::anyhow!("{}: window {}: {}", path.display(), w.index, e.reason())
-        })?;
-    }
-    Ok(())
+    m.check_cameras()
+        .map_err(|e| anyhow::anyhow!("{}: {}", path.display(), e.reason()))
 }
 
 /// Chains the windows' tracks with the solver, an error naming the window's
@@ -312,7 +241,7 @@ mod tests {
             entry(0, [0, 48], "a.mp4"),
             entry(1, [48, 59], "b.mp4"),
         ]);
-        let (m, files) = WindowsManifest::load(&write(dir.path(), &good)).unwrap();
+        let (m, files) = load_manifest(&write(dir.path(), &good)).unwrap();
         assert_eq!(m, good);
         assert_eq!(files[1], dir.path().join("b.mp4"));
         // A window that does not start on the last frame of the one before.
@@ -320,17 +249,17 @@ mod tests {
             entry(0, [0, 48], "a.mp4"),
             entry(1, [49, 59], "b.mp4"),
         ]);
-        let e = WindowsManifest::load(&write(dir.path(), &gap)).unwrap_err();
+        let e = load_manifest(&write(dir.path(), &gap)).unwrap_err();
         assert!(e.to_string().contains("must start on frame 48"), "{e}");
         let missing = manifest(vec![
             entry(0, [0, 48], "a.mp4"),
             entry(1, [48, 59], "c.mp4"),
         ]);
-        let e = WindowsManifest::load(&write(dir.path(), &missing)).unwrap_err();
+        let e = load_manifest(&write(dir.path(), &missing)).unwrap_err();
         assert!(e.to_string().contains("c.mp4") && e.to_string().contains("does not exist"));
         let mut other = good.clone();
         other.format = "proxypose.track/1".into();
-        let e = WindowsManifest::load(&write(dir.path(), &other)).unwrap_err();
+        let e = load_manifest(&write(dir.path(), &other)).unwrap_err();
         assert!(e.to_string().contains("expected"), "{e}");
         // A window camera of another focal length.
         let mut wide = good;

@@ -1,21 +1,19 @@
 //! `proxypose chain` end to end (issue #13): window proxies of a long
-//! synthetic trajectory rendered as the chained generation makes them (each
-//! window re-canonicalised at the true centre's pixel, its cube at unit
-//! depth), chained by the binary and scored against the whole truth; a
+//! synthetic trajectory rendered as the chained generation makes them
+//! (`support/windows.rs`), chained by the binary and scored against the whole truth; a
 //! windows manifest; and the bad inputs, each one error naming the file with
 //! nothing written.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Command, Output};
 
-use nalgebra::{Vector2, Vector3};
-use proxypose::video::{open_video, VideoWriter, WriterOptions};
-use proxypose_solver::chain::window_ranges;
+use proxypose::video::open_video;
 use proxypose_solver::metrics::{evaluate, EvalOptions};
-use proxypose_solver::pose::so3_exp;
-use proxypose_solver::{
-    canonical_pose, render, AntiAlias, Cube, Intrinsics, Pose, RgbImage, TrackFile,
-};
+use proxypose_solver::TrackFile;
+
+#[path = "support/windows.rs"]
+mod support;
+use support::{camera, truth, windows, write_black, write_window, SIZE};
 
 const BIN: &str = env!("CARGO_BIN_EXE_proxypose");
 
@@ -50,61 +48,6 @@ fn fails(args: &[&str], file: &str, needle: &str) {
     assert!(err.starts_with("proxypose: error: "), "{err}");
     assert!(err.contains(file), "error does not name {file}: {err}");
     assert!(err.contains(needle), "error lacks {needle:?}: {err}");
-}
-
-const SIZE: u32 = 256;
-
-fn camera(size: u32) -> Intrinsics {
-    Intrinsics::from_fov_deg(size, size, 45.0).unwrap()
-}
-
-/// A smooth true trajectory of `n` frames: a steady turn, receding and
-/// drifting across.
-fn truth(n: usize) -> Vec<Pose> {
-    let k = camera(SIZE);
-    let p0 = canonical_pose(&k, Vector2::new(140.0, 120.0));
-    (0..n)
-        .map(|i| {
-            let s = i as f64;
-            let w = Vector3::new(0.3, 1.0, 0.2).normalize() * (2.5f64.to_radians() * s);
-            let z = 1.0 + 0.004 * s;
-            let t = Vector3::new(p0.t.x + 0.0008 * s, p0.t.y - 0.0004 * s, 1.0) * z;
-            Pose::new(so3_exp(&w) * p0.r, t)
-        })
-        .collect()
-}
-
-/// Window `[s, e]`'s proxy: the canonical pose at the true centre's pixel,
-/// then the true motion relative to frame `s`, at unit depth there.
-fn write_window(path: &Path, gt: &[Pose], [s, e]: [usize; 2], size: u32) {
-    let k = camera(size);
-    let cube = Cube::for_image(size, k.fy);
-    let q = k.project(&gt[s].t);
-    let c0 = canonical_pose(&k, q);
-    let off = gt[s].r.transpose() * c0.r;
-    let mut wr = VideoWriter::create(path, WriterOptions::default()).unwrap();
-    for i in s..=e {
-        let p = if i == s {
-            c0
-        } else {
-            Pose::new(gt[i].r * off, gt[i].t / gt[s].t.z)
-        };
-        wr.write_frame(&render(&cube, &p, &k, AntiAlias::Supersample(2)))
-            .unwrap();
-    }
-    wr.finish().unwrap();
-}
-
-fn windows(dir: &Path, gt: &[Pose]) -> Vec<PathBuf> {
-    window_ranges(49, gt.len())
-        .into_iter()
-        .enumerate()
-        .map(|(w, r)| {
-            let p = dir.join(format!("w{w}.mp4"));
-            write_window(&p, gt, r, SIZE);
-            p
-        })
-        .collect()
 }
 
 fn load(p: &Path) -> TrackFile {
@@ -190,16 +133,7 @@ fn bad_windows_are_one_error_and_write_nothing() {
     );
     // A window whose first frame shows no cube.
     let black = dir.path().join("black.mp4");
-    let mut wr = VideoWriter::create(&black, WriterOptions::default()).unwrap();
-    for _ in 0..5 {
-        wr.write_frame(&RgbImage {
-            width: SIZE,
-            height: SIZE,
-            data: vec![0; (SIZE * SIZE * 3) as usize],
-        })
-        .unwrap();
-    }
-    wr.finish().unwrap();
+    write_black(&black, 5);
     fails(
         &["chain", s(&w0), s(&black), "--out", s(&out)],
         "black.mp4",

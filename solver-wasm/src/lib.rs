@@ -46,6 +46,7 @@ pub mod session; // The frame loop of every shell: settings in, frames pushed, f
 pub mod track_bundle; // Bundle adjustment of finished tracks of one surface.
 pub mod track_file; // The `proxypose.track/1` JSON document.
 pub mod track_text; // The track's JSON, CSV and TUM texts, and the frame-rate rule.
+pub mod windows_manifest; // The manifest of a long video's generation windows (`proxypose.windows/1`).
 
 // Evaluation (Sec. 4) and test data.
 pub mod metrics; // The paper's metrics of a track against ground truth.

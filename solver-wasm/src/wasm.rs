@@ -18,7 +18,7 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 use wasm_bindgen::prelude::*;
 
-use crate::camera::CropResize;
+use crate::camera::{CameraSpec, CropResize};
 use crate::canonical::canonical_pose;
 use crate::chain::chain_tracks;
 use crate::cube::{Cube, Face};
@@ -36,6 +36,7 @@ use crate::track::{TrackResult, TrackerOptions};
 use crate::track_bundle::bundle_tracks;
 use crate::track_file::{FileIntrinsics, TrackFile};
 use crate::track_text::{track_csv, track_json, track_tum, FrameRate};
+use crate::windows_manifest::WindowsManifest;
 use crate::yuv::{Yuv420Ref, YuvColour};
 
 type JsResult<T> = Result<T, JsError>;
@@ -336,6 +337,60 @@ pub fn chain(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
     let (results, opts) = tracks_and_options(tracks, tracker)?;
     let out = chain_tracks(&results, &opts).map_err(js_err)?;
     to_js(&out.document())
+}
+
+/// One window of [`windows_manifest`]: what tracking its proxy and moving
+/// its track into the source camera take.
+#[derive(Serialize)]
+struct ManifestWindow {
+    index: usize,
+    frames: [usize; 2],
+    /// The proxy's file name, relative to the manifest's folder.
+    proxy: String,
+    /// The camera to track the proxy in (`focal_px`, `principal_point`), as
+    /// the fields of [`TrackSettings`].
+    camera: CameraSpec,
+    /// The query to track it from, proxy px.
+    query: [f64; 2],
+    /// Its crop and cameras, in the form of [`proxy_camera`], for
+    /// [`track_in_source_js`].
+    geometry: ProxyCamera,
+}
+
+/// A windows manifest (`proxypose.windows/1`, as `JSON.parse` gives it)
+/// checked as `proxypose chain --windows` checks it
+/// ([`WindowsManifest::from_value`], [`WindowsManifest::check_cameras`]):
+/// `{source, source_camera, windows: [{index, frames, proxy, camera, query,
+/// geometry}]}`. Errors say what is wrong, without the file's name.
+#[wasm_bindgen(js_name = windowsManifest)]
+pub fn windows_manifest(doc: JsValue) -> JsResult<JsValue> {
+    #[derive(Serialize)]
+    struct Manifest {
+        source: Option<String>,
+        source_camera: FileIntrinsics,
+        windows: Vec<ManifestWindow>,
+    }
+    let v: serde_json::Value = from_js_required(doc, "windows manifest")?;
+    let m = WindowsManifest::from_value(v)
+        .and_then(|m| m.check_cameras().map(|_| m))
+        .map_err(|e| JsError::new(&e.reason()))?;
+    let windows = m
+        .windows
+        .iter()
+        .map(|w| ManifestWindow {
+            index: w.index,
+            frames: w.frames,
+            proxy: w.proxy.clone(),
+            camera: w.camera_spec(),
+            query: w.proxy_query,
+            geometry: ProxyCamera::of(&w.geometry(&m.source_camera)),
+        })
+        .collect();
+    to_js(&Manifest {
+        source: m.source.clone(),
+        source_camera: m.source_camera,
+        windows,
+    })
 }
 
 /// The JSON file of a track document, as the command line writes it

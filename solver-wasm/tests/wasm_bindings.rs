@@ -1113,3 +1113,93 @@ fn tracks_move_between_the_source_and_proxy_cameras() {
     assert!(e.contains("another point"), "{e}");
     assert!(api::track_in_source_js(source_js, js(json!({ "crop": 1 }))).is_err());
 }
+
+/// windowsManifest: a `generate --frames N` manifest as the page reads it,
+/// each window's camera, query and geometry the native manifest's (so that
+/// trackInSource moves a window's track exactly as `proxypose chain
+/// --windows` does), and the manifests the command line refuses refused
+/// with its words.
+#[wasm_bindgen_test]
+fn windows_manifests_read_as_the_command_line_reads_them() {
+    use proxypose_solver::windows_manifest::{WindowEntry, WindowsManifest, WINDOWS_FORMAT};
+    let geometry = |q: [f64; 2]| {
+        proxypose_solver::ProxyGeometry::new(
+            (1920, 1080),
+            q,
+            512,
+            proxypose_solver::SourceFocal::default(),
+            proxypose_solver::PrincipalPointRule::Released,
+            None,
+        )
+        .unwrap()
+    };
+    let (g0, g1) = (geometry([900.0, 500.0]), geometry([1300.0, 420.0]));
+    let entry =
+        |index: usize, frames: [usize; 2], g: &proxypose_solver::ProxyGeometry, q| WindowEntry {
+            index,
+            frames,
+            proxy: format!("window-{index:03}.mp4"),
+            query: q,
+            proxy_query: g.proxy_query,
+            crop: g.crop,
+            camera: g.proxy_camera.into(),
+        };
+    let m = WindowsManifest {
+        format: WINDOWS_FORMAT.into(),
+        source: Some("long.mp4".into()),
+        source_frames: 60,
+        window_frames: 49,
+        source_camera: g0.source_camera.into(),
+        windows: vec![
+            entry(0, [0, 48], &g0, [900.0, 500.0]),
+            entry(1, [48, 59], &g1, [1300.0, 420.0]),
+        ],
+    };
+    let doc = serde_json::to_value(&m).unwrap();
+    let out = stringify(&ok(api::windows_manifest(js(doc.clone()))));
+    assert_eq!(out["source"], json!("long.mp4"));
+    let k1 = g1.proxy_camera;
+    let w1 = &out["windows"][1];
+    assert_eq!(w1["proxy"], json!("window-001.mp4"));
+    assert_eq!(w1["frames"], json!([48, 59]));
+    let camera: proxypose_solver::CameraSpec =
+        serde_json::from_value(w1["camera"].clone()).unwrap();
+    assert_eq!(
+        camera,
+        proxypose_solver::CameraSpec::focal_centre(k1.fx, k1.cx, k1.cy)
+    );
+    let query: [f64; 2] = serde_json::from_value(w1["query"].clone()).unwrap();
+    assert_eq!(query, g1.proxy_query);
+    // A window's track in the source camera through the binding's geometry
+    // is the command line's (track_in_source with the window's crop).
+    let track = json!({
+        "format": "proxypose.track/1",
+        "intrinsics": {"fx": k1.fx, "fy": k1.fy, "cx": k1.cx, "cy": k1.cy, "width": 512, "height": 512},
+        "cube_edge": 0.12, "query": g1.proxy_query,
+        "frames": [{"index": 0, "status": "detected",
+            "R": [[1, 0, 0], [0, 1, 0], [0, 0, 1]], "t": [0.01, -0.02, 1.0], "faces": 1, "rms_px": 0.1,
+            "corners": [{"face": "-z", "color": "white", "area": 900.5, "refined": true,
+                "corners": [[100.5, 120.25], [130.0, 121.0], [131.0, 150.0], [99.0, 149.5]]}]}]
+    });
+    let geometry_js = js(w1["geometry"].clone());
+    let moved: TrackFile = from_js(&ok(api::track_in_source_js(js(track.clone()), geometry_js)));
+    let tf: TrackFile = serde_json::from_value(track).unwrap();
+    let native = proxypose_solver::proxy_geometry::track_in_source(
+        &tf,
+        &m.windows[1].crop,
+        &m.source_camera.into(),
+    );
+    assert_eq!(moved, native);
+    // Refusals: a gap between windows, a window of another focal length,
+    // a file that is no manifest.
+    let mut gap = doc.clone();
+    gap["windows"][1]["frames"] = json!([49, 59]);
+    let e = err(api::windows_manifest(js(gap)));
+    assert!(e.contains("window 1 must start on frame 48"), "{e}");
+    let mut wide = doc;
+    wide["windows"][1]["camera"]["fx"] = json!(k1.fx * 1.1);
+    let e = err(api::windows_manifest(js(wide)));
+    assert!(e.starts_with("window 1: its camera"), "{e}");
+    let e = err(api::windows_manifest(js(json!({}))));
+    assert!(e.starts_with("not a proxypose.windows/1 file"), "{e}");
+}

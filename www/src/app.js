@@ -18,23 +18,48 @@ let source = null;
 const isVideo = (f) => f.type.startsWith('video/') || /\.(mp4|m4v|mov|webm|mkv)$/i.test(f.name);
 const isJson = (f) => f.type === 'application/json' || /\.json$/i.test(f.name);
 
+// A long video's windows manifest (`proxypose generate --frames N` writes
+// it beside the window proxies); the solver checks it.
+const WINDOWS_FORMAT = 'proxypose.windows/1';
+
 async function takeProxies(files) {
   const list = [...files];
   const videos = list.filter(isVideo);
   const json = list.filter(isJson);
   const other = list.filter((f) => !isVideo(f) && !isJson(f));
-  if (other.length) say(`Cannot read ${other.map((f) => f.name).join(', ')}: not a video (MP4/WebM) or a gt.json.`, true);
+  if (other.length) say(`Cannot read ${other.map((f) => f.name).join(', ')}: not a video (MP4/WebM), a windows.json or a gt.json.`, true);
   else say('');
+  let manifest = null;
   for (const f of json) {
+    let doc;
     try {
-      const gt = JSON.parse(await f.text());
-      if (!Array.isArray(gt.frames) || !gt.intrinsics) throw new Error('no "frames" and "intrinsics"');
-      viewer.setGroundTruth(gt);
+      doc = JSON.parse(await f.text());
     } catch (e) {
-      say(`${f.name}: not a ground-truth file (${e.message}).`, true);
+      say(`${f.name}: not a JSON file (${e.message}).`, true);
+      return;
     }
+    if (doc?.format === WINDOWS_FORMAT) {
+      if (manifest) {
+        say(`${f.name}: a second windows manifest (${manifest.name} was dropped too); drop one long video's windows at a time.`, true);
+        return;
+      }
+      manifest = { manifest: doc, name: f.name };
+      continue;
+    }
+    if (!Array.isArray(doc?.frames) || !doc?.intrinsics) {
+      say(`${f.name}: not a ground-truth file (no "frames" and "intrinsics") nor a ${WINDOWS_FORMAT} manifest.`, true);
+      continue;
+    }
+    viewer.setGroundTruth(doc);
   }
-  if (videos.length) viewer.solveFiles(videos, { source });
+  if (manifest && !videos.length) {
+    say(`${manifest.name}: drop the window proxies it names together with it.`, true);
+    return;
+  }
+  const chain = manifest ?? (videos.length > 1 && document.getElementById('chain-windows').checked ? true : null);
+  // A chain is in its own cameras (or the settings'), not a query marked
+  // on a source video.
+  if (videos.length) viewer.solveFiles(videos, chain ? { chain } : { source });
 }
 
 async function takeSource(files) {

@@ -9,9 +9,11 @@
 // an element with `src` and no `track` solves once scrolled into view, and
 // off-screen elements pause. www/README.md lists the attributes.
 //
-// Properties: .track (proxypose.track/1 of the first proxy), .tracks (all),
-// .bundle, .timing, .settings, .state ('idle' | 'loading' | 'solving' |
-// 'ready' | 'error'). Methods: solveFiles(files, {source, query}), resolve(),
+// Properties: .track (proxypose.track/1 of the first proxy, or the chained
+// track of a long video's windows), .tracks (all), .windowTracks (a chain's
+// windows' own tracks), .bundle, .timing, .settings, .state ('idle' |
+// 'loading' | 'solving' | 'ready' | 'error'). Methods: solveFiles(files,
+// {source, query, chain}), resolve(),
 // metrics(gt), trackFile('json'|'csv'|'tum'), downloadOverlayVideo().
 // Events: 'track' (detail: the track), 'progress', 'solve-error'.
 //
@@ -226,6 +228,9 @@ export class ProxyPoseViewer extends HTMLElement {
     this._track = null;
     this.tracks = [];
     this.bundle = null;
+    // A chain's windows' own tracks (each in its proxy's camera), drawn over
+    // their frames; null unless the proxies were chained.
+    this.windowTracks = null;
     this.timing = null;
     this.frames = []; // per proxy: ImageBitmap[]
     this.fps = [];
@@ -381,6 +386,7 @@ export class ProxyPoseViewer extends HTMLElement {
     if (!this._checkAttributes()) return;
     this._started = true;
     this._sourceDoc = sourceTrack;
+    this._chainSpec = null;
     const src = this.getAttribute('src');
     this._attrs = settings ? {} : this._attrValues;
     this._pendingSettings = settings ?? this._attrSettings;
@@ -388,8 +394,11 @@ export class ProxyPoseViewer extends HTMLElement {
   }
 
   /** Solves dropped files: `files` are the proxy videos; `source` (optional)
-   * is the source video the query pixel was marked on. */
-  async solveFiles(files, { source = null, query = null } = {}) {
+   * is the source video the query pixel was marked on. `chain`: the videos
+   * are consecutive generation windows of one long video, chained into one
+   * track as `proxypose chain` chains them: `true` in the order given, or
+   * `{manifest, name}` with their parsed `proxypose.windows/1` file. */
+  async solveFiles(files, { source = null, query = null, chain = null } = {}) {
     const jobs = [...files].map((f) => ({ blob: f, name: f.name }));
     if (!jobs.length) {
       this._status('Drop at least one proxy video.', true);
@@ -397,6 +406,7 @@ export class ProxyPoseViewer extends HTMLElement {
     }
     this.source = source;
     this._sourceDoc = null;
+    this._chainSpec = chain;
     if (query) this._pendingSettings = { ...(this._pendingSettings ?? SETTINGS_DEFAULT), query: query.join(',') };
     return this.solveJobs(jobs);
   }
@@ -405,6 +415,7 @@ export class ProxyPoseViewer extends HTMLElement {
     this.jobs = jobs;
     this.frames = [];
     this.fps = [];
+    this._clearShown();
     this.state = 'solving';
     await this._ensureClient();
     if (this._pendingSettings) {
@@ -420,12 +431,19 @@ export class ProxyPoseViewer extends HTMLElement {
     const config = this._config();
     const t0 = performance.now();
     this._busy(true);
-    this._status(`Solving ${this.jobs.map((j) => j.name).join(', ')}…`);
+    this._status(`${this._chainSpec ? 'Chaining' : 'Solving'} ${this.jobs.map((j) => j.name).join(', ')}…`);
+    // Frames arrive per proxy while it solves; they are shown only with
+    // the track they belong to, so a failed solve leaves nothing half-shown.
+    this._incoming = sendFrames ? { frames: [], fps: [] } : null;
     try {
       const r = await this.client.request(
-        { type: 'solve', owner: this.owner, jobs: this.jobs, config, sendFrames, sourceTrack: this._sourceDoc ?? undefined },
+        {
+          type: 'solve', owner: this.owner, jobs: this.jobs, config, sendFrames,
+          sourceTrack: this._sourceDoc ?? undefined, chain: this._chainSpec ?? undefined,
+        },
         { onEvent: (m) => this._onWorkerEvent(m) },
       );
+      if (this._incoming) ({ frames: this.frames, fps: this.fps } = this._incoming);
       this.lastConfig = config;
       if (r.geometry) {
         // The proxy camera and query it was solved in, shown in the form
@@ -438,10 +456,25 @@ export class ProxyPoseViewer extends HTMLElement {
       }
       this._finish(r, performance.now() - t0);
     } catch (e) {
+      this._clearShown();
       this._fail(e);
     } finally {
+      this._incoming = null;
       this._busy(false);
     }
+  }
+
+  /** Shows nothing: before a new solve and after a failed one. */
+  _clearShown() {
+    this.tracks = [];
+    this._track = null;
+    this.windowTracks = null;
+    this.bundle = null;
+    this.$('.proxy-select').innerHTML = '';
+    this.$('.summary').textContent = '';
+    const c = this.$('canvas.video');
+    c.getContext('2d').clearRect(0, 0, c.width, c.height);
+    for (const p of this.root.querySelectorAll('.plots canvas')) p.getContext('2d').clearRect(0, 0, p.width, p.height);
   }
 
   async _resmooth() {
@@ -502,6 +535,7 @@ export class ProxyPoseViewer extends HTMLElement {
   _showTrack(doc, name) {
     this.tracks = [doc];
     this._track = doc;
+    this.windowTracks = null;
     this.trackSettings = [doc.settings ?? null];
     this.bundle = doc.bundle ?? null;
     this.timing = null;
@@ -912,6 +946,9 @@ export class ProxyPoseViewer extends HTMLElement {
 
   _finish(r, ms, resmoothed = false) {
     this.tracks = r.tracks;
+    // A chain comes back with its windows in window order (a manifest's).
+    this.windowTracks = r.windowNames ? r.raw : null;
+    if (r.windowNames) this.jobs = r.windowNames.map((n) => this.jobs.find((j) => j.name === n));
     this.trackSettings = r.settings;
     this.bundle = r.bundle;
     if (r.timing) this.timing = { ...r.timing[0], all: r.timing, wall_ms: ms };
@@ -919,7 +956,7 @@ export class ProxyPoseViewer extends HTMLElement {
     const n = this._track.frames.length;
     const susp = this._track.frames.filter((f) => f.suspect).length;
     const det = this._track.frames.filter((f) => f.status === 'detected').length;
-    const what = resmoothed ? 'Re-smoothed' : 'Solved';
+    const what = resmoothed ? 'Re-smoothed' : this.windowTracks ? `Chained ${this.windowTracks.length} windows,` : 'Solved';
     this._status(`${what} ${n} frames in ${ms.toFixed(0)} ms: ${det} detected, ${susp} suspect.`);
     this.$('.summary').textContent = this._summary();
     this.$('.proxy-select').innerHTML = '';
@@ -948,6 +985,12 @@ export class ProxyPoseViewer extends HTMLElement {
     ];
     if (this.timing) lines.push(`solve ${this.timing.per_frame_ms.toFixed(2)} ms/frame in wasm; file to track ${this.timing.wall_ms.toFixed(0)} ms`);
     if (this.bundle) lines.push(`bundle: scales ${this.bundle.scales.map((s) => s.toFixed(3)).join(', ')}, converged ${this.bundle.converged}`);
+    const c = t.chain;
+    if (c) {
+      lines.push(`chain: ${c.windows.length} windows (${c.windows.map((w) => `${w.frames[0] + 1}–${w.frames[1] + 1}`).join(', ')}); ` +
+        `drift (1-σ from the windows' uncertainties) ${c.drift.rot_std_deg.toFixed(3)}° and ${(100 * c.drift.depth_rel_std).toFixed(2)} % of depth at the end, ` +
+        `${c.drift.rot_std_deg_per_100.toFixed(3)}°/100 frames; largest seam ${c.drift.max_seam_deg.toFixed(3)}°`);
+    }
     return lines.join('\n');
   }
 
@@ -959,9 +1002,9 @@ export class ProxyPoseViewer extends HTMLElement {
       p.value = m.frame;
       this._status(`Proxy ${m.job + 1}/${m.jobs}: frame ${m.frame}${m.total ? ` of ${m.total}` : ''}`);
       this.dispatchEvent(new CustomEvent('progress', { detail: m }));
-    } else if (m.type === 'frames') {
-      this.frames[m.job] = m.bitmaps;
-      this.fps[m.job] = m.fps;
+    } else if (m.type === 'frames' && this._incoming) {
+      this._incoming.frames[m.job] = m.bitmaps;
+      this._incoming.fps[m.job] = m.fps;
     }
   }
 
@@ -1192,22 +1235,37 @@ export class ProxyPoseViewer extends HTMLElement {
     }
   }
 
+  /** Where frame `i` of the shown track is drawn from: the proxy's frame
+   * and track, or for a chain the frame of the window it came from (the
+   * earlier one for an overlap frame) and that window's own track, whose
+   * cube restarts at the canonical pose in every window, so the chained
+   * pose does not fit over the proxy. `{track, frame, bitmap, window}`. */
+  _source(i) {
+    const t = this.tracks[this.current];
+    const c = t.chain;
+    if (!c || !this.windowTracks) return { track: t, frame: i, bitmap: this.frames[this.current]?.[i], window: null };
+    const w = t.frames[i].window ?? 0;
+    const k = i - c.windows[w].frames[0];
+    return { track: this.windowTracks[w], frame: k, bitmap: this.frames[w]?.[k], window: w };
+  }
+
   /** Draws frame `i` of the shown proxy with the overlays on `ctx`. */
   drawOverlay(ctx, i, opts = this._overlayOptions()) {
     const t = this.tracks[this.current];
-    const k = t.intrinsics;
-    const bm = this.frames[this.current]?.[i];
+    const src = this._source(i);
+    const k = src.track.intrinsics;
     ctx.canvas.width = k.width;
     ctx.canvas.height = k.height;
     ctx.fillStyle = '#000';
     ctx.fillRect(0, 0, k.width, k.height);
-    if (bm) ctx.drawImage(bm, 0, 0);
-    drawPose(ctx, t, i, opts, this._palette());
+    if (src.bitmap) ctx.drawImage(src.bitmap, 0, 0);
+    drawPose(ctx, src.track, src.frame, opts, this._palette());
     const f = t.frames[i];
     const lw = Math.max(1, k.width / 400);
     ctx.font = `${Math.round(12 * lw)}px system-ui, sans-serif`;
     ctx.fillStyle = f.suspect ? '#ff7b7b' : '#ddd';
-    ctx.fillText(`${i + 1}/${t.frames.length} ${f.status}${f.suspect ? ' suspect' : ''}`, 6 * lw, 16 * lw);
+    const where = src.window === null ? '' : ` window ${src.window + 1}${f.overlap ? ' (overlap)' : ''}`;
+    ctx.fillText(`${i + 1}/${t.frames.length}${where} ${f.status}${f.suspect ? ' suspect' : ''}`, 6 * lw, 16 * lw);
   }
 
   /** Face colours by colour name, from the solver once it is loaded (a
@@ -1230,7 +1288,8 @@ export class ProxyPoseViewer extends HTMLElement {
     const ctx = this.$('canvas.video').getContext('2d');
     this.drawOverlay(ctx, this.frame);
     const f = t.frames[this.frame];
-    this.$('.frame-label').textContent = `${this.frame + 1} / ${t.frames.length}`;
+    const w = t.chain ? `, window ${(f.window ?? 0) + 1}${f.overlap ? ' (overlap)' : ''}` : '';
+    this.$('.frame-label').textContent = `${this.frame + 1} / ${t.frames.length}${w}`;
     this.$('.frame-info').textContent =
       `status ${f.status}, ${f.faces} face(s), RMS ${f.rms_px == null ? '–' : f.rms_px.toFixed(3) + ' px'}, ` +
       `rot σ ${f.rot_std_deg == null ? '–' : f.rot_std_deg.toFixed(2) + '°'}${f.suspect ? ', SUSPECT' : ''}`;
@@ -1246,9 +1305,11 @@ export class ProxyPoseViewer extends HTMLElement {
     const rms = t.frames.map((f) => [f.rms_px]);
     const suspect = t.frames.map((f) => f.suspect);
     const xyz = ['#ff5b5b', '#4fdc6a', '#5b9bff'];
-    plot(this.$('.plot-rot'), rot, xyz, this.frame, suspect);
-    plot(this.$('.plot-trans'), tr, xyz, this.frame, suspect);
-    plot(this.$('.plot-rms'), rms, ['#f0c040'], this.frame, suspect, true);
+    // A chain's window boundaries: the first frame of every later window.
+    const marks = t.chain ? t.chain.windows.slice(1).map((w) => w.frames[0]) : [];
+    plot(this.$('.plot-rot'), rot, xyz, this.frame, suspect, false, marks);
+    plot(this.$('.plot-trans'), tr, xyz, this.frame, suspect, false, marks);
+    plot(this.$('.plot-rms'), rms, ['#f0c040'], this.frame, suspect, true, marks);
   }
 
   // ---- playback, downloads ----
@@ -1282,7 +1343,8 @@ export class ProxyPoseViewer extends HTMLElement {
   }
 
   _baseName() {
-    return (this.jobs[this.current]?.name ?? 'proxy').replace(/\.[^.]*$/, '');
+    const base = (this.jobs[this.current]?.name ?? 'proxy').replace(/\.[^.]*$/, '');
+    return this.windowTracks ? `${base}-chain` : base;
   }
 
   /** The shown track's file as text, written by the solver exactly as the
@@ -1513,8 +1575,9 @@ function drawPose(ctx, track, i, opts, palette = {}) {
   ctx.restore();
 }
 
-/** A small line plot: `series[n]` is frame n's values, one line each. */
-function plot(canvas, series, colors, cursor, suspect, points = false) {
+/** A small line plot: `series[n]` is frame n's values, one line each;
+ * `marks`: frames marked by a dashed line (a chain's window boundaries). */
+function plot(canvas, series, colors, cursor, suspect, points = false, marks = []) {
   const dpr = Math.min(2, window.devicePixelRatio || 1);
   const w = Math.round((canvas.clientWidth || 480) * dpr);
   const h = Math.round((canvas.clientHeight || 150) * dpr);
@@ -1533,6 +1596,16 @@ function plot(canvas, series, colors, cursor, suspect, points = false) {
   const Y = (v) => h - 14 * dpr - ((h - 22 * dpr) * (v - lo)) / (hi - lo);
   ctx.fillStyle = 'rgba(255,60,60,.25)';
   suspect.forEach((s, i) => s && ctx.fillRect(X(i) - 2 * dpr, 0, 4 * dpr, h));
+  ctx.strokeStyle = '#8a8aa0';
+  ctx.lineWidth = dpr;
+  ctx.setLineDash([3 * dpr, 3 * dpr]);
+  for (const m of marks) {
+    ctx.beginPath();
+    ctx.moveTo(X(m), 0);
+    ctx.lineTo(X(m), h);
+    ctx.stroke();
+  }
+  ctx.setLineDash([]);
   ctx.strokeStyle = '#333';
   ctx.beginPath();
   ctx.moveTo(pad, Y(0));

@@ -7,7 +7,7 @@
 // kept apart for re-smoothing, and messages are handled one at a time, so a
 // page of a dozen clips solves them in turn instead of all at once.
 //
-// Messages in:  {type: 'solve', id, owner, jobs: [{blob|url, name}], config, sendFrames, sourceTrack}
+// Messages in:  {type: 'solve', id, owner, jobs: [{blob|url, name}], config, sendFrames, sourceTrack, chain}
 //               {type: 'resmooth', id, owner, smooth}
 //               {type: 'release', id, owner}
 //               {type: 'metrics', id, track, gt, options}
@@ -32,6 +32,17 @@
 // tracked in them (the config's camera and query give way), and every track
 // sent back (`tracks`, also after re-smoothing) is mapped to the source
 // camera; `proxy` holds them in the proxy camera, `geometry` the mapping.
+//
+// A solve with `chain` takes the proxies as consecutive generation windows
+// of one long video (docs/long-videos.md) and chains them, as `proxypose
+// chain` does: with `chain.manifest` (a parsed `proxypose.windows/1` file,
+// `chain.name` its file name) in the manifest's order, each window tracked
+// in its own camera from its own query and moved into the source camera
+// (`windowsManifest`, `trackInSource`); with `chain: true` in the order
+// given, each window's query found in its frame 1, all in the config's
+// camera. Then the solver's `chain`: `tracks` is the one chained track,
+// `raw` the windows' own tracks (in their proxy cameras: what is drawn over
+// their frames, since every window's cube restarts at the canonical pose).
 
 import init, * as solver from './pkg/proxypose_solver.js';
 import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediabunny.mjs';
@@ -40,7 +51,8 @@ const ready = init({ module_or_path: new URL('./pkg/proxypose_solver_bg.wasm', i
 
 // Per element (`owner`), its last solve: the finished trackers, one per
 // proxy, kept for re-smoothing; the jobs and tracker options (for
-// re-bundling after re-smoothing).
+// re-bundling or re-chaining after re-smoothing); for a chain, the windows'
+// geometries (null without a manifest).
 const sessions = new Map();
 
 /** Frees an element's trackers (a new solve, or the element left the page). */
@@ -172,6 +184,67 @@ function bundleTracks(tracks, trackerOptions, jobs) {
   }
 }
 
+/** The windows of a chain solve in order: `{jobs, windows}`, `windows[w]`
+ * the manifest's window (the solver's `windowsManifest`: its camera, query
+ * and geometry) or null without a manifest. A manifest names its proxies;
+ * every one must be among the dropped files and every dropped file in it. */
+function chainWindows(chain, jobs) {
+  if (!chain.manifest) return { jobs, windows: jobs.map(() => null) };
+  const name = chain.name ?? 'the windows manifest';
+  let m;
+  try {
+    m = solver.windowsManifest(chain.manifest);
+  } catch (e) {
+    throw new ReadError(`${name}: ${e.message}`);
+  }
+  const file = (p) => p.split(/[\\/]/).pop();
+  const ordered = m.windows.map((w) => {
+    const job = jobs.find((j) => j.name === file(w.proxy));
+    if (!job) throw new ReadError(`${name}: window ${w.index}'s proxy ${w.proxy} is not among the dropped files (drop it with the manifest)`);
+    return job;
+  });
+  const extra = jobs.find((j) => !ordered.includes(j));
+  if (extra) throw new ReadError(`${extra.name}: the manifest ${name} names no such window`);
+  return { jobs: ordered, windows: m.windows };
+}
+
+/** Window `w`'s tracker config: the manifest's camera and query, else the
+ * config's camera with the query found in its frame 1, as `proxypose
+ * chain` tracks a window. */
+function windowConfig(config, window) {
+  const c = { ...(config ?? {}) };
+  delete c.query;
+  if (!window) return c;
+  delete c.fov_deg;
+  return { ...c, ...window.camera, query: window.query };
+}
+
+/** The size a window's frames must have: the manifest's camera's, else
+ * window 0's; the error names the file, as `proxypose chain` does. */
+function checkWindowSize(frame, job, window, first) {
+  if (window) {
+    const k = window.geometry.intrinsics;
+    if (frame.width !== k.width || frame.height !== k.height) {
+      throw new ReadError(`${job.name}: ${frame.width}x${frame.height}, but the manifest's camera of window ${window.index} is ${k.width}x${k.height}`);
+    }
+  } else if (first && (frame.width !== first.width || frame.height !== first.height)) {
+    throw new ReadError(`${job.name}: ${frame.width}x${frame.height}, but the first window ${first.name} is ${first.width}x${first.height}; ` +
+      'the windows of one video share one size and camera');
+  }
+}
+
+/** The windows' tracks chained by the solver (each moved into the source
+ * camera first when the manifest gives one), an error naming the window's
+ * file. */
+function chainTracks(tracks, session) {
+  const inSource = tracks.map((t, w) => (session.windows[w] ? solver.trackInSource(t, session.windows[w].geometry) : t));
+  try {
+    return solver.chain(inSource, session.trackerOptions);
+  } catch (e) {
+    throw new ReadError(`chaining the windows: ${nameTracks(e.message, session.jobs)}`);
+  }
+}
+
 /** The config and geometry of re-solving the proxy of `sourceTrack` (a
  * source-camera track) whose frames are `width × height`: the solver's
  * proxy camera and query replace the config's. */
@@ -203,10 +276,15 @@ function sent(session, tracks, settings) {
 
 async function solve(msg) {
   await ready;
-  const { id, owner, jobs, sendFrames, sourceTrack } = msg;
+  const { id, owner, sendFrames, chain } = msg;
+  // A chain's windows are tracked as windows, never re-solved as one
+  // source-camera track.
+  const sourceTrack = chain ? null : msg.sourceTrack;
   let config = msg.config;
   let geometry = null;
   release(owner);
+  const { jobs, windows } = chain ? chainWindows(chain, msg.jobs) : { jobs: msg.jobs, windows: null };
+  let first = null;
   const trackers = [];
   const tracks = [];
   const settings = [];
@@ -227,8 +305,12 @@ async function solve(msg) {
           if (k && (k.width !== frame.width || k.height !== frame.height)) {
             ({ config, geometry } = sourceConfig(msg.config, sourceTrack, frame.width, frame.height, job.name));
           }
+          if (chain) {
+            checkWindowSize(frame, job, windows[j], first);
+            first ??= { name: job.name, width: frame.width, height: frame.height };
+          }
           try {
-            tracker = new solver.Tracker(frame.width, frame.height, config);
+            tracker = new solver.Tracker(frame.width, frame.height, chain ? windowConfig(msg.config, windows[j]) : config);
           } catch (e) {
             throw new ReadError(`${job.name}: ${e.message}`);
           }
@@ -269,15 +351,27 @@ async function solve(msg) {
     timing.push({ frames: n, total_ms: performance.now() - t0, solve_ms: solveMs, per_frame_ms: solveMs / n });
     if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps }, bitmaps);
   }
-  const session = { trackers, jobs, trackerOptions: config?.tracker ?? {}, geometry };
+  const session = { trackers, jobs, trackerOptions: config?.tracker ?? {}, geometry, windows };
   sessions.set(owner, session);
+  post({ type: 'done', id, ...combined(session, tracks, settings), timing });
+}
+
+/** What a solve or re-smoothing sends back for the proxies' `tracks`: one
+ * chained track (`chain`: the jobs in window order), the bundle-adjusted
+ * ones, or the track alone; `raw` the proxies' own. */
+function combined(session, tracks, settings) {
+  if (session.windows) {
+    // `proxypose chain` writes the chained track without settings.
+    const chained = chainTracks(tracks, session);
+    return { tracks: [chained], settings: [null], proxy: null, geometry: null, raw: tracks, bundle: null, windowNames: session.jobs.map((j) => j.name) };
+  }
   let out = tracks;
   let bundle = null;
   if (tracks.length > 1) {
-    bundle = bundleTracks(tracks, session.trackerOptions, jobs);
+    bundle = bundleTracks(tracks, session.trackerOptions, session.jobs);
     out = bundle.tracks;
   }
-  post({ type: 'done', id, ...sent(session, out, settings), raw: tracks, bundle, timing });
+  return { ...sent(session, out, settings), raw: tracks, bundle };
 }
 
 function resmooth(msg) {
@@ -286,13 +380,7 @@ function resmooth(msg) {
   const tracks = session.trackers.map((t) => t.resmooth(msg.smooth));
   const settings = session.trackers.map((t) => t.settings());
   session.trackerOptions = { ...session.trackerOptions, smooth: msg.smooth ?? null };
-  let out = tracks;
-  let bundle = null;
-  if (tracks.length > 1) {
-    bundle = bundleTracks(tracks, session.trackerOptions, session.jobs);
-    out = bundle.tracks;
-  }
-  post({ type: 'done', id: msg.id, ...sent(session, out, settings), raw: tracks, bundle, timing: null });
+  post({ type: 'done', id: msg.id, ...combined(session, tracks, settings), timing: null });
 }
 
 /** A track's file, written by the solver as the command line writes it. */

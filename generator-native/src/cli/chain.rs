@@ -14,8 +14,8 @@ use crate::overlay::write_overlay;
 use crate::pipeline::frame_rate;
 use crate::video::{open_video, write_atomic, OutputKind, VideoWriter, WriterOptions};
 use crate::windows::{
-    chain_summary, chain_window_tracks, check_manifest_cameras, check_window_sizes,
-    track_window_file, window_in_source, WindowsManifest,
+    chain_summary, chain_window_tracks, check_manifest_cameras, check_window_sizes, load_manifest,
+    track_window_file, window_in_source,
 };
 
 /// Arguments of `proxypose chain`.
@@ -136,7 +136,7 @@ pub(super) fn run(a: &ChainArgs) -> anyhow::Result<()> {
                     p.display()
                 );
             }
-            let (m, files) = WindowsManifest::load(p)?;
+            let (m, files) = load_manifest(p)?;
             check_manifest_cameras(&m, p)?;
             Some((m, files))
         }
@@ -174,8 +174,7 @@ pub(super) fn run(a: &ChainArgs) -> anyhow::Result<()> {
                         k.height
                     );
                 }
-                let camera = proxypose_solver::CameraSpec::focal_centre(k.fx, k.cx, k.cy);
-                track_window_file(f, camera, Some(e.proxy_query), tracker)?
+                track_window_file(f, e.camera_spec(), Some(e.proxy_query), tracker)?
             }
             None => track_window_file(f, a.camera.spec(), None, tracker)?,
         };

@@ -21,8 +21,8 @@ use crate::generate::prep::ShortClip;
 use crate::generate::run::{generate_cached, ModelCache};
 use crate::video::{open_video, write_atomic};
 use crate::windows::{
-    chain_summary, chain_window_tracks, next_query, track_window_file, track_window_frames,
-    window_in_source, WindowEntry, WindowsManifest, WINDOWS_FORMAT,
+    chain_summary, chain_window_tracks, load_manifest, next_query, track_window_file,
+    track_window_frames, window_in_source, WindowEntry, WindowsManifest, WINDOWS_FORMAT,
 };
 
 /// File name of the windows manifest in the `--out` folder.
@@ -113,7 +113,7 @@ pub(super) fn run(a: &GenerateArgs, cache: &mut ModelCache, clip: usize) -> anyh
     let manifest_path = dir.join(MANIFEST_NAME);
     // A previous run's windows, kept where their proxies exist.
     let previous: Vec<WindowEntry> = if manifest_path.is_file() {
-        WindowsManifest::load(&manifest_path)
+        load_manifest(&manifest_path)
             .map(|(m, _)| m.windows)
             .unwrap_or_default()
     } else {
@@ -229,7 +229,7 @@ pub(super) fn run(a: &GenerateArgs, cache: &mut ModelCache, clip: usize) -> anyh
 
 /// The source camera a previous run's manifest recorded.
 fn previous_source_camera(path: &Path) -> Option<Intrinsics> {
-    WindowsManifest::load(path)
+    load_manifest(path)
         .ok()
         .map(|(m, _)| m.source_camera.into())
 }
