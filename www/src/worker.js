@@ -214,6 +214,9 @@ function chainWindows(chain, jobs) {
 function windowConfig(config, window) {
   const c = { ...(config ?? {}) };
   delete c.query;
+  // Smoothing off is `proxypose chain --no-smooth`: the pass over the whole
+  // track is skipped, each window's own track is still smoothed.
+  if (c.tracker?.smooth === null) c.tracker = { ...c.tracker, smooth: {} };
   if (!window) return c;
   delete c.fov_deg;
   return { ...c, ...window.camera, query: window.query };
@@ -377,7 +380,9 @@ function combined(session, tracks, settings) {
 function resmooth(msg) {
   const session = sessions.get(msg.owner);
   if (!session) throw new Error('nothing to re-smooth: solve a video first');
-  const tracks = session.trackers.map((t) => t.resmooth(msg.smooth));
+  // A chain's windows stay smoothed (see windowConfig).
+  const own = session.windows && msg.smooth == null ? {} : msg.smooth;
+  const tracks = session.trackers.map((t) => t.resmooth(own));
   const settings = session.trackers.map((t) => t.settings());
   session.trackerOptions = { ...session.trackerOptions, smooth: msg.smooth ?? null };
   post({ type: 'done', id: msg.id, ...combined(session, tracks, settings), timing: null });

@@ -34,6 +34,11 @@ function cargoTool(exe, args) {
 /** The command line, `proxypose`. */
 export const cliTool = () => cargoTool(path.join(TARGET, 'release', 'proxypose'), ['-p', 'proxypose', '--bin', 'proxypose']);
 
+/** The window proxies of a long synthetic video that
+ * generator-native/tests/chain.rs chains (examples/chain_windows.rs). */
+export const chainWindowsTool = () =>
+  cargoTool(path.join(TARGET, 'release', 'examples', 'chain_windows'), ['-p', 'proxypose', '--example', 'chain_windows']);
+
 /** The case generator, `make_cases` (tests/make_cases.rs). */
 const casesTool = () => cargoTool(path.join(TARGET, 'release', 'make_cases'), ['-p', 'proxypose-e2e', '--bin', 'make_cases']);
 
