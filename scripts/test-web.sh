@@ -48,7 +48,8 @@ CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
 
 npm --prefix www run build
 # The native tools the tests run, in one build (so the crates they share are
-# compiled once): the comparison tracker, the command line (parity test) and
-# the case generator.
-cargo build --release -p proxypose-web --example track_frames -p proxypose --bin proxypose -p proxypose-e2e --bin make_cases
+# compiled once): the comparison tracker, the command line (parity test), the
+# case generator and the window proxies of the chaining test.
+cargo build --release -p proxypose-web --example track_frames -p proxypose --bin proxypose --example chain_windows \
+  -p proxypose-e2e --bin make_cases
 npm --prefix www test

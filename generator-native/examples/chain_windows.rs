@@ -68,7 +68,7 @@ fn main() {
         windows: entries,
     };
     let json = serde_json::to_string_pretty(&m).unwrap();
-    write_atomic(&dir.join("windows.json"), json.as_bytes()).unwrap();
+    write_atomic(dir.join("windows.json"), json.as_bytes()).unwrap();
     write_window(&dir.join("big.mp4"), &gt, window_ranges(49, n)[1], 320);
     write_black(&dir.join("black.mp4"), 5);
     println!("{}", dir.display());

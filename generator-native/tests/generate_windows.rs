@@ -19,7 +19,7 @@ use std::process::{Command, Output};
 
 use nalgebra::{Vector2, Vector3};
 use proxypose::video::{open_video, VideoWriter, WriterOptions};
-use proxypose::windows::WindowsManifest;
+use proxypose::windows::load_manifest;
 use proxypose_solver::metrics::{evaluate, EvalOptions};
 use proxypose_solver::pose::so3_exp;
 use proxypose_solver::{
@@ -150,7 +150,7 @@ fn a_150_frame_source_runs_four_windows_end_to_end() {
         assert!(err.contains("no cube face in frame 1"), "{err}");
         assert!(err.contains("resumes"), "{err}");
         assert!(!track.exists());
-        let (m, files) = WindowsManifest::load(&manifest).unwrap();
+        let (m, files) = load_manifest(&manifest).unwrap();
         let w = m.windows.last().unwrap();
         assert!(err.contains(&format!("window-{:03}.mp4", w.index)), "{err}");
         assert_eq!(m.windows.len(), runs, "one window more a run");
@@ -164,7 +164,7 @@ fn a_150_frame_source_runs_four_windows_end_to_end() {
         assert!(runs <= 4, "{err}");
     }
     assert_eq!(runs, 5, "four failures, one per window, then the track");
-    let (m, files) = WindowsManifest::load(&manifest).unwrap();
+    let (m, files) = load_manifest(&manifest).unwrap();
     let frames: Vec<[usize; 2]> = m.windows.iter().map(|w| w.frames).collect();
     assert_eq!(frames, vec![[0, 48], [48, 96], [96, 144], [144, 149]]);
     assert_eq!(m.source_frames, 150);
