@@ -1,6 +1,8 @@
 //! Videos longer than one generation window (issue #13; docs/long-videos.md):
-//! the windows manifest that `proxypose generate --frames N` writes beside
-//! its window proxies, the tracking of one window's proxy, and the chaining
+//! the windows manifest file that `proxypose generate --frames N` writes
+//! beside its window proxies (its type and checks are the solver's
+//! [`WindowsManifest`], which the page reads too; here the file and its
+//! proxies on disk), the tracking of one window's proxy, and the chaining
 //! of the windows' tracks with the solver's [`chain_tracks`] (the one
 //! implementation, shared with the page), used by `proxypose chain` and by
 //! the windowed `proxypose generate`.
