@@ -67,6 +67,7 @@ struct Tally {
     above5: usize,
     above2: usize,
     above2_flagged: usize,
+    above3_unflagged: usize,
     below1_flagged: usize,
     catastrophic: usize,
     worst: f64,
@@ -91,6 +92,7 @@ impl Tally {
                 self.above2 += 1;
                 self.above2_flagged += usize::from(f.suspect);
             }
+            self.above3_unflagged += usize::from(r > 3.0 && !f.suspect);
             self.below1_flagged += usize::from(r < 1.0 && f.suspect);
         }
         self.catastrophic += usize::from(m.max_rot_err_deg > 10.0);
@@ -101,7 +103,7 @@ impl Tally {
         let n = self.seqs.max(1) as f64;
         let f = self.frames.max(1) as f64;
         println!(
-            "{:10} {:4} {:7.2} {:7.3} {:7.2} {:7.3} {:7.3} {:6.2}% {:6.2}% {:5} {:8.2} {:>9} {:>8}",
+            "{:10} {:4} {:7.2} {:7.3} {:7.2} {:7.3} {:7.3} {:6.2}% {:6.2}% {:5} {:8.2} {:>9} {:>8} {:>9}",
             name,
             self.seqs,
             self.means[0] / n,
@@ -115,6 +117,7 @@ impl Tally {
             self.worst,
             format!("{}/{}", self.above2_flagged, self.above2),
             self.below1_flagged,
+            self.above3_unflagged,
         );
     }
 }
@@ -168,7 +171,7 @@ fn main() {
     outs.sort_by_key(|o| o.index);
 
     println!(
-        "{:10} {:>4} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>5} {:>8} {:>9} {:>8}",
+        "{:10} {:>4} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>7} {:>5} {:>8} {:>9} {:>8} {:>9}",
         "kind",
         "seqs",
         "ATE mm",
@@ -181,7 +184,8 @@ fn main() {
         ">10°",
         "max deg",
         "flag>2deg",
-        "flag<1deg"
+        "flag<1deg",
+        ">3° unfl."
     );
     let mut all = Tally::default();
     for &k in kinds {
@@ -196,7 +200,7 @@ fn main() {
     }
     all.print("all");
     println!(
-        "({} sequences in {:.1} s; '>10°' counts sequences, 'flag>2deg' frames beyond 2° flagged suspect, 'flag<1deg' frames within 1° flagged)",
+        "({} sequences in {:.1} s; '>10°' counts sequences, 'flag>2deg' frames beyond 2° flagged suspect, 'flag<1deg' frames within 1° flagged, '>3° unfl.' frames beyond 3° not flagged)",
         outs.len(),
         start.elapsed().as_secs_f64()
     );

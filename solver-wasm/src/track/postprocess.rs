@@ -119,7 +119,8 @@ impl TrackResult {
             multi_after[i] = multi_after[i + 1] || self.frames[i].faces.len() >= 2;
         }
         for i in 1..n {
-            let tail = !multi_after[i] && self.frames[i].rot_std_deg > o.suspect_tail_rot_std_deg;
+            let tail = (!multi_after[i] || self.frames[i].faces.len() == 1)
+                && self.frames[i].rot_std_deg > o.suspect_tail_rot_std_deg;
             let gap =
                 predicted[i] && (predicted[i - 1] || (i + 1 < n && predicted[i + 1]) || i + 1 == n);
             let f = &mut self.frames[i];
