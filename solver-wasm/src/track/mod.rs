@@ -50,12 +50,13 @@ pub struct TrackerOptions {
     /// Frames whose per-frame and smoothed rotations differ by more than this
     /// (degrees) are flagged suspect.
     pub suspect_disagreement_deg: f64,
-    /// Frames of the track's final run of single-face frames (no frame with
-    /// two or more faces after them) are flagged suspect when their rotation
-    /// uncertainty exceeds this (degrees). A lone face's tilt is fixed mostly
-    /// by the motion on both sides of it; at the end of a track there is one
-    /// side only, and the smoothed pose drifts where the uncertainty, which
-    /// assumes unbiased corners, says little.
+    /// Single-face frames, and every frame of the track's final run without
+    /// two faces, are flagged suspect when their rotation uncertainty exceeds
+    /// this (degrees). A lone face's tilt is fixed mostly by the motion on
+    /// both sides of it (at the end of a track, one side only), and the
+    /// smoothed pose drifts where the uncertainty, which assumes unbiased
+    /// corners, says little: on small lone faces (a 256×256 video) errors of
+    /// 3–5° came with uncertainties of 0.6–0.8°.
     pub suspect_tail_rot_std_deg: f64,
     /// Typical per-frame corner RMS (px, the median over detected frames) at
     /// and above which the smoothing's acceleration weights
