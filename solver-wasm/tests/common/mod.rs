@@ -13,7 +13,12 @@ use proxypose_solver::{Cube, Intrinsics, Pose, RgbImage};
 /// `../shared/data`, e.g. `cases-hard`), or `None` (with a message) when it is
 /// absent.
 pub fn cases_dir() -> Option<PathBuf> {
-    let sub = std::env::var("PP_CASES").unwrap_or_else(|_| "cases".into());
+    cases_dir_in(&std::env::var("PP_CASES").unwrap_or_else(|_| "cases".into()))
+}
+
+/// The sub-folder `sub` of `../shared/data` (`cases`, `cases-hard`, …), or
+/// `None` (with a message) when it is absent.
+pub fn cases_dir_in(sub: &str) -> Option<PathBuf> {
     let dir = Path::new(env!("CARGO_MANIFEST_DIR"))
         .join("../../shared/data")
         .join(sub);
@@ -40,7 +45,16 @@ pub struct Case {
 }
 
 pub fn load_cases() -> Vec<Case> {
-    let Some(dir) = cases_dir() else {
+    load_cases_from(cases_dir())
+}
+
+/// The cases of `../shared/data/sub` (empty, with a message, when absent).
+pub fn load_cases_in(sub: &str) -> Vec<Case> {
+    load_cases_from(cases_dir_in(sub))
+}
+
+fn load_cases_from(dir: Option<PathBuf>) -> Vec<Case> {
+    let Some(dir) = dir else {
         return Vec::new();
     };
     let mut names: Vec<_> = std::fs::read_dir(&dir)
