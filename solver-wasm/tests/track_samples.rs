@@ -104,8 +104,8 @@ fn sample_cases_meet_the_tracking_bounds() {
 /// and every frame beyond 3° flagged suspect. Three are held to what the
 /// tracker gets instead, about 1.2× (docs/measurements.md, Harder damage):
 /// wobble-62's corners move non-rigidly, which a rigid fit cannot follow;
-/// flicker-63's depth is biased on its textured background; long-66 has a
-/// run of 17 single-face frames.
+/// flicker-63's and long-66's rotations, through runs of 13 and 17
+/// single-face frames.
 #[test]
 fn hard_cases_meet_their_bounds() {
     let cases = common::load_cases_in("cases-hard");
@@ -120,7 +120,7 @@ fn hard_cases_meet_their_bounds() {
         // (ARE °, RPE-r °, ATE mm, 2D px)
         let bounds = match case.name.split('-').next().unwrap() {
             "wobble" => (1.25, 0.4, 7.0, 1.55),
-            "flicker" => (0.7, 0.2, 8.5, 0.5),
+            "flicker" => (0.7, 0.2, 4.0, 0.5),
             "long" => (0.7, 0.2, 4.0, 0.5),
             _ => (0.5, 0.2, 4.0, 0.5),
         };

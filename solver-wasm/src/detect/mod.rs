@@ -61,6 +61,10 @@ pub struct DetectOptions {
     /// faces get it in proportion to their size (a renderer whose cube is a
     /// little larger than nominal dilates a small outline less). 0: constant.
     pub silhouette_ref_area: f64,
+    /// Luma (0–255) of the background the silhouette shift was measured
+    /// against; silhouette edges against a background far from it get less
+    /// or none of the shift (see [`refine::SilhouetteShift::against`]).
+    pub silhouette_background_luma: f64,
 }
 
 impl Default for DetectOptions {
@@ -75,6 +79,7 @@ impl Default for DetectOptions {
             colors: segment::default_colors(),
             silhouette_shift_px: 0.0,
             silhouette_ref_area: 0.0,
+            silhouette_background_luma: 0.0,
         }
     }
 }
@@ -113,6 +118,12 @@ impl DetectOptions {
             return bad(format!(
                 "silhouette shift must be within ±3 px, got {}",
                 self.silhouette_shift_px
+            ));
+        }
+        if !(0.0..=255.0).contains(&self.silhouette_background_luma) {
+            return bad(format!(
+                "silhouette background luma must be in [0, 255], got {}",
+                self.silhouette_background_luma
             ));
         }
         if !(1..=32).contains(&self.edge_window) {
@@ -221,7 +232,11 @@ impl Detector {
                         &labels,
                         &coarse,
                         o.edge_window,
-                        o.silhouette_shift_px * silhouette_scale(area, o.silhouette_ref_area),
+                        refine::SilhouetteShift {
+                            px: o.silhouette_shift_px
+                                * silhouette_scale(area, o.silhouette_ref_area),
+                            background_luma: o.silhouette_background_luma,
+                        },
                         &mut self.refine,
                     ) {
                         Some(r) => (r.0, Some(r.1)),

@@ -37,6 +37,7 @@ impl Tracker {
             .map(|q| q.area)
             .collect();
         opts.silhouette_ref_area = areas.iter().sum::<f64>() / areas.len().max(1) as f64;
+        opts.silhouette_background_luma = silhouette_background(quads);
         self.silhouette_shift = c.2;
         match Detector::new(opts) {
             Ok(d) => {
@@ -46,6 +47,24 @@ impl Tracker {
             Err(_) => false,
         }
     }
+}
+
+/// Median luma of the background beyond the silhouette edges of `quads`
+/// (0, black, when none has one).
+fn silhouette_background(quads: &[Quad]) -> f64 {
+    let mut l: Vec<f64> = quads
+        .iter()
+        .filter(|q| q.refined)
+        .filter_map(|q| q.lines)
+        .flatten()
+        .filter(|l| l.silhouette && l.background_luma.is_finite())
+        .map(|l| l.background_luma)
+        .collect();
+    if l.is_empty() {
+        return 0.0;
+    }
+    l.sort_by(|a, b| a.total_cmp(b));
+    l[l.len() / 2]
 }
 
 /// Fits the proxy renderer's registration `(dx, dy)` (px: where the design

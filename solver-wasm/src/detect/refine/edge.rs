@@ -8,7 +8,7 @@ use super::line::robust_line;
 use super::model::{face_model, silhouette_models, EdgeModel};
 use super::scanline::{sample_scanlines, Sample, Scanlines, NEIGHBOUR_UNKNOWN};
 use super::sliver::SLIVER_MIN_BIAS;
-use super::{dot3, median, EdgeLine, Labels, RefineScratch};
+use super::{dot3, median, EdgeLine, Labels, RefineScratch, LUMA};
 use crate::image::FrameRef;
 
 /// The line of edge `i` of `q` (centroid `g`) and the edge blur (Gaussian σ,
@@ -38,8 +38,10 @@ pub(super) fn fit_edge(
     let inside = median_levels(&scratch.samples, &mut scratch.work, |s| s.inside);
     let neighbour = majority_neighbour(&scratch.samples);
     // The model of a silhouette edge that borders a sliver, when one is found.
+    let mut background_luma = f64::NAN;
     let (model, sliver_model) = if neighbour == 0 {
         let outside = median_levels(&scratch.samples, &mut scratch.work, |s| s.outside);
+        background_luma = dot3(&LUMA, &outside);
         silhouette_models(
             &lines,
             &scratch.samples,
@@ -96,6 +98,11 @@ pub(super) fn fit_edge(
             // The line found past a sliver is this face's edge against the
             // sliver, an inner edge of the cube that no outline dilation moves.
             silhouette: neighbour == 0 && !sliver_edge,
+            background_luma: if sliver_edge {
+                f64::NAN
+            } else {
+                background_luma
+            },
         },
         edge_blur(&mut scratch.spread, c1),
     ))

@@ -42,6 +42,45 @@ pub struct EdgeLine {
     /// Whether the region beyond the edge is background (a silhouette edge)
     /// rather than another face.
     pub silhouette: bool,
+    /// Luma (0–255) of the background just beyond a silhouette edge, the
+    /// median over its scanlines; NaN for other edges.
+    pub background_luma: f64,
+}
+
+/// The silhouette correction of [`refine_quad`]: the outline dilation `px`
+/// measured against a background of luma `background_luma`.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SilhouetteShift {
+    /// Inward shift, px, of a silhouette edge against the measured background.
+    pub px: f64,
+    /// Luma (0–255) of the background it was measured against.
+    pub background_luma: f64,
+}
+
+impl SilhouetteShift {
+    /// No correction.
+    pub const NONE: SilhouetteShift = SilhouetteShift {
+        px: 0.0,
+        background_luma: 0.0,
+    };
+
+    /// The shift of a silhouette edge against a background of luma `luma`:
+    /// all of it within 3 levels of the measured background, none beyond 6
+    /// levels, linear between.
+    ///
+    /// The dilation is how the renderer's outline meets the background it was
+    /// measured on (frame 1's black): on the harder sample whose later frames
+    /// put a dark textured background (luma about 10) behind the cube, the
+    /// outline measured against the true poses is not dilated at all (−0.08
+    /// px against +0.17 on black), and the full shift made that cube 0.7%
+    /// too far.
+    pub fn against(&self, luma: f64) -> f64 {
+        if !luma.is_finite() {
+            return self.px;
+        }
+        let d = (luma - self.background_luma).abs();
+        self.px * (1.0 - (d - 3.0) / 3.0).clamp(0.0, 1.0)
+    }
 }
 
 /// The segmentation of the frame and the label of the face being refined.
@@ -87,15 +126,16 @@ fn sub3(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
 /// scanline window across each edge (larger tolerates more blur). Returns the
 /// refined corners and the four edge lines (edge `i` runs from corner `i` to
 /// corner `i + 1`), or `None` when the quad is too small to refine.
-/// `silhouette_shift` (px) moves silhouette edges inwards before the corners
-/// are intersected: a renderer that dilates the cube's outline (the tracker
-/// measures this on the known first frame) is corrected here.
+/// `silhouette_shift` moves silhouette edges inwards before the corners are
+/// intersected ([`SilhouetteShift::against`] their background): a renderer
+/// that dilates the cube's outline (the tracker measures this on the known
+/// first frame) is corrected here.
 pub fn refine_quad(
     frame: &FrameRef<'_>,
     labels: &Labels<'_>,
     coarse: &[Vector2<f64>; 4],
     window: usize,
-    silhouette_shift: f64,
+    silhouette_shift: SilhouetteShift,
     scratch: &mut RefineScratch,
 ) -> Option<([Vector2<f64>; 4], [EdgeLine; 4])> {
     // The coarse corners come from a thresholded mask, which blur shrinks by a
@@ -136,7 +176,7 @@ enum Pass<'g> {
     Recentred {
         guide: &'g [Vector2<f64>; 4],
         clearance: f64,
-        silhouette_shift: f64,
+        silhouette_shift: SilhouetteShift,
     },
 }
 
@@ -168,7 +208,7 @@ fn edge_lines(
     // The contour polygon's corners are about a pixel off; the first pass's
     // lines are far closer.
     let (guide, margin, silhouette_shift) = match pass {
-        Pass::First => (coarse, FIRST_PASS_CLEARANCE + 1.0, 0.0),
+        Pass::First => (coarse, FIRST_PASS_CLEARANCE + 1.0, SilhouetteShift::NONE),
         Pass::Recentred {
             guide,
             clearance,
@@ -182,6 +222,7 @@ fn edge_lines(
         samples: 0,
         rms: 0.0,
         silhouette: false,
+        background_luma: f64::NAN,
     }; 4];
     let mut blurs = [f64::NAN; 4];
     for (i, line) in lines.iter_mut().enumerate() {
@@ -201,7 +242,7 @@ fn edge_lines(
                 Pass::Recentred { .. } => fallback_line(guide, i, &g, 0.0),
             });
         if line.silhouette {
-            line.offset -= silhouette_shift;
+            line.offset -= silhouette_shift.against(line.background_luma);
         }
     }
     // The edge blur of the face: the largest of its edges' (one soft edge
@@ -266,6 +307,7 @@ fn fallback_line(q: &[Vector2<f64>; 4], i: usize, g: &Vector2<f64>, outset: f64)
         samples: 0,
         rms: f64::NAN,
         silhouette: false,
+        background_luma: f64::NAN,
     }
 }
 
@@ -332,6 +374,21 @@ mod tests {
         // Points on y = 40 at the ends: how far the line lies beyond them.
         let out = [30.3, 95.6].map(|x| l.offset - l.normal.dot(&Vector2::new(x, 40.0)));
         (out, l.silhouette)
+    }
+
+    #[test]
+    fn silhouette_shift_holds_only_against_the_measured_background() {
+        let s = super::SilhouetteShift {
+            px: 0.2,
+            background_luma: 1.0,
+        };
+        assert_eq!(s.against(1.0), 0.2);
+        assert_eq!(s.against(4.0), 0.2);
+        assert!((s.against(5.5) - 0.1).abs() < 1e-12);
+        assert_eq!(s.against(7.0), 0.0);
+        assert_eq!(s.against(40.0), 0.0);
+        // An edge whose background was not measured keeps the shift.
+        assert_eq!(s.against(f64::NAN), 0.2);
     }
 
     #[test]
