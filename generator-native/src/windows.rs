@@ -1,18 +1,18 @@
 //! Videos longer than one generation window (issue #13; docs/long-videos.md):
 //! the windows manifest that `proxypose generate --frames N` writes beside
 //! its window proxies, the tracking of one window's proxy, and the chaining
-//! of the windows' tracks with the solver's [`chain_tracks`] (the one
+//! of the windows' tracks with the solver's [`proxypose_solver::chain_tracks`] (the one
 //! implementation, shared with the page), used by `proxypose chain` and by
 //! the windowed `proxypose generate`.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use proxypose_solver::chain::check_window_camera;
+use proxypose_solver::chain::{chain_tracks_with_depth, check_window_camera, ChainDepth};
 use proxypose_solver::frame::FrameStatus;
 use proxypose_solver::track_file::FileIntrinsics;
 use proxypose_solver::{
-    chain_tracks, CameraSpec, ChainedTrack, CropResize, Intrinsics, RgbImage, SolveError,
+    CameraSpec, ChainedTrack, CropResize, Intrinsics, RgbImage, SolveError,
     TrackFile, TrackResult, TrackSession, TrackSettings, TrackerOptions,
 };
 use serde::{Deserialize, Serialize};
@@ -230,8 +230,9 @@ pub fn chain_window_tracks(
     tracks: &[TrackResult],
     files: &[PathBuf],
     options: &TrackerOptions,
+    depth: Option<ChainDepth<'_>>,
 ) -> anyhow::Result<ChainedTrack> {
-    chain_tracks(tracks, options).map_err(|e| match e {
+    chain_tracks_with_depth(tracks, options, depth).map_err(|e| match e {
         SolveError::Track { index, error } if index < files.len() => {
             anyhow::anyhow!("{}: {}", files[index].display(), error.reason())
         }

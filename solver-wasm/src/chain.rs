@@ -45,10 +45,11 @@ use serde::{Deserialize, Serialize};
 
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
+use crate::depth::{depth_prior, pixel_sigma, DepthInfo, DepthMaps, DepthOptions, DepthPrior};
 use crate::frame::FrameStatus;
 use crate::pnp::Correspondence;
 use crate::pose::{rotation_angle, Pose};
-use crate::refine::{smooth_track, SmoothOptions};
+use crate::refine::{smooth_track, smooth_track_with_depth, SmoothOptions};
 use crate::track::{TrackResult, TrackedFrame, TrackerOptions};
 use crate::track_bundle::{describe_camera, same_lens};
 use crate::track_file::TrackFile;
@@ -164,6 +165,22 @@ pub struct ChainedTrack {
     /// The smoothing the pass ran with (after the noise scaling), `None` when
     /// it did not run.
     pub smooth: Option<SmoothOptions>,
+    /// What a depth map did ([`chain_tracks_with_depth`]); the track itself
+    /// stays in window 0's units, [`Self::document`] writes it in metres.
+    pub depth: Option<DepthInfo>,
+}
+
+/// A depth map for [`chain_tracks_with_depth`]: the maps, one per chained
+/// frame, and the camera of the video they were made from (the chained
+/// track's pixels are projected in it).
+#[derive(Debug, Clone, Copy)]
+pub struct ChainDepth<'a> {
+    /// The maps.
+    pub maps: &'a DepthMaps,
+    /// Camera of the mapped video.
+    pub camera: Intrinsics,
+    /// The prior's settings.
+    pub options: DepthOptions,
 }
 
 /// The `chain` block of a chained track document ([`crate::TrackFile::chain`]).
@@ -198,6 +215,10 @@ impl ChainedTrack {
             drift: self.drift,
             smooth: self.smooth,
         });
+        if let Some(d) = &self.depth {
+            doc.to_metric(d.clone())
+                .expect("a chained track starts unitless with a checked scale");
+        }
         doc
     }
 }
@@ -289,6 +310,23 @@ impl Anchor {
 pub fn chain_tracks(
     windows: &[TrackResult],
     options: &TrackerOptions,
+) -> Result<ChainedTrack, SolveError> {
+    chain_tracks_with_depth(windows, options, None)
+}
+
+/// [`chain_tracks`] with a depth map of the whole video: after the pass, the
+/// map sets the metric scale ([`ChainedTrack::depth`]) and, where it agrees
+/// with the chained track within the map's noise and the track's predicted
+/// drift ([`ChainFrame::drift_depth_rel_std`] times
+/// [`DepthOptions::drift_factor`], with each frame's own uncertainty), is a
+/// soft prior on its depth in a second pass ([`crate::depth::depth_prior`]):
+/// the drift a chain cannot close by itself. Without `options.smooth` the
+/// map only sets the scale. Errors as [`chain_tracks`], and a map of another
+/// frame count or without depth at the tracked point in frame 1.
+pub fn chain_tracks_with_depth(
+    windows: &[TrackResult],
+    options: &TrackerOptions,
+    depth: Option<ChainDepth<'_>>,
 ) -> Result<ChainedTrack, SolveError> {
     let Some(first) = windows.first() else {
         return Err(SolveError::InvalidInput(
@@ -406,11 +444,19 @@ pub fn chain_tracks(
     };
     let composed: Vec<Pose> = track.frames.iter().map(|f| f.pose).collect();
     let mut used = None;
+    let mut depth_info = None;
     if let Some(opts) = options.smooth {
         if track.frames.len() > 1 {
             // The noise scale of all windows' frames together, as one track's.
             let opts = pooled(windows).noise_scaled_smooth_options(opts, options);
-            let s = smooth_track(&corr, &composed, &k, &opts)?;
+            let mut s = smooth_track(&corr, &composed, &k, &opts)?;
+            if let Some(d) = &depth {
+                let prior = chain_prior(&track, &s, &info, d)?;
+                if !prior.terms.is_empty() {
+                    s = smooth_track_with_depth(&corr, &composed, &k, &opts, &prior.terms)?;
+                }
+                depth_info = Some(prior.info);
+            }
             for (n, f) in track.frames.iter_mut().enumerate() {
                 f.pose = s.poses[n];
                 if n > 0 || !opts.fix_first {
@@ -421,6 +467,15 @@ pub fn chain_tracks(
             track.smoothed = true;
             used = Some(opts);
         }
+    }
+    if let (Some(d), None) = (&depth, &depth_info) {
+        // No pass: the map only sets the scale.
+        let off = DepthOptions {
+            prior: false,
+            ..d.options
+        };
+        let prior = depth_prior(&composed, &[], &d.camera, d.maps, 1.0, &off)?;
+        depth_info = Some(prior.info);
     }
     for f in track.frames.iter_mut().skip(1) {
         let moved = rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees();
@@ -453,7 +508,43 @@ pub fn chain_tracks(
         windows: chain_windows,
         drift,
         smooth: used,
+        depth: depth_info,
     })
+}
+
+/// The depth prior of a chained track from its first pass `s`: the track's
+/// expected relative depth error at each frame is its own uncertainty and
+/// the windows' predicted drift (scaled by [`DepthOptions::drift_factor`]),
+/// in quadrature.
+fn chain_prior(
+    track: &TrackResult,
+    s: &crate::refine::SmoothResult,
+    info: &[ChainFrame],
+    d: &ChainDepth<'_>,
+) -> Result<DepthPrior, SolveError> {
+    let expected: Vec<f64> = s
+        .poses
+        .iter()
+        .zip(&s.trans_std)
+        .zip(info)
+        .map(|((p, sd), c)| {
+            let own = if (sd / p.t.z).is_finite() {
+                sd / p.t.z
+            } else {
+                0.0
+            };
+            let drift = d.options.drift_factor * c.drift_depth_rel_std;
+            (own * own + drift * drift).sqrt()
+        })
+        .collect();
+    depth_prior(
+        &s.poses,
+        &expected,
+        &d.camera,
+        d.maps,
+        pixel_sigma(track),
+        &d.options,
+    )
 }
 
 /// All windows' frames as one track, for the noise scale of the pass's prior.

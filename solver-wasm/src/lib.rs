@@ -40,6 +40,7 @@ pub mod refine; // Temporal smoothing and multi-query bundle adjustment.
 pub mod track; // The streaming tracker, frame-1 calibration, post-processing.
 
 // What every shell calls: one implementation of each track-level operation.
+pub mod depth; // Metric scale and a robust depth prior from per-frame depth maps.
 pub mod chain; // Tracks of consecutive generation windows chained into one track of a long video.
 pub mod options; // The user-facing options: keys, defaults, ranges, help (CLI and page).
 pub mod session; // The frame loop of every shell: settings in, frames pushed, frame-1 checks, track out.
@@ -71,12 +72,13 @@ pub use frame::{solve_frame, FrameResult, FrameSolver, FrameStatus, SolveOptions
 pub use pnp::{refine_pose, Correspondence, LmOptions, PnpResult, RobustLoss};
 
 pub use refine::{
-    bundle_adjust, smooth_track, AccelLoss, BundleResult, BundleTrack, CostTerms, SmoothOptions,
-    SmoothResult,
+    bundle_adjust, smooth_track, smooth_track_with_depth, AccelLoss, BundleResult, BundleTrack,
+    CostTerms, DepthTerm, SmoothOptions, SmoothResult,
 };
 pub use track::{InitSource, TrackResult, TrackedFrame, Tracker, TrackerOptions};
 
-pub use chain::{chain_tracks, ChainedTrack};
+pub use chain::{chain_tracks, chain_tracks_with_depth, ChainDepth, ChainedTrack};
+pub use depth::{DepthInfo, DepthMaps, DepthOptions};
 pub use options::{option_table, OptionInfo};
 pub use session::{DetectedFrame, FrameDetector, FrameReport, TrackSession, TrackSettings};
 pub use track_bundle::{bundle_tracks, BundleMembership, BundledTracks};

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use crate::camera::Intrinsics;
 use crate::chain::ChainInfo;
 use crate::cube::{Cube, Face};
+use crate::depth::DepthInfo;
 use crate::error::SolveError;
 use crate::frame::{FaceObservation, FrameStatus};
 use crate::pose::Pose;
@@ -86,7 +87,8 @@ pub struct FileFrame {
     /// Rotation, row-major, cube → camera.
     #[serde(rename = "R")]
     pub r: [[f64; 3]; 3],
-    /// Translation, scene units (first-frame depth 1).
+    /// Translation, scene units (first-frame depth 1), or metres when the
+    /// document's `units` is `"m"`.
     pub t: [f64; 3],
     /// Faces used.
     pub faces: usize,
@@ -135,8 +137,17 @@ pub struct TrackFile {
     pub format: String,
     /// Camera of the proxy video.
     pub intrinsics: FileIntrinsics,
-    /// Cube edge, scene units.
+    /// Cube edge, scene units (metres when `units` is `"m"`).
     pub cube_edge: f64,
+    /// Unit of every length (`t`, `t_frame`, `trans_std`, `cube_edge`):
+    /// `"m"` when a depth map set the metric scale ([`Self::to_metric`]);
+    /// absent for the unitless scene units of frame 1's unit depth, as every
+    /// track without a map is.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub units: Option<String>,
+    /// Present when a depth map set the scale: what it did.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub depth: Option<DepthInfo>,
     /// Query pixel, or null when unknown.
     pub query: Option<[f64; 2]>,
     /// "query" or "detected".
@@ -190,6 +201,8 @@ impl TrackFile {
             format: TRACK_FORMAT.into(),
             intrinsics: r.intrinsics.into(),
             cube_edge: r.cube_edge,
+            units: None,
+            depth: None,
             query: r.query,
             init: r.init,
             registration_px: r.registration_px,
@@ -334,6 +347,35 @@ impl TrackFile {
                 })
                 .collect(),
         }
+    }
+
+    /// The track in metres: every length (`cube_edge`, `t`, `t_frame`,
+    /// `trans_std`, `frame_trans_std`) multiplied by `depth.scale_m`, `units`
+    /// set to `"m"` and `depth` kept. Errors when the track already has
+    /// units or the scale is not a positive number: scaling twice would be
+    /// silently wrong.
+    pub fn to_metric(&mut self, depth: DepthInfo) -> Result<(), SolveError> {
+        let s = depth.scale_m;
+        if !(s.is_finite() && s > 0.0) {
+            return Err(SolveError::InvalidInput(format!(
+                "the metric scale must be a positive number, got {s}"
+            )));
+        }
+        if let Some(u) = &self.units {
+            return Err(SolveError::InvalidInput(format!(
+                "the track is already in {u:?}"
+            )));
+        }
+        self.cube_edge *= s;
+        for f in &mut self.frames {
+            f.t = f.t.map(|v| v * s);
+            f.t_frame = f.t_frame.map(|t| t.map(|v| v * s));
+            f.trans_std = f.trans_std.map(|v| v * s);
+            f.frame_trans_std = f.frame_trans_std.map(|v| v * s);
+        }
+        self.units = Some("m".into());
+        self.depth = Some(depth);
+        Ok(())
     }
 
     /// The cube.

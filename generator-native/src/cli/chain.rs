@@ -6,9 +6,11 @@ use std::path::{Path, PathBuf};
 
 use anyhow::bail;
 use clap::Args;
+use proxypose_solver::chain::ChainDepth;
 use proxypose_solver::{track_csv, track_json, track_tum, FrameRate, TrackResult, TrackerOptions};
 
 use super::args::{check_distinct, check_output_file, check_parent, CameraArgs};
+use super::depth::{self, DepthArgs};
 use super::Flat;
 use crate::overlay::write_overlay;
 use crate::pipeline::frame_rate;
@@ -44,6 +46,11 @@ pub struct ChainArgs {
     /// frame with its window).
     #[arg(long, value_name = "FILE")]
     pub out: PathBuf,
+    /// A depth map of the whole video (with --windows the source video's,
+    /// one map per source frame the windows cover; without, one per chained
+    /// frame of the windows' proxies).
+    #[command(flatten)]
+    pub depth: DepthArgs,
     /// Also write the poses as CSV (as `proxypose track --csv`).
     #[arg(long, value_name = "FILE")]
     pub csv: Option<PathBuf>,
@@ -153,6 +160,22 @@ pub(super) fn run(a: &ChainArgs) -> anyhow::Result<()> {
         }
     }
     check_window_sizes(&files)?;
+    // The map is of the video the chained track is in: the source with a
+    // manifest, the windows' proxies without.
+    let depth = match (a.depth.file(), &manifest) {
+        (None, _) => None,
+        (Some((p, need_k)), Some((m, _))) => Some(depth::load(
+            p,
+            need_k,
+            m.source_camera.width,
+            m.source_camera.height,
+        )?),
+        (Some(_), None) => a.depth.load_for(&files[0])?,
+    };
+    let window_camera = match depth.as_ref().and_then(depth::Loaded::camera) {
+        Some(c) if a.camera.fov_deg.is_none() && a.camera.focal.is_none() => c,
+        _ => a.camera.spec(),
+    };
     // Track every window (each refusal names its file), then chain in one
     // camera: the source's with a manifest, the options' without.
     let mut own = Vec::with_capacity(files.len());
@@ -177,7 +200,7 @@ pub(super) fn run(a: &ChainArgs) -> anyhow::Result<()> {
                 let camera = proxypose_solver::CameraSpec::focal_centre(k.fx, k.cx, k.cy);
                 track_window_file(f, camera, Some(e.proxy_query), tracker)?
             }
-            None => track_window_file(f, a.camera.spec(), None, tracker)?,
+            None => track_window_file(f, window_camera, None, tracker)?,
         };
         fps.get_or_insert(frame_rate(&run.info));
         let r = run.result;
@@ -188,7 +211,24 @@ pub(super) fn run(a: &ChainArgs) -> anyhow::Result<()> {
         own.push((f.clone(), r));
     }
     let fps = fps.unwrap_or_else(|| FrameRate::from_estimate_or_default(None));
-    let c = chain_window_tracks(&chained_in, &files, &chain_options)?;
+    let chain_depth = depth.as_ref().map(|d| ChainDepth {
+        maps: d.maps(),
+        camera: chained_in[0].intrinsics,
+        options: Default::default(),
+    });
+    if let Some(d) = &depth {
+        let n = 1 + chained_in.iter().map(|r| r.frames.len() - 1).sum::<usize>();
+        if d.maps().frames() != n {
+            return Err(d.error(format!(
+                "{} depth maps, but the windows chain into {n} frames (one map a frame)",
+                d.maps().frames()
+            )));
+        }
+    }
+    let c = chain_window_tracks(&chained_in, &files, &chain_options, chain_depth)?;
+    if let (Some(d), Some(info)) = (&depth, &c.depth) {
+        d.report(info);
+    }
     let doc = c.document();
     let json = track_json(&doc, None).flat()?;
     let csv = a.csv.as_ref().map(|_| track_csv(&doc));

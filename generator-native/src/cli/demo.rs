@@ -71,6 +71,7 @@ pub(super) fn run(a: &DemoArgs) -> anyhow::Result<()> {
         None,
         None,
         crate::pipeline::Parallel::default(),
+        None,
     )?;
     print_summary(&run, &video);
     let e = evaluate_track(

@@ -7,6 +7,7 @@ use clap::{Args, ValueEnum};
 use indicatif::{ProgressBar, ProgressStyle};
 
 use super::args::{check_distinct, check_output_file, check_parent, is_inside, parse_pixel};
+use super::depth::Loaded;
 use super::{points, Flat};
 use crate::generate::onnx::{Device, SessionOptions};
 use crate::generate::points as points_file;
@@ -83,8 +84,23 @@ pub struct GenerateArgs {
     /// Read the camera from a Depth Anything 3 result (.npz with
     /// "intrinsics" and "depth"): frame 0's, rescaled to the source video's
     /// size, as the released pipeline does (fx and fy averaged).
+    /// With --track, its "depth" (if any) also makes the track metric, as
+    /// --depth does.
     #[arg(long, value_name = "FILE.npz")]
     pub da3: Option<PathBuf>,
+    /// With --track: per-frame metric depth of the source video (.npz with
+    /// "depth" [N, H, W] in metres, one map per source frame, and optionally
+    /// "intrinsics", then the camera as with --da3): the depth at the
+    /// tracked point in the first frame sets the metric scale (the track is
+    /// written in metres, "units": "m"), later frames' depth is a soft prior
+    /// on the track's where the two agree (docs/depth.md).
+    #[arg(long, value_name = "FILE.npz", conflicts_with_all = ["da3", "points"], requires = "track")]
+    pub depth: Option<PathBuf>,
+    /// Set for the per-point runs of --points: their tracks are bundled,
+    /// and a bundle of tracks each scaled by its own map sample would mix
+    /// scales, so --da3's depth is not applied to them.
+    #[arg(skip)]
+    pub no_depth: bool,
     /// Proxy frames to write, from --start on; default the model's clip
     /// length (49). The model still sees 49 source frames (see --pad-short
     /// for a shorter video). More than that (with --query): windows of 49
@@ -196,7 +212,13 @@ fn thread_count(s: &str) -> Result<usize, String> {
 
 impl GenerateArgs {
     fn camera(&self) -> CameraChoice {
-        match (&self.da3, self.focal, self.fov_deg) {
+        // A depth file with intrinsics is the camera, as a DA3 result is.
+        let depth_k = self.depth.as_ref().filter(|p| {
+            self.focal.is_none()
+                && self.fov_deg.is_none()
+                && crate::generate::npy::Npz::open(p).is_ok_and(|z| z.has("intrinsics"))
+        });
+        match (self.da3.as_ref().or(depth_k), self.focal, self.fov_deg) {
             (Some(p), _, _) => CameraChoice::Da3(p.clone()),
             // Intrinsics::from_focal refuses absurd values, naming them.
             (None, Some(f), _) => CameraChoice::SourceFocalPx(f),
@@ -288,6 +310,15 @@ pub(crate) fn run_cached(a: &GenerateArgs, cache: &mut ModelCache) -> anyhow::Re
     if !a.video.exists() {
         anyhow::bail!("{}: no such file or folder", a.video.display());
     }
+    // A bad depth file is refused before the long generation.
+    let depth = if a.track.is_some() {
+        source_depth(a)?
+    } else {
+        None
+    };
+    if let Some(d) = &depth {
+        check_depth_frames(d, &a.video)?;
+    }
     let req = request(a, query);
     let bar = bar();
     let g = generate_cached(&req, cache, |stage| match stage {
@@ -349,7 +380,7 @@ pub(crate) fn run_cached(a: &GenerateArgs, cache: &mut ModelCache) -> anyhow::Re
     let kept = |e: anyhow::Error| {
         anyhow::anyhow!("{e} (the proxy video was written to {})", out.display())
     };
-    let detected = track_and_vis(a, &g, &out, query).map_err(kept)?;
+    let detected = track_and_vis(a, &g, &out, query, depth.as_ref()).map_err(kept)?;
     let t = g.timing;
     println!(
         "generated {} proxy frames of {}x{} from {} ({} steps, cfg {}, seed {}; {} source frames used)",
@@ -461,6 +492,7 @@ fn track_and_vis(
     g: &Generated,
     out: &Path,
     query: [f64; 2],
+    depth: Option<&Loaded>,
 ) -> anyhow::Result<Option<usize>> {
     let Some(path) = &a.track else {
         return Ok(None);
@@ -472,6 +504,13 @@ fn track_and_vis(
         path: a.video.clone(),
         query: Some(query),
     };
+    let maps = depth
+        .map(|d| {
+            d.maps()
+                .frames_range(a.start, g.frames.len())
+                .map_err(|e| d.error(e))
+        })
+        .transpose()?;
     let (_, detected) = points::track_proxy_file(
         &g.geometry(),
         &TrackerOptions::default(),
@@ -479,8 +518,38 @@ fn track_and_vis(
         path,
         a.vis.as_deref().map(|v| (v, &panel)),
         g.fps,
+        maps.as_ref().zip(depth),
     )?;
     Ok(Some(detected))
+}
+
+/// The depth file of `--depth`, or of `--da3` when it holds "depth", for
+/// the source video; `None` without either.
+pub(super) fn source_depth(a: &GenerateArgs) -> anyhow::Result<Option<Loaded>> {
+    if a.no_depth {
+        return Ok(None);
+    }
+    let path = match (&a.depth, &a.da3) {
+        (Some(p), _) => p,
+        (None, Some(p)) if crate::generate::npy::Npz::open(p).is_ok_and(|z| z.has("depth")) => p,
+        _ => return Ok(None),
+    };
+    let info = open_video(&a.video).flat()?.info().clone();
+    super::depth::load(path, false, info.width, info.height).map(Some)
+}
+
+/// Refuses a depth file whose map count is not `video`'s frame count (one
+/// map a source frame): with another count its frames cannot be told apart.
+pub(super) fn check_depth_frames(d: &Loaded, video: &Path) -> anyhow::Result<()> {
+    let total = super::generate_windows::video_frames(video)?;
+    if d.maps().frames() != total {
+        return Err(d.error(format!(
+            "{} depth maps, but {} has {total} frames (one map a source frame)",
+            d.maps().frames(),
+            video.display()
+        )));
+    }
+    Ok(())
 }
 
 /// Tracks a proxy that an earlier run wrote (`one.out`) without running the
@@ -516,6 +585,7 @@ fn track_existing(one: &GenerateArgs, query: [f64; 2], source: (u32, u32)) -> an
         track,
         one.vis.as_deref().map(|v| (v, &panel)),
         fps,
+        None,
     )?;
     println!(
         "  tracked the existing proxy {}: cube found in {detected} of {frames} frames; wrote {}",
@@ -597,6 +667,7 @@ fn run_points(a: &GenerateArgs, file: &Path, cache: &mut ModelCache) -> anyhow::
         let one = GenerateArgs {
             query: Some(*q),
             points: None,
+            no_depth: true,
             force: false,
             start: points.frame_index,
             out: a.out.as_ref().map(|d| d.join(format!("{name}.mp4"))),

@@ -20,6 +20,7 @@ use crate::generate::manifest::Manifest;
 use crate::generate::prep::ShortClip;
 use crate::generate::run::{generate_cached, ModelCache};
 use crate::video::{open_video, write_atomic};
+use proxypose_solver::chain::ChainDepth;
 use crate::windows::{
     chain_summary, chain_window_tracks, next_query, track_window_file, track_window_frames,
     window_in_source, WindowEntry, WindowsManifest, WINDOWS_FORMAT,
@@ -49,11 +50,7 @@ fn proxy_name(w: usize) -> String {
 /// Source frames from `start` on, counted by decoding (a container's count
 /// may be an estimate).
 fn frames_from(video: &Path, start: usize) -> anyhow::Result<usize> {
-    let mut v = open_video(video).flat()?;
-    let mut n = 0usize;
-    while v.next_frame().flat()?.is_some() {
-        n += 1;
-    }
+    let n = video_frames(video)?;
     if n <= start + 1 {
         bail!(
             "{}: {n} frames, so nothing from --start {start} on to track",
@@ -61,6 +58,16 @@ fn frames_from(video: &Path, start: usize) -> anyhow::Result<usize> {
         );
     }
     Ok(n - start)
+}
+
+/// A video's frames, counted by decoding.
+pub(super) fn video_frames(video: &Path) -> anyhow::Result<usize> {
+    let mut v = open_video(video).flat()?;
+    let mut n = 0usize;
+    while v.next_frame().flat()?.is_some() {
+        n += 1;
+    }
+    Ok(n)
 }
 
 /// The windowed run.
@@ -107,6 +114,19 @@ pub(super) fn run(a: &GenerateArgs, cache: &mut ModelCache, clip: usize) -> anyh
         bail!("{}: no such file or folder", a.video.display());
     }
     let total = want.min(frames_from(&a.video, a.start)?);
+    // A bad depth file is refused before any window is generated.
+    let depth = if a.track.is_some() {
+        super::generate::source_depth(a)?
+    } else {
+        None
+    };
+    let maps = depth
+        .as_ref()
+        .map(|d| {
+            super::generate::check_depth_frames(d, &a.video)?;
+            d.maps().frames_range(a.start, total).map_err(|e| d.error(e))
+        })
+        .transpose()?;
     let ranges = window_ranges(clip, total);
     std::fs::create_dir_all(dir)
         .map_err(|e| anyhow::anyhow!("{}: cannot create the folder ({e})", dir.display()))?;
@@ -219,7 +239,15 @@ pub(super) fn run(a: &GenerateArgs, cache: &mut ModelCache, clip: usize) -> anyh
             .zip(&m.windows)
             .map(|(r, e)| window_in_source(r, e, &source))
             .collect();
-        let c = chain_window_tracks(&in_source, &files, &tracker)?;
+        let chain_depth = maps.as_ref().map(|maps| ChainDepth {
+            maps,
+            camera: source,
+            options: Default::default(),
+        });
+        let c = chain_window_tracks(&in_source, &files, &tracker, chain_depth)?;
+        if let (Some(d), Some(info)) = (&depth, &c.depth) {
+            d.report(info);
+        }
         let json = track_json(&c.document(), None).flat()?;
         write_atomic(out, json.as_bytes()).flat()?;
         println!("  track: {}; wrote {}", chain_summary(&c), out.display());

@@ -7,6 +7,7 @@ pub mod args;
 mod batch;
 pub mod bundle;
 mod chain;
+mod depth;
 pub(crate) mod demo;
 mod eval;
 mod generate;

@@ -7,10 +7,11 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use proxypose_solver::{
-    bundle_tracks, track_json, BundledTracks, CameraSpec, RgbImage, SolveError, TrackFile,
+    bundle_tracks, track_json, BundledTracks, CameraSpec, DepthMaps, RgbImage, SolveError, TrackFile,
     TrackResult, TrackSession, TrackSettings, TrackerOptions,
 };
 
+use super::depth::Loaded;
 use super::Flat;
 use crate::generate::run::{track_in_source, ProxyGeometry};
 use crate::overlay::{write_overlay, SourcePanel};
@@ -20,11 +21,27 @@ use proxypose_solver::points_file::PointsFile;
 /// Tracks proxy `frames` in the proxy camera of `geometry` and writes the
 /// track to `path` in the source camera; returns the track (proxy camera)
 /// and the number of frames where the cube was found.
+#[cfg(test)]
 pub(super) fn track_proxy(
     geometry: &ProxyGeometry,
     tracker: &TrackerOptions,
     frames: &[RgbImage],
     path: &Path,
+) -> anyhow::Result<(TrackResult, usize)> {
+    track_proxy_with_depth(geometry, tracker, frames, path, None)
+}
+
+/// [`track_proxy`] with a depth map of the source video's frames the proxy
+/// covers (`maps`, one per proxy frame, read from `file`): the track is
+/// written in metres, the map's depth a prior on the track's
+/// ([`TrackResult::apply_depth`], projected in the source camera, where
+/// the map was made).
+pub(super) fn track_proxy_with_depth(
+    geometry: &ProxyGeometry,
+    tracker: &TrackerOptions,
+    frames: &[RgbImage],
+    path: &Path,
+    depth: Option<(&DepthMaps, &Loaded)>,
 ) -> anyhow::Result<(TrackResult, usize)> {
     let k = geometry.proxy_camera;
     // The solver's frame loop, as `proxypose track` and the page run it; the
@@ -46,12 +63,24 @@ pub(super) fn track_proxy(
         session.push(&f.as_frame()).map_err(fail)?;
     }
     session.finish().map_err(fail)?;
-    let result = session.into_result().map_err(fail)?;
-    let tf = track_in_source(
+    let mut result = session.into_result().map_err(fail)?;
+    let metric = depth
+        .map(|(maps, file)| {
+            let info = result
+                .apply_depth(&geometry.source_camera, maps, tracker, &Default::default())
+                .map_err(|e| file.error(e))?;
+            file.report(&info);
+            anyhow::Ok(info)
+        })
+        .transpose()?;
+    let mut tf = track_in_source(
         &TrackFile::from_result(&result),
         &geometry.crop,
         &geometry.source_camera,
     );
+    if let Some(info) = metric {
+        tf.to_metric(info).map_err(fail)?;
+    }
     // In the source camera the proxy's settings no longer describe the
     // numbers, so none are recorded.
     let json = track_json(&tf, None).map_err(fail)?;
@@ -80,6 +109,7 @@ pub(super) fn track_proxy_file(
     track: &Path,
     vis: Option<(&Path, &SourcePanel)>,
     fps: f64,
+    depth: Option<(&DepthMaps, &Loaded)>,
 ) -> anyhow::Result<(usize, usize)> {
     let frames = read_proxy(proxy)?;
     if let Some(f) = frames.first() {
@@ -93,7 +123,7 @@ pub(super) fn track_proxy_file(
             );
         }
     }
-    let (result, detected) = track_proxy(geometry, tracker, &frames, track)?;
+    let (result, detected) = track_proxy_with_depth(geometry, tracker, &frames, track, depth)?;
     if let Some((vis, panel)) = vis {
         write_overlay(&result, proxy, Some(panel), vis, fps, |_| {}).flat()?;
     }

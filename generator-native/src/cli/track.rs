@@ -15,6 +15,7 @@ use super::args::{
     check_distinct, check_output_file, check_parent, parse_pixel, same_path, CameraArgs,
     DetectArgs, SmoothArgs,
 };
+use super::depth::{DepthArgs, Loaded};
 use super::{points, progress_bar, Flat};
 use crate::generate::points as points_file;
 use crate::generate::run::{proxy_geometry, CameraChoice, PrincipalPoint};
@@ -84,7 +85,8 @@ pub struct TrackArgs {
     /// --points (--fov-deg of the proxy, default 45; --focal in proxy
     /// pixels); the principal point is the crop's centre, as generated.
     #[arg(long, value_name = "points.json",
-          conflicts_with_all = ["query", "source_query", "csv", "tum", "timing", "principal_point"])]
+          conflicts_with_all = ["query", "source_query", "csv", "tum", "timing", "principal_point",
+                                "depth", "da3"])]
     pub points: Option<PathBuf>,
     /// With --points: track again a point whose track exists (by default it
     /// is kept, so an interrupted run goes on where it stopped).
@@ -110,6 +112,9 @@ pub struct TrackArgs {
     /// Smoothing settings.
     #[command(flatten)]
     pub smooth: SmoothArgs,
+    /// A depth map of the video: metric scale and depth prior.
+    #[command(flatten)]
+    pub depth: DepthArgs,
 }
 
 /// A frame rate (frames per second) normalised by the solver's rule.
@@ -282,6 +287,7 @@ pub fn track_and_write(
     fps_override: Option<FrameRate>,
     source: Option<&SourcePanel>,
     parallel: Parallel,
+    depth: Option<&Loaded>,
 ) -> anyhow::Result<TrackRun> {
     out.check(input, source.map(|s| s.path.as_path()))?;
     if let Some(s) = source {
@@ -306,9 +312,24 @@ pub fn track_and_write(
     if let Some(f) = fps_override {
         run.fps = f;
     }
+    // The map is of the tracked video, so its camera is the track's.
+    let metric = depth
+        .map(|d| {
+            let k = run.result.intrinsics;
+            let info = run
+                .result
+                .apply_depth(&k, d.maps(), &settings.tracker, &Default::default())
+                .map_err(|e| d.error(e))?;
+            d.report(&info);
+            anyhow::Ok(info)
+        })
+        .transpose()?;
     // The track file holds what the track is and how it was made, nothing
     // that varies from run to run: the page writes the same bytes for it.
-    let track_file = TrackFile::from_result(&run.result);
+    let mut track_file = TrackFile::from_result(&run.result);
+    if let Some(info) = metric {
+        track_file.to_metric(info).flat()?;
+    }
     let json = track_json(&track_file, Some(&run.settings)).flat()?;
     let csv = out.csv.map(|_| track_csv(&track_file));
     let tum = out.tum.map(|_| track_tum(&track_file, run.fps));
@@ -348,7 +369,13 @@ pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
     if a.source.is_some() && a.vis.is_none() {
         anyhow::bail!("--source is shown beside the proxy in the --vis overlay; give --vis too");
     }
-    let settings = a.settings();
+    let depth = a.depth.load_for(&a.input)?;
+    let mut settings = a.settings();
+    if a.camera.fov_deg.is_none() && a.camera.focal.is_none() {
+        if let Some(c) = depth.as_ref().and_then(Loaded::camera) {
+            settings.camera = c;
+        }
+    }
     let source = a.source.as_ref().map(|p| SourcePanel {
         path: p.clone(),
         query: a.source_query,
@@ -367,6 +394,7 @@ pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
         a.fps,
         source.as_ref(),
         Parallel::threads(a.threads),
+        depth.as_ref(),
     )?;
     print_summary(&run, &a.input);
     let mut wrote = vec![a.out.display().to_string()];
@@ -484,6 +512,7 @@ fn run_points(a: &TrackArgs, file: &Path) -> anyhow::Result<()> {
             &track,
             vis.as_deref().map(|v| (v, &panel)),
             fps,
+            None,
         )?;
         retracked.insert(name.clone());
         bar.suspend(|| {

@@ -12,6 +12,8 @@
 
 use std::path::Path;
 
+use proxypose_solver::DepthMaps;
+
 use super::npy::Npz;
 use super::{GenerateError, Result};
 
@@ -97,6 +99,51 @@ pub fn focal_from_da3(path: &Path, width: u32, height: u32) -> Result<Da3Focal> 
     })
 }
 
+/// A depth file (`--depth`, `--da3`): the maps and, when the file has
+/// `intrinsics`, the camera they give for a `width × height` video.
+#[derive(Debug, Clone)]
+pub struct DepthFile {
+    /// `depth`, metres, one map per frame of the video it was made from.
+    pub maps: DepthMaps,
+    /// The camera of `intrinsics` ([`focal_from_da3`]); `None` without them.
+    pub camera: Option<Da3Focal>,
+}
+
+/// Reads `depth` (`[N, H, W]`, metres; `[H, W]` is one frame) and, when
+/// present, `intrinsics` from `path` for a `width × height` video. Errors,
+/// each naming the file: no `depth`, another shape, no valid depth at all,
+/// or unusable intrinsics. The maths on the maps is the solver's
+/// ([`proxypose_solver::depth`]); this only reads the arrays.
+pub fn read_depth(path: &Path, width: u32, height: u32) -> Result<DepthFile> {
+    let bad = |msg: String| GenerateError::Invalid(format!("{}: {msg}", path.display()));
+    let mut z = Npz::open(path)?;
+    if !z.has("depth") {
+        return Err(bad(format!(
+            "no \"depth\" array (it has {:?}); a depth file needs \"depth\" of shape [N, H, W] \
+             in metres",
+            z.names()
+        )));
+    }
+    let (shape, data) = z.read_f32("depth")?;
+    let (n, h, w) = match shape.as_slice() {
+        [h, w] => (1, *h, *w),
+        [n, h, w] => (*n, *h, *w),
+        _ => {
+            return Err(bad(format!(
+                "\"depth\" has shape {shape:?}, expected [N, H, W]"
+            )))
+        }
+    };
+    let maps = DepthMaps::new(n, h, w, data).map_err(|e| bad(e.to_string()))?;
+    let camera = if z.has("intrinsics") {
+        drop(z);
+        Some(focal_from_da3(path, width, height)?)
+    } else {
+        None
+    };
+    Ok(DepthFile { maps, camera })
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -137,6 +184,37 @@ mod tests {
         write(&p, &k, Some((280, 504)));
         let r = focal_from_da3(&p, 1008, 560).unwrap();
         assert_eq!(r.frame0, [800.0, 802.0, 500.0, 282.0]);
+    }
+
+    #[test]
+    fn reads_depth_and_refuses_bad_files() {
+        let dir = tempfile::tempdir().unwrap();
+        let p = dir.path().join("d.npz");
+        let mut k = Array3::<f32>::zeros((2, 3, 3));
+        k[[0, 0, 0]] = 100.0;
+        k[[0, 1, 1]] = 100.0;
+        k[[1, 0, 0]] = 100.0;
+        k[[1, 1, 1]] = 100.0;
+        let mut w = NpzWriter::new(File::create(&p).unwrap());
+        w.add_array("intrinsics", &k).unwrap();
+        w.add_array("depth", &Array3::<f32>::from_elem((2, 4, 8), 1.5))
+            .unwrap();
+        w.finish().unwrap();
+        let d = read_depth(&p, 16, 8).unwrap();
+        assert_eq!((d.maps.frames(), d.maps.size()), (2, (8, 4)));
+        assert!((d.camera.unwrap().focal - 200.0).abs() < 1e-9);
+        // No depth; all NaN: one error naming the file.
+        let mut w = NpzWriter::new(File::create(&p).unwrap());
+        w.add_array("intrinsics", &k).unwrap();
+        w.finish().unwrap();
+        let e = read_depth(&p, 16, 8).unwrap_err().to_string();
+        assert!(e.contains("d.npz") && e.contains("no \"depth\""), "{e}");
+        let mut w = NpzWriter::new(File::create(&p).unwrap());
+        w.add_array("depth", &Array3::<f32>::from_elem((2, 4, 8), f32::NAN))
+            .unwrap();
+        w.finish().unwrap();
+        let e = read_depth(&p, 16, 8).unwrap_err().to_string();
+        assert!(e.contains("d.npz") && e.contains("no valid depth"), "{e}");
     }
 
     #[test]

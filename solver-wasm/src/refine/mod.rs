@@ -76,7 +76,7 @@ use crate::pnp::{Correspondence, RobustLoss};
 use crate::pose::Pose;
 
 pub use bundle::bundle_adjust;
-pub use smooth::smooth_track;
+pub use smooth::{smooth_track, smooth_track_with_depth};
 
 /// Robust loss on the norm of an acceleration residual of the second-order
 /// smoothness prior (see [`SmoothOptions::accel_loss_t`] and
@@ -264,6 +264,8 @@ pub struct CostTerms {
     pub accel_translation: f64,
     /// `w_ar Σ ρ_r(|φ_n − φ_{n−1}|²)`.
     pub accel_rotation: f64,
+    /// `Σ_n w_n ρ_n((t_n.z − d_n)²)` of the depth priors ([`DepthTerm`]).
+    pub depth: f64,
 }
 
 impl CostTerms {
@@ -274,6 +276,7 @@ impl CostTerms {
             + self.rotation
             + self.accel_translation
             + self.accel_rotation
+            + self.depth
     }
 }
 
@@ -302,6 +305,41 @@ pub struct SmoothResult {
     pub trans_std: Vec<f64>,
     /// Pixel noise behind the uncertainties (1-sigma per coordinate), px.
     pub sigma_px: f64,
+}
+
+/// A soft prior on one frame's depth: `weight · ρ((t.z − target)²)` (px²)
+/// is added to the smoothing cost, `ρ` Cauchy at `loss_scale`, with `t` the
+/// frame's translation (the cube centre, the tracked point, in the camera).
+///
+/// It is how a depth map's measurement of the tracked point enters the
+/// smoother ([`crate::depth`] makes them): Cauchy because a map can be wrong
+/// by far more than its noise, and a wrong value's pull then fades instead
+/// of growing.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct DepthTerm {
+    /// 0-based frame.
+    pub frame: usize,
+    /// The depth the map says, scene units.
+    pub target: f64,
+    /// px² per scene unit²: pixel noise² over the map's depth variance.
+    pub weight: f64,
+    /// Cauchy scale, scene units.
+    pub loss_scale: f64,
+}
+
+impl DepthTerm {
+    fn is_usable(&self) -> bool {
+        self.target.is_finite()
+            && self.weight.is_finite()
+            && self.weight > 0.0
+            && self.loss().is_valid()
+    }
+
+    fn loss(&self) -> RobustLoss {
+        RobustLoss::Cauchy {
+            scale_px: self.loss_scale,
+        }
+    }
 }
 
 /// One query's track for [`bundle_adjust`]: its per-frame correspondences

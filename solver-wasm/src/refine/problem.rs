@@ -10,7 +10,7 @@
 use nalgebra::{DMatrix, DVector, Matrix2x6, Matrix3, Matrix6, Vector2, Vector3, Vector6};
 
 use super::banded::{BandedCholesky, BlockBanded};
-use super::{CostTerms, SmoothOptions};
+use super::{CostTerms, DepthTerm, SmoothOptions};
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
 use crate::lm::{self, LeastSquares};
@@ -63,6 +63,8 @@ pub(crate) struct Problem<'a> {
     /// Observations of frame n are `obs[frame_start[n]..frame_start[n + 1]]`.
     frame_start: Vec<usize>,
     offsets: Vec<Vector3<f64>>,
+    /// Soft priors on the reference track's depth `t_n.z` (see [`DepthTerm`]).
+    depth: Vec<DepthTerm>,
 }
 
 /// Linearisation at one state: `A = Σ JᵀWJ`, `g = Σ JᵀWr` in the block layout.
@@ -103,7 +105,19 @@ impl<'a> Problem<'a> {
             obs: Vec::new(),
             frame_start: Vec::new(),
             offsets: vec![Vector3::zeros(); n_tracks],
+            depth: Vec::new(),
         }
+    }
+
+    /// Adds the depth priors `terms` on the reference poses' `t.z`; terms of
+    /// frames outside the track or with a weight that is not positive are
+    /// skipped.
+    pub fn set_depth(&mut self, terms: &[DepthTerm]) {
+        self.depth = terms
+            .iter()
+            .filter(|d| d.frame < self.n_frames && d.is_usable())
+            .copied()
+            .collect();
     }
 
     /// Adds a usable correspondence of `track` in `frame`, its point given in
@@ -195,6 +209,14 @@ impl<'a> Problem<'a> {
         c
     }
 
+    /// The depth priors' part of the cost.
+    fn depth_cost(&self, poses: &[Pose]) -> f64 {
+        self.depth
+            .iter()
+            .map(|d| d.weight * d.loss().eval((poses[d.frame].t.z - d.target).powi(2)).0)
+            .sum()
+    }
+
     /// Adds one smoothness residual `r` (3-vector) with weight `w` to the
     /// normal equations: `parts` are `(frame, offset, J)` with `J` its 3×3
     /// Jacobian with respect to that frame's rotation (offset 0) or
@@ -234,6 +256,7 @@ impl<'a> Problem<'a> {
         }
         let c = CostTerms {
             reprojection: reproj,
+            depth: self.depth_cost(&state.poses),
             ..self.smoothness_cost(&state.poses)
         };
         c.total().is_finite().then_some(c)
@@ -565,6 +588,18 @@ impl LeastSquares for Problem<'_> {
                 }
             }
         }
+        for d in &self.depth {
+            // r = t.z − target; a left perturbation moves t by dt alone, so
+            // the Jacobian is the unit vector of dt's z.
+            let r = state.poses[d.frame].t.z - d.target;
+            let (rho, w_irls) = d.loss().eval(r * r);
+            lin.cost.depth += d.weight * rho;
+            if let Some(i) = d.frame.checked_sub(self.first) {
+                let w = d.weight * w_irls;
+                lin.g[i][5] += w * r;
+                lin.a.diag_mut()[i][(5, 5)] += w;
+            }
+        }
         lin.cost.total().is_finite().then_some(lin)
     }
 
@@ -789,8 +824,21 @@ mod tests {
                 w_r: 400.0,
                 ..SmoothOptions::default()
             };
-            let (p, state) = problem_and_state(&k, 5, opts, seed, jitter, [l1, l2]);
+            let (mut p, state) = problem_and_state(&k, 5, opts, seed, jitter, [l1, l2]);
+            // Depth priors inside and beyond their Cauchy scale, on a fixed
+            // frame too.
+            let terms: Vec<DepthTerm> = [(0, 1.03), (1, 0.97), (3, 1.2)]
+                .iter()
+                .map(|&(frame, f)| DepthTerm {
+                    frame,
+                    target: state.poses[frame].t.z * f,
+                    weight: 2e4,
+                    loss_scale: 0.05,
+                })
+                .collect();
+            p.set_depth(&terms);
             let lin = p.linearize(&state).unwrap();
+            prop_assert!(lin.cost.depth > 0.0);
             let total = lin.cost.total();
             prop_assert!((total - p.cost(&state).unwrap().total()).abs() < 1e-9 * total);
             let h = 1e-6;

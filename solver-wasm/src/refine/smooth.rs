@@ -2,7 +2,7 @@
 //! added).
 
 use super::problem::{Problem, State};
-use super::{validate_track, SmoothOptions, SmoothResult};
+use super::{validate_track, DepthTerm, SmoothOptions, SmoothResult};
 use crate::camera::Intrinsics;
 use crate::error::SolveError;
 use crate::pnp::Correspondence;
@@ -42,6 +42,19 @@ pub fn smooth_track(
     k: &Intrinsics,
     opts: &SmoothOptions,
 ) -> Result<SmoothResult, SolveError> {
+    smooth_track_with_depth(corr, init, k, opts, &[])
+}
+
+/// [`smooth_track`] with soft priors on the depth of some frames (see
+/// [`DepthTerm`]) added to the cost; unusable terms (non-finite, weight ≤ 0,
+/// frame outside the track) are skipped.
+pub fn smooth_track_with_depth(
+    corr: &[Vec<Correspondence>],
+    init: &[Pose],
+    k: &Intrinsics,
+    opts: &SmoothOptions,
+    depth: &[DepthTerm],
+) -> Result<SmoothResult, SolveError> {
     opts.validate()?;
     k.validate()?;
     validate_track(corr, init, "track")?;
@@ -51,6 +64,7 @@ pub fn smooth_track(
             problem.push(n, 0, c.object, c);
         }
     }
+    problem.set_depth(depth);
     problem.finish();
     let state = State {
         poses: init.to_vec(),

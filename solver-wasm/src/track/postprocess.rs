@@ -9,13 +9,23 @@ use crate::error::SolveError;
 use crate::frame::{correspondences, FrameStatus};
 use crate::pnp::reprojection_rms;
 use crate::pose::{rotation_angle, Pose};
-use crate::refine::{smooth_track, SmoothOptions};
+use crate::refine::{smooth_track_with_depth, DepthTerm, SmoothOptions};
 
 impl TrackResult {
     /// Re-runs temporal smoothing (`options.smooth`; `None` restores the
     /// per-frame poses) from the per-frame poses and correspondences, and
     /// re-flags suspect frames: new weights cost one smoothing, no detection.
     pub fn resmooth(&mut self, options: &TrackerOptions) -> Result<(), SolveError> {
+        self.resmooth_with_depth(options, &[])
+    }
+
+    /// [`Self::resmooth`] with soft priors on some frames' depth (see
+    /// [`DepthTerm`]; [`crate::depth`] makes them from a depth map).
+    pub fn resmooth_with_depth(
+        &mut self,
+        options: &TrackerOptions,
+        depth: &[DepthTerm],
+    ) -> Result<(), SolveError> {
         let k = self.video_intrinsics();
         for f in &mut self.frames {
             f.pose = f.frame_pose;
@@ -28,7 +38,7 @@ impl TrackResult {
                 opts = self.noise_scaled_smooth_options(opts, options);
                 let corr = self.correspondences();
                 let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
-                let s = smooth_track(&corr, &init, &k, &opts)?;
+                let s = smooth_track_with_depth(&corr, &init, &k, &opts, depth)?;
                 for (i, f) in self.frames.iter_mut().enumerate() {
                     f.pose = s.poses[i];
                     if f.index > 0 {

@@ -1,0 +1,257 @@
+//! Metric depth from a depth map (issue #19): seeded synthetic tracks of the
+//! sample kinds (tests/synth_seq, 49 frames; tests/chain_seq, chained
+//! windows of a long trajectory) with depth maps made from the ground truth
+//! (tests/depth_seq: a random true scale of 0.5–3 m, 3–10 % per-pixel noise,
+//! a 2 % smooth bias, holes). Prints per track:
+//! - the metric ATE without any alignment (mm) with the map setting the
+//!   scale only, and with the map's per-frame prior as well;
+//! - the mean relative depth error `|z / z_true − 1|` (%) without a map
+//!   (the unitless track against the unitless truth), with a good map's
+//!   prior, and with a map wrongly scaled by 20 % from the middle frame on;
+//! - the frames whose prior was on (good map, wrong map).
+//!
+//! `cargo run --release -p proxypose-solver --example depth_report -- [--seeds S]
+//! [--kind clean|soft|diffusion|fast|dropout|slow|far] [--chain-frames N] [--chain-seeds S]
+//! [--threads T]` (`--chain-frames 0` skips the chained tracks).
+#[path = "../tests/chain_seq/mod.rs"]
+mod chain_seq;
+#[path = "../tests/depth_seq/mod.rs"]
+mod depth_seq;
+#[path = "../tests/synth_seq/mod.rs"]
+mod synth_seq;
+
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::Mutex;
+
+use chain_seq::{long_truth, run_chain};
+use depth_seq::{depth_error, depth_maps, metric_ate_mm, MapSpec};
+use proxypose_solver::chain::{chain_tracks_with_depth, ChainDepth};
+use proxypose_solver::synth::Rng;
+use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
+use proxypose_solver::{DepthInfo, DepthMaps, DepthOptions, Intrinsics, Pose};
+use synth_seq::{generate, Kind};
+
+struct Row {
+    what: String,
+    kind: Kind,
+    seed: u64,
+    true_scale: f64,
+    ate_scale_only: f64,
+    ate_prior: f64,
+    err_none: f64,
+    err_good: f64,
+    err_wrong: f64,
+    used_good: usize,
+    used_wrong: usize,
+    frames: usize,
+}
+
+/// The track of one map (`prior` on or off): poses and what the map did.
+type Applied = (Vec<Pose>, DepthInfo);
+
+fn single(track: &TrackResult, k: &Intrinsics, maps: &DepthMaps, prior: bool) -> Applied {
+    let mut t = track.clone();
+    let opts = DepthOptions {
+        prior,
+        ..DepthOptions::default()
+    };
+    let info = t
+        .apply_depth(k, maps, &TrackerOptions::default(), &opts)
+        .unwrap();
+    (t.poses(), info)
+}
+
+fn row(
+    what: &str,
+    kind: Kind,
+    seed: u64,
+    truth: &[Pose],
+    plain: &[Pose],
+    k: &Intrinsics,
+    apply: &dyn Fn(&DepthMaps, bool) -> Applied,
+) -> Row {
+    let mut rng = Rng::new(seed ^ 0x5ca1e ^ ((kind as u64) << 20) ^ truth.len() as u64);
+    let good = MapSpec::good(&mut rng);
+    let wrong = MapSpec {
+        wrong_from: Some((truth.len() / 2, 1.2)),
+        ..good
+    };
+    let good_maps = depth_maps(k, truth, &good, seed);
+    let wrong_maps = depth_maps(k, truth, &wrong, seed);
+    let (only, only_info) = apply(&good_maps, false);
+    let (with, with_info) = apply(&good_maps, true);
+    let (bad, bad_info) = apply(&wrong_maps, true);
+    Row {
+        what: what.into(),
+        kind,
+        seed,
+        true_scale: good.scale_m,
+        ate_scale_only: metric_ate_mm(&only, only_info.scale_m, truth, good.scale_m),
+        ate_prior: metric_ate_mm(&with, with_info.scale_m, truth, good.scale_m),
+        err_none: depth_error(plain, truth),
+        err_good: depth_error(&with, truth),
+        err_wrong: depth_error(&bad, truth),
+        used_good: with_info.used,
+        used_wrong: bad_info.used,
+        frames: truth.len(),
+    }
+}
+
+fn run_single(kind: Kind, seed: u64) -> Row {
+    let s = generate(kind, seed);
+    let opts = TrackerOptions::default();
+    let mut tracker = Tracker::new(s.intrinsics, s.cube, Some(s.query), opts).unwrap();
+    for f in &s.frames {
+        tracker.push(&f.as_frame()).unwrap();
+    }
+    let track = tracker.finish().unwrap();
+    let k = s.intrinsics;
+    row(
+        "49",
+        kind,
+        seed,
+        &s.truth,
+        &track.poses(),
+        &k,
+        &|maps, prior| single(&track, &k, maps, prior),
+    )
+}
+
+fn run_chained(kind: Kind, seed: u64, frames: usize) -> Row {
+    let t = long_truth(kind, seed, frames);
+    let opts = TrackerOptions::default();
+    let (runs, plain) = run_chain(&t, &opts);
+    let windows: Vec<TrackResult> = runs.iter().map(|r| r.track.clone()).collect();
+    let k = t.intrinsics;
+    row(
+        &format!("{frames}c"),
+        kind,
+        seed,
+        &t.truth,
+        &plain.poses(),
+        &k,
+        &|maps, prior| {
+            let d = ChainDepth {
+                maps,
+                camera: k,
+                options: DepthOptions {
+                    prior,
+                    ..DepthOptions::default()
+                },
+            };
+            let c = chain_tracks_with_depth(&windows, &opts, Some(d)).unwrap();
+            let info = c.depth.clone().unwrap();
+            (c.poses(), info)
+        },
+    )
+}
+
+fn main() {
+    let mut seeds = 2u64;
+    let mut chain_frames = 300usize;
+    let mut chain_seeds = 1u64;
+    let mut kind: Option<Kind> = None;
+    let mut threads = 2usize;
+    let mut args = std::env::args().skip(1);
+    while let Some(a) = args.next() {
+        let mut val = || args.next().unwrap_or_else(|| panic!("{a} needs a value"));
+        match a.as_str() {
+            "--seeds" => seeds = val().parse().expect("a count"),
+            "--chain-frames" => chain_frames = val().parse().expect("a count"),
+            "--chain-seeds" => chain_seeds = val().parse().expect("a count"),
+            "--kind" => kind = Some(Kind::parse(&val()).expect("a kind")),
+            "--threads" => threads = val().parse().expect("a count"),
+            _ => panic!("unknown argument {a}"),
+        }
+    }
+    let wanted = |k: &Kind| kind.is_none_or(|x| x == *k);
+    // (kind, seed, chained frames or 0)
+    let mut todo: Vec<(Kind, u64, usize)> = (1..=seeds)
+        .flat_map(|s| Kind::ALL.into_iter().map(move |k| (k, s, 0)))
+        .filter(|(k, _, _)| wanted(k))
+        .collect();
+    if chain_frames > 0 {
+        todo.extend(
+            (1..=chain_seeds)
+                .flat_map(|s| chain_seq::KINDS.into_iter().map(move |k| (k, s, chain_frames)))
+                .filter(|(k, _, _)| wanted(k)),
+        );
+    }
+    let next = AtomicUsize::new(0);
+    let done = Mutex::new(Vec::new());
+    let start = std::time::Instant::now();
+    std::thread::scope(|s| {
+        for _ in 0..threads.max(1) {
+            s.spawn(|| loop {
+                let j = next.fetch_add(1, Ordering::Relaxed);
+                let Some(&(k, seed, frames)) = todo.get(j) else {
+                    break;
+                };
+                let r = if frames == 0 {
+                    run_single(k, seed)
+                } else {
+                    run_chained(k, seed, frames)
+                };
+                done.lock().unwrap().push((j, r));
+            });
+        }
+    });
+    let mut rows = done.into_inner().unwrap();
+    rows.sort_by_key(|(j, _)| *j);
+    println!(
+        "{:6} {:10} {:>4} {:>7} {:>10} {:>10} {:>9} {:>9} {:>9} {:>11}",
+        "frames",
+        "kind",
+        "seed",
+        "scale m",
+        "ATE s mm",
+        "ATE s+p mm",
+        "dz none%",
+        "dz good%",
+        "dz wrong%",
+        "used g/w/n"
+    );
+    for (_, r) in &rows {
+        println!(
+            "{:6} {:10} {:>4} {:7.3} {:10.2} {:10.2} {:9.2} {:9.2} {:9.2} {:>11}",
+            r.what,
+            r.kind.name(),
+            r.seed,
+            r.true_scale,
+            r.ate_scale_only,
+            r.ate_prior,
+            100.0 * r.err_none,
+            100.0 * r.err_good,
+            100.0 * r.err_wrong,
+            format!("{}/{}/{}", r.used_good, r.used_wrong, r.frames)
+        );
+    }
+    for what in ["49", &format!("{chain_frames}c")] {
+        let sel: Vec<&Row> = rows.iter().map(|(_, r)| r).filter(|r| r.what == what).collect();
+        if sel.is_empty() {
+            continue;
+        }
+        let n = sel.len() as f64;
+        let mean = |f: &dyn Fn(&Row) -> f64| sel.iter().map(|r| f(r)).sum::<f64>() / n;
+        println!(
+            "{:6} {:10} {:>4} {:7} {:10.2} {:10.2} {:9.2} {:9.2} {:9.2}",
+            what,
+            "mean",
+            "",
+            "",
+            mean(&|r| r.ate_scale_only),
+            mean(&|r| r.ate_prior),
+            100.0 * mean(&|r| r.err_none),
+            100.0 * mean(&|r| r.err_good),
+            100.0 * mean(&|r| r.err_wrong),
+        );
+    }
+    println!(
+        "({} tracks in {:.1} s; ATE s: metric ATE, no alignment, map scale only; s+p: with the \
+         prior; dz: mean |z/z_true - 1| without a map, with a good map's prior, with a map 20 % \
+         too deep from the middle frame on; used: frames whose prior was on, good/wrong map, of \
+         all)",
+        rows.len(),
+        start.elapsed().as_secs_f64()
+    );
+}
