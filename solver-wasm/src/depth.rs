@@ -4,7 +4,8 @@
 //! A proxy cube starts at unit depth (docs/conventions.md), so a track is
 //! known up to one scale. The map's depth of the tracked point (the cube
 //! centre, projected) in frame 1 is that scale in metres per scene unit:
-//! `s = D_1 / t_1.z`. The map's depth in every later frame, `d_n = D_n / s`,
+//! `s = D_1 / t_1.z` (a median with the next few frames,
+//! [`DepthOptions::scale_frames`]). The map's depth in every later frame, `d_n = D_n / s`,
 //! is a soft prior on the track's depth `t_n.z` in the smoother
 //! ([`DepthTerm`]), used only where the map agrees with the track within
 //! what the map's noise and the track's own uncertainty allow, so that a
@@ -179,6 +180,12 @@ pub struct DepthOptions {
     pub window_radius: usize,
     /// Least fraction of the window's pixels that must be valid. Default 0.5.
     pub min_valid: f64,
+    /// The scale is the median of `D_n / t_n.z` over the sampled frames
+    /// among the first this many (frame 1 always among them). Default 10:
+    /// the track knows those frames' depths relative to frame 1 to about
+    /// 0.1 %, far better than one map sample (a few %), so their median
+    /// cuts the map's per-frame noise by about √10 without leaving frame 1.
+    pub scale_frames: usize,
     /// A frame's prior is on only where the map's relative depth differs from
     /// the track's by at most this many expected standard deviations (the
     /// map's noise and the track's own depth uncertainty together). Default 3.
@@ -186,6 +193,11 @@ pub struct DepthOptions {
     /// Floor on the map's estimated relative noise. Default 0.01: below it
     /// the estimate says more about the scene's smoothness than about the map.
     pub min_map_noise: f64,
+    /// No prior at all when the map's estimated relative noise is above
+    /// this. Default 0.1: a map that scatters by more from frame to frame
+    /// disagrees with itself, and a weight that small could not help a
+    /// track anyway, whose depth the cube's size gives to about 1 %.
+    pub max_map_noise: f64,
     /// Factor on a chained track's predicted depth drift in the expected
     /// disagreement. Default 2: the measured drift is about twice what the
     /// windows' uncertainties predict (docs/long-videos.md).
@@ -200,8 +212,10 @@ impl Default for DepthOptions {
         DepthOptions {
             window_radius: 2,
             min_valid: 0.5,
+            scale_frames: 10,
             gate_sigmas: 3.0,
             min_map_noise: 0.01,
+            max_map_noise: 0.1,
             drift_factor: 2.0,
             prior: true,
         }
@@ -211,10 +225,12 @@ impl Default for DepthOptions {
 impl DepthOptions {
     fn validate(&self) -> Result<(), SolveError> {
         let ok = (0.0..=1.0).contains(&self.min_valid)
+            && self.scale_frames >= 1
             && self.gate_sigmas.is_finite()
             && self.gate_sigmas > 0.0
             && self.min_map_noise.is_finite()
             && self.min_map_noise > 0.0
+            && self.max_map_noise >= self.min_map_noise
             && self.drift_factor.is_finite()
             && self.drift_factor >= 0.0;
         if ok {
@@ -232,7 +248,8 @@ impl DepthOptions {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct DepthInfo {
     /// Metres per scene unit of the unitless track: the map's depth of the
-    /// tracked point in frame 1 over the track's.
+    /// tracked point over the track's, in frame 1 and the next few frames
+    /// ([`DepthOptions::scale_frames`]).
     pub scale_m: f64,
     /// Frames with a valid depth at the tracked point.
     pub sampled: usize,
@@ -310,23 +327,30 @@ pub fn depth_prior(
         )
     };
     let z1 = poses.first().map(|p| p.t.z).unwrap_or(f64::NAN);
-    let d1 = sample(0).ok_or_else(|| {
-        SolveError::InvalidInput(format!(
-            "the depth map has no valid depth within {} map px of the tracked point in frame 1, \
-             so it cannot set the metric scale",
-            opts.window_radius
-        ))
-    })?;
     if !(z1.is_finite() && z1 > 0.0) {
         return Err(SolveError::InvalidInput(
             "frame 1's pose is not in front of the camera".into(),
         ));
     }
-    let scale = d1 / z1;
+    let raw: Vec<Option<f64>> = (0..n).map(sample).collect();
+    if raw[0].is_none() {
+        return Err(SolveError::InvalidInput(format!(
+            "the depth map has no valid depth within {} map px of the tracked point in frame 1, \
+             so it cannot set the metric scale",
+            opts.window_radius
+        )));
+    }
+    let scale = median(
+        raw.iter()
+            .zip(poses)
+            .take(opts.scale_frames)
+            .filter_map(|(d, p)| d.map(|d| d / p.t.z))
+            .collect(),
+    );
     // Per frame: target depth (scene units) and e = ln(target / z).
     let samples: Vec<Option<(f64, f64)>> = (0..n)
         .map(|i| {
-            sample(i).map(|d| {
+            raw[i].map(|d| {
                 let target = d / scale;
                 (target, math::ln(target / poses[i].t.z))
             })
@@ -347,7 +371,17 @@ pub fn depth_prior(
     };
     let disagreement = median(e.iter().map(|(_, v)| v.abs()).collect());
     let mut terms = Vec::new();
-    if opts.prior {
+    let mut warnings = Vec::new();
+    let consistent = noise <= opts.max_map_noise;
+    if opts.prior && !consistent {
+        warnings.push(format!(
+            "the map's depth at the tracked point scatters by {:.1} % from frame to frame \
+             (more than {:.1} %): it only sets the scale",
+            100.0 * noise,
+            100.0 * opts.max_map_noise
+        ));
+    }
+    if opts.prior && consistent {
         for &(i, ei) in &e {
             let own = expected_rel.get(i).copied().unwrap_or(0.0);
             let own = if own.is_finite() { own } else { 0.0 };
@@ -366,14 +400,13 @@ pub fn depth_prior(
     }
     let sampled = e.len();
     let used = terms.len();
-    let mut warnings = Vec::new();
     if sampled < n {
         warnings.push(format!(
             "no valid depth at the tracked point in {} of {n} frames: no prior there",
             n - sampled
         ));
     }
-    if opts.prior && used < sampled {
+    if opts.prior && consistent && used < sampled {
         warnings.push(format!(
             "the map disagrees with the track in {} of {sampled} sampled frames \
              (median disagreement {:.1} %, map noise {:.1} %): no prior there",
@@ -533,7 +566,8 @@ mod tests {
         });
         let rel = vec![0.005; n];
         let p = depth_prior(&poses, &rel, &k, &maps, 0.3, &DepthOptions::default()).unwrap();
-        assert!((p.info.scale_m - 2.5 * 0.98).abs() < 1e-6, "{:?}", p.info);
+        // The median of the first 10 frames' ratios, whose noise is ±2 %.
+        assert!((p.info.scale_m - 2.5).abs() < 1e-6, "{:?}", p.info);
         assert_eq!((p.info.sampled, p.info.frames), (n, n));
         assert!(p.terms.iter().all(|t| t.frame < n / 2), "{:?}", p.terms);
         assert_eq!(p.info.used, n / 2);
