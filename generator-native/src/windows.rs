@@ -12,8 +12,8 @@ use proxypose_solver::chain::{chain_tracks_with_depth, check_window_camera, Chai
 use proxypose_solver::frame::FrameStatus;
 use proxypose_solver::track_file::FileIntrinsics;
 use proxypose_solver::{
-    CameraSpec, ChainedTrack, CropResize, Intrinsics, RgbImage, SolveError,
-    TrackFile, TrackResult, TrackSession, TrackSettings, TrackerOptions,
+    CameraSpec, ChainedTrack, CropResize, Intrinsics, RgbImage, SolveError, TrackFile, TrackResult,
+    TrackSession, TrackSettings, TrackerOptions,
 };
 use serde::{Deserialize, Serialize};
 

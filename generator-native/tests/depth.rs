@@ -155,12 +155,25 @@ fn track_with_a_depth_map_is_metric() {
     // Metric without alignment: every frame's depth within 2 % of the truth.
     for (f, g) in tf.frames.iter().zip(&gt) {
         let want = g.t.z * SCALE;
-        assert!((f.t[2] / want - 1.0).abs() < 0.02, "frame {}: {}", f.index, f.t[2]);
+        assert!(
+            (f.t[2] / want - 1.0).abs() < 0.02,
+            "frame {}: {}",
+            f.index,
+            f.t[2]
+        );
     }
     // The camera is the map's intrinsics, rescaled: the video's.
     assert!((tf.intrinsics.fx - camera().fx).abs() < 1e-3);
     let row = std::fs::read_to_string(&csv).unwrap();
-    let tz: f64 = row.lines().nth(1).unwrap().split(',').nth(7).unwrap().parse().unwrap();
+    let tz: f64 = row
+        .lines()
+        .nth(1)
+        .unwrap()
+        .split(',')
+        .nth(7)
+        .unwrap()
+        .parse()
+        .unwrap();
     assert!((tz - tf.frames[0].t[2]).abs() < 1e-6, "{tz}");
     let tum_z: f64 = std::fs::read_to_string(&tum)
         .unwrap()
@@ -195,7 +208,8 @@ fn track_with_a_depth_map_is_metric() {
         assert!(!bad_out.exists());
     };
     let mut w = NpzWriter::new(File::create(&bad).unwrap());
-    w.add_array("intrinsics", &Array3::<f32>::ones((49, 3, 3))).unwrap();
+    w.add_array("intrinsics", &Array3::<f32>::ones((49, 3, 3)))
+        .unwrap();
     w.finish().unwrap();
     run("--depth", &bad, "no \"depth\"");
     write_depth(&bad, &gt[..40], false, None);

@@ -10,9 +10,14 @@
 //!   prior, and with a map wrongly scaled by 20 % from the middle frame on;
 //! - the frames whose prior was on (good map, wrong map).
 //!
+//! `--proxy-drift X` renders each 49-frame proxy from poses whose depth
+//! drifts from the truth, linearly to a factor 1 + X at the last frame (a
+//! generated cube that grows or shrinks against the surface it follows),
+//! still scored against the truth: the error a map can correct.
+//!
 //! `cargo run --release -p proxypose-solver --example depth_report -- [--seeds S]
 //! [--kind clean|soft|diffusion|fast|dropout|slow|far] [--chain-frames N] [--chain-seeds S]
-//! [--threads T]` (`--chain-frames 0` skips the chained tracks).
+//! [--threads T] [--proxy-drift X]` (`--chain-frames 0` skips the chained tracks).
 #[path = "../tests/chain_seq/mod.rs"]
 mod chain_seq;
 #[path = "../tests/depth_seq/mod.rs"]
@@ -29,7 +34,7 @@ use proxypose_solver::chain::{chain_tracks_with_depth, ChainDepth};
 use proxypose_solver::synth::Rng;
 use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
 use proxypose_solver::{DepthInfo, DepthMaps, DepthOptions, Intrinsics, Pose};
-use synth_seq::{generate, Kind};
+use synth_seq::{generate, render_proxy, Kind, Params};
 
 struct Row {
     what: String,
@@ -97,8 +102,28 @@ fn row(
     }
 }
 
-fn run_single(kind: Kind, seed: u64) -> Row {
-    let s = generate(kind, seed);
+fn run_single(kind: Kind, seed: u64, drift: f64) -> Row {
+    let mut s = generate(kind, seed);
+    if drift != 0.0 {
+        let last = (s.truth.len() - 1) as f64;
+        let drifted: Vec<Pose> = s
+            .truth
+            .iter()
+            .enumerate()
+            .map(|(n, p)| Pose::new(p.r, p.t * (1.0 + drift * n as f64 / last)))
+            .collect();
+        let mut rng = Rng::new(seed ^ 0xd71f);
+        s.frames = render_proxy(
+            &mut rng,
+            kind,
+            seed,
+            &s.intrinsics,
+            &s.cube,
+            &drifted,
+            &mut Params::default(),
+        )
+        .0;
+    }
     let opts = TrackerOptions::default();
     let mut tracker = Tracker::new(s.intrinsics, s.cube, Some(s.query), opts).unwrap();
     for f in &s.frames {
@@ -152,6 +177,7 @@ fn main() {
     let mut chain_seeds = 1u64;
     let mut kind: Option<Kind> = None;
     let mut threads = 2usize;
+    let mut drift = 0.0f64;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut val = || args.next().unwrap_or_else(|| panic!("{a} needs a value"));
@@ -161,6 +187,7 @@ fn main() {
             "--chain-seeds" => chain_seeds = val().parse().expect("a count"),
             "--kind" => kind = Some(Kind::parse(&val()).expect("a kind")),
             "--threads" => threads = val().parse().expect("a count"),
+            "--proxy-drift" => drift = val().parse().expect("a number"),
             _ => panic!("unknown argument {a}"),
         }
     }
@@ -173,7 +200,11 @@ fn main() {
     if chain_frames > 0 {
         todo.extend(
             (1..=chain_seeds)
-                .flat_map(|s| chain_seq::KINDS.into_iter().map(move |k| (k, s, chain_frames)))
+                .flat_map(|s| {
+                    chain_seq::KINDS
+                        .into_iter()
+                        .map(move |k| (k, s, chain_frames))
+                })
                 .filter(|(k, _, _)| wanted(k)),
         );
     }
@@ -188,7 +219,7 @@ fn main() {
                     break;
                 };
                 let r = if frames == 0 {
-                    run_single(k, seed)
+                    run_single(k, seed, drift)
                 } else {
                     run_chained(k, seed, frames)
                 };
@@ -227,7 +258,11 @@ fn main() {
         );
     }
     for what in ["49", &format!("{chain_frames}c")] {
-        let sel: Vec<&Row> = rows.iter().map(|(_, r)| r).filter(|r| r.what == what).collect();
+        let sel: Vec<&Row> = rows
+            .iter()
+            .map(|(_, r)| r)
+            .filter(|r| r.what == what)
+            .collect();
         if sel.is_empty() {
             continue;
         }

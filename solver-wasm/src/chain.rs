@@ -44,8 +44,8 @@ use nalgebra::{Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Intrinsics;
-use crate::error::SolveError;
 use crate::depth::{depth_prior, pixel_sigma, DepthInfo, DepthMaps, DepthOptions, DepthPrior};
+use crate::error::SolveError;
 use crate::frame::FrameStatus;
 use crate::pnp::Correspondence;
 use crate::pose::{rotation_angle, Pose};

@@ -503,7 +503,12 @@ mod tests {
     use super::*;
     use nalgebra::{Matrix3, Vector3};
 
-    fn maps_of(frames: usize, h: usize, w: usize, f: impl Fn(usize, usize, usize) -> f32) -> DepthMaps {
+    fn maps_of(
+        frames: usize,
+        h: usize,
+        w: usize,
+        f: impl Fn(usize, usize, usize) -> f32,
+    ) -> DepthMaps {
         let mut data = Vec::with_capacity(frames * h * w);
         for n in 0..frames {
             for y in 0..h {
@@ -520,7 +525,9 @@ mod tests {
         // Depth = column index + 1 at 64x32 for a 128x64 video: video pixel
         // (40, 20) is map pixel (20, 10).
         let m = maps_of(1, 32, 64, |_, _, x| x as f32 + 1.0);
-        let d = m.sample(0, (128, 64), Vector2::new(40.0, 20.0), 2, 0.5).unwrap();
+        let d = m
+            .sample(0, (128, 64), Vector2::new(40.0, 20.0), 2, 0.5)
+            .unwrap();
         assert_eq!(d, 21.0);
         // Holes and one wild value: the median ignores both.
         let m = maps_of(1, 32, 64, |_, y, x| match (x, y) {
@@ -529,20 +536,37 @@ mod tests {
             (22, 11) => -1.0,
             _ => 3.0,
         });
-        assert_eq!(m.sample(0, (128, 64), Vector2::new(40.0, 20.0), 2, 0.5), Some(3.0));
+        assert_eq!(
+            m.sample(0, (128, 64), Vector2::new(40.0, 20.0), 2, 0.5),
+            Some(3.0)
+        );
         // Too few valid pixels, off the map, another frame.
         let m = maps_of(1, 32, 64, |_, _, x| if x == 20 { 2.0 } else { f32::NAN });
-        assert_eq!(m.sample(0, (128, 64), Vector2::new(40.0, 20.0), 2, 0.5), None);
-        assert_eq!(m.sample(0, (128, 64), Vector2::new(40.0, 20.0), 0, 0.5), Some(2.0));
-        assert_eq!(m.sample(0, (128, 64), Vector2::new(-3.0, 20.0), 2, 0.5), None);
-        assert_eq!(m.sample(1, (128, 64), Vector2::new(40.0, 20.0), 0, 0.5), None);
+        assert_eq!(
+            m.sample(0, (128, 64), Vector2::new(40.0, 20.0), 2, 0.5),
+            None
+        );
+        assert_eq!(
+            m.sample(0, (128, 64), Vector2::new(40.0, 20.0), 0, 0.5),
+            Some(2.0)
+        );
+        assert_eq!(
+            m.sample(0, (128, 64), Vector2::new(-3.0, 20.0), 2, 0.5),
+            None
+        );
+        assert_eq!(
+            m.sample(1, (128, 64), Vector2::new(40.0, 20.0), 0, 0.5),
+            None
+        );
     }
 
     #[test]
     fn bad_maps_are_errors() {
         assert!(DepthMaps::new(0, 4, 4, Vec::new()).is_err());
         assert!(DepthMaps::new(1, 4, 4, vec![1.0; 15]).is_err());
-        let e = DepthMaps::new(2, 2, 2, vec![f32::NAN; 8]).unwrap_err().to_string();
+        let e = DepthMaps::new(2, 2, 2, vec![f32::NAN; 8])
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("no valid depth"), "{e}");
     }
 

@@ -40,8 +40,8 @@ pub mod refine; // Temporal smoothing and multi-query bundle adjustment.
 pub mod track; // The streaming tracker, frame-1 calibration, post-processing.
 
 // What every shell calls: one implementation of each track-level operation.
-pub mod depth; // Metric scale and a robust depth prior from per-frame depth maps.
 pub mod chain; // Tracks of consecutive generation windows chained into one track of a long video.
+pub mod depth; // Metric scale and a robust depth prior from per-frame depth maps.
 pub mod options; // The user-facing options: keys, defaults, ranges, help (CLI and page).
 pub mod session; // The frame loop of every shell: settings in, frames pushed, frame-1 checks, track out.
 pub mod track_bundle; // Bundle adjustment of finished tracks of one surface.

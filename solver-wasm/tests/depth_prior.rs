@@ -20,8 +20,13 @@ use synth_seq::{generate, Kind};
 
 fn tracked(kind: Kind, seed: u64) -> (TrackResult, Vec<Pose>, Intrinsics) {
     let s = generate(kind, seed);
-    let mut tracker =
-        Tracker::new(s.intrinsics, s.cube, Some(s.query), TrackerOptions::default()).unwrap();
+    let mut tracker = Tracker::new(
+        s.intrinsics,
+        s.cube,
+        Some(s.query),
+        TrackerOptions::default(),
+    )
+    .unwrap();
     for f in &s.frames {
         tracker.push(&f.as_frame()).unwrap();
     }
@@ -31,7 +36,12 @@ fn tracked(kind: Kind, seed: u64) -> (TrackResult, Vec<Pose>, Intrinsics) {
 fn applied(track: &TrackResult, k: &Intrinsics, maps: &DepthMaps) -> (Vec<Pose>, DepthInfo) {
     let mut t = track.clone();
     let info = t
-        .apply_depth(k, maps, &TrackerOptions::default(), &DepthOptions::default())
+        .apply_depth(
+            k,
+            maps,
+            &TrackerOptions::default(),
+            &DepthOptions::default(),
+        )
         .unwrap();
     (t.poses(), info)
 }
@@ -43,7 +53,11 @@ fn scrambled(k: &Intrinsics, truth: &[Pose], spec: &MapSpec, seed: u64) -> Depth
         .iter()
         .enumerate()
         .map(|(n, p)| {
-            let f = if n == 0 { 1.0 } else { 0.5 + 1.5 * rng.uniform() };
+            let f = if n == 0 {
+                1.0
+            } else {
+                0.5 + 1.5 * rng.uniform()
+            };
             Pose::new(p.r, p.t * f)
         })
         .collect();
@@ -87,14 +101,22 @@ fn a_good_map_makes_the_track_metric_and_a_wrong_one_does_no_harm() {
         };
         let (poses, info) = applied(&track, &k, &depth_maps(&k, &truth, &wrong, seed));
         let err = depth_error(&poses, &truth);
-        assert!(err <= 1.02 * none + 2e-4, "{}: {none} -> {err}", kind.name());
+        assert!(
+            err <= 1.02 * none + 2e-4,
+            "{}: {none} -> {err}",
+            kind.name()
+        );
         assert!(info.used <= truth.len() / 2 + 1, "{info:?}");
         assert!(info.warning.as_deref().unwrap().contains("disagrees"));
 
         // Wrong everywhere after frame 1.
         let (poses, info) = applied(&track, &k, &scrambled(&k, &truth, &good, seed));
         let err = depth_error(&poses, &truth);
-        assert!(err <= 1.02 * none + 2e-4, "{}: {none} -> {err}", kind.name());
+        assert!(
+            err <= 1.02 * none + 2e-4,
+            "{}: {none} -> {err}",
+            kind.name()
+        );
         assert!(info.used < truth.len() / 4, "{info:?}");
     }
 }

@@ -20,11 +20,11 @@ use crate::generate::manifest::Manifest;
 use crate::generate::prep::ShortClip;
 use crate::generate::run::{generate_cached, ModelCache};
 use crate::video::{open_video, write_atomic};
-use proxypose_solver::chain::ChainDepth;
 use crate::windows::{
     chain_summary, chain_window_tracks, next_query, track_window_file, track_window_frames,
     window_in_source, WindowEntry, WindowsManifest, WINDOWS_FORMAT,
 };
+use proxypose_solver::chain::ChainDepth;
 
 /// File name of the windows manifest in the `--out` folder.
 pub const MANIFEST_NAME: &str = "windows.json";
@@ -124,7 +124,9 @@ pub(super) fn run(a: &GenerateArgs, cache: &mut ModelCache, clip: usize) -> anyh
         .as_ref()
         .map(|d| {
             super::generate::check_depth_frames(d, &a.video)?;
-            d.maps().frames_range(a.start, total).map_err(|e| d.error(e))
+            d.maps()
+                .frames_range(a.start, total)
+                .map_err(|e| d.error(e))
         })
         .transpose()?;
     let ranges = window_ranges(clip, total);

@@ -7,8 +7,8 @@ use std::collections::HashSet;
 use std::path::{Path, PathBuf};
 
 use proxypose_solver::{
-    bundle_tracks, track_json, BundledTracks, CameraSpec, DepthMaps, RgbImage, SolveError, TrackFile,
-    TrackResult, TrackSession, TrackSettings, TrackerOptions,
+    bundle_tracks, track_json, BundledTracks, CameraSpec, DepthMaps, RgbImage, SolveError,
+    TrackFile, TrackResult, TrackSession, TrackSettings, TrackerOptions,
 };
 
 use super::depth::Loaded;

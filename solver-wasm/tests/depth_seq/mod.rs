@@ -68,7 +68,8 @@ pub fn depth_maps(k: &Intrinsics, truth: &[Pose], spec: &MapSpec, seed: u64) -> 
             Some((from, f)) if n >= from => f,
             _ => 1.0,
         };
-        let time_bias = spec.bias * 0.7 * math::sin(std::f64::consts::TAU * n as f64 / period + phase);
+        let time_bias =
+            spec.bias * 0.7 * math::sin(std::f64::consts::TAU * n as f64 / period + phase);
         for y in 0..h {
             for x in 0..w {
                 // Map pixel (x, y) is video pixel (x W / w, y H / h).
@@ -76,8 +77,7 @@ pub fn depth_maps(k: &Intrinsics, truth: &[Pose], spec: &MapSpec, seed: u64) -> 
                     x as f64 * f64::from(k.width) / w as f64,
                     y as f64 * f64::from(k.height) / h as f64,
                 );
-                let hole = rng.uniform() < spec.holes
-                    || (blind && (px - centre).norm() < 16.0);
+                let hole = rng.uniform() < spec.holes || (blind && (px - centre).norm() < 16.0);
                 let d = k.unproject(&px);
                 let lambda = normal.dot(&c) / normal.dot(&d);
                 let noise = rng.normal() * spec.noise;
