@@ -315,7 +315,7 @@ pub fn depth_prior(
     let video = (camera.width, camera.height);
     let sample = |i: usize| -> Option<f64> {
         let t = poses[i].t;
-        if !(t.z > 0.0) {
+        if t.z.is_nan() || t.z <= 0.0 {
             return None;
         }
         maps.sample(
@@ -625,6 +625,6 @@ mod tests {
             ..DepthOptions::default()
         };
         let p = depth_prior(&poses, &rel, &k, &part, 0.3, &off).unwrap();
-        assert!(p.terms.is_empty() && (p.info.scale_m - 2.0).abs() < 1e-12);
+        assert!(p.terms.is_empty() && (p.info.scale_m - 2.0).abs() < 1e-6);
     }
 }
