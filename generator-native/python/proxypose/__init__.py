@@ -64,6 +64,10 @@ PathLike = Union[str, "os.PathLike[str]"]
 # settings of a track: a Track writes its own files.
 _OUTPUT_OPTIONS = {"out", "csv", "tum", "fps", "timing", "vis", "source", "source_query"}
 
+# Depth maps (docs/depth.md) are read by the command line only so far; the
+# parser would accept them and this package's frame loop ignore them.
+_CLI_ONLY_OPTIONS = {"depth", "da3"}
+
 
 def _option_argv(options: Dict[str, Any]) -> List[str]:
     """Keyword options in command-line form: ``w_at=2e5`` is ``--w-at 2e5``,
@@ -72,6 +76,11 @@ def _option_argv(options: Dict[str, Any]) -> List[str]:
     checks them, so each is refused with the message its option gets."""
     argv: List[str] = []
     for key, value in options.items():
+        if key in _CLI_ONLY_OPTIONS:
+            raise TypeError(
+                f"{key!r}: a depth map is taken by the command line "
+                f"(proxypose track --{key} FILE.npz), not yet by the Python package"
+            )
         if key in _OUTPUT_OPTIONS:
             raise TypeError(
                 f"{key!r} is an output of the command line, not a tracking option "
