@@ -312,6 +312,22 @@ fn bad_inputs_are_refused_before_work() {
     );
     let da3 = ["--da3", s(&npz)];
     run(at("20,20", &da3), &["da3.npz"]);
+    // A depth file without "depth", or of another frame count than the
+    // source's: refused before the model runs, no proxy and no track.
+    let track = dir.path().join("t.json");
+    let depth = dir.path().join("depth.npz");
+    let write_depth = |frames: usize, name: &str| {
+        let mut w = ndarray_npy::NpzWriter::new(std::fs::File::create(&depth).unwrap());
+        w.add_array(name, &ndarray::Array3::<f32>::ones((frames, 12, 16)))
+            .unwrap();
+        w.finish().unwrap();
+    };
+    let with_depth = ["--depth", s(&depth), "--track", s(&track)];
+    write_depth(6, "conf");
+    run(at("20,20", &with_depth), &["depth.npz", "no \"depth\""]);
+    write_depth(5, "depth");
+    run(at("20,20", &with_depth), &["depth.npz", "5 depth maps", "6 frames"]);
+    assert!(!track.exists());
     let text = dir.path().join("notes.txt");
     std::fs::write(&text, "hello").unwrap();
     run(generate_args(&text, "1,1", &t, &out, &[]), &["notes.txt"]);

@@ -839,7 +839,9 @@ mod tests {
     use crate::generate::run::{cameras, GenerateTiming};
     use nalgebra::{Vector2, Vector3};
     use proxypose_solver::pose::so3_exp;
-    use proxypose_solver::{canonical_pose, render, AntiAlias, CropResize, Cube, Pose, TrackFile};
+    use proxypose_solver::{
+        canonical_pose, render, AntiAlias, CropResize, Cube, DepthMaps, Pose, TrackFile,
+    };
 
     /// A rendered stand-in for a generated proxy, cut off-centre from a
     /// 640x400 source.
@@ -920,6 +922,61 @@ mod tests {
             let e = proxypose_solver::pose::rotation_angle(&f.r, &p.r).to_degrees();
             assert!(e < 0.5, "{e}");
         }
+    }
+
+    /// `generate --track --depth`: the map is of the source video (here at
+    /// a third of its size in each axis), sampled where the track's centre
+    /// projects in the source camera, so the track written in the source
+    /// camera is in metres at the true scale.
+    #[test]
+    fn a_depth_map_of_the_source_makes_the_proxy_track_metric() {
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("t.json");
+        let mut truth = vec![];
+        let g = generated(&mut truth);
+        let scale = 2.4;
+        let (w, h) = (640 / 3, 400 / 3);
+        let mut data = Vec::new();
+        for p in &truth {
+            // A fronto-parallel plane through the true centre.
+            data.extend(std::iter::repeat_n((p.t.z * scale) as f32, w * h));
+        }
+        let maps = DepthMaps::new(truth.len(), h, w, data).unwrap();
+        let loaded = super::super::depth::Loaded {
+            path: dir.path().join("d.npz"),
+            file: crate::generate::da3::DepthFile {
+                maps: maps.clone(),
+                camera: None,
+            },
+        };
+        points::track_proxy_with_depth(
+            &g.geometry(),
+            &TrackerOptions::default(),
+            &g.frames,
+            &path,
+            Some((&maps, &loaded)),
+        )
+        .unwrap();
+        let tf: TrackFile = serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        assert_eq!(tf.units.as_deref(), Some("m"));
+        assert!((tf.depth.as_ref().unwrap().scale_m - scale).abs() < 1e-4 * scale);
+        for (f, p) in tf.frames.iter().zip(&truth) {
+            assert!((f.t[2] / (p.t.z * scale) - 1.0).abs() < 0.01, "{:?}", f.t);
+        }
+        // A map of another frame count: an error naming the file, no track.
+        let other = dir.path().join("u.json");
+        let short = maps.frames_range(0, 6).unwrap();
+        let e = points::track_proxy_with_depth(
+            &g.geometry(),
+            &TrackerOptions::default(),
+            &g.frames,
+            &other,
+            Some((&short, &loaded)),
+        )
+        .unwrap_err()
+        .to_string();
+        assert!(e.contains("d.npz") && e.contains("6 frames"), "{e}");
+        assert!(!other.exists());
     }
 
     /// What `generate --track` writes names its proxy's geometry: the
