@@ -187,6 +187,17 @@ fn track_with_a_depth_map_is_metric() {
         .unwrap();
     assert!((tum_z - tf.frames[0].t[2]).abs() < 1e-6);
 
+    // A metric track is not bundled (its priors are per scene unit).
+    let copy = dir.path().join("copy.json");
+    std::fs::copy(&out, &copy).unwrap();
+    let bundled = dir.path().join("bundled");
+    fails(
+        &["bundle", s(&out), s(&copy), "--out", s(&bundled)],
+        "t.json",
+        "depth map",
+    );
+    assert!(!bundled.exists());
+
     // Bad files: one error naming the file, nothing written.
     let bad_out = dir.path().join("bad.json");
     let bad = dir.path().join("bad.npz");

@@ -326,7 +326,10 @@ fn bad_inputs_are_refused_before_work() {
     write_depth(6, "conf");
     run(at("20,20", &with_depth), &["depth.npz", "no \"depth\""]);
     write_depth(5, "depth");
-    run(at("20,20", &with_depth), &["depth.npz", "5 depth maps", "6 frames"]);
+    run(
+        at("20,20", &with_depth),
+        &["depth.npz", "5 depth maps", "6 frames"],
+    );
     assert!(!track.exists());
     let text = dir.path().join("notes.txt");
     std::fs::write(&text, "hello").unwrap();

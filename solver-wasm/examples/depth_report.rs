@@ -10,6 +10,10 @@
 //!   prior, and with a map wrongly scaled by 20 % from the middle frame on;
 //! - the frames whose prior was on (good map, wrong map).
 //!
+//! `--samples` adds the six sample proxy videos (`../shared/data/cases`,
+//! decoded with the ffmpeg command line), their `gt.json` poses making the
+//! maps.
+//!
 //! `--proxy-drift X` renders each 49-frame proxy from poses whose depth
 //! drifts from the truth, linearly to a factor 1 + X at the last frame (a
 //! generated cube that grows or shrinks against the surface it follows),
@@ -17,9 +21,11 @@
 //!
 //! `cargo run --release -p proxypose-solver --example depth_report -- [--seeds S]
 //! [--kind clean|soft|diffusion|fast|dropout|slow|far] [--chain-frames N] [--chain-seeds S]
-//! [--threads T] [--proxy-drift X]` (`--chain-frames 0` skips the chained tracks).
+//! [--threads T] [--proxy-drift X] [--samples]` (`--chain-frames 0` skips the chained tracks).
 #[path = "../tests/chain_seq/mod.rs"]
 mod chain_seq;
+#[path = "../tests/common/mod.rs"]
+mod common;
 #[path = "../tests/depth_seq/mod.rs"]
 mod depth_seq;
 #[path = "../tests/synth_seq/mod.rs"]
@@ -38,7 +44,7 @@ use synth_seq::{generate, render_proxy, Kind, Params};
 
 struct Row {
     what: String,
-    kind: Kind,
+    kind: String,
     seed: u64,
     true_scale: f64,
     ate_scale_only: f64,
@@ -68,14 +74,17 @@ fn single(track: &TrackResult, k: &Intrinsics, maps: &DepthMaps, prior: bool) ->
 
 fn row(
     what: &str,
-    kind: Kind,
+    kind: &str,
     seed: u64,
     truth: &[Pose],
     plain: &[Pose],
     k: &Intrinsics,
     apply: &dyn Fn(&DepthMaps, bool) -> Applied,
 ) -> Row {
-    let mut rng = Rng::new(seed ^ 0x5ca1e ^ ((kind as u64) << 20) ^ truth.len() as u64);
+    let salt = kind
+        .bytes()
+        .fold(0u64, |h, b| h.wrapping_mul(131).wrapping_add(u64::from(b)));
+    let mut rng = Rng::new(seed ^ 0x5ca1e ^ (salt << 20) ^ truth.len() as u64);
     let good = MapSpec::good(&mut rng);
     let wrong = MapSpec {
         wrong_from: Some((truth.len() / 2, 1.2)),
@@ -88,7 +97,7 @@ fn row(
     let (bad, bad_info) = apply(&wrong_maps, true);
     Row {
         what: what.into(),
-        kind,
+        kind: kind.into(),
         seed,
         true_scale: good.scale_m,
         ate_scale_only: metric_ate_mm(&only, only_info.scale_m, truth, good.scale_m),
@@ -133,7 +142,7 @@ fn run_single(kind: Kind, seed: u64, drift: f64) -> Row {
     let k = s.intrinsics;
     row(
         "49",
-        kind,
+        kind.name(),
         seed,
         &s.truth,
         &track.poses(),
@@ -150,7 +159,7 @@ fn run_chained(kind: Kind, seed: u64, frames: usize) -> Row {
     let k = t.intrinsics;
     row(
         &format!("{frames}c"),
-        kind,
+        kind.name(),
         seed,
         &t.truth,
         &plain.poses(),
@@ -171,6 +180,26 @@ fn run_chained(kind: Kind, seed: u64, frames: usize) -> Row {
     )
 }
 
+fn run_sample(case: &common::Case) -> Row {
+    let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
+    let opts = TrackerOptions::default();
+    let mut tracker = Tracker::new(case.intrinsics, case.cube, Some(case.query), opts).unwrap();
+    for f in &frames {
+        tracker.push(&f.as_frame()).unwrap();
+    }
+    let track = tracker.finish().unwrap();
+    let k = case.intrinsics;
+    row(
+        "sample",
+        &case.name,
+        1,
+        &case.poses,
+        &track.poses(),
+        &k,
+        &|maps, prior| single(&track, &k, maps, prior),
+    )
+}
+
 fn main() {
     let mut seeds = 2u64;
     let mut chain_frames = 300usize;
@@ -178,6 +207,7 @@ fn main() {
     let mut kind: Option<Kind> = None;
     let mut threads = 2usize;
     let mut drift = 0.0f64;
+    let mut samples = false;
     let mut args = std::env::args().skip(1);
     while let Some(a) = args.next() {
         let mut val = || args.next().unwrap_or_else(|| panic!("{a} needs a value"));
@@ -188,6 +218,7 @@ fn main() {
             "--kind" => kind = Some(Kind::parse(&val()).expect("a kind")),
             "--threads" => threads = val().parse().expect("a count"),
             "--proxy-drift" => drift = val().parse().expect("a number"),
+            "--samples" => samples = true,
             _ => panic!("unknown argument {a}"),
         }
     }
@@ -208,6 +239,12 @@ fn main() {
                 .filter(|(k, _, _)| wanted(k)),
         );
     }
+    let cases = if samples {
+        common::load_cases()
+    } else {
+        Vec::new()
+    };
+    let singles = todo.len();
     let next = AtomicUsize::new(0);
     let done = Mutex::new(Vec::new());
     let start = std::time::Instant::now();
@@ -215,6 +252,11 @@ fn main() {
         for _ in 0..threads.max(1) {
             s.spawn(|| loop {
                 let j = next.fetch_add(1, Ordering::Relaxed);
+                if let Some(case) = j.checked_sub(singles).and_then(|i| cases.get(i)) {
+                    let r = run_sample(case);
+                    done.lock().unwrap().push((j, r));
+                    continue;
+                }
                 let Some(&(k, seed, frames)) = todo.get(j) else {
                     break;
                 };
@@ -246,7 +288,7 @@ fn main() {
         println!(
             "{:6} {:10} {:>4} {:7.3} {:10.2} {:10.2} {:9.2} {:9.2} {:9.2} {:>11}",
             r.what,
-            r.kind.name(),
+            r.kind,
             r.seed,
             r.true_scale,
             r.ate_scale_only,
@@ -257,7 +299,7 @@ fn main() {
             format!("{}/{}/{}", r.used_good, r.used_wrong, r.frames)
         );
     }
-    for what in ["49", &format!("{chain_frames}c")] {
+    for what in ["49", &format!("{chain_frames}c"), "sample"] {
         let sel: Vec<&Row> = rows
             .iter()
             .map(|(_, r)| r)

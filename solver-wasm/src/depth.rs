@@ -193,10 +193,10 @@ pub struct DepthOptions {
     /// Floor on the map's estimated relative noise. Default 0.01: below it
     /// the estimate says more about the scene's smoothness than about the map.
     pub min_map_noise: f64,
-    /// No prior at all when the map's estimated relative noise is above
-    /// this. Default 0.1: a map that scatters by more from frame to frame
-    /// disagrees with itself, and a weight that small could not help a
-    /// track anyway, whose depth the cube's size gives to about 1 %.
+    /// No prior at all when the map's estimated relative error is above
+    /// this. Default 0.1: a map that scatters, or disagrees with the track,
+    /// by more is either wrong or too noisy to help a track whose depth the
+    /// cube's size gives to about 1 %.
     pub max_map_noise: f64,
     /// Factor on a chained track's predicted depth drift in the expected
     /// disagreement. Default 2: the measured drift is about twice what the
@@ -257,8 +257,9 @@ pub struct DepthInfo {
     pub used: usize,
     /// Frames of the track.
     pub frames: usize,
-    /// The map's relative noise at the tracked point, estimated from the
-    /// frame-to-frame scatter of its disagreement with the track (floored at
+    /// The map's relative error at the tracked point as far as the track can
+    /// tell: the larger of the frame-to-frame scatter of its disagreement
+    /// with the track and that disagreement's typical size (floored at
     /// [`DepthOptions::min_map_noise`]).
     pub map_noise_rel: f64,
     /// Median over sampled frames of `|ln(d_n / t_n.z)|` before the prior:
@@ -285,9 +286,11 @@ pub struct DepthPrior {
 ///
 /// `expected_rel[n]` is the track's own 1-σ relative depth error at frame `n`
 /// (its uncertainty, plus drift for a chained track), `sigma_px` the pixel
-/// noise (per coordinate) that the smoother's costs are in. The map's noise
-/// `σ_m` is estimated from the frame-to-frame scatter of `e_n = ln(d_n / z_n)`
-/// (a track's depth is smooth, a map's per-frame error is not); a frame's
+/// noise (per coordinate) that the smoother's costs are in. The map's error
+/// `σ_m` is estimated from `e_n = ln(d_n / z_n)`: the larger of its
+/// frame-to-frame scatter (a track's depth is smooth, a map's per-frame
+/// error is not) and its typical size `1.4826 median |e_n|` (which holds a
+/// map's smooth bias too); a frame's
 /// prior is on when `|e_n| ≤ gate · sqrt(σ_m² + expected_rel[n]²)`, with
 /// weight `(σ_px / (σ_m d_n))²` and a Cauchy scale of that expected
 /// disagreement: the map's variance decides how hard it pulls, the agreement
@@ -362,21 +365,24 @@ pub fn depth_prior(
         .filter_map(|(i, s)| s.map(|(_, e)| (i, e)))
         .collect();
     let diffs: Vec<f64> = e.windows(2).map(|w| (w[1].1 - w[0].1).abs()).collect();
-    let noise = if diffs.is_empty() {
-        opts.min_map_noise
-    } else {
-        // MAD-to-σ for a normal (1.4826), and a difference has twice the
-        // variance of one value.
-        (1.4826 * median(diffs) / std::f64::consts::SQRT_2).max(opts.min_map_noise)
-    };
     let disagreement = median(e.iter().map(|(_, v)| v.abs()).collect());
+    // MAD-to-σ for a normal (1.4826); a difference has twice the variance
+    // of one value. The scatter misses a map's smooth bias, which the
+    // typical disagreement includes: the larger of the two is the map's
+    // error as far as the track can tell.
+    let scatter = if diffs.is_empty() {
+        0.0
+    } else {
+        1.4826 * median(diffs) / std::f64::consts::SQRT_2
+    };
+    let noise = scatter.max(1.4826 * disagreement).max(opts.min_map_noise);
     let mut terms = Vec::new();
     let mut warnings = Vec::new();
     let consistent = noise <= opts.max_map_noise;
     if opts.prior && !consistent {
         warnings.push(format!(
-            "the map's depth at the tracked point scatters by {:.1} % from frame to frame \
-             (more than {:.1} %): it only sets the scale",
+            "the map's depth at the tracked point is off the track's by {:.1} % (scatter or \
+             typical disagreement, more than {:.1} %): it only sets the scale",
             100.0 * noise,
             100.0 * opts.max_map_noise
         ));
@@ -582,24 +588,40 @@ mod tests {
         let n = 20;
         let truth = |i: usize| 1.0 + 0.02 * i as f64;
         // The track is right up to scale; the map is at 2.5 m per unit, with
-        // its second half 20 % too deep.
+        // its last quarter 20 % too deep: no prior there.
         let poses = line_track(n, truth);
-        let maps = maps_of(n, 16, 16, |i, _, _| {
-            let wrong = if i >= n / 2 { 1.2 } else { 1.0 };
-            (2.5 * truth(i) * wrong * (1.0 + 0.01 * ((i * 7 % 5) as f64 - 2.0))) as f32
-        });
+        let map = |from: usize| {
+            maps_of(n, 16, 16, move |i, _, _| {
+                let wrong = if i >= from { 1.2 } else { 1.0 };
+                (2.5 * truth(i) * wrong * (1.0 + 0.01 * ((i * 7 % 5) as f64 - 2.0))) as f32
+            })
+        };
         let rel = vec![0.005; n];
-        let p = depth_prior(&poses, &rel, &k, &maps, 0.3, &DepthOptions::default()).unwrap();
+        let p = depth_prior(&poses, &rel, &k, &map(15), 0.3, &DepthOptions::default()).unwrap();
         // The median of the first 10 frames' ratios, whose noise is ±2 %.
         assert!((p.info.scale_m - 2.5).abs() < 1e-6, "{:?}", p.info);
         assert_eq!((p.info.sampled, p.info.frames), (n, n));
-        assert!(p.terms.iter().all(|t| t.frame < n / 2), "{:?}", p.terms);
-        assert_eq!(p.info.used, n / 2);
+        assert!(p.terms.iter().all(|t| t.frame < 15), "{:?}", p.terms);
+        assert_eq!(p.info.used, 15);
         assert!(p.info.warning.as_deref().unwrap().contains("disagrees"));
         for t in &p.terms {
             let want = (0.3 / (p.info.map_noise_rel * t.target)).powi(2);
             assert!((t.weight - want).abs() < 1e-9 * want);
         }
+        // Half of it wrong: the typical disagreement is that of a bad map,
+        // which then only sets the scale.
+        let p = depth_prior(&poses, &rel, &k, &map(10), 0.3, &DepthOptions::default()).unwrap();
+        assert!(
+            p.terms.is_empty() && p.info.map_noise_rel > 0.1,
+            "{:?}",
+            p.info
+        );
+        assert!(p
+            .info
+            .warning
+            .as_deref()
+            .unwrap()
+            .contains("only sets the scale"));
         // Another frame count; no depth in frame 1.
         let short = maps_of(n - 1, 16, 16, |_, _, _| 1.0);
         assert!(depth_prior(&poses, &rel, &k, &short, 0.3, &DepthOptions::default()).is_err());

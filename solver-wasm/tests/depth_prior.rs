@@ -93,8 +93,9 @@ fn a_good_map_makes_the_track_metric_and_a_wrong_one_does_no_harm() {
         assert!(info.used > truth.len() / 2, "{info:?}");
         assert!(depth_error(&poses, &truth) <= 1.1 * none + 5e-4);
 
-        // Wrong by 20 % from the middle on: that half has no prior, and the
-        // track is no worse than without a map.
+        // Wrong by 20 % from the middle on: no prior in that half (or none at
+        // all: half the frames off make the map's typical error 10 %), and
+        // the track is no worse than without a map.
         let wrong = MapSpec {
             wrong_from: Some((truth.len() / 2, 1.2)),
             ..good
@@ -107,7 +108,23 @@ fn a_good_map_makes_the_track_metric_and_a_wrong_one_does_no_harm() {
             kind.name()
         );
         assert!(info.used <= truth.len() / 2 + 1, "{info:?}");
-        assert!(info.warning.as_deref().unwrap().contains("disagrees"));
+        assert!(info.warning.is_some());
+
+        // Wrong in the last quarter only: the map is believed elsewhere, not
+        // there.
+        let late = MapSpec {
+            wrong_from: Some((3 * truth.len() / 4, 1.2)),
+            ..good
+        };
+        let (poses, info) = applied(&track, &k, &depth_maps(&k, &truth, &late, seed));
+        let err = depth_error(&poses, &truth);
+        assert!(
+            err <= 1.02 * none + 2e-4,
+            "{}: {none} -> {err}",
+            kind.name()
+        );
+        assert!(info.used <= 3 * truth.len() / 4 + 1, "{info:?}");
+        assert!(info.used > truth.len() / 2, "{info:?}");
 
         // Wrong everywhere after frame 1.
         let (poses, info) = applied(&track, &k, &scrambled(&k, &truth, &good, seed));

@@ -133,6 +133,18 @@ pub(super) fn run(a: &BundleArgs) -> anyhow::Result<()> {
         .iter()
         .map(|p| load_track(p))
         .collect::<anyhow::Result<_>>()?;
+    // The priors' weights are per scene unit², so a track in metres would be
+    // smoothed s² times too stiff or too loose; and every track's scale is
+    // what the adjustment estimates.
+    for (f, p) in files.iter().zip(&a.inputs) {
+        if let Some(u) = &f.units {
+            bail!(
+                "{}: a track in {u:?} (made with a depth map); bundle adjustment takes unitless \
+                 tracks: track the proxies without --depth/--da3",
+                p.display()
+            );
+        }
+    }
     if a.out.exists() && !a.out.is_dir() {
         bail!("{}: exists and is not a folder", a.out.display());
     }
