@@ -22,6 +22,7 @@ use crate::camera::CropResize;
 use crate::canonical::canonical_pose;
 use crate::chain::chain_tracks;
 use crate::cube::{Cube, Face};
+use crate::depth::{DepthMaps, DepthOptions};
 use crate::error::SolveError;
 use crate::image::{FrameRef, PixelFormat};
 use crate::metrics::{evaluate, mask_excluding, EvalOptions};
@@ -336,6 +337,42 @@ pub fn chain(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
     let (results, opts) = tracks_and_options(tracks, tracker)?;
     let out = chain_tracks(&results, &opts).map_err(js_err)?;
     to_js(&out.document())
+}
+
+/// A track made metric by a depth map of its video, as `proxypose track
+/// --depth` does ([`TrackResult::apply_depth`] in the track's camera, then
+/// [`TrackFile::to_metric`]): `track` a unitless `proxypose.track/1`
+/// document with per-frame corners (not a chained one: chain with the map
+/// instead), `depth` the maps in metres, `frames × height × width` row-major
+/// (NaN for holes), one map per frame of the track's video, `tracker` the
+/// [`TrackerOptions`] it was made with (`null`: defaults). Returns the
+/// metric document (`units` `"m"`, and its `depth` block saying what the
+/// map did and why part of it was not used).
+#[wasm_bindgen(js_name = applyDepth)]
+pub fn apply_depth_js(
+    track: JsValue,
+    depth: Vec<f32>,
+    frames: usize,
+    height: usize,
+    width: usize,
+    tracker: JsValue,
+) -> JsResult<JsValue> {
+    let doc = doc_from_js(track)?;
+    if doc.units.is_some() || doc.chain.is_some() || doc.bundle.is_some() {
+        return Err(JsError::new(
+            "track: a depth map applies to a unitless track of one proxy (a chained track is \
+             chained again with the map)",
+        ));
+    }
+    let opts: TrackerOptions = from_js(tracker, "tracker settings")?;
+    let maps = DepthMaps::new(frames, height, width, depth).map_err(js_err)?;
+    let mut r = doc.to_result();
+    let info = r
+        .apply_depth(&doc.camera(), &maps, &opts, &DepthOptions::default())
+        .map_err(js_err)?;
+    let mut out = TrackFile::from_result(&r);
+    out.to_metric(info).map_err(js_err)?;
+    to_js(&out)
 }
 
 /// The JSON file of a track document, as the command line writes it

@@ -695,6 +695,55 @@ fn chain_of_two_windows_is_the_native_chain() {
     assert_eq!(out.chain, native.chain);
 }
 
+/// `applyDepth` is the native depth step: the same metric document, in
+/// metres at the map's scale; a map of another size is an error.
+#[wasm_bindgen_test]
+fn apply_depth_is_the_native_one() {
+    let video = main_video();
+    let (_, doc) = track_js(&video, config(QUERY));
+    let (h, w) = ((H / 2) as usize, (W / 2) as usize);
+    let scale = 1.8;
+    let depth: Vec<f32> = video
+        .poses
+        .iter()
+        .flat_map(|p| std::iter::repeat_n((p.t.z * scale) as f32, h * w))
+        .collect();
+    let out: TrackFile = from_js(&ok(api::apply_depth_js(
+        doc.clone(),
+        depth.clone(),
+        FRAMES,
+        h,
+        w,
+        JsValue::NULL,
+    )));
+    assert_eq!(out.units.as_deref(), Some("m"));
+    let info = out.depth.clone().unwrap();
+    assert!((info.scale_m - scale).abs() < 1e-3 * scale, "{info:?}");
+    let native_doc: TrackFile = from_js(&doc);
+    let mut r = native_doc.to_result();
+    let maps = proxypose_solver::DepthMaps::new(FRAMES, h, w, depth.clone()).unwrap();
+    let native_info = r
+        .apply_depth(
+            &native_doc.camera(),
+            &maps,
+            &TrackerOptions::default(),
+            &proxypose_solver::DepthOptions::default(),
+        )
+        .unwrap();
+    let mut native = TrackFile::from_result(&r);
+    native.to_metric(native_info).unwrap();
+    assert_docs_close(&out, &native, NATIVE_TOL);
+    let e = err(api::apply_depth_js(
+        doc,
+        depth[1..].to_vec(),
+        FRAMES,
+        h,
+        w,
+        JsValue::NULL,
+    ));
+    assert!(e.contains("depth maps of shape"), "{e}");
+}
+
 /// The page's downloads are the command line's files: the wasm writers give
 /// the native writers' text, byte for byte, for the same track, settings and
 /// frame rate, and the option table is the native one.
