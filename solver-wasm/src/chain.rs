@@ -44,7 +44,9 @@ use nalgebra::{Matrix3, Vector2};
 use serde::{Deserialize, Serialize};
 
 use crate::camera::Intrinsics;
-use crate::depth::{depth_prior, pixel_sigma, DepthInfo, DepthMaps, DepthOptions, DepthPrior};
+use crate::depth::{
+    depth_prior, pixel_sigma, relative_std, DepthInfo, DepthMaps, DepthOptions, DepthPrior,
+};
 use crate::error::SolveError;
 use crate::frame::FrameStatus;
 use crate::pnp::Correspondence;
@@ -373,14 +375,7 @@ pub fn chain_tracks_with_depth(
                     .collect()
             })
             .collect();
-        let depth_rel = |f: &TrackedFrame| {
-            let v = f.trans_std / f.pose.t.z;
-            if v.is_finite() {
-                v
-            } else {
-                0.0
-            }
-        };
+        let depth_rel = |f: &TrackedFrame| relative_std(f.trans_std, f.pose.t.z);
         let finite_or_zero = |v: f64| if v.is_finite() { v } else { 0.0 };
         for (j, (f, c)) in r.frames.iter().zip(window_corr).enumerate() {
             let drift_rot = (drift_r2 + finite_or_zero(f.rot_std_deg).powi(2)).sqrt();
@@ -528,11 +523,7 @@ fn chain_prior(
         .zip(&s.trans_std)
         .zip(info)
         .map(|((p, sd), c)| {
-            let own = if (sd / p.t.z).is_finite() {
-                sd / p.t.z
-            } else {
-                0.0
-            };
+            let own = relative_std(*sd, p.t.z);
             let drift = d.options.drift_factor * c.drift_depth_rel_std;
             (own * own + drift * drift).sqrt()
         })

@@ -435,6 +435,17 @@ pub fn depth_prior(
     })
 }
 
+/// `sd / z`, 0 where that is not a number (an unknown uncertainty): a
+/// frame without one adds nothing to the expected disagreement.
+pub(crate) fn relative_std(sd: f64, z: f64) -> f64 {
+    let v = sd / z;
+    if v.is_finite() {
+        v
+    } else {
+        0.0
+    }
+}
+
 /// The pixel noise (per coordinate) behind a track's smoothing costs: the
 /// median corner RMS of its detected frames after the first over √2 (RMS is
 /// per point, two coordinates), no lower than 0.1 px; 0.5 px when no frame
@@ -460,14 +471,7 @@ pub fn relative_depth_std(track: &TrackResult) -> Vec<f64> {
     track
         .frames
         .iter()
-        .map(|f| {
-            let v = f.trans_std / f.pose.t.z;
-            if v.is_finite() {
-                v
-            } else {
-                0.0
-            }
-        })
+        .map(|f| relative_std(f.trans_std, f.pose.t.z))
         .collect()
 }
 
