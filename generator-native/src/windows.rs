@@ -3,17 +3,18 @@
 //! beside its window proxies (its type and checks are the solver's
 //! [`WindowsManifest`], which the page reads too; here the file and its
 //! proxies on disk), the tracking of one window's proxy, and the chaining
-//! of the windows' tracks with the solver's [`chain_tracks`] (the one
+//! of the windows' tracks with the solver's [`proxypose_solver::chain_tracks`] (the one
 //! implementation, shared with the page), used by `proxypose chain` and by
 //! the windowed `proxypose generate`.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
+use proxypose_solver::chain::{chain_tracks_with_depth, ChainDepth};
 use proxypose_solver::frame::FrameStatus;
 use proxypose_solver::{
-    chain_tracks, CameraSpec, ChainedTrack, CropResize, Intrinsics, RgbImage, SolveError,
-    TrackFile, TrackResult, TrackSession, TrackSettings, TrackerOptions,
+    CameraSpec, ChainedTrack, CropResize, Intrinsics, RgbImage, SolveError, TrackFile, TrackResult,
+    TrackSession, TrackSettings, TrackerOptions,
 };
 
 use crate::generate::run::track_in_source;
@@ -161,8 +162,9 @@ pub fn chain_window_tracks(
     tracks: &[TrackResult],
     files: &[PathBuf],
     options: &TrackerOptions,
+    depth: Option<ChainDepth<'_>>,
 ) -> anyhow::Result<ChainedTrack> {
-    chain_tracks(tracks, options).map_err(|e| match e {
+    chain_tracks_with_depth(tracks, options, depth).map_err(|e| match e {
         SolveError::Track { index, error } if index < files.len() => {
             anyhow::anyhow!("{}: {}", files[index].display(), error.reason())
         }

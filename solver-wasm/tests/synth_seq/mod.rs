@@ -542,11 +542,14 @@ pub fn render_proxy_damaged(
     (frames, dropped, hard.occluded_frames())
 }
 
+/// A smooth scalar path over frame numbers.
+type Path = Box<dyn Fn(f64) -> f64>;
+
 /// The damage of the harder kinds ([`Kind::HARD`]), drawn once per sequence.
 struct HardDamage {
     kind: Kind,
-    /// Wobble: per vertex and axis, an amplitude (px) and two smooth paths.
-    wobble: Vec<(f64, Box<dyn Fn(f64) -> f64>, Box<dyn Fn(f64) -> f64>)>,
+    /// Wobble: per vertex, an amplitude (px) and a smooth path per axis.
+    wobble: Vec<(f64, Path, Path)>,
     /// Flicker: the background (RGB levels per pixel) and per-frame gains.
     background: Option<Vec<f64>>,
     gains: Vec<f64>,
@@ -584,8 +587,8 @@ impl HardDamage {
                         let (wx, wy) = (wave(&mut rng), wave(&mut rng));
                         (
                             a,
-                            Box::new(move |s: f64| wx(s) - wx(0.0)) as Box<dyn Fn(f64) -> f64>,
-                            Box::new(move |s: f64| wy(s) - wy(0.0)) as Box<dyn Fn(f64) -> f64>,
+                            Box::new(move |s: f64| wx(s) - wx(0.0)) as Path,
+                            Box::new(move |s: f64| wy(s) - wy(0.0)) as Path,
                         )
                     })
                     .collect();
