@@ -138,6 +138,9 @@ pub struct Scene {
     pub rotations: Vec<[f32; 9]>,
     /// Frames flagged suspect (drawn in a warning colour on the path).
     pub suspect: Vec<bool>,
+    /// Frames that start a new window of a chained track, each marked on the
+    /// path by a cross, so a jump at a window seam is told from motion.
+    pub boundaries: Vec<usize>,
     /// Cube edge, scene units.
     pub edge: f32,
     /// The eight vertices of the unit cube.
@@ -282,6 +285,16 @@ impl Scene {
             };
             line(&mut g, self.positions[i - 1], self.positions[i], c);
         }
+        let white = self.color([1.0, 1.0, 1.0], 1.0);
+        let arm = 0.4 * self.edge;
+        for &b in self.boundaries.iter().filter(|&&b| b < n) {
+            let p = self.positions[b];
+            for a in 0..3 {
+                let mut d = [0.0; 3];
+                d[a] = arm;
+                line(&mut g, sub(p, d), add(p, d), white);
+            }
+        }
         if n == 0 {
             return g;
         }
@@ -410,5 +423,9 @@ mod tests {
         assert!(g.lines.len() >= 2 * 9);
         assert!(g.triangles.iter().all(|v| v.pos[3] > 0.0));
         assert_eq!(vertex_bytes(&g.lines).len(), g.lines.len() * VERTEX_BYTES);
+        // A window boundary adds one cross (three segments); one past the
+        // track's end adds nothing.
+        s.boundaries = vec![4, 10];
+        assert_eq!(s.geometry(400, 300).lines.len(), g.lines.len() + 6);
     }
 }

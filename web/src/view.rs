@@ -245,6 +245,19 @@ impl TrajectoryView {
         Ok(())
     }
 
+    /// A chained track's window boundaries: the first frame of every window
+    /// after the first (none for a single track), marked on the path.
+    #[wasm_bindgen(js_name = setBoundaries)]
+    pub fn set_boundaries(&mut self, frames: &[u32]) {
+        self.scene.boundaries = frames.iter().map(|&f| f as usize).collect();
+    }
+
+    /// The window boundaries the view marks (see `setBoundaries`).
+    #[wasm_bindgen(getter)]
+    pub fn boundaries(&self) -> Vec<u32> {
+        self.scene.boundaries.iter().map(|&f| f as u32).collect()
+    }
+
     /// Shows frame `i` as the solid cube.
     #[wasm_bindgen(js_name = setFrame)]
     pub fn set_frame(&mut self, i: usize) {

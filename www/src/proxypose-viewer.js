@@ -1198,6 +1198,7 @@ export class ProxyPoseViewer extends HTMLElement {
       new Uint8Array(t.frames.map((f) => (f.suspect ? 1 : 0))),
       t.cube_edge,
     );
+    v.setBoundaries(new Uint32Array(windowBoundaries(t)));
     v.setFrame(this.frame);
     v.render();
   }
@@ -1305,8 +1306,7 @@ export class ProxyPoseViewer extends HTMLElement {
     const rms = t.frames.map((f) => [f.rms_px]);
     const suspect = t.frames.map((f) => f.suspect);
     const xyz = ['#ff5b5b', '#4fdc6a', '#5b9bff'];
-    // A chain's window boundaries: the first frame of every later window.
-    const marks = t.chain ? t.chain.windows.slice(1).map((w) => w.frames[0]) : [];
+    const marks = windowBoundaries(t);
     plot(this.$('.plot-rot'), rot, xyz, this.frame, suspect, false, marks);
     plot(this.$('.plot-trans'), tr, xyz, this.frame, suspect, false, marks);
     plot(this.$('.plot-rms'), rms, ['#f0c040'], this.frame, suspect, true, marks);
@@ -1573,6 +1573,13 @@ function drawPose(ctx, track, i, opts, palette = {}) {
     ctx.fill();
   }
   ctx.restore();
+}
+
+/** A chained track's window boundaries, the first frame of every window
+ * after the first (none for a single track): the plots and the 3D view mark
+ * the same frames, so a seam reads the same in both. */
+function windowBoundaries(track) {
+  return track.chain ? track.chain.windows.slice(1).map((w) => w.frames[0]) : [];
 }
 
 /** A small line plot: `series[n]` is frame n's values, one line each;

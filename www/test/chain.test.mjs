@@ -81,6 +81,13 @@ test('the page chains window proxies as `proxypose chain` does, in order and wit
     await assertSameChain(page, a, ordered, 'in order');
     const summary = await page.evaluate(() => document.querySelector('proxypose-viewer').shadowRoot.querySelector('.summary').textContent);
     assert.match(summary, /chain: 3 windows \(1–49, 49–97, 97–120\)/);
+    // The 3D view marks the same window boundaries as the plots.
+    const marks = await page.evaluate(async () => {
+      const v = document.querySelector('proxypose-viewer');
+      const view = await v.view3dPromise;
+      return view ? Array.from(view.boundaries) : null;
+    });
+    assert.deepEqual(marks, [48, 96], 'the 3D view does not have the window boundaries');
     // Smoothing off re-chains without the pass over the whole track, each
     // window still smoothed: `proxypose chain --no-smooth`.
     await page.evaluate(() => {
