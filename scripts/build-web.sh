@@ -23,13 +23,16 @@ wasm_profiles=(
   --config 'profile.wasm-small.codegen-units=1' --config 'profile.wasm-small.panic="abort"'
   --config 'profile.wasm-small.opt-level="z"'
   --config 'profile.wasm-fast.strip=true' --config 'profile.wasm-small.strip=true'
+  --config 'profile.wasm-compat.inherits="wasm-fast"'
 )
 build() { # crate profile [extra cargo arguments]
   cargo build "${wasm_profiles[@]}" --profile "$2" --target wasm32-unknown-unknown -p "$1" "${@:3}"
 }
-# 128-bit SIMD (every current browser has it) lets LLVM vectorise the
-# detector's pixel loops.
+# 128-bit SIMD lets LLVM vectorise the detector's pixel loops; the worker
+# loads the build without it (wasm-compat, its own profile so the two never
+# rebuild each other) where the browser cannot validate SIMD code.
 build proxypose-solver wasm-fast --config 'target.wasm32-unknown-unknown.rustflags=["-C","target-feature=+simd128"]'
+build proxypose-solver wasm-compat
 build proxypose-web wasm-small
 
 rm -rf "$pkg"
@@ -38,6 +41,16 @@ wasm-bindgen --target web --no-typescript --out-dir "$pkg" \
   "$target_dir/wasm32-unknown-unknown/wasm-fast/proxypose_solver.wasm"
 wasm-bindgen --target web --no-typescript --out-dir "$pkg" \
   "$target_dir/wasm32-unknown-unknown/wasm-small/proxypose_web.wasm"
+# The fallback module shares the SIMD one's JavaScript glue (the same
+# exports and imports), so only its .wasm is kept; a glue that differs would
+# pair the worker's bindings with the wrong module, so it stops the build.
+compat="$(mktemp -d)"
+trap 'rm -rf "$compat"' EXIT
+wasm-bindgen --target web --no-typescript --out-dir "$compat" \
+  "$target_dir/wasm32-unknown-unknown/wasm-compat/proxypose_solver.wasm"
+cmp -s "$compat/proxypose_solver.js" "$pkg/proxypose_solver.js" \
+  || { echo "build-web: the solver's SIMD and fallback builds have different glue" >&2; exit 1; }
+mv "$compat/proxypose_solver_bg.wasm" "$pkg/proxypose_solver_compat_bg.wasm"
 
 # wasm-opt (binaryen) is optional. Versions before 117 mistype the externref
 # table that wasm-bindgen's glue fills at start-up (both modules then fail to
@@ -50,7 +63,8 @@ if [ -z "${NO_WASM_OPT:-}" ] && [ -n "$opt_version" ] && [ "$opt_version" -ge 11
         "$1" -o "$1.opt"; then mv "$1.opt" "$1"; else
       rm -f "$1.opt"; echo "build-web: wasm-opt could not process $(basename "$1"); kept as is" >&2; fi
   }
-  opt "$pkg/proxypose_solver_bg.wasm" -O3
+  opt "$pkg/proxypose_solver_bg.wasm" -O3 --enable-simd
+  opt "$pkg/proxypose_solver_compat_bg.wasm" -O3
   opt "$pkg/proxypose_web_bg.wasm" -Oz
 elif [ -n "$opt_version" ]; then
   echo "build-web: wasm-opt $opt_version is too old (needs 117+), skipped" >&2

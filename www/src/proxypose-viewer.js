@@ -24,14 +24,19 @@ import { rotate, mulT, logSO3, videoCamera, project, cubeEdges, readTrack } from
 
 const BASE = new URL('.', import.meta.url);
 
-/** A module worker next to this file, also when the page is on another origin. */
+/** A module worker next to this file, also when the page is on another
+ * origin. A page address with `no-simd` names it so that it loads the
+ * solver built without SIMD, as a browser without SIMD would (a test of the
+ * fallback); the name, unlike a query, leaves the worker's address, and so
+ * the offline cache, as they are. */
 function startWorker() {
   const url = new URL('worker.js', BASE);
-  if (url.origin === location.origin) return new Worker(url, { type: 'module' });
+  const options = { type: 'module', name: new URLSearchParams(location.search).has('no-simd') ? 'no-simd' : 'solver' };
+  if (url.origin === location.origin) return new Worker(url, options);
   // Browsers refuse cross-origin worker scripts; a same-origin blob that
   // imports it works wherever the host allows CORS.
   const blob = new Blob([`import ${JSON.stringify(url.href)};`], { type: 'text/javascript' });
-  return new Worker(URL.createObjectURL(blob), { type: 'module' });
+  return new Worker(URL.createObjectURL(blob), options);
 }
 
 /** Request/response over the worker; progress messages go to the request's

@@ -47,7 +47,18 @@
 import init, * as solver from './pkg/proxypose_solver.js';
 import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediabunny.mjs';
 
-const ready = init({ module_or_path: new URL('./pkg/proxypose_solver_bg.wasm', import.meta.url) });
+/** Whether this browser runs 128-bit SIMD wasm: it validates a function of
+ * one SIMD instruction (i8x16.popcnt of a splat). */
+const HAS_SIMD = WebAssembly.validate(new Uint8Array([
+  0, 97, 115, 109, 1, 0, 0, 0, 1, 5, 1, 96, 0, 1, 123, 3, 2, 1, 0, 10, 10, 1, 8, 0, 65, 0, 253, 15, 253, 98, 11,
+]));
+// The SIMD build where the browser has SIMD, else the one without (the same
+// solver, the same bits: its arithmetic is scalar IEEE either way). A worker
+// named `no-simd` takes the fallback anyway, so the page can test it.
+const SIMD = HAS_SIMD && self.name !== 'no-simd';
+const ready = init({
+  module_or_path: new URL(SIMD ? './pkg/proxypose_solver_bg.wasm' : './pkg/proxypose_solver_compat_bg.wasm', import.meta.url),
+});
 
 // Per element (`owner`), its last solve: the finished trackers, one per
 // proxy, kept for re-smoothing; the jobs and tracker options (for
@@ -451,6 +462,7 @@ async function handle(msg) {
           id: msg.id,
           value: {
             version: solver.version(),
+            simd: SIMD,
             defaults: solver.defaultConfig(),
             options: solver.optionTable(),
             faces: solver.faces(),

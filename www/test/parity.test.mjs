@@ -150,3 +150,32 @@ test('page and command line give the same track of every generated proxy', async
     });
   }
 });
+
+test('the solver built without SIMD (the fallback where a browser lacks it) gives the same bits', async () => {
+  // A few cases of different kinds: the fallback is the same code compiled
+  // without vector instructions, so any one that diverges shows.
+  const cases = generatedCases().filter((c, i, all) => all.findIndex((d) => d.spec.kind === c.spec.kind) === i).slice(0, 4);
+  const { context, page } = await newPage(env.browser);
+  try {
+    for (const c of cases) {
+      const q = c.gt.query.join(',');
+      const solved = {};
+      for (const flag of ['', '&no-simd']) {
+        await page.goto(`${env.url}/index.html?src=${c.url}&query=${q}&fov-deg=45&no-sw${flag}`);
+        const { track } = await waitTrack(page);
+        const simd = await page.evaluate(() => document.querySelector('proxypose-viewer').info.simd);
+        solved[flag ? 'fallback' : 'simd'] = { track, simd };
+      }
+      assert.equal(solved.simd.simd, true, 'Chromium runs SIMD wasm: the page should load the SIMD module');
+      assert.equal(solved.fallback.simd, false, 'no-simd should load the module without SIMD');
+      const d = compare(solved.fallback.track, solved.simd.track);
+      console.log(`# ${c.name}: fallback vs SIMD module, ${d.frames} frames, ${d.inexact} not bit-identical`);
+      assert.equal(d.pageFrames, d.cliFrames, `${c.name}: frame count`);
+      assert.deepEqual(d.flags, [], `${c.name}: status/faces/suspect differ`);
+      assert.equal(d.inexact, 0, `${c.name}: ${d.inexact} frames whose poses differ between the modules`);
+    }
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});

@@ -328,6 +328,7 @@ test('upload through the drop zone, ground truth, settings, downloads, screensho
     const gtFile = path.join(WORK, `${c.id}-gt.json`);
     fs.writeFileSync(gtFile, JSON.stringify(c.gt));
     const times = [];
+    const parts = [];
     for (let i = 0; i < 3; i++) {
       // An input keeps its files; clear it so that the same file counts as new.
       await page.setInputFiles('#proxy-input', []);
@@ -342,9 +343,15 @@ test('upload through the drop zone, ground truth, settings, downloads, screensho
       await page.setInputFiles('#proxy-input', i === 0 ? [c.video, gtFile] : [c.video]);
       const t1 = await page.evaluate(() => window.__track);
       times.push(t1 - t0);
+      parts.push(await page.evaluate(() => document.querySelector('proxypose-viewer').timing));
     }
-    bench(`file to track, ${c.name} (49 frames 512x512 MP4), first / warm (target <= 1000 ms)`,
+    bench(`file to track, ${c.name} (49 frames 512x512 MP4), first / warm (target <= 250 ms)`,
       `${times[0].toFixed(0)} ms / ${median(times.slice(1)).toFixed(0)} ms`);
+    // Where it goes: the worker's time on the file (demux, decode, frames
+    // for display, solve), of it the solver's pushes and finish, and the
+    // rest (the page: reading the file, messages, drawing the result).
+    bench('file to track, first / warm runs: worker, of it solve, page rest (ms)', times.map((w, i) =>
+      `${parts[i].total_ms.toFixed(0)}, ${parts[i].solve_ms.toFixed(0)}, ${(w - parts[i].total_ms).toFixed(0)}`).join(' / '));
     assert.ok(median(times.slice(1)) < 3000, 'far too slow');
     const v = page.locator('proxypose-viewer');
     await page.waitForFunction(() => document.querySelector('proxypose-viewer').shadowRoot.querySelector('.metrics-box table'));

@@ -1,0 +1,187 @@
+//! Time per pipeline stage of a 49-frame 512×512 track, the same frames on
+//! every target, to find where the wasm solve loses against native (issue
+//! 17). The frames are rendered, blurred, noised and turned into I420 here
+//! (untimed), so native and wasm see the same bytes; then each frame goes
+//! through the page's path: YUV → RGB, detection (segmentation timed on its
+//! own too), the session's matching, PnP and refinement, and at the end the
+//! smoothing; all of it twice (see `run_twice`). Each run's last line is a hash of the track's pose bits: equal hashes
+//! on two targets mean the same track bit for bit.
+//!
+//! Native: `cargo run --release -p proxypose-solver --example stage_times`.
+//! Wasm: `scripts/stage-times.sh` builds it for wasm32 (with and without
+//! SIMD) and runs it in Node (`scripts/stage-times.mjs`), beside the native
+//! run. On wasm32 the program has no clock or console of its own, so it
+//! imports `host.now_ms` and `host.print` (Node provides both); it exports
+//! `run`, which the runner calls.
+
+use nalgebra::{Vector2, Vector3};
+use proxypose_solver::detect::segment::{default_colors, segment};
+use proxypose_solver::pose::so3_exp;
+use proxypose_solver::synth::{add_gaussian_noise, gaussian_blur, rgb_to_i420};
+use proxypose_solver::yuv::{Yuv420Ref, YuvColour};
+use proxypose_solver::{
+    canonical_pose, AntiAlias, CameraSpec, Cube, Intrinsics, Pose, Renderer, RgbImage,
+    TrackSession, TrackSettings,
+};
+
+const W: u32 = 512;
+const H: u32 = 512;
+const FRAMES: usize = 49;
+const QUERY: [f64; 2] = [300.0, 200.0];
+
+#[cfg(target_arch = "wasm32")]
+mod host {
+    #[link(wasm_import_module = "host")]
+    extern "C" {
+        fn now_ms() -> f64;
+        fn print(ptr: *const u8, len: usize);
+    }
+    pub fn now() -> f64 {
+        // SAFETY: the runner's import takes no arguments.
+        unsafe { now_ms() }
+    }
+    pub fn out(s: &str) {
+        // SAFETY: the runner reads `len` bytes at `ptr` of this module's
+        // memory before returning.
+        unsafe { print(s.as_ptr(), s.len()) }
+    }
+}
+
+#[cfg(not(target_arch = "wasm32"))]
+mod host {
+    use std::sync::OnceLock;
+    use std::time::Instant;
+    pub fn now() -> f64 {
+        static T0: OnceLock<Instant> = OnceLock::new();
+        T0.get_or_init(Instant::now).elapsed().as_secs_f64() * 1e3
+    }
+    pub fn out(s: &str) {
+        println!("{s}");
+    }
+}
+
+/// The I420 frames of a cube turning and drifting from its canonical pose,
+/// blurred and noised like a decoded proxy.
+fn frames() -> Vec<Vec<u8>> {
+    let k = Intrinsics::from_fov_deg(W, H, 45.0).unwrap();
+    let cube = Cube::for_image(H, k.fy);
+    let p0 = canonical_pose(&k, Vector2::new(QUERY[0], QUERY[1]));
+    let mut renderer = Renderer::new();
+    (0..FRAMES)
+        .map(|i| {
+            let s = i as f64;
+            let r = so3_exp(&Vector3::new(0.006 * s, -0.009 * s, 0.004 * s)) * p0.r;
+            let t = p0.t + Vector3::new(0.0015 * s, -0.001 * s, 0.004 * s);
+            let img = renderer.render(&cube, &Pose::new(r, t), &k, AntiAlias::Supersample(2));
+            rgb_to_i420(&add_gaussian_noise(
+                &gaussian_blur(&img, 1.0),
+                3.0,
+                i as u64,
+            ))
+        })
+        .collect()
+}
+
+/// One stage's per-frame times, ms.
+#[derive(Default)]
+struct Stage(Vec<f64>);
+
+impl Stage {
+    fn time<T>(&mut self, f: impl FnOnce() -> T) -> T {
+        let t0 = host::now();
+        let out = f();
+        self.0.push(host::now() - t0);
+        out
+    }
+    fn line(&self, name: &str) -> String {
+        let mut v = self.0.clone();
+        v.sort_by(f64::total_cmp);
+        let sum: f64 = v.iter().sum();
+        format!(
+            "stage {name:<10} frames {:>3}  total {sum:>8.2} ms  median {:>6.3} ms",
+            v.len(),
+            v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+        )
+    }
+}
+
+fn run_once(i420: &[Vec<u8>], label: &str) {
+    host::out(&format!("{label}:"));
+    let settings = TrackSettings {
+        camera: CameraSpec {
+            fov_deg: Some(45.0),
+            ..CameraSpec::default()
+        },
+        query: Some(QUERY),
+        ..TrackSettings::default()
+    };
+    let mut session = TrackSession::new(W, H, &settings).unwrap();
+    let (mut yuv, mut first, mut seg, mut detect, mut pose, mut smooth) = Default::default();
+    let (mut all, mut labels) = (Stage::default(), Vec::new());
+    let colors = default_colors();
+    let mut img = RgbImage::new(0, 0);
+    let mut detector = None;
+    for (i, data) in i420.iter().enumerate() {
+        let t0 = host::now();
+        let f = Yuv420Ref::packed(W, H, data, YuvColour::default()).unwrap();
+        Stage::time(&mut yuv, || f.to_rgb_into(&mut img));
+        let frame = img.as_frame();
+        if i == 0 {
+            Stage::time(&mut first, || session.push(&frame)).unwrap();
+            detector = session.frame_detector();
+        } else {
+            let d = detector.as_mut().unwrap();
+            let found = Stage::time(&mut detect, || d.detect(&frame));
+            Stage::time(&mut pose, || session.push_detected(found)).unwrap();
+        }
+        all.0.push(host::now() - t0);
+        // Outside the per-frame total: detection already segments the frame.
+        Stage::time(&mut seg, || segment(&frame, &colors, 70.0, &mut labels));
+    }
+    let track = Stage::time(&mut smooth, || session.finish().map(|r| r.poses())).unwrap();
+    for (name, s) in [
+        ("yuv->rgb", &yuv),
+        ("frame1", &first),
+        ("detect", &detect),
+        ("segment", &seg),
+        ("pose", &pose),
+        ("smooth", &smooth),
+        ("per-frame", &all),
+    ] {
+        host::out(&s.line(name));
+    }
+    // FNV-1a over every pose number's bits.
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    for p in &track {
+        for x in p.r.iter().chain(p.t.iter()) {
+            for b in x.to_bits().to_le_bytes() {
+                h = (h ^ u64::from(b)).wrapping_mul(0x0100_0000_01b3);
+            }
+        }
+    }
+    host::out(&format!(
+        "track {} frames, pose bits hash {h:016x}",
+        track.len()
+    ));
+}
+
+/// Two runs over the same frames: the first cold (fresh memory, and in wasm
+/// code the engine has not optimised yet), the second as a reused worker
+/// module runs its next video.
+fn run_twice() {
+    let i420 = frames();
+    run_once(&i420, "first run");
+    run_once(&i420, "second run");
+}
+
+/// The wasm runner's entry point.
+#[cfg(target_arch = "wasm32")]
+#[no_mangle]
+pub extern "C" fn run() {
+    run_twice();
+}
+
+fn main() {
+    #[cfg(not(target_arch = "wasm32"))]
+    run_twice();
+}
