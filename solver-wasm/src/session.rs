@@ -121,6 +121,9 @@ pub struct TrackSession {
     /// does not read directly (padded rows today; converted YUV 4:2:0 frames
     /// next), so that such a frame costs no allocation.
     scratch: Vec<u8>,
+    /// The size of the RGB frame `scratch` holds when the last frame pushed
+    /// was a converted YUV one ([`converted_frame`](Self::converted_frame)).
+    converted: Option<(u32, u32)>,
 }
 
 impl TrackSession {
@@ -162,6 +165,7 @@ impl TrackSession {
             result: None,
             failed: None,
             scratch: Vec::new(),
+            converted: None,
         })
     }
 
@@ -192,6 +196,7 @@ impl TrackSession {
     /// face found in frame 1 (is this a proxy video?)"), since every later
     /// pose would hang on a guess, and takes no more frames.
     pub fn push(&mut self, frame: &FrameRef<'_>) -> Result<FrameReport, SolveError> {
+        self.converted = None;
         let settings = self.settings;
         let Some(tracker) = self.tracker.as_mut() else {
             return Err(self.closed());
@@ -246,6 +251,7 @@ impl TrackSession {
     /// [`frame_detector`](Self::frame_detector) found in it: the same result
     /// as [`push`](Self::push) of its pixels.
     pub fn push_detected(&mut self, frame: DetectedFrame) -> Result<FrameReport, SolveError> {
+        self.converted = None;
         let Some(tracker) = self.tracker.as_mut() else {
             return Err(self.closed());
         };
@@ -307,8 +313,19 @@ impl TrackSession {
         frame.to_rgb_into(&mut img);
         let img = rotate_clockwise(img, rotation_cw);
         let out = self.push(&img.as_frame());
+        self.converted = Some((img.width, img.height));
         self.scratch = img.data;
         out
+    }
+
+    /// The last frame pushed, when it came through
+    /// [`push_yuv420`](Self::push_yuv420): the RGB pixels the tracker read
+    /// (after the display rotation). A shell shows these, so that what is
+    /// drawn under the track is what was tracked, and no second conversion
+    /// runs. `None` after a frame pushed in any other form.
+    pub fn converted_frame(&self) -> Option<FrameRef<'_>> {
+        let (w, h) = self.converted?;
+        FrameRef::new(w, h, &self.scratch, PixelFormat::Rgb8).ok()
     }
 
     /// Fills the reused buffer (`width × height × channels` bytes, rows

@@ -240,6 +240,22 @@ impl JsTracker {
         )
     }
 
+    /// The last frame given to [`pushYuv`](JsTracker::push_yuv) as the
+    /// solver converted and tracked it, as opaque RGBA bytes (its rows top
+    /// to bottom, after the display rotation), for `new ImageData`; null
+    /// after a frame given any other way. The page shows these: the pixels
+    /// under the track are the tracked ones, and the browser converts no
+    /// frame a second time.
+    #[wasm_bindgen(js_name = frameRgba)]
+    pub fn frame_rgba(&self) -> Option<Vec<u8>> {
+        let f = self.session.converted_frame()?;
+        let mut out = Vec::with_capacity(f.data.len() / 3 * 4);
+        for p in f.data.chunks_exact(3) {
+            out.extend_from_slice(&[p[0], p[1], p[2], 255]);
+        }
+        Some(out)
+    }
+
     /// Frames pushed so far.
     #[wasm_bindgen(getter)]
     pub fn frames(&self) -> usize {

@@ -21,6 +21,7 @@ use proxypose_solver::math;
 use proxypose_solver::metrics::{evaluate, mask_excluding, EvalOptions, Metrics};
 use proxypose_solver::pose::{rotation_angle, so3_exp};
 use proxypose_solver::refine::SmoothOptions;
+use proxypose_solver::synth::rgb_to_i420;
 use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
 use proxypose_solver::wasm::{self as api, JsTracker};
 mod golden_track;
@@ -29,7 +30,7 @@ mod synth_seq;
 use proxypose_solver::{
     bundle_tracks, canonical_pose, chain_tracks, option_table, render, track_csv, track_json,
     track_tum, AntiAlias, CropResize, Cube, Face, FrameRate, Intrinsics, Pose, RgbImage, TrackFile,
-    TrackSettings,
+    TrackSettings, Yuv420Ref, YuvColour,
 };
 
 // ---------------------------------------------------------------- helpers
@@ -1202,4 +1203,36 @@ fn windows_manifests_read_as_the_command_line_reads_them() {
     assert!(e.starts_with("window 1: its camera"), "{e}");
     let e = err(api::windows_manifest(js(json!({}))));
     assert!(e.starts_with("not a proxypose.windows/1 file"), "{e}");
+}
+
+/// `pushYuv` frames come back from `frameRgba` as the solver's own
+/// conversion of them (what the page shows under the track); a frame
+/// pushed as RGBA has none.
+#[wasm_bindgen_test]
+fn frame_rgba_is_the_converted_frame_the_tracker_read() {
+    let video = main_video();
+    let mut t = ok(JsTracker::new(W, H, config(QUERY)));
+    assert!(t.frame_rgba().is_none(), "no frame pushed yet");
+    let half = (W / 2) as usize;
+    let layout = js(json!({
+        "format": "I420", "width": W, "height": H,
+        "planes": [
+            { "offset": 0, "stride": W },
+            { "offset": (W * H) as usize, "stride": half },
+            { "offset": (W * H) as usize + half * (H / 2) as usize, "stride": half },
+        ],
+    }));
+    for f in &video.frames[..2] {
+        let i420 = rgb_to_i420(f);
+        ok(t.push_yuv(&i420, layout.clone()));
+        let want = Yuv420Ref::packed(W, H, &i420, YuvColour::default())
+            .unwrap()
+            .to_rgb();
+        assert_eq!(t.frame_rgba().expect("a converted frame"), rgba(&want));
+    }
+    ok(t.push(&rgba(&video.frames[2]), W, H));
+    assert!(
+        t.frame_rgba().is_none(),
+        "an RGBA frame is not a converted one"
+    );
 }

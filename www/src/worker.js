@@ -124,8 +124,9 @@ async function colourTags(track) {
 
 /** Yields every decoded frame of a video, in order: `{width, height, yuv,
  * layout}` for YUV 4:2:0 frames, else `{width, height, rgba}`; with `draw`,
- * also `canvas` holding the frame for display. */
-async function* frames(job, { draw = false } = {}) {
+ * also `canvas` holding the frame for display. With `stats`, adds the time
+ * spent copying planes out to its `copy_ms`. */
+async function* frames(job, { draw = false, stats = { copy_ms: 0 } } = {}) {
   const { track } = await openVideo(job);
   const tags = await colourTags(track);
   const sink = new VideoSampleSink(track);
@@ -140,7 +141,9 @@ async function* frames(job, { draw = false } = {}) {
       if (YUV_FORMATS.has(sample.format)) {
         const size = sample.allocationSize();
         if (!buffer || buffer.byteLength !== size) buffer = new Uint8Array(size);
+        const c0 = performance.now();
         const planes = await sample.copyTo(buffer);
+        stats.copy_ms += performance.now() - c0;
         const rect = sample.visibleRect;
         out.yuv = buffer;
         out.layout = {
@@ -167,6 +170,18 @@ async function* frames(job, { draw = false } = {}) {
       sample.close();
     }
   }
+}
+
+/** A frame shown under the track, as an ImageBitmap (a promise): the
+ * solver's RGB of a YUV frame (`frameRgba`), else the canvas's RGBA, so what
+ * is drawn under the track is what was tracked (the browser's own drawing of
+ * a YUV frame differs next to face edges, see YUV_FORMATS), and no frame is
+ * converted twice. */
+function shownFrame(rgba, width, height) {
+  const data = rgba instanceof Uint8ClampedArray ? rgba : new Uint8ClampedArray(rgba.buffer, rgba.byteOffset, rgba.length);
+  // Opaque sRGB bytes as they are: without the options the browser also
+  // premultiplies and colour-converts them, which doubles the time.
+  return createImageBitmap(new ImageData(data, width, height), { premultiplyAlpha: 'none', colorSpaceConversion: 'none' });
 }
 
 async function frameCount(job) {
@@ -307,12 +322,21 @@ async function solve(msg) {
     const job = jobs[j];
     const t0 = performance.now();
     const { count, fps } = await frameCount(job);
+    const countMs = performance.now() - t0;
     let tracker = null;
     let solveMs = 0;
     let n = 0;
     const bitmaps = [];
+    // Where a file's time goes (the page's `timing`): waiting for the next
+    // frame (demux, decode, copying its planes out), solving, and making
+    // the frames shown.
+    const stats = { copy_ms: 0 };
+    let waitMs = 0;
+    let drawMs = 0;
+    let w0 = performance.now();
     try {
-      for await (const frame of frames(job, { draw: sendFrames })) {
+      for await (const frame of frames(job, { stats })) {
+        waitMs += performance.now() - w0;
         if (!tracker) {
           // A track whose camera is the proxy's size is in the proxy camera.
           const k = sourceTrack?.intrinsics;
@@ -341,9 +365,14 @@ async function solve(msg) {
           throw new ReadError(n === 0 ? `${job.name}: ${e.message}` : `${job.name}, frame ${n + 1}: ${e.message}`);
         }
         solveMs += performance.now() - s0;
-        if (sendFrames) bitmaps.push(frame.canvas.transferToImageBitmap());
+        if (sendFrames) {
+          const d0 = performance.now();
+          bitmaps.push(shownFrame(frame.yuv ? tracker.frameRgba() : frame.rgba, frame.width, frame.height));
+          drawMs += performance.now() - d0;
+        }
         n++;
         post({ type: 'progress', id, job: j, jobs: jobs.length, frame: n, total: count, report });
+        w0 = performance.now();
       }
       if (!tracker) throw new ReadError(`${job.name}: no frame could be decoded`);
       const s0 = performance.now();
@@ -362,8 +391,16 @@ async function solve(msg) {
       for (const t of trackers) t.free();
       throw e;
     }
-    timing.push({ frames: n, total_ms: performance.now() - t0, solve_ms: solveMs, per_frame_ms: solveMs / n });
-    if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps }, bitmaps);
+    // The bitmaps the browser was still making when the last frame was
+    // solved count as drawing.
+    const b0 = performance.now();
+    const shown = await Promise.all(bitmaps);
+    drawMs += performance.now() - b0;
+    timing.push({
+      frames: n, total_ms: performance.now() - t0, count_ms: countMs, decode_ms: waitMs - stats.copy_ms,
+      copy_ms: stats.copy_ms, draw_ms: drawMs, solve_ms: solveMs, per_frame_ms: solveMs / n,
+    });
+    if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps: shown }, shown);
   }
   const session = { trackers, jobs, trackerOptions: config?.tracker ?? {}, geometry, windows };
   sessions.set(owner, session);
@@ -424,9 +461,58 @@ async function firstFrame(msg) {
 
 // One message at a time, in arrival order (see the top of the file).
 let queue = Promise.resolve();
+let pending = 0;
+let solved = false;
 self.onmessage = (e) => {
-  queue = queue.then(() => handle(e.data));
+  pending++;
+  if (e.data.type === 'solve') solved = true;
+  queue = queue.then(() => handle(e.data)).finally(() => pending--);
 };
+
+/** The steps of tracking a rendered cube, each one solver call: RGBA frames
+ * and black I420 ones (the two pixel paths a video takes), then smoothing,
+ * three times over. */
+function* warmUpSteps() {
+  const [W, H, query] = [512, 512, [300, 200]];
+  const rgba = solver.renderCanonical(W, H, { query });
+  const yuv = new Uint8Array((W * H * 3) / 2);
+  yuv.fill(16, 0, W * H).fill(128, W * H);
+  const layout = {
+    format: 'I420', width: W, height: H, matrix: null, full_range: null, rotation: 0,
+    planes: [{ offset: 0, stride: W }, { offset: W * H, stride: W / 2 }, { offset: (W * H * 5) / 4, stride: W / 2 }],
+  };
+  for (let round = 0; round < 3; round++) {
+    const t = new solver.Tracker(W, H, { query });
+    try {
+      for (let i = 0; i < 12; i++) {
+        if (i % 2 === 0) t.push(rgba, W, H);
+        else t.pushYuv(yuv, layout);
+        yield;
+      }
+      t.finish();
+    } finally {
+      t.free();
+    }
+    yield;
+  }
+}
+
+// The engine compiles wasm lazily and optimises a function only once it has
+// run for a while, so a fresh module tracks its first video in unoptimised
+// code (its first frames several times slower than warm ones). While no
+// message waits and nothing has been solved, the worker runs the solver on
+// rendered frames, one call per task, so that the first video dropped finds
+// the hot code optimised; a solve makes it pointless, and ends it.
+(async () => {
+  await ready;
+  const steps = warmUpSteps();
+  while (!solved) {
+    await new Promise((r) => setTimeout(r, pending ? 50 : 0));
+    if (pending || solved) continue;
+    if (steps.next().done) break;
+  }
+  steps.return();
+})().catch((e) => console.warn(`solver warm-up stopped: ${e.message ?? e}`));
 
 async function handle(msg) {
   try {

@@ -42,20 +42,34 @@ async function withSolver(fn, args) {
   }
 }
 
-/** In-page helper source: tracks raw RGBA frames fetched from `url`. */
-const trackRaw = async (solver, { url, width, height, config, resmooth }) => {
+/** In-page helper source: tracks raw RGBA frames fetched from `url`;
+ * with `passes`, that many times in the one module, the last pass's track
+ * and times returned (`firstPass`: the first one's times, `sameBits`:
+ * whether every pass gave the same track). */
+const trackRaw = async (solver, { url, width, height, config, resmooth, passes = 1 }) => {
   const buf = new Uint8Array(await (await fetch(url)).arrayBuffer());
   const size = width * height * 4;
-  const tracker = new solver.Tracker(width, height, config);
-  const perFrame = [];
-  for (let o = 0; o + size <= buf.length; o += size) {
-    const frame = buf.subarray(o, o + size);
-    const t0 = performance.now();
-    tracker.push(frame, width, height);
-    perFrame.push(performance.now() - t0);
+  let tracker;
+  let perFrame;
+  let firstPass;
+  let track;
+  let sameBits = true;
+  for (let p = 0; p < passes; p++) {
+    tracker?.free();
+    tracker = new solver.Tracker(width, height, config);
+    perFrame = [];
+    for (let o = 0; o + size <= buf.length; o += size) {
+      const frame = buf.subarray(o, o + size);
+      const t0 = performance.now();
+      tracker.push(frame, width, height);
+      perFrame.push(performance.now() - t0);
+    }
+    const t = tracker.finish();
+    if (track) sameBits &&= JSON.stringify(t) === JSON.stringify(track);
+    track = t;
+    firstPass ??= perFrame;
   }
-  const track = tracker.finish();
-  const out = { track, perFrame };
+  const out = { track, perFrame, firstPass, sameBits };
   if (resmooth) out.resmoothed = resmooth.map((s) => tracker.resmooth(s));
   tracker.free();
   return out;
@@ -121,25 +135,34 @@ test('native and wasm give the same track on identical frames (synthetic, degrad
 
 test('native and wasm agree on ffmpeg-decoded sample frames; per-frame time', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
   const ratios = [];
+  const warmRatios = [];
   for (const c of CASES) {
     const raw = decodeRgba(c.video, c.id);
     const k = c.gt.intrinsics;
     const config = { fov_deg: 45, query: c.gt.query };
     const native = nativeTrack(raw, k.width, k.height, config);
-    const wasm = await withSolver(trackRaw, { url: `/work/${path.basename(raw)}`, width: k.width, height: k.height, config });
+    // Two passes in one module: the first in code the engine has not
+    // optimised yet (a fresh page), the second as the page's worker, whose
+    // module is reused, runs every video after its first.
+    const wasm = await withSolver(trackRaw, { url: `/work/${path.basename(raw)}`, width: k.width, height: k.height, config, passes: 2 });
     const d = compareTracks(native.track, wasm.track);
     const sum = (v) => v.reduce((a, b) => a + b, 0);
     // Browsers coarsen performance.now() to 0.1 ms, so the sums are the
     // steadier comparison; the medians show the typical frame.
-    const ratio = sum(wasm.perFrame) / sum(native.per_frame_ms);
+    const ratio = sum(wasm.firstPass) / sum(native.per_frame_ms);
+    const warm = sum(wasm.perFrame) / sum(native.per_frame_ms);
     ratios.push(ratio);
-    bench(`${c.name} solve time wasm / native, all frames (median frame)`,
-      `${sum(wasm.perFrame).toFixed(1)} ms / ${sum(native.per_frame_ms).toFixed(1)} ms = ${ratio.toFixed(2)} ` +
-      `(${median(wasm.perFrame).toFixed(2)} / ${median(native.per_frame_ms).toFixed(2)} ms); max |Δ| ${d.maxDiff.toExponential(2)}`);
+    warmRatios.push(warm);
+    bench(`${c.name} solve time wasm / native, all frames, first pass / module reused (median frame)`,
+      `${sum(wasm.firstPass).toFixed(1)} / ${sum(wasm.perFrame).toFixed(1)} ms / ${sum(native.per_frame_ms).toFixed(1)} ms = ` +
+      `${ratio.toFixed(2)} / ${warm.toFixed(2)} (${median(wasm.firstPass).toFixed(2)} / ${median(wasm.perFrame).toFixed(2)} / ` +
+      `${median(native.per_frame_ms).toFixed(2)} ms); max |Δ| ${d.maxDiff.toExponential(2)}`);
     assert.equal(d.maxDiff, 0, `${c.name}: poses differ by ${d.maxDiff}`);
     assert.deepEqual(d.mismatches, [], `${c.name}: frames differ`);
+    assert.ok(wasm.sameBits, `${c.name}: the module's second pass gave another track`);
   }
   bench('solve time wasm / native (all frames, warm-up included), median over cases (target <= 2)', median(ratios).toFixed(2));
+  bench('solve time wasm / native (all frames, module reused), median over cases (target <= 1.3)', median(warmRatios).toFixed(2));
 });
 
 test('re-smoothing equals solving afresh with the new weights', async () => {
@@ -347,11 +370,15 @@ test('upload through the drop zone, ground truth, settings, downloads, screensho
     }
     bench(`file to track, ${c.name} (49 frames 512x512 MP4), first / warm (target <= 250 ms)`,
       `${times[0].toFixed(0)} ms / ${median(times.slice(1)).toFixed(0)} ms`);
-    // Where it goes: the worker's time on the file (demux, decode, frames
-    // for display, solve), of it the solver's pushes and finish, and the
-    // rest (the page: reading the file, messages, drawing the result).
-    bench('file to track, first / warm runs: worker, of it solve, page rest (ms)', times.map((w, i) =>
-      `${parts[i].total_ms.toFixed(0)}, ${parts[i].solve_ms.toFixed(0)}, ${(w - parts[i].total_ms).toFixed(0)}`).join(' / '));
+    // Where it goes: the worker's time on the file (counting its frames;
+    // waiting for decoded frames; copying their planes out; making the
+    // frames shown; the solver's pushes and finish) and the rest (the page:
+    // reading the file, messages, drawing the result).
+    const ms = (x) => x.toFixed(0);
+    bench('file to track, first / warm runs: worker (frame count, decode, copy, draw, solve), page rest (ms)', times.map((w, i) => {
+      const p = parts[i];
+      return `${ms(p.total_ms)} (${ms(p.count_ms)}, ${ms(p.decode_ms)}, ${ms(p.copy_ms)}, ${ms(p.draw_ms)}, ${ms(p.solve_ms)}), ${ms(w - p.total_ms)}`;
+    }).join(' / '));
     assert.ok(median(times.slice(1)) < 3000, 'far too slow');
     const v = page.locator('proxypose-viewer');
     await page.waitForFunction(() => document.querySelector('proxypose-viewer').shadowRoot.querySelector('.metrics-box table'));
