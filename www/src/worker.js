@@ -179,8 +179,8 @@ async function* frames(job, { draw = false, stats = { copy_ms: 0 } } = {}) {
  * converted twice. */
 function shownFrame(rgba, width, height) {
   const data = rgba instanceof Uint8ClampedArray ? rgba : new Uint8ClampedArray(rgba.buffer, rgba.byteOffset, rgba.length);
-  // Opaque sRGB bytes as they are: without the options the browser also
-  // premultiplies and colour-converts them, which doubles the time.
+  // Opaque sRGB bytes as they are: premultiplying or colour-converting
+  // them is work that changes nothing here.
   return createImageBitmap(new ImageData(data, width, height), { premultiplyAlpha: 'none', colorSpaceConversion: 'none' });
 }
 
