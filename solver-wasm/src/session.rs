@@ -584,4 +584,23 @@ mod tests {
             .push_strided(256, 256, &padded, 10, PixelFormat::Rgb8)
             .is_err());
     }
+
+    /// The converted frame is the YUV frame's RGB as tracked, turned by its
+    /// rotation; frames pushed any other way leave none.
+    #[test]
+    fn converted_frame_is_the_last_yuv_frame_as_tracked() {
+        let i420 = crate::synth::rgb_to_i420(&canonical(Q));
+        let yuv = Yuv420Ref::packed(256, 256, &i420, Default::default()).unwrap();
+        let rgb = yuv.to_rgb();
+        let mut s = TrackSession::new(256, 256, &settings(Some(Q))).unwrap();
+        assert!(s.converted_frame().is_none());
+        s.push_yuv420(&yuv, 0).unwrap();
+        assert_eq!(s.converted_frame().unwrap().data, &rgb.data[..]);
+        s.push_yuv420(&yuv, 90).unwrap();
+        let turned = rotate_clockwise(rgb.clone(), 90);
+        let f = s.converted_frame().unwrap();
+        assert_eq!((f.width, f.height, f.data), (256, 256, &turned.data[..]));
+        s.push(&rgb.as_frame()).unwrap();
+        assert!(s.converted_frame().is_none());
+    }
 }
