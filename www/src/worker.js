@@ -461,58 +461,9 @@ async function firstFrame(msg) {
 
 // One message at a time, in arrival order (see the top of the file).
 let queue = Promise.resolve();
-let pending = 0;
-let solved = false;
 self.onmessage = (e) => {
-  pending++;
-  if (e.data.type === 'solve') solved = true;
-  queue = queue.then(() => handle(e.data)).finally(() => pending--);
+  queue = queue.then(() => handle(e.data));
 };
-
-/** The steps of tracking a rendered cube, each one solver call: RGBA frames
- * and black I420 ones (the two pixel paths a video takes), then smoothing,
- * three times over. */
-function* warmUpSteps() {
-  const [W, H, query] = [512, 512, [300, 200]];
-  const rgba = solver.renderCanonical(W, H, { query });
-  const yuv = new Uint8Array((W * H * 3) / 2);
-  yuv.fill(16, 0, W * H).fill(128, W * H);
-  const layout = {
-    format: 'I420', width: W, height: H, matrix: null, full_range: null, rotation: 0,
-    planes: [{ offset: 0, stride: W }, { offset: W * H, stride: W / 2 }, { offset: (W * H * 5) / 4, stride: W / 2 }],
-  };
-  for (let round = 0; round < 3; round++) {
-    const t = new solver.Tracker(W, H, { query });
-    try {
-      for (let i = 0; i < 12; i++) {
-        if (i % 2 === 0) t.push(rgba, W, H);
-        else t.pushYuv(yuv, layout);
-        yield;
-      }
-      t.finish();
-    } finally {
-      t.free();
-    }
-    yield;
-  }
-}
-
-// The engine compiles wasm lazily and optimises a function only once it has
-// run for a while, so a fresh module tracks its first video in unoptimised
-// code (its first frames several times slower than warm ones). While no
-// message waits and nothing has been solved, the worker runs the solver on
-// rendered frames, one call per task, so that the first video dropped finds
-// the hot code optimised; a solve makes it pointless, and ends it.
-(async () => {
-  await ready;
-  const steps = warmUpSteps();
-  while (!solved) {
-    await new Promise((r) => setTimeout(r, pending ? 50 : 0));
-    if (pending || solved) continue;
-    if (steps.next().done) break;
-  }
-  steps.return();
-})().catch((e) => console.warn(`solver warm-up stopped: ${e.message ?? e}`));
 
 async function handle(msg) {
   try {
