@@ -24,14 +24,19 @@ import { rotate, mulT, logSO3, videoCamera, project, cubeEdges, readTrack } from
 
 const BASE = new URL('.', import.meta.url);
 
-/** A module worker next to this file, also when the page is on another origin. */
+/** A module worker next to this file, also when the page is on another
+ * origin. A page address with `no-simd` names it so that it loads the
+ * solver built without SIMD, as a browser without SIMD would (a test of the
+ * fallback); the name, unlike a query, leaves the worker's address, and so
+ * the offline cache, as they are. */
 function startWorker() {
   const url = new URL('worker.js', BASE);
-  if (url.origin === location.origin) return new Worker(url, { type: 'module' });
+  const options = { type: 'module', name: new URLSearchParams(location.search).has('no-simd') ? 'no-simd' : 'solver' };
+  if (url.origin === location.origin) return new Worker(url, options);
   // Browsers refuse cross-origin worker scripts; a same-origin blob that
   // imports it works wherever the host allows CORS.
   const blob = new Blob([`import ${JSON.stringify(url.href)};`], { type: 'text/javascript' });
-  return new Worker(URL.createObjectURL(blob), { type: 'module' });
+  return new Worker(URL.createObjectURL(blob), options);
 }
 
 /** Request/response over the worker; progress messages go to the request's
@@ -1198,6 +1203,7 @@ export class ProxyPoseViewer extends HTMLElement {
       new Uint8Array(t.frames.map((f) => (f.suspect ? 1 : 0))),
       t.cube_edge,
     );
+    v.setBoundaries(new Uint32Array(windowBoundaries(t)));
     v.setFrame(this.frame);
     v.render();
   }
@@ -1305,8 +1311,7 @@ export class ProxyPoseViewer extends HTMLElement {
     const rms = t.frames.map((f) => [f.rms_px]);
     const suspect = t.frames.map((f) => f.suspect);
     const xyz = ['#ff5b5b', '#4fdc6a', '#5b9bff'];
-    // A chain's window boundaries: the first frame of every later window.
-    const marks = t.chain ? t.chain.windows.slice(1).map((w) => w.frames[0]) : [];
+    const marks = windowBoundaries(t);
     plot(this.$('.plot-rot'), rot, xyz, this.frame, suspect, false, marks);
     plot(this.$('.plot-trans'), tr, xyz, this.frame, suspect, false, marks);
     plot(this.$('.plot-rms'), rms, ['#f0c040'], this.frame, suspect, true, marks);
@@ -1573,6 +1578,13 @@ function drawPose(ctx, track, i, opts, palette = {}) {
     ctx.fill();
   }
   ctx.restore();
+}
+
+/** A chained track's window boundaries, the first frame of every window
+ * after the first (none for a single track): the plots and the 3D view mark
+ * the same frames, so a seam reads the same in both. */
+function windowBoundaries(track) {
+  return track.chain ? track.chain.windows.slice(1).map((w) => w.frames[0]) : [];
 }
 
 /** A small line plot: `series[n]` is frame n's values, one line each;

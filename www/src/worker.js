@@ -47,7 +47,18 @@
 import init, * as solver from './pkg/proxypose_solver.js';
 import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediabunny.mjs';
 
-const ready = init({ module_or_path: new URL('./pkg/proxypose_solver_bg.wasm', import.meta.url) });
+/** Whether this browser runs 128-bit SIMD wasm: it validates a function of
+ * one SIMD instruction (i8x16.popcnt of a splat). */
+const HAS_SIMD = WebAssembly.validate(new Uint8Array([
+  0, 97, 115, 109, 1, 0, 0, 0, 1, 5, 1, 96, 0, 1, 123, 3, 2, 1, 0, 10, 10, 1, 8, 0, 65, 0, 253, 15, 253, 98, 11,
+]));
+// The SIMD build where the browser has SIMD, else the one without (the same
+// solver, the same bits: its arithmetic is scalar IEEE either way). A worker
+// named `no-simd` takes the fallback anyway, so the page can test it.
+const SIMD = HAS_SIMD && self.name !== 'no-simd';
+const ready = init({
+  module_or_path: new URL(SIMD ? './pkg/proxypose_solver_bg.wasm' : './pkg/proxypose_solver_compat_bg.wasm', import.meta.url),
+});
 
 // Per element (`owner`), its last solve: the finished trackers, one per
 // proxy, kept for re-smoothing; the jobs and tracker options (for
@@ -113,8 +124,9 @@ async function colourTags(track) {
 
 /** Yields every decoded frame of a video, in order: `{width, height, yuv,
  * layout}` for YUV 4:2:0 frames, else `{width, height, rgba}`; with `draw`,
- * also `canvas` holding the frame for display. */
-async function* frames(job, { draw = false } = {}) {
+ * also `canvas` holding the frame for display. With `stats`, adds the time
+ * spent copying planes out to its `copy_ms`. */
+async function* frames(job, { draw = false, stats = { copy_ms: 0 } } = {}) {
   const { track } = await openVideo(job);
   const tags = await colourTags(track);
   const sink = new VideoSampleSink(track);
@@ -129,7 +141,9 @@ async function* frames(job, { draw = false } = {}) {
       if (YUV_FORMATS.has(sample.format)) {
         const size = sample.allocationSize();
         if (!buffer || buffer.byteLength !== size) buffer = new Uint8Array(size);
+        const c0 = performance.now();
         const planes = await sample.copyTo(buffer);
+        stats.copy_ms += performance.now() - c0;
         const rect = sample.visibleRect;
         out.yuv = buffer;
         out.layout = {
@@ -156,6 +170,18 @@ async function* frames(job, { draw = false } = {}) {
       sample.close();
     }
   }
+}
+
+/** A frame shown under the track, as an ImageBitmap (a promise): the
+ * solver's RGB of a YUV frame (`frameRgba`), else the canvas's RGBA, so what
+ * is drawn under the track is what was tracked (the browser's own drawing of
+ * a YUV frame differs next to face edges, see YUV_FORMATS), and no frame is
+ * converted twice. */
+function shownFrame(rgba, width, height) {
+  const data = rgba instanceof Uint8ClampedArray ? rgba : new Uint8ClampedArray(rgba.buffer, rgba.byteOffset, rgba.length);
+  // Opaque sRGB bytes as they are: premultiplying or colour-converting
+  // them is work that changes nothing here.
+  return createImageBitmap(new ImageData(data, width, height), { premultiplyAlpha: 'none', colorSpaceConversion: 'none' });
 }
 
 async function frameCount(job) {
@@ -296,12 +322,21 @@ async function solve(msg) {
     const job = jobs[j];
     const t0 = performance.now();
     const { count, fps } = await frameCount(job);
+    const countMs = performance.now() - t0;
     let tracker = null;
     let solveMs = 0;
     let n = 0;
     const bitmaps = [];
+    // Where a file's time goes (the page's `timing`): waiting for the next
+    // frame (demux, decode, copying its planes out), solving, and making
+    // the frames shown.
+    const stats = { copy_ms: 0 };
+    let waitMs = 0;
+    let drawMs = 0;
+    let w0 = performance.now();
     try {
-      for await (const frame of frames(job, { draw: sendFrames })) {
+      for await (const frame of frames(job, { stats })) {
+        waitMs += performance.now() - w0;
         if (!tracker) {
           // A track whose camera is the proxy's size is in the proxy camera.
           const k = sourceTrack?.intrinsics;
@@ -330,9 +365,14 @@ async function solve(msg) {
           throw new ReadError(n === 0 ? `${job.name}: ${e.message}` : `${job.name}, frame ${n + 1}: ${e.message}`);
         }
         solveMs += performance.now() - s0;
-        if (sendFrames) bitmaps.push(frame.canvas.transferToImageBitmap());
+        if (sendFrames) {
+          const d0 = performance.now();
+          bitmaps.push(shownFrame(frame.yuv ? tracker.frameRgba() : frame.rgba, frame.width, frame.height));
+          drawMs += performance.now() - d0;
+        }
         n++;
         post({ type: 'progress', id, job: j, jobs: jobs.length, frame: n, total: count, report });
+        w0 = performance.now();
       }
       if (!tracker) throw new ReadError(`${job.name}: no frame could be decoded`);
       const s0 = performance.now();
@@ -351,8 +391,16 @@ async function solve(msg) {
       for (const t of trackers) t.free();
       throw e;
     }
-    timing.push({ frames: n, total_ms: performance.now() - t0, solve_ms: solveMs, per_frame_ms: solveMs / n });
-    if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps }, bitmaps);
+    // The bitmaps the browser was still making when the last frame was
+    // solved count as drawing.
+    const b0 = performance.now();
+    const shown = await Promise.all(bitmaps);
+    drawMs += performance.now() - b0;
+    timing.push({
+      frames: n, total_ms: performance.now() - t0, count_ms: countMs, decode_ms: waitMs - stats.copy_ms,
+      copy_ms: stats.copy_ms, draw_ms: drawMs, solve_ms: solveMs, per_frame_ms: solveMs / n,
+    });
+    if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps: shown }, shown);
   }
   const session = { trackers, jobs, trackerOptions: config?.tracker ?? {}, geometry, windows };
   sessions.set(owner, session);
@@ -451,6 +499,7 @@ async function handle(msg) {
           id: msg.id,
           value: {
             version: solver.version(),
+            simd: SIMD,
             defaults: solver.defaultConfig(),
             options: solver.optionTable(),
             faces: solver.faces(),
