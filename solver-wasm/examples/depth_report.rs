@@ -134,11 +134,7 @@ fn run_single(kind: Kind, seed: u64, drift: f64) -> Row {
         .0;
     }
     let opts = TrackerOptions::default();
-    let mut tracker = Tracker::new(s.intrinsics, s.cube, Some(s.query), opts).unwrap();
-    for f in &s.frames {
-        tracker.push(&f.as_frame()).unwrap();
-    }
-    let track = tracker.finish().unwrap();
+    let track = synth_seq::track(&s, opts);
     let k = s.intrinsics;
     row(
         "49",

@@ -17,7 +17,7 @@ use std::sync::Mutex;
 
 use proxypose_solver::metrics::{evaluate, EvalOptions, Metrics};
 use proxypose_solver::pose::rotation_angle;
-use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
+use proxypose_solver::track::{TrackResult, TrackerOptions};
 use proxypose_solver::visible_faces;
 use synth_seq::{generate, spec_in, Kind};
 
@@ -35,11 +35,7 @@ struct Outcome {
 fn run_one(index: usize, base: u64, kinds: &[Kind], opts: &TrackerOptions) -> Outcome {
     let (kind, seed) = spec_in(kinds, base, index);
     let s = generate(kind, seed);
-    let mut t = Tracker::new(s.intrinsics, s.cube, Some(s.query), *opts).unwrap();
-    for f in &s.frames {
-        t.push(&f.as_frame()).unwrap();
-    }
-    let track = t.finish().unwrap();
+    let track = synth_seq::track(&s, *opts);
     let metrics = evaluate(
         &track.poses(),
         &s.truth,

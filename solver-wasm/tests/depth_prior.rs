@@ -14,23 +14,13 @@ use chain_seq::{long_truth, run_chain};
 use depth_seq::{depth_error, depth_maps, metric_ate_mm, MapSpec};
 use proxypose_solver::chain::{chain_tracks_with_depth, ChainDepth};
 use proxypose_solver::synth::Rng;
-use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
+use proxypose_solver::track::{TrackResult, TrackerOptions};
 use proxypose_solver::{DepthInfo, DepthMaps, DepthOptions, Intrinsics, Pose, TrackFile};
-use synth_seq::{generate, Kind};
+use synth_seq::{generate, track, Kind};
 
 fn tracked(kind: Kind, seed: u64) -> (TrackResult, Vec<Pose>, Intrinsics) {
     let s = generate(kind, seed);
-    let mut tracker = Tracker::new(
-        s.intrinsics,
-        s.cube,
-        Some(s.query),
-        TrackerOptions::default(),
-    )
-    .unwrap();
-    for f in &s.frames {
-        tracker.push(&f.as_frame()).unwrap();
-    }
-    (tracker.finish().unwrap(), s.truth, s.intrinsics)
+    (track(&s, TrackerOptions::default()), s.truth, s.intrinsics)
 }
 
 fn applied(track: &TrackResult, k: &Intrinsics, maps: &DepthMaps) -> (Vec<Pose>, DepthInfo) {

@@ -10,8 +10,8 @@
 mod synth_seq;
 
 use proxypose_solver::metrics::{evaluate, EvalOptions, Metrics};
-use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
-use synth_seq::{generate, spec_in, Kind};
+use proxypose_solver::track::{TrackResult, TrackerOptions};
+use synth_seq::{generate, spec_in, track, Kind};
 
 /// The report's default base seed: sequence `index` is the same as there.
 const BASE_SEED: u64 = 1;
@@ -19,17 +19,7 @@ const BASE_SEED: u64 = 1;
 fn run(index: usize) -> (Metrics, TrackResult) {
     let (kind, seed) = spec_in(&Kind::HARD, BASE_SEED, index);
     let s = generate(kind, seed);
-    let mut t = Tracker::new(
-        s.intrinsics,
-        s.cube,
-        Some(s.query),
-        TrackerOptions::default(),
-    )
-    .unwrap();
-    for f in &s.frames {
-        t.push(&f.as_frame()).unwrap();
-    }
-    let r = t.finish().unwrap();
+    let r = track(&s, TrackerOptions::default());
     let m = evaluate(&r.poses(), &s.truth, &s.intrinsics, &EvalOptions::default()).unwrap();
     println!(
         "#{index} {}: ATE {:.2} mm, ARE {:.3} deg, RPE-r {:.3} deg, 2D {:.3} px, max {:.2} deg",

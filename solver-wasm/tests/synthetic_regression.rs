@@ -9,8 +9,8 @@
 mod synth_seq;
 
 use proxypose_solver::metrics::{evaluate, EvalOptions, Metrics};
-use proxypose_solver::track::{Tracker, TrackerOptions};
-use synth_seq::{generate, spec, Kind};
+use proxypose_solver::track::TrackerOptions;
+use synth_seq::{generate, spec, track, Kind};
 
 /// The report's default base seed: sequence `index` is the same as there.
 const BASE_SEED: u64 = 1;
@@ -18,17 +18,7 @@ const BASE_SEED: u64 = 1;
 fn run(index: usize) -> Metrics {
     let (kind, seed) = spec(BASE_SEED, index);
     let s = generate(kind, seed);
-    let mut t = Tracker::new(
-        s.intrinsics,
-        s.cube,
-        Some(s.query),
-        TrackerOptions::default(),
-    )
-    .unwrap();
-    for f in &s.frames {
-        t.push(&f.as_frame()).unwrap();
-    }
-    let r = t.finish().unwrap();
+    let r = track(&s, TrackerOptions::default());
     let m = evaluate(&r.poses(), &s.truth, &s.intrinsics, &EvalOptions::default()).unwrap();
     println!(
         "#{index} {}: ATE {:.2} mm, ARE {:.3} deg, RPE-t {:.2} mm, RPE-r {:.3} deg, 2D {:.3} px, max {:.2} deg",
@@ -119,17 +109,7 @@ fn tail_drift_is_flagged() {
     for i in [52, 53, 34, 13] {
         let (kind, seed) = spec(BASE_SEED, i);
         let s = generate(kind, seed);
-        let mut t = Tracker::new(
-            s.intrinsics,
-            s.cube,
-            Some(s.query),
-            TrackerOptions::default(),
-        )
-        .unwrap();
-        for f in &s.frames {
-            t.push(&f.as_frame()).unwrap();
-        }
-        let r = t.finish().unwrap();
+        let r = track(&s, TrackerOptions::default());
         let m = evaluate(&r.poses(), &s.truth, &s.intrinsics, &EvalOptions::default()).unwrap();
         for (e, f) in m.per_frame.iter().zip(&r.frames) {
             let err = e.rot_deg.unwrap_or(0.0);

@@ -19,6 +19,7 @@ use proxypose_solver::pose::{so3_exp, so3_log};
 use proxypose_solver::synth::{
     add_gaussian_noise, chroma_420_round_trip, color_transform, gaussian_blur, Rng,
 };
+use proxypose_solver::track::{TrackResult, Tracker};
 use proxypose_solver::{
     canonical_pose, polygon_coverage, visible_faces, AntiAlias, Cube, Face, Intrinsics, Pose,
     RgbImage,
@@ -324,6 +325,15 @@ fn to_image(k: &Intrinsics, acc: &[f64]) -> RgbImage {
             .map(|v| (v + 0.5).floor().clamp(0.0, 255.0) as u8)
             .collect(),
     }
+}
+
+/// Tracks the frames of `s` from its true query with `opts`.
+pub fn track(s: &Sequence, opts: proxypose_solver::track::TrackerOptions) -> TrackResult {
+    let mut t = Tracker::new(s.intrinsics, s.cube, Some(s.query), opts).unwrap();
+    for f in &s.frames {
+        t.push(&f.as_frame()).unwrap();
+    }
+    t.finish().unwrap()
 }
 
 /// Generates one sequence; the same `(kind, seed)` gives the same frames.
