@@ -77,20 +77,20 @@ fn bleed() {
 }
 
 /// Non-rigid corners: the rigid fit cannot follow them, so the bounds are
-/// those of what it gets (ARE about 1.1°), not the 0.5°.
+/// those of what it gets (mean ARE 1.43° on these two), not the 0.5°.
 #[test]
 fn wobble() {
-    check(Kind::Wobble, 9.0, 1.7, 4.0);
+    check(Kind::Wobble, 8.0, 1.7, 4.0);
 }
 
 #[test]
 fn flicker() {
-    check(Kind::Flicker, 2.0, 0.3, 2.0);
+    check(Kind::Flicker, 1.0, 0.26, 2.0);
 }
 
 #[test]
 fn spin() {
-    check(Kind::Spin, 1.5, 0.3, 3.0);
+    check(Kind::Spin, 1.0, 0.16, 3.0);
 }
 
 #[test]
@@ -100,12 +100,12 @@ fn motion_blur() {
 
 #[test]
 fn lowres() {
-    check(Kind::LowRes, 4.0, 0.8, 5.0);
+    check(Kind::LowRes, 3.3, 0.55, 5.0);
 }
 
 #[test]
 fn long() {
-    check(Kind::Long, 1.5, 0.2, 1.5);
+    check(Kind::Long, 1.0, 0.2, 1.5);
 }
 
 /// Sequence #33: a blob erases most of the green face for a few frames and
@@ -115,7 +115,7 @@ fn long() {
 /// (`TrackerOptions::min_area_ratio`): ARE 0.24°, max 2.2°.
 #[test]
 fn partial() {
-    check(Kind::Partial, 2.5, 0.35, 3.5);
+    check(Kind::Partial, 1.1, 0.25, 3.5);
     let (m, _) = run(33);
     assert!(m.max_rot_err_deg < 3.5, "#33: max {:.2}", m.max_rot_err_deg);
 }
