@@ -71,7 +71,7 @@ fn from_js_required<T: for<'de> Deserialize<'de>>(v: JsValue, what: &str) -> JsR
 fn tracks_and_options(
     tracks: JsValue,
     tracker: JsValue,
-) -> JsResult<(Vec<TrackResult>, TrackerOptions)> {
+) -> JsResult<(Vec<TrackFile>, Vec<TrackResult>, TrackerOptions)> {
     let docs: Vec<TrackFile> = from_js_required(tracks, "tracks")?;
     let opts: TrackerOptions = from_js(tracker, "tracker settings")?;
     let results = docs
@@ -84,7 +84,7 @@ fn tracks_and_options(
         })
         .collect::<Result<_, _>>()
         .map_err(js_err)?;
-    Ok((results, opts))
+    Ok((docs, results, opts))
 }
 
 /// A track document from JS, checked.
@@ -322,10 +322,24 @@ struct BundleReport {
 /// [`TrackerOptions`] object (its `smooth` gives the prior; `null`: all
 /// defaults). Returns `{tracks, scales, scale_std, iterations,
 /// initial_cost, final_cost, converged, sigma_px}`. Errors about one track
-/// start with `"track i: "` (0-based).
+/// start with `"track i: "` (0-based). A track with `units` (made metric by
+/// a depth map) is refused, as `proxypose bundle` refuses it.
 #[wasm_bindgen]
 pub fn bundle(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
-    let (results, opts) = tracks_and_options(tracks, tracker)?;
+    let (docs, results, opts) = tracks_and_options(tracks, tracker)?;
+    // The priors' weights are per scene unit², so a track in metres would
+    // be smoothed s² times too stiff or too loose; and every track's scale
+    // is what the adjustment estimates.
+    if let Some((i, u)) = docs
+        .iter()
+        .enumerate()
+        .find_map(|(i, d)| d.units.as_ref().map(|u| (i, u)))
+    {
+        return Err(JsError::new(&format!(
+            "track {i}: a track in {u:?} (made with a depth map); bundle adjustment takes \
+             unitless tracks"
+        )));
+    }
     let out = bundle_tracks(&results, &opts).map_err(js_err)?;
     to_js(&BundleReport {
         tracks: out.documents(),
@@ -351,7 +365,7 @@ pub fn bundle(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
 /// about one window start with `"track i: "` (0-based).
 #[wasm_bindgen]
 pub fn chain(tracks: JsValue, tracker: JsValue) -> JsResult<JsValue> {
-    let (results, opts) = tracks_and_options(tracks, tracker)?;
+    let (_, results, opts) = tracks_and_options(tracks, tracker)?;
     let out = chain_tracks(&results, &opts).map_err(js_err)?;
     to_js(&out.document())
 }

@@ -709,15 +709,22 @@ fn apply_depth_is_the_native_one() {
         .iter()
         .flat_map(|p| std::iter::repeat_n((p.t.z * scale) as f32, h * w))
         .collect();
-    let out: TrackFile = from_js(&ok(api::apply_depth_js(
+    let out_js = ok(api::apply_depth_js(
         doc.clone(),
         depth.clone(),
         FRAMES,
         h,
         w,
         JsValue::NULL,
-    )));
+    ));
+    let out: TrackFile = from_js(&out_js);
     assert_eq!(out.units.as_deref(), Some("m"));
+    // Bundling it is refused, as `proxypose bundle` refuses it, and naming it.
+    let e = err(api::bundle(
+        js_sys::Array::of2(&doc, &out_js).into(),
+        JsValue::NULL,
+    ));
+    assert!(e.starts_with("track 1: ") && e.contains("unitless"), "{e}");
     let info = out.depth.clone().unwrap();
     assert!((info.scale_m - scale).abs() < 1e-3 * scale, "{info:?}");
     let native_doc: TrackFile = from_js(&doc);

@@ -20,7 +20,7 @@
 // The settings panel is built from the solver's option table, and the track
 // files come from the solver's writers, so both match the command line's.
 
-import { rotate, mulT, logSO3, videoCamera, project, cubeEdges, readTrack } from './track-math.js';
+import { rotate, mulT, logSO3, videoCamera, project, cubeEdges, readTrack, isMetric } from './track-math.js';
 
 const BASE = new URL('.', import.meta.url);
 
@@ -146,7 +146,7 @@ const HTML = `
 </div>
 <div class="plots">
   <div class="panel"><h3>Rotation from frame 1 (axis-angle, °)</h3><canvas class="plot-rot" width="480" height="150"></canvas></div>
-  <div class="panel"><h3>Translation from frame 1 (mm)</h3><canvas class="plot-trans" width="480" height="150"></canvas></div>
+  <div class="panel"><h3 class="trans-title">Translation from frame 1 (mm)</h3><canvas class="plot-trans" width="480" height="150"></canvas></div>
   <div class="panel"><h3>Reprojection RMS (px), suspect frames red</h3><canvas class="plot-rms" width="480" height="150"></canvas></div>
 </div>
 <div class="row2">
@@ -578,6 +578,7 @@ export class ProxyPoseViewer extends HTMLElement {
    * solver. */
   async resolve() {
     if (!this.getAttribute('src')) return;
+    if (this._refuseMetric('re-solving')) return;
     const named = this._attrValues && Object.keys(this._attrValues).length;
     const t = this._track;
     let settings = null;
@@ -593,6 +594,20 @@ export class ProxyPoseViewer extends HTMLElement {
     } finally {
       this.$('.c-resolve').disabled = false;
     }
+  }
+
+  /** Refuses to re-solve a track in metres (true when it did): the page
+   * applies no depth map, so the new track would silently be unitless, and
+   * the smoothing priors' weights are per scene unit², so re-smoothing the
+   * metric poses would be wrong (`proxypose bundle` refuses such tracks
+   * for the same reason). The track stays shown. */
+  _refuseMetric(what) {
+    if (!isMetric(this._track)) return false;
+    const attr = this.getAttribute('track');
+    const name = attr ? attr.split('/').pop() || attr : 'the track';
+    this._status(`${name} is in metres (made with a depth map); ${what} here would make a unitless track, ` +
+      'as the page applies no depth map: run proxypose track --depth again instead.', true);
+    return true;
   }
 
   /** What the source panel and the proxy panel draw besides `.track`: the
@@ -985,9 +1000,15 @@ export class ProxyPoseViewer extends HTMLElement {
     const t = this._track;
     const k = t.intrinsics;
     const lines = [
-      `${this.jobs[0]?.name ?? this.getAttribute('track') ?? ''}: ${k.width}×${k.height}, f = ${k.fx.toFixed(1)} px, cube edge ${t.cube_edge.toFixed(4)}`,
+      `${this.jobs[0]?.name ?? this.getAttribute('track') ?? ''}: ${k.width}×${k.height}, f = ${k.fx.toFixed(1)} px, cube edge ${isMetric(t) ? `${(1000 * t.cube_edge).toFixed(2)} mm` : t.cube_edge.toFixed(4)}`,
       `query ${t.query ? t.query.map((x) => x.toFixed(1)).join(', ') : '–'} (${t.init ?? '–'}), registration ${t.registration_px?.map((x) => x.toFixed(2)).join(', ') ?? '–'} px, smoothed: ${t.smoothed ?? '–'}`,
     ];
+    const d = t.depth;
+    if (isMetric(t)) {
+      lines.push(`metric (a depth map's scale, lengths in m): ${d ? `${d.scale_m.toFixed(4)} m per scene unit; ` +
+        `depth sampled in ${d.sampled} of ${d.frames} frames, prior on in ${d.used}; map error ${(100 * d.map_noise_rel).toFixed(1)} %, ` +
+        `disagreement ${(100 * d.median_disagreement_rel).toFixed(1)} %${d.warning ? `; ${d.warning}` : ''}` : 'no depth block'}`);
+    }
     if (this.timing) lines.push(`solve ${this.timing.per_frame_ms.toFixed(2)} ms/frame in wasm; file to track ${this.timing.wall_ms.toFixed(0)} ms`);
     if (this.bundle) lines.push(`bundle: scales ${this.bundle.scales.map((s) => s.toFixed(3)).join(', ')}, converged ${this.bundle.converged}`);
     const c = t.chain;
@@ -1142,6 +1163,7 @@ export class ProxyPoseViewer extends HTMLElement {
    * changed, a new detection otherwise. */
   async apply() {
     if (!this.jobs.length) return;
+    if (this._refuseMetric('applying settings')) return;
     // From now on the settings are the form's, not the attributes'.
     this._attrs = null;
     const c = this._config();
@@ -1298,7 +1320,9 @@ export class ProxyPoseViewer extends HTMLElement {
     this.$('.frame-label').textContent = `${this.frame + 1} / ${t.frames.length}${w}`;
     this.$('.frame-info').textContent =
       `status ${f.status}, ${f.faces} face(s), RMS ${f.rms_px == null ? '–' : f.rms_px.toFixed(3) + ' px'}, ` +
-      `rot σ ${f.rot_std_deg == null ? '–' : f.rot_std_deg.toFixed(2) + '°'}${f.suspect ? ', SUSPECT' : ''}`;
+      `rot σ ${f.rot_std_deg == null ? '–' : f.rot_std_deg.toFixed(2) + '°'}${f.suspect ? ', SUSPECT' : ''}` +
+      // Only a metric track's position means something on its own.
+      (isMetric(t) ? `, t (${f.t.map((x) => x.toFixed(4)).join(', ')}) m` : '');
   }
 
   _drawPlots() {
@@ -1307,7 +1331,14 @@ export class ProxyPoseViewer extends HTMLElement {
     const R0 = t.frames[0].R;
     const t0 = t.frames[0].t;
     const rot = t.frames.map((f) => logSO3(mulT(f.R, R0)).map((x) => (x * 180) / Math.PI));
-    const tr = t.frames.map((f) => f.t.map((x, j) => (x - t0[j]) * 1000));
+    // A metric track's millimetres are real ones, and past a metre they
+    // read better in metres; a unitless track's are scene units × 1000
+    // (frame 1's depth taken as 1 m), as always.
+    const metric = isMetric(t);
+    const mm = t.frames.map((f) => f.t.map((x, j) => (x - t0[j]) * 1000));
+    const metres = metric && mm.flat().some((x) => Math.abs(x) >= 1000);
+    const tr = metres ? mm.map((r) => r.map((x) => x / 1000)) : mm;
+    this.$('.trans-title').textContent = `Translation from frame 1 (${metres ? 'm' : 'mm'}${metric ? ', metric' : ''})`;
     const rms = t.frames.map((f) => [f.rms_px]);
     const suspect = t.frames.map((f) => f.suspect);
     const xyz = ['#ff5b5b', '#4fdc6a', '#5b9bff'];

@@ -103,6 +103,9 @@ export function readTrack(doc, name) {
   const k = doc.intrinsics;
   if (!k || !['fx', 'fy', 'cx', 'cy', 'width', 'height'].every((f) => num(k[f]))) throw bad('"intrinsics" needs fx, fy, cx, cy, width, height');
   if (!(num(doc.cube_edge) && doc.cube_edge > 0)) throw bad('"cube_edge" must be a positive number');
+  // Lengths are shown in the track's units, so one the page cannot name
+  // is refused rather than drawn as if it were scene units.
+  if (doc.units !== undefined && doc.units !== 'm') throw bad(`"units" is ${JSON.stringify(doc.units)} (only "m" is known)`);
   if (!Array.isArray(doc.frames) || !doc.frames.length) throw bad('"frames" must be a non-empty list');
   doc.frames.forEach((f, i) => {
     const ok = f && Array.isArray(f.R) && f.R.length === 3 && f.R.every((r) => Array.isArray(r) && r.length === 3 && r.every(num))
@@ -111,3 +114,8 @@ export function readTrack(doc, name) {
   });
   return doc;
 }
+
+/** Whether a track's lengths are metres (`units` "m": a depth map set the
+ * scale, docs/depth.md) rather than scene units (frame 1 at depth 1, shown
+ * as mm by taking that depth as 1 m; docs/conventions.md#units). */
+export const isMetric = (track) => track?.units === 'm';

@@ -1,0 +1,176 @@
+// Browser test of a metric track on the page (issue 19): a track made metric
+// by a depth map (`proxypose track --depth`, "units": "m") is shown in
+// metres and millimetres with the file's own numbers, re-solving it (which
+// would make a unitless track: the page applies no depth map) is refused
+// with a message, and the unitless track of the same proxy is shown as
+// before. The depth file is written here: a plane through the true cube
+// centre at twice its scene depth, so the track's scale is about 2 m per
+// scene unit.
+import { test, before, after } from 'node:test';
+import assert from 'node:assert/strict';
+import fs from 'node:fs';
+import path from 'node:path';
+import { execFileSync } from 'node:child_process';
+import { start, newPage, cases, cliBinary, WORK } from './helpers.mjs';
+
+const SCALE = 2;
+
+let env;
+before(async () => {
+  env = await start();
+});
+after(async () => {
+  await env?.browser.close();
+  await env?.server.close();
+});
+
+const CASE = (() => {
+  const all = cases();
+  return all.find((x) => x.name.startsWith('clean')) ?? all[0];
+})();
+const DIR = path.join(WORK, 'depth');
+fs.mkdirSync(DIR, { recursive: true });
+fs.copyFileSync(CASE.video, path.join(DIR, 'proxy.mp4'));
+
+/** CRC-32 (the zip one), which the npz reader checks. */
+function crc32(buf) {
+  let c = ~0;
+  for (const b of buf) {
+    c ^= b;
+    for (let k = 0; k < 8; k++) c = (c >>> 1) ^ (0xedb88320 & -(c & 1));
+  }
+  return ~c >>> 0;
+}
+
+/** An .npy file of little-endian float32 `data` of `shape` (format 1.0). */
+function npy(data, shape) {
+  let header = `{'descr': '<f4', 'fortran_order': False, 'shape': (${shape.join(', ')}), }`;
+  // Magic, version and length take 10 bytes; the header ends in a newline
+  // and pads the data to 64 bytes, as numpy writes it.
+  header += ' '.repeat(63 - ((10 + header.length) % 64)) + '\n';
+  const head = Buffer.alloc(10);
+  head.write('\x93NUMPY', 0, 'latin1');
+  head[6] = 1;
+  head[7] = 0;
+  head.writeUInt16LE(header.length, 8);
+  const body = Buffer.from(Float32Array.from(data).buffer);
+  return Buffer.concat([head, Buffer.from(header, 'latin1'), body]);
+}
+
+/** An uncompressed zip of `files` ({name: Buffer}): an .npz. */
+function npz(files) {
+  const locals = [];
+  const central = [];
+  let offset = 0;
+  for (const [name, data] of Object.entries(files)) {
+    const n = Buffer.from(name);
+    const crc = crc32(data);
+    const local = Buffer.alloc(30);
+    local.writeUInt32LE(0x04034b50, 0);
+    local.writeUInt16LE(20, 4);
+    local.writeUInt32LE(crc, 14);
+    local.writeUInt32LE(data.length, 18);
+    local.writeUInt32LE(data.length, 22);
+    local.writeUInt16LE(n.length, 26);
+    const dir = Buffer.alloc(46);
+    dir.writeUInt32LE(0x02014b50, 0);
+    dir.writeUInt16LE(20, 4);
+    dir.writeUInt16LE(20, 6);
+    dir.writeUInt32LE(crc, 16);
+    dir.writeUInt32LE(data.length, 20);
+    dir.writeUInt32LE(data.length, 24);
+    dir.writeUInt16LE(n.length, 28);
+    dir.writeUInt32LE(offset, 42);
+    locals.push(local, n, data);
+    central.push(dir, n);
+    offset += local.length + n.length + data.length;
+  }
+  const cd = Buffer.concat(central);
+  const end = Buffer.alloc(22);
+  end.writeUInt32LE(0x06054b50, 0);
+  end.writeUInt16LE(Object.keys(files).length, 8);
+  end.writeUInt16LE(Object.keys(files).length, 10);
+  end.writeUInt32LE(cd.length, 12);
+  end.writeUInt32LE(offset, 16);
+  return Buffer.concat([...locals, cd, end]);
+}
+
+// One 32 × 32 map per frame: a map at another size than its video is read
+// by the size ratio, as DA3's are.
+const M = 32;
+const maps = CASE.gt.frames.flatMap((f) => new Array(M * M).fill(f.t[2] * SCALE));
+fs.writeFileSync(path.join(DIR, 'depth.npz'), npz({ 'depth.npy': npy(maps, [CASE.gt.frames.length, M, M]) }));
+const QUERY = CASE.gt.query.join(',');
+const proxy = path.join(DIR, 'proxy.mp4');
+execFileSync(cliBinary(), ['track', proxy, '--query', QUERY, '--depth', path.join(DIR, 'depth.npz'), '--out', path.join(DIR, 'metric.json')]);
+execFileSync(cliBinary(), ['track', proxy, '--query', QUERY, '--out', path.join(DIR, 'unitless.json')]);
+const METRIC = JSON.parse(fs.readFileSync(path.join(DIR, 'metric.json'), 'utf8'));
+const UNITLESS = JSON.parse(fs.readFileSync(path.join(DIR, 'unitless.json'), 'utf8'));
+fs.writeFileSync(path.join(DIR, 'feet.json'), JSON.stringify({ ...UNITLESS, units: 'ft' }));
+
+function writePage(name, body) {
+  fs.writeFileSync(path.join(DIR, `${name}.html`), `<!doctype html>
+<html lang="en"><head><meta charset="utf-8"><link rel="icon" href="data:,">
+<script type="module" src="/proxypose-viewer.js"></script></head>
+<body>${body}</body></html>`);
+  return `${env.url}/work/depth/${name}.html`;
+}
+
+/** What a viewer shows: its plot title, summary, frame line and status. */
+const shown = (page, id) => page.evaluate((id) => {
+  const v = document.getElementById(id);
+  const $ = (s) => v.shadowRoot.querySelector(s).textContent;
+  return { title: $('.trans-title'), summary: $('.summary'), frame: $('.frame-info'), status: $('.status .msg'), state: v.state };
+}, id);
+
+test('a metric track shows metres and millimetres, its numbers the file\'s; a unitless one as before', async () => {
+  assert.equal(METRIC.units, 'm');
+  assert.ok(Math.abs(METRIC.depth.scale_m - SCALE) < 0.05 * SCALE, `scale ${METRIC.depth.scale_m}`);
+  assert.equal(UNITLESS.units, undefined);
+  const { context, page } = await newPage(env.browser);
+  const workers = [];
+  page.on('worker', (w) => workers.push(w));
+  try {
+    await page.goto(writePage('both', '<proxypose-viewer id="m" track="metric.json" src="proxy.mp4" layout="proxy"></proxypose-viewer>' +
+      '<proxypose-viewer id="u" track="unitless.json" src="proxy.mp4" layout="proxy"></proxypose-viewer>' +
+      '<proxypose-viewer id="f" track="feet.json" src="proxy.mp4" layout="proxy"></proxypose-viewer>'));
+    await page.waitForFunction(() => ['m', 'u'].every((id) => document.getElementById(id)?.state === 'ready') &&
+      document.getElementById('f')?.state === 'error');
+    assert.deepEqual(await page.evaluate(() => document.getElementById('m').track), METRIC);
+
+    const m = await shown(page, 'm');
+    assert.match(m.title, /^Translation from frame 1 \(m{1,2}, metric\)$/);
+    // The plot is in metres only once the cube moved a metre.
+    const moved = METRIC.frames.some((f) => f.t.some((x, j) => Math.abs(x - METRIC.frames[0].t[j]) >= 1));
+    assert.equal(m.title.includes('(m,'), moved, m.title);
+    assert.ok(m.summary.includes(`cube edge ${(1000 * METRIC.cube_edge).toFixed(2)} mm`), m.summary);
+    assert.ok(m.summary.includes(`${METRIC.depth.scale_m.toFixed(4)} m per scene unit`), m.summary);
+    assert.ok(m.summary.includes(`sampled in ${METRIC.depth.sampled} of ${METRIC.depth.frames} frames, prior on in ${METRIC.depth.used}`), m.summary);
+    const tOf = (i) => `t (${METRIC.frames[i].t.map((x) => x.toFixed(4)).join(', ')}) m`;
+    assert.ok(m.frame.endsWith(tOf(0)), m.frame);
+    const last = METRIC.frames.length - 1;
+    await page.evaluate((i) => document.getElementById('m').seek(i), last);
+    assert.ok((await shown(page, 'm')).frame.endsWith(tOf(last)));
+
+    const u = await shown(page, 'u');
+    assert.equal(u.title, 'Translation from frame 1 (mm)');
+    assert.ok(u.summary.includes(`cube edge ${UNITLESS.cube_edge.toFixed(4)}\n`), u.summary);
+    assert.ok(!/metric|\bm per\b/.test(u.summary), u.summary);
+    assert.ok(!u.frame.includes('t ('), u.frame);
+
+    const f = await shown(page, 'f');
+    assert.match(f.status, /feet\.json: not a proxypose\.track\/1 file: "units" is "ft"/);
+
+    // Re-solving the metric track is refused and leaves it shown, with no
+    // solver loaded; the unitless one is untouched.
+    await page.locator('#m .c-resolve').click();
+    const after = await shown(page, 'm');
+    assert.match(after.status, /metric\.json is in metres \(made with a depth map\); re-solving here would make a unitless track/);
+    assert.equal(after.state, 'ready');
+    assert.deepEqual(await page.evaluate(() => document.getElementById('m').track), METRIC);
+    assert.equal(workers.length, 0, 'no worker started');
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
