@@ -17,6 +17,7 @@ let source = null;
 
 const isVideo = (f) => f.type.startsWith('video/') || /\.(mp4|m4v|mov|webm|mkv)$/i.test(f.name);
 const isJson = (f) => f.type === 'application/json' || /\.json$/i.test(f.name);
+const isNpz = (f) => /\.npz$/i.test(f.name);
 
 // A long video's windows manifest (`proxypose generate --frames N` writes
 // it beside the window proxies); the solver checks it.
@@ -26,8 +27,9 @@ async function takeProxies(files) {
   const list = [...files];
   const videos = list.filter(isVideo);
   const json = list.filter(isJson);
-  const other = list.filter((f) => !isVideo(f) && !isJson(f));
-  if (other.length) say(`Cannot read ${other.map((f) => f.name).join(', ')}: not a video (MP4/WebM), a windows.json or a gt.json.`, true);
+  const npz = list.filter(isNpz);
+  const other = list.filter((f) => !isVideo(f) && !isJson(f) && !isNpz(f));
+  if (other.length) say(`Cannot read ${other.map((f) => f.name).join(', ')}: not a video (MP4/WebM), a windows.json, a gt.json or a depth .npz.`, true);
   else say('');
   let manifest = null;
   for (const f of json) {
@@ -56,10 +58,15 @@ async function takeProxies(files) {
     say(`${manifest.name}: drop the window proxies it names together with it.`, true);
     return;
   }
+  // A depth map is of one video, as `proxypose track --depth` takes it.
+  if (npz.length > 1 || (npz.length && (videos.length !== 1 || manifest))) {
+    say(`${npz.map((f) => f.name).join(', ')}: drop one depth .npz with the one proxy video it is of.`, true);
+    return;
+  }
   const chain = manifest ?? (videos.length > 1 && document.getElementById('chain-windows').checked ? true : null);
   // A chain is in its own cameras (or the settings'), not a query marked
   // on a source video.
-  if (videos.length) viewer.solveFiles(videos, chain ? { chain } : { source });
+  if (videos.length) viewer.solveFiles(videos, chain ? { chain } : { source, depth: npz[0] ?? null });
 }
 
 async function takeSource(files) {

@@ -13,7 +13,7 @@
 // track of a long video's windows), .tracks (all), .windowTracks (a chain's
 // windows' own tracks), .bundle, .timing, .settings, .state ('idle' |
 // 'loading' | 'solving' | 'ready' | 'error'). Methods: solveFiles(files,
-// {source, query, chain}), resolve(),
+// {source, query, chain, depth}), resolve(),
 // metrics(gt), trackFile('json'|'csv'|'tum'), downloadOverlayVideo().
 // Events: 'track' (detail: the track), 'progress', 'solve-error'.
 //
@@ -392,6 +392,7 @@ export class ProxyPoseViewer extends HTMLElement {
     this._started = true;
     this._sourceDoc = sourceTrack;
     this._chainSpec = null;
+    this._depth = null;
     const src = this.getAttribute('src');
     this._attrs = settings ? {} : this._attrValues;
     this._pendingSettings = settings ?? this._attrSettings;
@@ -402,8 +403,10 @@ export class ProxyPoseViewer extends HTMLElement {
    * is the source video the query pixel was marked on. `chain`: the videos
    * are consecutive generation windows of one long video, chained into one
    * track as `proxypose chain` chains them: `true` in the order given, or
-   * `{manifest, name}` with their parsed `proxypose.windows/1` file. */
-  async solveFiles(files, { source = null, query = null, chain = null } = {}) {
+   * `{manifest, name}` with their parsed `proxypose.windows/1` file.
+   * `depth`: a depth .npz of the one proxy (docs/depth.md), which makes
+   * the track metric as `proxypose track --depth` does. */
+  async solveFiles(files, { source = null, query = null, chain = null, depth = null } = {}) {
     const jobs = [...files].map((f) => ({ blob: f, name: f.name }));
     if (!jobs.length) {
       this._status('Drop at least one proxy video.', true);
@@ -412,6 +415,7 @@ export class ProxyPoseViewer extends HTMLElement {
     this.source = source;
     this._sourceDoc = null;
     this._chainSpec = chain;
+    this._depth = depth ? { blob: depth, name: depth.name } : null;
     if (query) this._pendingSettings = { ...(this._pendingSettings ?? SETTINGS_DEFAULT), query: query.join(',') };
     return this.solveJobs(jobs);
   }
@@ -444,7 +448,7 @@ export class ProxyPoseViewer extends HTMLElement {
       const r = await this.client.request(
         {
           type: 'solve', owner: this.owner, jobs: this.jobs, config, sendFrames,
-          sourceTrack: this._sourceDoc ?? undefined, chain: this._chainSpec ?? undefined,
+          sourceTrack: this._sourceDoc ?? undefined, chain: this._chainSpec ?? undefined, depth: this._depth ?? undefined,
         },
         { onEvent: (m) => this._onWorkerEvent(m) },
       );
@@ -541,6 +545,7 @@ export class ProxyPoseViewer extends HTMLElement {
     this.tracks = [doc];
     this._track = doc;
     this.windowTracks = null;
+    this._depth = null;
     this.trackSettings = [doc.settings ?? null];
     this.bundle = doc.bundle ?? null;
     this.timing = null;
@@ -596,17 +601,17 @@ export class ProxyPoseViewer extends HTMLElement {
     }
   }
 
-  /** Refuses to re-solve a track in metres (true when it did): the page
-   * applies no depth map, so the new track would silently be unitless, and
+  /** Refuses to re-solve a track in metres that the page has no depth map
+   * of (true when it did): the new track would silently be unitless, and
    * the smoothing priors' weights are per scene unit², so re-smoothing the
    * metric poses would be wrong (`proxypose bundle` refuses such tracks
    * for the same reason). The track stays shown. */
   _refuseMetric(what) {
-    if (!isMetric(this._track)) return false;
+    if (!isMetric(this._track) || this._depth) return false;
     const attr = this.getAttribute('track');
     const name = attr ? attr.split('/').pop() || attr : 'the track';
     this._status(`${name} is in metres (made with a depth map); ${what} here would make a unitless track, ` +
-      'as the page applies no depth map: run proxypose track --depth again instead.', true);
+      'as the page has no depth map of it: drop the proxy with its depth .npz, or run proxypose track --depth.', true);
     return true;
   }
 

@@ -7,7 +7,7 @@
 // kept apart for re-smoothing, and messages are handled one at a time, so a
 // page of a dozen clips solves them in turn instead of all at once.
 //
-// Messages in:  {type: 'solve', id, owner, jobs: [{blob|url, name}], config, sendFrames, sourceTrack, chain}
+// Messages in:  {type: 'solve', id, owner, jobs: [{blob|url, name}], config, sendFrames, sourceTrack, chain, depth}
 //               {type: 'resmooth', id, owner, smooth}
 //               {type: 'release', id, owner}
 //               {type: 'metrics', id, track, gt, options}
@@ -43,6 +43,11 @@
 // camera. Then the solver's `chain`: `tracks` is the one chained track,
 // `raw` the windows' own tracks (in their proxy cameras: what is drawn over
 // their frames, since every window's cube restarts at the canonical pose).
+//
+// A solve with `depth` ({blob, name}: a depth .npz of the one proxy video,
+// docs/depth.md) makes its track metric with the solver's `applyDepth`, as
+// `proxypose track --depth` does, and again after every re-smoothing. This
+// file only unpacks the .npz (readDepthNpz); the checks are the solver's.
 
 import init, * as solver from './pkg/proxypose_solver.js';
 import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediabunny.mjs';
@@ -77,6 +82,83 @@ const post = (msg, transfer = []) => self.postMessage(msg, transfer);
 
 /** A user-facing reason why a file cannot be read. */
 class ReadError extends Error {}
+
+/** The `depth` array of a depth .npz (a zip of .npy files, stored or
+ * deflated, as numpy's savez and savez_compressed write them):
+ * `{data: Float32Array, frames, height, width}`, a `(H, W)` array being one
+ * frame. Only the container is read here: the solver's applyDepth checks
+ * the maps (shape, frame count, valid depth) as the command line does. */
+async function readDepthNpz({ blob, name }) {
+  const bad = (why) => new ReadError(`${name}: ${why}`);
+  const buf = new Uint8Array(await blob.arrayBuffer());
+  const dv = new DataView(buf.buffer);
+  // The zip's end record is its last 22 bytes, before a comment if any.
+  let end = -1;
+  for (let i = buf.length - 22; i >= Math.max(0, buf.length - 22 - 0xffff); i--) {
+    if (dv.getUint32(i, true) === 0x06054b50) {
+      end = i;
+      break;
+    }
+  }
+  if (end < 0) throw bad('not an .npz file (no zip directory)');
+  let p = dv.getUint32(end + 16, true);
+  for (let k = dv.getUint16(end + 10, true); k > 0; k--) {
+    if (p + 46 > buf.length || dv.getUint32(p, true) !== 0x02014b50) throw bad('not an .npz file (a broken zip directory)');
+    const method = dv.getUint16(p + 10, true);
+    const size = dv.getUint32(p + 20, true);
+    const nameLen = dv.getUint16(p + 28, true);
+    const entry = new TextDecoder().decode(buf.subarray(p + 46, p + 46 + nameLen));
+    const local = dv.getUint32(p + 42, true);
+    p += 46 + nameLen + dv.getUint16(p + 30, true) + dv.getUint16(p + 32, true);
+    if (entry !== 'depth.npy') continue;
+    // Sizes and offsets past 4 GiB are in zip64 fields, not read here.
+    if (size === 0xffffffff || local === 0xffffffff) throw bad('"depth" is over 4 GiB (zip64), which the page does not read');
+    const start = local + 30 + dv.getUint16(local + 26, true) + dv.getUint16(local + 28, true);
+    let npy = buf.subarray(start, start + size);
+    if (method === 8) {
+      const stream = new Blob([npy]).stream().pipeThrough(new DecompressionStream('deflate-raw'));
+      npy = new Uint8Array(await new Response(stream).arrayBuffer());
+    } else if (method !== 0) {
+      throw bad(`"depth" is compressed with zip method ${method}; numpy writes stored or deflated entries`);
+    }
+    return npyFloat32(npy, bad);
+  }
+  throw bad('no "depth" array');
+}
+
+/** An .npy array of float32 or float64 (C order) as float32, with its shape
+ * as `{data, frames, height, width}`. */
+function npyFloat32(b, bad) {
+  const dv = new DataView(b.buffer, b.byteOffset, b.byteLength);
+  if (b.length < 10 || b[0] !== 0x93 || new TextDecoder('latin1').decode(b.subarray(1, 6)) !== 'NUMPY') throw bad('"depth" is not an .npy array');
+  const at = b[6] === 1 ? 10 : 12;
+  const len = b[6] === 1 ? dv.getUint16(8, true) : dv.getUint32(8, true);
+  const header = new TextDecoder('latin1').decode(b.subarray(at, at + len));
+  const descr = /'descr':\s*'([^']*)'/.exec(header)?.[1];
+  const shape = (/'shape':\s*\(([^)]*)\)/.exec(header)?.[1] ?? '').split(',').map((x) => x.trim()).filter(Boolean).map(Number);
+  if (/'fortran_order':\s*True/.test(header)) throw bad('"depth" is in Fortran order; write it in C order');
+  if (shape.length !== 2 && shape.length !== 3) throw bad(`"depth" has shape (${shape.join(', ')}); expected (N, H, W) or (H, W)`);
+  const [frames, height, width] = shape.length === 3 ? shape : [1, ...shape];
+  const n = frames * height * width;
+  const bytes = { '<f4': 4, '<f8': 8 }[descr];
+  if (!bytes) throw bad(`"depth" is of type ${descr}; expected float32 or float64 (little-endian)`);
+  if (b.length < at + len + n * bytes) throw bad('"depth" is shorter than its shape');
+  // A copy: the data need not be aligned to its element size in the file.
+  const raw = b.slice(at + len, at + len + n * bytes).buffer;
+  const data = bytes === 4 ? new Float32Array(raw) : Float32Array.from(new Float64Array(raw));
+  return { data, frames, height, width };
+}
+
+/** The tracks made metric by the session's depth map, when it has one. */
+function withDepth(session, tracks) {
+  const d = session.depth;
+  if (!d) return tracks;
+  try {
+    return [solver.applyDepth(tracks[0], d.data, d.frames, d.height, d.width, session.trackerOptions)];
+  } catch (e) {
+    throw new ReadError(`${d.name}: ${e.message}`);
+  }
+}
 
 async function openVideo(job) {
   let blob = job.blob;
@@ -309,6 +391,15 @@ async function solve(msg) {
   // A chain's windows are tracked as windows, never re-solved as one
   // source-camera track.
   const sourceTrack = chain ? null : msg.sourceTrack;
+  // A map is of one video, tracked in its own camera (as `proxypose track
+  // --depth` takes it); a chain or a source-camera re-solve takes the
+  // source's map (`chain --windows --da3`, `generate --track --depth`).
+  if (msg.depth && (chain || sourceTrack || msg.jobs.length !== 1)) {
+    throw new ReadError(`${msg.depth.name}: a depth map goes with one proxy video, tracked on its own`);
+  }
+  // Read first, so that a file the page cannot read is reported before the
+  // proxy is solved.
+  const depth = msg.depth ? { ...(await readDepthNpz(msg.depth)), name: msg.depth.name } : null;
   let config = msg.config;
   let geometry = null;
   release(owner);
@@ -402,9 +493,9 @@ async function solve(msg) {
     });
     if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps: shown }, shown);
   }
-  const session = { trackers, jobs, trackerOptions: config?.tracker ?? {}, geometry, windows };
+  const session = { trackers, jobs, trackerOptions: config?.tracker ?? {}, geometry, windows, depth };
   sessions.set(owner, session);
-  post({ type: 'done', id, ...combined(session, tracks, settings), timing });
+  post({ type: 'done', id, ...combined(session, withDepth(session, tracks), settings), timing });
 }
 
 /** What a solve or re-smoothing sends back for the proxies' `tracks`: one
@@ -433,7 +524,7 @@ function resmooth(msg) {
   const tracks = session.trackers.map((t) => t.resmooth(own));
   const settings = session.trackers.map((t) => t.settings());
   session.trackerOptions = { ...session.trackerOptions, smooth: msg.smooth ?? null };
-  post({ type: 'done', id: msg.id, ...combined(session, tracks, settings), timing: null });
+  post({ type: 'done', id: msg.id, ...combined(session, withDepth(session, tracks), settings), timing: null });
 }
 
 /** A track's file, written by the solver as the command line writes it. */

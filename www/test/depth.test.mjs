@@ -3,7 +3,9 @@
 // metres and millimetres with the file's own numbers, re-solving it (which
 // would make a unitless track: the page applies no depth map) is refused
 // with a message, and the unitless track of the same proxy is shown as
-// before. The depth file is written here: a plane through the true cube
+// before. A proxy dropped with its depth .npz is made metric in the page by
+// the solver's applyDepth: the page's files are the command line's. The
+// depth file is written here: a plane through the true cube
 // centre at twice its scene depth, so the track's scale is about 2 m per
 // scene unit.
 import { test, before, after } from 'node:test';
@@ -11,7 +13,8 @@ import assert from 'node:assert/strict';
 import fs from 'node:fs';
 import path from 'node:path';
 import { execFileSync } from 'node:child_process';
-import { start, newPage, cases, cliBinary, WORK } from './helpers.mjs';
+import zlib from 'node:zlib';
+import { start, newPage, cases, cliBinary, waitTrack, WORK } from './helpers.mjs';
 
 const SCALE = 2;
 
@@ -57,28 +60,34 @@ function npy(data, shape) {
   return Buffer.concat([head, Buffer.from(header, 'latin1'), body]);
 }
 
-/** An uncompressed zip of `files` ({name: Buffer}): an .npz. */
-function npz(files) {
+/** A zip of `files` ({name: Buffer}), stored or (`deflate`) deflated, as
+ * numpy's savez and savez_compressed write them: an .npz. */
+function npz(files, deflate = false) {
   const locals = [];
   const central = [];
   let offset = 0;
-  for (const [name, data] of Object.entries(files)) {
+  for (let [name, data] of Object.entries(files)) {
     const n = Buffer.from(name);
     const crc = crc32(data);
+    const size = data.length;
+    if (deflate) data = zlib.deflateRawSync(data);
+    const method = deflate ? 8 : 0;
     const local = Buffer.alloc(30);
     local.writeUInt32LE(0x04034b50, 0);
     local.writeUInt16LE(20, 4);
+    local.writeUInt16LE(method, 8);
     local.writeUInt32LE(crc, 14);
     local.writeUInt32LE(data.length, 18);
-    local.writeUInt32LE(data.length, 22);
+    local.writeUInt32LE(size, 22);
     local.writeUInt16LE(n.length, 26);
     const dir = Buffer.alloc(46);
     dir.writeUInt32LE(0x02014b50, 0);
     dir.writeUInt16LE(20, 4);
     dir.writeUInt16LE(20, 6);
+    dir.writeUInt16LE(method, 10);
     dir.writeUInt32LE(crc, 16);
     dir.writeUInt32LE(data.length, 20);
-    dir.writeUInt32LE(data.length, 24);
+    dir.writeUInt32LE(size, 24);
     dir.writeUInt16LE(n.length, 28);
     dir.writeUInt32LE(offset, 42);
     locals.push(local, n, data);
@@ -99,7 +108,9 @@ function npz(files) {
 // by the size ratio, as DA3's are.
 const M = 32;
 const maps = CASE.gt.frames.flatMap((f) => new Array(M * M).fill(f.t[2] * SCALE));
-fs.writeFileSync(path.join(DIR, 'depth.npz'), npz({ 'depth.npy': npy(maps, [CASE.gt.frames.length, M, M]) }));
+const depthNpy = npy(maps, [CASE.gt.frames.length, M, M]);
+fs.writeFileSync(path.join(DIR, 'depth.npz'), npz({ 'depth.npy': depthNpy }));
+fs.writeFileSync(path.join(DIR, 'depth-z.npz'), npz({ 'other.npy': npy([1, 2], [2]), 'depth.npy': depthNpy }, true));
 const QUERY = CASE.gt.query.join(',');
 const proxy = path.join(DIR, 'proxy.mp4');
 execFileSync(cliBinary(), ['track', proxy, '--query', QUERY, '--depth', path.join(DIR, 'depth.npz'), '--out', path.join(DIR, 'metric.json')]);
@@ -117,11 +128,11 @@ function writePage(name, body) {
 }
 
 /** What a viewer shows: its plot title, summary, frame line and status. */
-const shown = (page, id) => page.evaluate((id) => {
-  const v = document.getElementById(id);
+const shown = (page, sel) => page.evaluate((sel) => {
+  const v = document.querySelector(sel);
   const $ = (s) => v.shadowRoot.querySelector(s).textContent;
   return { title: $('.trans-title'), summary: $('.summary'), frame: $('.frame-info'), status: $('.status .msg'), state: v.state };
-}, id);
+}, sel);
 
 test('a metric track shows metres and millimetres, its numbers the file\'s; a unitless one as before', async () => {
   assert.equal(METRIC.units, 'm');
@@ -138,7 +149,7 @@ test('a metric track shows metres and millimetres, its numbers the file\'s; a un
       document.getElementById('f')?.state === 'error');
     assert.deepEqual(await page.evaluate(() => document.getElementById('m').track), METRIC);
 
-    const m = await shown(page, 'm');
+    const m = await shown(page, '#m');
     assert.match(m.title, /^Translation from frame 1 \(m{1,2}, metric\)$/);
     // The plot is in metres only once the cube moved a metre.
     const moved = METRIC.frames.some((f) => f.t.some((x, j) => Math.abs(x - METRIC.frames[0].t[j]) >= 1));
@@ -150,25 +161,72 @@ test('a metric track shows metres and millimetres, its numbers the file\'s; a un
     assert.ok(m.frame.endsWith(tOf(0)), m.frame);
     const last = METRIC.frames.length - 1;
     await page.evaluate((i) => document.getElementById('m').seek(i), last);
-    assert.ok((await shown(page, 'm')).frame.endsWith(tOf(last)));
+    assert.ok((await shown(page, '#m')).frame.endsWith(tOf(last)));
 
-    const u = await shown(page, 'u');
+    const u = await shown(page, '#u');
     assert.equal(u.title, 'Translation from frame 1 (mm)');
     assert.ok(u.summary.includes(`cube edge ${UNITLESS.cube_edge.toFixed(4)}\n`), u.summary);
     assert.ok(!/metric|\bm per\b/.test(u.summary), u.summary);
     assert.ok(!u.frame.includes('t ('), u.frame);
 
-    const f = await shown(page, 'f');
+    const f = await shown(page, '#f');
     assert.match(f.status, /feet\.json: not a proxypose\.track\/1 file: "units" is "ft"/);
 
     // Re-solving the metric track is refused and leaves it shown, with no
     // solver loaded; the unitless one is untouched.
     await page.locator('#m .c-resolve').click();
-    const after = await shown(page, 'm');
+    const after = await shown(page, '#m');
     assert.match(after.status, /metric\.json is in metres \(made with a depth map\); re-solving here would make a unitless track/);
     assert.equal(after.state, 'ready');
     assert.deepEqual(await page.evaluate(() => document.getElementById('m').track), METRIC);
     assert.equal(workers.length, 0, 'no worker started');
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
+test('a proxy dropped with its depth .npz gives the metric track proxypose track --depth writes', async () => {
+  // Both find the query in frame 1 (a dropped proxy has none given).
+  const EXT = ['json', 'csv', 'tum'];
+  const out = (ext) => path.join(DIR, `cli-drop.${ext}`);
+  execFileSync(cliBinary(), ['track', proxy, '--depth', path.join(DIR, 'depth-z.npz'), '--out', out('json'), '--csv', out('csv'), '--tum', out('tum')]);
+  const cli = Object.fromEntries(EXT.map((ext) => [ext, fs.readFileSync(out(ext), 'utf8')]));
+  assert.equal(JSON.parse(cli.json).units, 'm');
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html?no-sw`);
+    await page.setInputFiles('#proxy-input', [proxy, path.join(DIR, 'depth-z.npz')]);
+    const { track } = await waitTrack(page);
+    assert.equal(track.units, 'm');
+    const files = () => page.evaluate(async () => {
+      const v = document.querySelector('proxypose-viewer');
+      return { json: await v.trackFile('json'), csv: await v.trackFile('csv'), tum: await v.trackFile('tum') };
+    });
+    const NUMBER = /-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?/g;
+    const numbers = (t) => (t.match(NUMBER) ?? []).map(Number);
+    const check = (got, what) => {
+      for (const ext of EXT) {
+        const [a, b] = [numbers(got[ext]), numbers(cli[ext])];
+        assert.equal(a.length, b.length, `${what} ${ext}: another file`);
+        const diff = Math.max(0, ...a.map((x, i) => Math.abs(x - b[i])));
+        console.log(`# ${what} vs command line, ${ext}: max |Δ| ${diff.toExponential(2)}${got[ext] === cli[ext] ? ', byte-identical' : ''}`);
+        assert.equal(got[ext].replace(NUMBER, '#'), cli[ext].replace(NUMBER, '#'), `${what} ${ext}: the texts differ in more than numbers`);
+        assert.ok(diff <= 1e-6, `${what} ${ext}: numbers differ by ${diff}`);
+      }
+    };
+    check(await files(), 'page');
+    const m = await shown(page, 'proxypose-viewer');
+    assert.match(m.title, /, metric\)$/);
+    // Applying unchanged settings re-smooths, and the map is applied again:
+    // the track stays metric and the same.
+    const again = page.evaluate(() => new Promise((r) => document.querySelector('proxypose-viewer').addEventListener('track', (e) => r(e.detail), { once: true })));
+    await page.evaluate(() => document.querySelector('proxypose-viewer').apply());
+    assert.equal((await again).units, 'm');
+    check(await files(), 're-smoothed page');
+    // A depth file without a proxy, or with two, is refused before solving.
+    await page.setInputFiles('#proxy-input', [path.join(DIR, 'depth-z.npz')]);
+    assert.match(await page.locator('#message').textContent(), /depth-z\.npz: drop one depth \.npz with the one proxy video it is of/);
     assert.deepEqual(page.errors, []);
   } finally {
     await context.close();
