@@ -227,6 +227,19 @@ test('a proxy dropped with its depth .npz gives the metric track proxypose track
     // A depth file without a proxy, or with two, is refused before solving.
     await page.setInputFiles('#proxy-input', [path.join(DIR, 'depth-z.npz')]);
     assert.match(await page.locator('#message').textContent(), /depth-z\.npz: drop one depth \.npz with the one proxy video it is of/);
+    // Files that are not depth maps of the proxy are reported by name: what
+    // the page unpacks, and what the solver checks.
+    const M1 = CASE.gt.frames.length - 1;
+    fs.writeFileSync(path.join(DIR, 'no-depth.npz'), npz({ 'other.npy': npy([1, 2], [2]) }));
+    fs.writeFileSync(path.join(DIR, 'short.npz'), npz({ 'depth.npy': npy(maps.slice(0, M1 * M * M), [M1, M, M]) }));
+    fs.writeFileSync(path.join(DIR, 'not.npz'), 'not a zip');
+    for (const [file, why] of [['no-depth.npz', /no-depth\.npz: no "depth" array/], ['short.npz', /short\.npz: .*depth maps/],
+      ['not.npz', /not\.npz: not an \.npz file/]]) {
+      await page.setInputFiles('#proxy-input', []);
+      await page.setInputFiles('#proxy-input', [proxy, path.join(DIR, file)]);
+      await page.waitForFunction(() => document.querySelector('proxypose-viewer').state === 'error');
+      assert.match(await page.locator('#message').textContent(), why);
+    }
     assert.deepEqual(page.errors, []);
   } finally {
     await context.close();
