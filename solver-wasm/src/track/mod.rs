@@ -55,8 +55,7 @@ pub struct TrackerOptions {
     /// this (degrees). A lone face's tilt is fixed mostly by the motion on
     /// both sides of it (at the end of a track, one side only), and the
     /// smoothed pose drifts where the uncertainty, which assumes unbiased
-    /// corners, says little: on small lone faces (a 256×256 video) errors of
-    /// 3–5° came with uncertainties of 0.6–0.8°.
+    /// corners, says little (docs/measurements.md, Harder damage).
     pub suspect_tail_rot_std_deg: f64,
     /// Typical per-frame corner RMS (px, the median over detected frames) at
     /// and above which the smoothing's acceleration weights

@@ -537,7 +537,7 @@ pub fn render_proxy_damaged(
         }
         img = gaussian_blur(&img, blur);
         if kind.is_hard() {
-            img = hard.after_blur(n, img);
+            img = hard.after_blur(img);
         }
         // Ringing's noise is fixed per 4-frame group, as a video VAE decodes
         // four frames from one latent.
@@ -701,7 +701,7 @@ impl HardDamage {
         to_image(k, &acc)
     }
 
-    fn after_blur(&self, _n: usize, img: RgbImage) -> RgbImage {
+    fn after_blur(&self, img: RgbImage) -> RgbImage {
         match self.kind {
             Kind::Ringing => {
                 let (gain, width) = self.ring;

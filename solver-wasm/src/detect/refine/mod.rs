@@ -69,11 +69,8 @@ impl SilhouetteShift {
     /// levels, linear between.
     ///
     /// The dilation is how the renderer's outline meets the background it was
-    /// measured on (frame 1's black): on the harder sample whose later frames
-    /// put a dark textured background (luma about 10) behind the cube, the
-    /// outline measured against the true poses is not dilated at all (−0.08
-    /// px against +0.17 on black), and the full shift made that cube 0.7%
-    /// too far.
+    /// measured on (frame 1's black); against another background the outline
+    /// is not dilated alike (docs/measurements.md, Harder damage).
     pub fn against(&self, luma: f64) -> f64 {
         if !luma.is_finite() {
             return self.px;
