@@ -5,6 +5,8 @@
 //! a 2 % smooth bias, holes). Prints per track:
 //! - the metric ATE without any alignment (mm) with the map setting the
 //!   scale only, and with the map's per-frame prior as well;
+//! - the mean metric depth error `|s z / (s_true z_true) − 1|` (%), scale
+//!   only and with the prior (which also refines the scale);
 //! - the mean relative depth error `|z / z_true − 1|` (%) without a map
 //!   (the unitless track against the unitless truth), with a good map's
 //!   prior, and with a map wrongly scaled by 20 % from the middle frame on;
@@ -49,12 +51,25 @@ struct Row {
     true_scale: f64,
     ate_scale_only: f64,
     ate_prior: f64,
+    mdz_scale_only: f64,
+    mdz_prior: f64,
     err_none: f64,
     err_good: f64,
     err_wrong: f64,
     used_good: usize,
     used_wrong: usize,
     frames: usize,
+}
+
+/// Mean metric depth error `|s z / (s_true z_true) − 1|`: the track's depth
+/// error once a map has made it metric (its scale's error included).
+fn metric_depth_error(poses: &[Pose], scale: f64, truth: &[Pose], true_scale: f64) -> f64 {
+    poses
+        .iter()
+        .zip(truth)
+        .map(|(p, t)| (scale * p.t.z / (true_scale * t.t.z) - 1.0).abs())
+        .sum::<f64>()
+        / poses.len() as f64
 }
 
 /// The track of one map (`prior` on or off): poses and what the map did.
@@ -102,6 +117,8 @@ fn row(
         true_scale: good.scale_m,
         ate_scale_only: metric_ate_mm(&only, only_info.scale_m, truth, good.scale_m),
         ate_prior: metric_ate_mm(&with, with_info.scale_m, truth, good.scale_m),
+        mdz_scale_only: metric_depth_error(&only, only_info.scale_m, truth, good.scale_m),
+        mdz_prior: metric_depth_error(&with, with_info.scale_m, truth, good.scale_m),
         err_none: depth_error(plain, truth),
         err_good: depth_error(&with, truth),
         err_wrong: depth_error(&bad, truth),
@@ -282,13 +299,15 @@ fn main() {
     );
     for (_, r) in &rows {
         println!(
-            "{:6} {:10} {:>4} {:7.3} {:10.2} {:10.2} {:9.2} {:9.2} {:9.2} {:>11}",
+            "{:6} {:10} {:>4} {:7.3} {:10.2} {:10.2} {:9.2} {:9.2} {:9.2} {:9.2} {:9.2} {:>11}",
             r.what,
             r.kind,
             r.seed,
             r.true_scale,
             r.ate_scale_only,
             r.ate_prior,
+            100.0 * r.mdz_scale_only,
+            100.0 * r.mdz_prior,
             100.0 * r.err_none,
             100.0 * r.err_good,
             100.0 * r.err_wrong,
@@ -307,13 +326,15 @@ fn main() {
         let n = sel.len() as f64;
         let mean = |f: &dyn Fn(&Row) -> f64| sel.iter().map(|r| f(r)).sum::<f64>() / n;
         println!(
-            "{:6} {:10} {:>4} {:7} {:10.2} {:10.2} {:9.2} {:9.2} {:9.2}",
+            "{:6} {:10} {:>4} {:7} {:10.2} {:10.2} {:9.2} {:9.2} {:9.2} {:9.2} {:9.2}",
             what,
             "mean",
             "",
             "",
             mean(&|r| r.ate_scale_only),
             mean(&|r| r.ate_prior),
+            100.0 * mean(&|r| r.mdz_scale_only),
+            100.0 * mean(&|r| r.mdz_prior),
             100.0 * mean(&|r| r.err_none),
             100.0 * mean(&|r| r.err_good),
             100.0 * mean(&|r| r.err_wrong),
@@ -321,6 +342,7 @@ fn main() {
     }
     println!(
         "({} tracks in {:.1} s; ATE s: metric ATE, no alignment, map scale only; s+p: with the \
+         prior; mdz: mean metric depth error |s z/(s_true z_true) - 1|, scale only / with the \
          prior; dz: mean |z/z_true - 1| without a map, with a good map's prior, with a map 20 % \
          too deep from the middle frame on; used: frames whose prior was on, good/wrong map, of \
          all)",

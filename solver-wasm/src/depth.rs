@@ -5,11 +5,13 @@
 //! known up to one scale. The map's depth of the tracked point (the cube
 //! centre, projected) in frame 1 is that scale in metres per scene unit:
 //! `s = D_1 / t_1.z` (a median with the next few frames,
-//! [`DepthOptions::scale_frames`]). The map's depth in every later frame, `d_n = D_n / s`,
-//! is a soft prior on the track's depth `t_n.z` in the smoother
-//! ([`DepthTerm`]), used only where the map agrees with the track within
-//! what the map's noise and the track's own uncertainty allow, so that a
-//! wrong map leaves the track as it was rather than pulling it away.
+//! [`DepthOptions::scale_frames`]). The map's depth in every later frame,
+//! `d_n = D_n / s`, is a soft prior on the track's depth `t_n.z` in the
+//! smoother ([`DepthTerm`]), used only where the map agrees with the track
+//! within what the map's noise and the track's own uncertainty allow, so
+//! that a wrong map leaves the track as it was rather than pulling it away;
+//! the frames that agree also refine `s`, the one unknown the corners
+//! cannot see.
 //!
 //! Everything here is shell-independent: a shell reads the file and hands
 //! over the array ([`DepthMaps::new`]), the camera of the video the map was
@@ -180,8 +182,10 @@ pub struct DepthOptions {
     pub window_radius: usize,
     /// Least fraction of the window's pixels that must be valid. Default 0.5.
     pub min_valid: f64,
-    /// The scale is the median of `D_n / t_n.z` over the sampled frames
-    /// among the first this many (frame 1 always among them). Default 10:
+    /// The first scale is the median of `D_n / t_n.z` over the sampled
+    /// frames among the first this many (frame 1 always among them), and
+    /// the prior refines it only with at least this many agreeing frames.
+    /// Default 10:
     /// the track knows those frames' depths relative to frame 1 to about
     /// 0.1 %, far better than one map sample (a few %), so their median
     /// cuts the map's per-frame noise by about √10 without leaving frame 1.
@@ -249,7 +253,8 @@ impl DepthOptions {
 pub struct DepthInfo {
     /// Metres per scene unit of the unitless track: the map's depth of the
     /// tracked point over the track's, in frame 1 and the next few frames
-    /// ([`DepthOptions::scale_frames`]).
+    /// ([`DepthOptions::scale_frames`]) and, with the prior on, in every
+    /// frame where the map agrees with the track ([`depth_prior`]).
     pub scale_m: f64,
     /// Frames with a valid depth at the tracked point.
     pub sampled: usize,
@@ -295,6 +300,15 @@ pub struct DepthPrior {
 /// weight `(σ_px / (σ_m d_n))²` and a Cauchy scale of that expected
 /// disagreement: the map's variance decides how hard it pulls, the agreement
 /// whether it pulls at all.
+///
+/// With the prior on and at least [`DepthOptions::scale_frames`] frames
+/// agreeing, the scale moves by the agreeing frames' mean `e_n` (weighted
+/// by `1 / τ_n²`), and the gate is drawn again at the new scale (twice):
+/// the track knows its relative depths to about 0.1 %, so every agreeing
+/// frame is a sample of the scale, and their mean averages the map's noise
+/// and its slow bias over the whole track rather than its first frames.
+/// A refined scale at which the map no longer agrees is dropped for the
+/// first one.
 ///
 /// Errors: a frame count other than the track's, or no valid depth at the
 /// tracked point in frame 1 (nothing sets the scale).
@@ -343,42 +357,51 @@ pub fn depth_prior(
             opts.window_radius
         )));
     }
-    let scale = median(
+    let first_scale = median(
         raw.iter()
             .zip(poses)
             .take(opts.scale_frames)
             .filter_map(|(d, p)| d.map(|d| d / p.t.z))
             .collect(),
     );
-    // Per frame: target depth (scene units) and e = ln(target / z).
-    let samples: Vec<Option<(f64, f64)>> = (0..n)
-        .map(|i| {
-            raw[i].map(|d| {
-                let target = d / scale;
-                (target, math::ln(target / poses[i].t.z))
-            })
-        })
-        .collect();
-    let e: Vec<(usize, f64)> = samples
-        .iter()
-        .enumerate()
-        .filter_map(|(i, s)| s.map(|(_, e)| (i, e)))
-        .collect();
-    let diffs: Vec<f64> = e.windows(2).map(|w| (w[1].1 - w[0].1).abs()).collect();
-    let disagreement = median(e.iter().map(|(_, v)| v.abs()).collect());
-    // MAD-to-σ for a normal (1.4826); a difference has twice the variance
-    // of one value. The scatter misses a map's smooth bias, which the
-    // typical disagreement includes: the larger of the two is the map's
-    // error as far as the track can tell.
-    let scatter = if diffs.is_empty() {
-        0.0
+    let agreement = |scale: f64| Agreement::new(&raw, poses, expected_rel, scale, sigma_px, opts);
+    let mut scale = first_scale;
+    let mut a = agreement(scale);
+    if opts.prior && a.consistent && a.terms.len() >= opts.scale_frames {
+        // The scale as the one unknown the corners cannot see, with every
+        // agreeing frame's map depth as its evidence: the map's per-frame
+        // noise and slow bias average down over the whole track instead of
+        // its first frames only. Once more with the frames that agree at
+        // the refined scale.
+        for _ in 0..2 {
+            let Some(shift) = a.mean_log_disagreement() else {
+                break;
+            };
+            scale *= math::exp(shift);
+            a = agreement(scale);
+            if !a.consistent || a.terms.len() < opts.scale_frames {
+                // A refined scale at which the map no longer agrees is no
+                // refinement: keep frame 1's.
+                scale = first_scale;
+                a = agreement(scale);
+                break;
+            }
+        }
+    }
+    let Agreement {
+        e,
+        disagreement,
+        noise,
+        consistent,
+        terms,
+        ..
+    } = a;
+    let terms = if opts.prior && consistent {
+        terms
     } else {
-        1.4826 * median(diffs) / std::f64::consts::SQRT_2
+        Vec::new()
     };
-    let noise = scatter.max(1.4826 * disagreement).max(opts.min_map_noise);
-    let mut terms = Vec::new();
     let mut warnings = Vec::new();
-    let consistent = noise <= opts.max_map_noise;
     if opts.prior && !consistent {
         warnings.push(format!(
             "the map's depth at the tracked point is off the track's by {:.1} % (scatter or \
@@ -386,23 +409,6 @@ pub fn depth_prior(
             100.0 * noise,
             100.0 * opts.max_map_noise
         ));
-    }
-    if opts.prior && consistent {
-        for &(i, ei) in &e {
-            let own = expected_rel.get(i).copied().unwrap_or(0.0);
-            let own = if own.is_finite() { own } else { 0.0 };
-            let tau = (noise * noise + own * own).sqrt();
-            if ei.abs() > opts.gate_sigmas * tau {
-                continue;
-            }
-            let (target, _) = samples[i].expect("sampled");
-            terms.push(DepthTerm {
-                frame: i,
-                target,
-                weight: (sigma_px / (noise * target)).powi(2),
-                loss_scale: tau * target,
-            });
-        }
     }
     let sampled = e.len();
     let used = terms.len();
@@ -433,6 +439,98 @@ pub fn depth_prior(
         },
         terms,
     })
+}
+
+/// How a map agrees with a track at one scale: the per-frame log
+/// disagreements `e_n = ln(D_n / (s t_n.z))`, the map's error as far as the
+/// track can tell, and the priors of the frames within the gate.
+struct Agreement {
+    /// `(frame, e_n)` of the sampled frames.
+    e: Vec<(usize, f64)>,
+    /// Median `|e_n|`.
+    disagreement: f64,
+    /// The map's relative error `σ_m` ([`depth_prior`]).
+    noise: f64,
+    /// Whether `σ_m` is within [`DepthOptions::max_map_noise`].
+    consistent: bool,
+    /// The gated frames' priors (whether or not the map is consistent).
+    terms: Vec<DepthTerm>,
+    /// `(e_n, τ_n)` of the gated frames, as `terms`.
+    gated: Vec<(f64, f64)>,
+}
+
+impl Agreement {
+    fn new(
+        raw: &[Option<f64>],
+        poses: &[Pose],
+        expected_rel: &[f64],
+        scale: f64,
+        sigma_px: f64,
+        opts: &DepthOptions,
+    ) -> Agreement {
+        let e: Vec<(usize, f64)> = raw
+            .iter()
+            .enumerate()
+            .filter_map(|(i, d)| d.map(|d| (i, math::ln(d / scale / poses[i].t.z))))
+            .collect();
+        let diffs: Vec<f64> = e.windows(2).map(|w| (w[1].1 - w[0].1).abs()).collect();
+        let disagreement = median(e.iter().map(|(_, v)| v.abs()).collect());
+        // MAD-to-σ for a normal (1.4826); a difference has twice the
+        // variance of one value. The scatter misses a map's smooth bias,
+        // which the typical disagreement includes: the larger of the two is
+        // the map's error as far as the track can tell.
+        let scatter = if diffs.is_empty() {
+            0.0
+        } else {
+            1.4826 * median(diffs) / std::f64::consts::SQRT_2
+        };
+        let noise = scatter.max(1.4826 * disagreement).max(opts.min_map_noise);
+        let mut terms = Vec::new();
+        let mut gated = Vec::new();
+        for &(i, ei) in &e {
+            let tau = gate_scale(noise, expected_rel, i);
+            if ei.abs() > opts.gate_sigmas * tau {
+                continue;
+            }
+            let target = raw[i].expect("sampled") / scale;
+            terms.push(DepthTerm {
+                frame: i,
+                target,
+                weight: (sigma_px / (noise * target)).powi(2),
+                loss_scale: tau * target,
+            });
+            gated.push((ei, tau));
+        }
+        Agreement {
+            e,
+            disagreement,
+            noise,
+            consistent: noise <= opts.max_map_noise,
+            terms,
+            gated,
+        }
+    }
+
+    /// The gated frames' mean `e_n`, each weighted by `1 / τ_n²` (the
+    /// expected disagreement): the log of the factor by which the scale
+    /// should change for them to agree on average. `None` without frames.
+    fn mean_log_disagreement(&self) -> Option<f64> {
+        let (mut sw, mut swe) = (0.0, 0.0);
+        for &(e, tau) in &self.gated {
+            let w = 1.0 / (tau * tau);
+            sw += w;
+            swe += w * e;
+        }
+        (sw > 0.0).then(|| swe / sw)
+    }
+}
+
+/// `τ_n = sqrt(σ_m² + σ_z,n²)`: the expected disagreement of frame `n`, from
+/// the map's error and the track's own (0 where that is unknown).
+fn gate_scale(noise: f64, expected_rel: &[f64], i: usize) -> f64 {
+    let own = expected_rel.get(i).copied().unwrap_or(0.0);
+    let own = if own.is_finite() { own } else { 0.0 };
+    (noise * noise + own * own).sqrt()
 }
 
 /// `sd / z`, 0 where that is not a number (an unknown uncertainty): a
@@ -602,8 +700,15 @@ mod tests {
         };
         let rel = vec![0.005; n];
         let p = depth_prior(&poses, &rel, &k, &map(15), 0.3, &DepthOptions::default()).unwrap();
-        // The median of the first 10 frames' ratios, whose noise is ±2 %.
-        assert!((p.info.scale_m - 2.5).abs() < 1e-6, "{:?}", p.info);
+        // The agreeing frames' mean log ratio, of noise ±2 % in full cycles.
+        assert!((p.info.scale_m - 2.5).abs() < 1e-3, "{:?}", p.info);
+        // Without the prior, the median of the first 10 frames' ratios.
+        let scale_only = DepthOptions {
+            prior: false,
+            ..DepthOptions::default()
+        };
+        let q = depth_prior(&poses, &rel, &k, &map(15), 0.3, &scale_only).unwrap();
+        assert!((q.info.scale_m - 2.5).abs() < 1e-6, "{:?}", q.info);
         assert_eq!((p.info.sampled, p.info.frames), (n, n));
         assert!(p.terms.iter().all(|t| t.frame < 15), "{:?}", p.terms);
         assert_eq!(p.info.used, 15);
@@ -652,5 +757,35 @@ mod tests {
         };
         let p = depth_prior(&poses, &rel, &k, &part, 0.3, &off).unwrap();
         assert!(p.terms.is_empty() && (p.info.scale_m - 2.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn every_agreeing_frame_refines_the_scale() {
+        // 5 % independent noise per frame: the first 10 frames' median is
+        // off by about 2 %, the mean over 200 frames by about 0.4 %.
+        let k = Intrinsics::from_fov_deg(64, 64, 45.0).unwrap();
+        let n = 200;
+        let truth = |i: usize| 1.0 + 0.3 * math::sin(i as f64 / 30.0);
+        let poses = line_track(n, truth);
+        let mut rng = crate::synth::Rng::new(19);
+        let noise: Vec<f64> = (0..n).map(|_| 0.05 * rng.normal()).collect();
+        let maps = maps_of(n, 8, 8, |i, _, _| {
+            (1.5 * truth(i) * (1.0 + noise[i])) as f32
+        });
+        let rel = vec![0.002; n];
+        let err = |prior: bool| {
+            let opts = DepthOptions {
+                prior,
+                max_map_noise: 0.2,
+                ..DepthOptions::default()
+            };
+            let p = depth_prior(&poses, &rel, &k, &maps, 0.3, &opts).unwrap();
+            (p.info.scale_m / 1.5 - 1.0).abs()
+        };
+        let (first, all) = (err(false), err(true));
+        assert!(
+            all < 0.01 && all < 0.5 * first,
+            "first 10 {first}, all {all}"
+        );
     }
 }

@@ -41,6 +41,7 @@ pub mod track; // The streaming tracker, frame-1 calibration, post-processing.
 
 // What every shell calls: one implementation of each track-level operation.
 pub mod chain; // Tracks of consecutive generation windows chained into one track of a long video.
+pub mod da3_camera; // The camera a depth network's intrinsics (Depth Anything 3's) give a video.
 pub mod depth; // Metric scale and a robust depth prior from per-frame depth maps.
 pub mod options; // The user-facing options: keys, defaults, ranges, help (CLI and page).
 pub mod session; // The frame loop of every shell: settings in, frames pushed, frame-1 checks, track out.
@@ -59,6 +60,7 @@ pub mod wasm; // wasm-bindgen bindings of the solver.
 
 pub use camera::{CameraSpec, CropResize, Intrinsics};
 pub use cube::{Cube, Face};
+pub use da3_camera::Da3Camera;
 pub use error::SolveError;
 pub use image::{FrameRef, PixelFormat, RgbImage};
 pub use pose::{Pose, Velocity};

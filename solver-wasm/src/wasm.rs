@@ -22,6 +22,7 @@ use crate::camera::{CameraSpec, CropResize};
 use crate::canonical::canonical_pose;
 use crate::chain::chain_tracks;
 use crate::cube::{Cube, Face};
+use crate::da3_camera::Da3Camera;
 use crate::depth::{DepthMaps, DepthOptions};
 use crate::error::SolveError;
 use crate::image::{FrameRef, PixelFormat};
@@ -458,6 +459,31 @@ pub fn apply_depth_js(
     let mut out = TrackFile::from_result(&r);
     out.to_metric(info).map_err(js_err)?;
     to_js(&out)
+}
+
+/// The camera a depth file's `intrinsics` give its video, as `proxypose
+/// track --depth` takes it ([`Da3Camera::from_intrinsics`], then
+/// [`Da3Camera::spec`]): `intrinsics` `frames` row-major 3 × 3 matrices in
+/// the pixels of the `map_width × map_height` maps, for a `video_width ×
+/// video_height` video. Returns the camera settings (`focal_px`,
+/// `principal_point`, px) to track with.
+#[wasm_bindgen(js_name = depthCamera)]
+pub fn depth_camera_js(
+    intrinsics: Vec<f32>,
+    frames: usize,
+    map_width: usize,
+    map_height: usize,
+    video_width: u32,
+    video_height: u32,
+) -> JsResult<JsValue> {
+    let c = Da3Camera::from_intrinsics(
+        &intrinsics,
+        frames,
+        (map_width, map_height),
+        (video_width, video_height),
+    )
+    .map_err(js_err)?;
+    to_js(&c.spec())
 }
 
 /// The JSON file of a track document, as the command line writes it

@@ -416,6 +416,9 @@ export class ProxyPoseViewer extends HTMLElement {
     this._sourceDoc = null;
     this._chainSpec = chain;
     this._depth = depth ? { blob: depth, name: depth.name } : null;
+    // A dropped map's intrinsics are the camera of its first solve, then the
+    // form's (which shows them).
+    this._depthCamera = !!depth;
     if (query) this._pendingSettings = { ...(this._pendingSettings ?? SETTINGS_DEFAULT), query: query.join(',') };
     return this.solveJobs(jobs);
   }
@@ -449,11 +452,20 @@ export class ProxyPoseViewer extends HTMLElement {
         {
           type: 'solve', owner: this.owner, jobs: this.jobs, config, sendFrames,
           sourceTrack: this._sourceDoc ?? undefined, chain: this._chainSpec ?? undefined, depth: this._depth ?? undefined,
+          depthCamera: this._depthCamera || undefined,
         },
         { onEvent: (m) => this._onWorkerEvent(m) },
       );
       if (this._incoming) ({ frames: this.frames, fps: this.fps } = this._incoming);
       this.lastConfig = config;
+      this._depthCamera = false;
+      if (r.mapCamera) {
+        // The depth map's camera, shown in the form so that applying the
+        // settings later keeps it.
+        const pp = r.mapCamera.principal_point;
+        this._applySettings({ camera: 'focal', focal_px: r.mapCamera.focal_px, principal_point: `${pp[0]},${pp[1]}` });
+        this.lastConfig = this._config();
+      }
       if (r.geometry) {
         // The proxy camera and query it was solved in, shown in the form
         // (the worker takes them from the source-camera track again).

@@ -46,8 +46,10 @@
 //
 // A solve with `depth` ({blob, name}: a depth .npz of the one proxy video,
 // docs/depth.md) makes its track metric with the solver's `applyDepth`, as
-// `proxypose track --depth` does, and again after every re-smoothing. This
-// file only unpacks the .npz (readDepthNpz); the checks are the solver's.
+// `proxypose track --depth` does, and again after every re-smoothing; with
+// `depthCamera: true` the file's intrinsics, when it has them, are the
+// camera (sent back as `mapCamera`). This file only unpacks the .npz
+// (readDepthNpz); the checks and the camera rule are the solver's.
 
 import init, * as solver from './pkg/proxypose_solver.js';
 import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediabunny.mjs';
@@ -85,9 +87,12 @@ class ReadError extends Error {}
 
 /** The `depth` array of a depth .npz (a zip of .npy files, stored or
  * deflated, as numpy's savez and savez_compressed write them):
- * `{data: Float32Array, frames, height, width}`, a `(H, W)` array being one
- * frame. Only the container is read here: the solver's applyDepth checks
- * the maps (shape, frame count, valid depth) as the command line does. */
+ * `{data: Float32Array, frames, height, width, intrinsics}`, a `(H, W)`
+ * array being one frame; `intrinsics` `{data, frames}` (`(N, 3, 3)` or
+ * `(3, 3)`, in map pixels) when the file has them, else null. Only the
+ * container is read here: the solver's applyDepth checks the maps (shape,
+ * frame count, valid depth) and depthCamera the intrinsics, as the command
+ * line does. */
 async function readDepthNpz({ blob, name }) {
   const bad = (why) => new ReadError(`${name}: ${why}`);
   const buf = new Uint8Array(await blob.arrayBuffer());
@@ -101,6 +106,7 @@ async function readDepthNpz({ blob, name }) {
     }
   }
   if (end < 0) throw bad('not an .npz file (no zip directory)');
+  const entries = new Map();
   let p = dv.getUint32(end + 16, true);
   for (let k = dv.getUint16(end + 10, true); k > 0; k--) {
     if (p + 46 > buf.length || dv.getUint32(p, true) !== 0x02014b50) throw bad('not an .npz file (a broken zip directory)');
@@ -110,43 +116,72 @@ async function readDepthNpz({ blob, name }) {
     const entry = new TextDecoder().decode(buf.subarray(p + 46, p + 46 + nameLen));
     const local = dv.getUint32(p + 42, true);
     p += 46 + nameLen + dv.getUint16(p + 30, true) + dv.getUint16(p + 32, true);
-    if (entry !== 'depth.npy') continue;
-    // Sizes and offsets past 4 GiB are in zip64 fields, not read here.
-    if (size === 0xffffffff || local === 0xffffffff) throw bad('"depth" is over 4 GiB (zip64), which the page does not read');
-    const start = local + 30 + dv.getUint16(local + 26, true) + dv.getUint16(local + 28, true);
-    let npy = buf.subarray(start, start + size);
-    if (method === 8) {
-      const stream = new Blob([npy]).stream().pipeThrough(new DecompressionStream('deflate-raw'));
-      npy = new Uint8Array(await new Response(stream).arrayBuffer());
-    } else if (method !== 0) {
-      throw bad(`"depth" is compressed with zip method ${method}; numpy writes stored or deflated entries`);
-    }
-    return npyFloat32(npy, bad);
+    entries.set(entry, { method, size, local });
   }
-  throw bad('no "depth" array');
+  /** The .npy bytes of the array `key`, null when the file has none. */
+  const npyOf = async (key) => {
+    const e = entries.get(`${key}.npy`);
+    if (!e) return null;
+    const { method, size, local } = e;
+    // Sizes and offsets past 4 GiB are in zip64 fields, not read here.
+    if (size === 0xffffffff || local === 0xffffffff) throw bad(`"${key}" is over 4 GiB (zip64), which the page does not read`);
+    const start = local + 30 + dv.getUint16(local + 26, true) + dv.getUint16(local + 28, true);
+    const npy = buf.subarray(start, start + size);
+    if (method === 0) return npy;
+    if (method !== 8) throw bad(`"${key}" is compressed with zip method ${method}; numpy writes stored or deflated entries`);
+    const stream = new Blob([npy]).stream().pipeThrough(new DecompressionStream('deflate-raw'));
+    return new Uint8Array(await new Response(stream).arrayBuffer());
+  };
+  const depthNpy = await npyOf('depth');
+  if (!depthNpy) throw bad('no "depth" array');
+  const depth = npyFloat32(depthNpy, 'depth', bad);
+  if (depth.shape.length !== 2 && depth.shape.length !== 3) {
+    throw bad(`"depth" has shape (${depth.shape.join(', ')}); expected (N, H, W) or (H, W)`);
+  }
+  const [frames, height, width] = depth.shape.length === 3 ? depth.shape : [1, ...depth.shape];
+  const kNpy = await npyOf('intrinsics');
+  let intrinsics = null;
+  if (kNpy) {
+    const k = npyFloat32(kNpy, 'intrinsics', bad);
+    const s = k.shape;
+    const ok = (s.length === 2 && s[0] === 3 && s[1] === 3) || (s.length === 3 && s[0] > 0 && s[1] === 3 && s[2] === 3);
+    if (!ok) throw bad(`"intrinsics" has shape (${s.join(', ')}); expected (N, 3, 3) or (3, 3)`);
+    intrinsics = { data: k.data, frames: s.length === 3 ? s[0] : 1 };
+  }
+  return { data: depth.data, frames, height, width, intrinsics };
 }
 
-/** An .npy array of float32 or float64 (C order) as float32, with its shape
- * as `{data, frames, height, width}`. */
-function npyFloat32(b, bad) {
+/** An .npy array `key` of float32 or float64 (C order) as float32, with its
+ * shape: `{data, shape}`. */
+function npyFloat32(b, key, bad) {
   const dv = new DataView(b.buffer, b.byteOffset, b.byteLength);
-  if (b.length < 10 || b[0] !== 0x93 || new TextDecoder('latin1').decode(b.subarray(1, 6)) !== 'NUMPY') throw bad('"depth" is not an .npy array');
+  if (b.length < 10 || b[0] !== 0x93 || new TextDecoder('latin1').decode(b.subarray(1, 6)) !== 'NUMPY') throw bad(`"${key}" is not an .npy array`);
   const at = b[6] === 1 ? 10 : 12;
   const len = b[6] === 1 ? dv.getUint16(8, true) : dv.getUint32(8, true);
   const header = new TextDecoder('latin1').decode(b.subarray(at, at + len));
   const descr = /'descr':\s*'([^']*)'/.exec(header)?.[1];
   const shape = (/'shape':\s*\(([^)]*)\)/.exec(header)?.[1] ?? '').split(',').map((x) => x.trim()).filter(Boolean).map(Number);
-  if (/'fortran_order':\s*True/.test(header)) throw bad('"depth" is in Fortran order; write it in C order');
-  if (shape.length !== 2 && shape.length !== 3) throw bad(`"depth" has shape (${shape.join(', ')}); expected (N, H, W) or (H, W)`);
-  const [frames, height, width] = shape.length === 3 ? shape : [1, ...shape];
-  const n = frames * height * width;
+  if (/'fortran_order':\s*True/.test(header)) throw bad(`"${key}" is in Fortran order; write it in C order`);
+  const n = shape.reduce((a, v) => a * v, 1);
   const bytes = { '<f4': 4, '<f8': 8 }[descr];
-  if (!bytes) throw bad(`"depth" is of type ${descr}; expected float32 or float64 (little-endian)`);
-  if (b.length < at + len + n * bytes) throw bad('"depth" is shorter than its shape');
+  if (!bytes) throw bad(`"${key}" is of type ${descr}; expected float32 or float64 (little-endian)`);
+  if (b.length < at + len + n * bytes) throw bad(`"${key}" is shorter than its shape`);
   // A copy: the data need not be aligned to its element size in the file.
   const raw = b.slice(at + len, at + len + n * bytes).buffer;
   const data = bytes === 4 ? new Float32Array(raw) : Float32Array.from(new Float64Array(raw));
-  return { data, frames, height, width };
+  return { data, shape };
+}
+
+/** The camera settings (`focal_px`, `principal_point`) that the depth map
+ * `d`'s intrinsics give a `width × height` proxy (the solver's rule, as
+ * `proxypose track --depth` takes them), null when the file has none. */
+function depthCamera(d, width, height) {
+  if (!d?.intrinsics) return null;
+  try {
+    return solver.depthCamera(d.intrinsics.data, d.intrinsics.frames, d.width, d.height, width, height);
+  } catch (e) {
+    throw new ReadError(`${d.name}: ${e.message}`);
+  }
 }
 
 /** The tracks made metric by the session's depth map, when it has one. */
@@ -402,6 +437,7 @@ async function solve(msg) {
   const depth = msg.depth ? { ...(await readDepthNpz(msg.depth)), name: msg.depth.name } : null;
   let config = msg.config;
   let geometry = null;
+  let mapCamera = null;
   release(owner);
   const { jobs, windows } = chain ? chainWindows(chain, msg.jobs) : { jobs: msg.jobs, windows: null };
   let first = null;
@@ -437,6 +473,15 @@ async function solve(msg) {
           if (chain) {
             checkWindowSize(frame, job, windows[j], first);
             first ??= { name: job.name, width: frame.width, height: frame.height };
+          }
+          // The map's camera replaces the config's, as on the command line
+          // where no camera is given; the page asks for it on a drop
+          // (`depthCamera`) and shows it in its form, so a changed camera
+          // applied later is the user's.
+          mapCamera = msg.depthCamera ? depthCamera(depth, frame.width, frame.height) : null;
+          if (mapCamera) {
+            config = { ...(config ?? {}), ...mapCamera };
+            delete config.fov_deg;
           }
           try {
             tracker = new solver.Tracker(frame.width, frame.height, chain ? windowConfig(msg.config, windows[j]) : config);
@@ -495,7 +540,7 @@ async function solve(msg) {
   }
   const session = { trackers, jobs, trackerOptions: config?.tracker ?? {}, geometry, windows, depth };
   sessions.set(owner, session);
-  post({ type: 'done', id, ...combined(session, withDepth(session, tracks), settings), timing });
+  post({ type: 'done', id, ...combined(session, withDepth(session, tracks), settings), timing, mapCamera });
 }
 
 /** What a solve or re-smoothing sends back for the proxies' `tracks`: one

@@ -186,12 +186,38 @@ test('a metric track shows metres and millimetres, its numbers the file\'s; a un
   }
 });
 
+const EXT = ['json', 'csv', 'tum'];
+const NUMBER = /-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?/g;
+
+/** `proxypose track --depth FILE` of the proxy (the query found in frame
+ * 1, as a dropped proxy has none given): its JSON, CSV and TUM texts. */
+function cliDrop(file, tag) {
+  const out = (ext) => path.join(DIR, `cli-${tag}.${ext}`);
+  execFileSync(cliBinary(), ['track', proxy, '--depth', path.join(DIR, file), '--out', out('json'), '--csv', out('csv'), '--tum', out('tum')]);
+  return Object.fromEntries(EXT.map((ext) => [ext, fs.readFileSync(out(ext), 'utf8')]));
+}
+
+/** The page viewer's three track files. */
+const pageFiles = (page) => page.evaluate(async () => {
+  const v = document.querySelector('proxypose-viewer');
+  return { json: await v.trackFile('json'), csv: await v.trackFile('csv'), tum: await v.trackFile('tum') };
+});
+
+/** The page's files are the command line's: the same text and numbers. */
+function checkFiles(got, cli, what) {
+  const numbers = (t) => (t.match(NUMBER) ?? []).map(Number);
+  for (const ext of EXT) {
+    const [a, b] = [numbers(got[ext]), numbers(cli[ext])];
+    assert.equal(a.length, b.length, `${what} ${ext}: another file`);
+    const diff = Math.max(0, ...a.map((x, i) => Math.abs(x - b[i])));
+    console.log(`# ${what} vs command line, ${ext}: max |Δ| ${diff.toExponential(2)}${got[ext] === cli[ext] ? ', byte-identical' : ''}`);
+    assert.equal(got[ext].replace(NUMBER, '#'), cli[ext].replace(NUMBER, '#'), `${what} ${ext}: the texts differ in more than numbers`);
+    assert.ok(diff <= 1e-6, `${what} ${ext}: numbers differ by ${diff}`);
+  }
+}
+
 test('a proxy dropped with its depth .npz gives the metric track proxypose track --depth writes', async () => {
-  // Both find the query in frame 1 (a dropped proxy has none given).
-  const EXT = ['json', 'csv', 'tum'];
-  const out = (ext) => path.join(DIR, `cli-drop.${ext}`);
-  execFileSync(cliBinary(), ['track', proxy, '--depth', path.join(DIR, 'depth-z.npz'), '--out', out('json'), '--csv', out('csv'), '--tum', out('tum')]);
-  const cli = Object.fromEntries(EXT.map((ext) => [ext, fs.readFileSync(out(ext), 'utf8')]));
+  const cli = cliDrop('depth-z.npz', 'drop');
   assert.equal(JSON.parse(cli.json).units, 'm');
   const { context, page } = await newPage(env.browser);
   try {
@@ -199,22 +225,8 @@ test('a proxy dropped with its depth .npz gives the metric track proxypose track
     await page.setInputFiles('#proxy-input', [proxy, path.join(DIR, 'depth-z.npz')]);
     const { track } = await waitTrack(page);
     assert.equal(track.units, 'm');
-    const files = () => page.evaluate(async () => {
-      const v = document.querySelector('proxypose-viewer');
-      return { json: await v.trackFile('json'), csv: await v.trackFile('csv'), tum: await v.trackFile('tum') };
-    });
-    const NUMBER = /-?\d+(?:\.\d+)?(?:[eE][-+]?\d+)?/g;
-    const numbers = (t) => (t.match(NUMBER) ?? []).map(Number);
-    const check = (got, what) => {
-      for (const ext of EXT) {
-        const [a, b] = [numbers(got[ext]), numbers(cli[ext])];
-        assert.equal(a.length, b.length, `${what} ${ext}: another file`);
-        const diff = Math.max(0, ...a.map((x, i) => Math.abs(x - b[i])));
-        console.log(`# ${what} vs command line, ${ext}: max |Δ| ${diff.toExponential(2)}${got[ext] === cli[ext] ? ', byte-identical' : ''}`);
-        assert.equal(got[ext].replace(NUMBER, '#'), cli[ext].replace(NUMBER, '#'), `${what} ${ext}: the texts differ in more than numbers`);
-        assert.ok(diff <= 1e-6, `${what} ${ext}: numbers differ by ${diff}`);
-      }
-    };
+    const files = () => pageFiles(page);
+    const check = (got, what) => checkFiles(got, cli, what);
     check(await files(), 'page');
     const m = await shown(page, 'proxypose-viewer');
     assert.match(m.title, /, metric\)$/);
@@ -240,6 +252,37 @@ test('a proxy dropped with its depth .npz gives the metric track proxypose track
       await page.waitForFunction(() => document.querySelector('proxypose-viewer').state === 'error');
       assert.match(await page.locator('#message').textContent(), why);
     }
+    assert.deepEqual(page.errors, []);
+  } finally {
+    await context.close();
+  }
+});
+
+test('a depth .npz with intrinsics sets the camera, as proxypose track --depth takes it', async () => {
+  // Intrinsics in map pixels (32 × 32 for the 512 × 512 proxy, × 16):
+  // focal lengths of mean 40 (640 px), frame 0's principal point at
+  // (259.2, 252.8) px.
+  const k = (fx, cx, cy) => [fx, 0, cx, 0, fx, cy, 0, 0, 1];
+  const n = CASE.gt.frames.length;
+  const ks = CASE.gt.frames.flatMap((_, i) => (i === 0 ? k(39, 16.2, 15.8) : k((40 * n - 39) / (n - 1), 16, 16)));
+  fs.writeFileSync(path.join(DIR, 'depth-k.npz'), npz({ 'depth.npy': depthNpy, 'intrinsics.npy': npy(ks, [n, 3, 3]) }));
+  const cli = cliDrop('depth-k.npz', 'k');
+  const doc = JSON.parse(cli.json);
+  // The mean focal length over frames, frame 0's principal point.
+  assert.ok(Math.abs(doc.intrinsics.fx - 16 * 40) < 1e-3, JSON.stringify(doc.intrinsics));
+  assert.ok(Math.abs(doc.intrinsics.cx - 259.2) < 1e-3 && Math.abs(doc.intrinsics.cy - 252.8) < 1e-3, JSON.stringify(doc.intrinsics));
+  const { context, page } = await newPage(env.browser);
+  try {
+    await page.goto(`${env.url}/index.html?no-sw`);
+    await page.setInputFiles('#proxy-input', [proxy, path.join(DIR, 'depth-k.npz')]);
+    const { track } = await waitTrack(page);
+    assert.equal(track.intrinsics.fx, doc.intrinsics.fx);
+    checkFiles(await pageFiles(page), cli, 'page, map camera');
+    // The form shows the map's camera, so applying the settings keeps it.
+    const again = page.evaluate(() => new Promise((r) => document.querySelector('proxypose-viewer').addEventListener('track', (e) => r(e.detail), { once: true })));
+    await page.evaluate(() => document.querySelector('proxypose-viewer').apply());
+    assert.equal((await again).intrinsics.fx, doc.intrinsics.fx);
+    checkFiles(await pageFiles(page), cli, 're-applied page, map camera');
     assert.deepEqual(page.errors, []);
   } finally {
     await context.close();

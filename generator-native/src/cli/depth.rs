@@ -70,12 +70,7 @@ impl Loaded {
     /// The camera its intrinsics give a video (focal length and principal
     /// point, as `generate --da3` reads them), when it has them.
     pub fn camera(&self) -> Option<CameraSpec> {
-        self.file.camera.map(|c| CameraSpec {
-            fov_deg: None,
-            focal_px: Some(c.focal),
-            principal_point: Some([c.frame0[2], c.frame0[3]]),
-            cube_edge: None,
-        })
+        self.file.camera.map(|c| c.spec())
     }
 
     /// A solver error about the maps, naming the file.

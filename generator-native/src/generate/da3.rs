@@ -12,25 +12,14 @@
 
 use std::path::Path;
 
-use proxypose_solver::DepthMaps;
+use proxypose_solver::{Da3Camera, DepthMaps};
 
 use super::npy::Npz;
 use super::{GenerateError, Result};
 
-/// What the file says, rescaled to a `width × height` video.
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Da3Focal {
-    /// Focal length, source px.
-    pub focal: f64,
-    /// DA3's processed image size `(width, height)`, px.
-    pub processed: (usize, usize),
-    /// Frames averaged.
-    pub frames: usize,
-    /// Frame 0's `[fx, fy, cx, cy]` rescaled to the source, source px: each
-    /// row of its matrix scaled by the size ratio of its axis, as the
-    /// released pipeline does (`K[0] · W / w`, `K[1] · H / h`).
-    pub frame0: [f64; 4],
-}
+/// What the file says, rescaled to a `width × height` video (the solver's
+/// rule, [`Da3Camera::from_intrinsics`]).
+pub type Da3Focal = Da3Camera;
 
 /// Reads `path` and returns the focal length in pixels of the `width ×
 /// height` source video.
@@ -69,34 +58,8 @@ pub fn focal_from_da3(path: &Path, width: u32, height: u32) -> Result<Da3Focal> 
                     .into(),
             )
         })?;
-    if processed.0 == 0 || processed.1 == 0 {
-        return Err(bad(format!("processed size {processed:?} is empty")));
-    }
-    let sx = f64::from(width) / processed.0 as f64;
-    let sy = f64::from(height) / processed.1 as f64;
-    let mut sum = 0.0;
-    for f in 0..frames {
-        let m = &k[9 * f..9 * f + 9];
-        let (fx, fy) = (f64::from(m[0]), f64::from(m[4]));
-        if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
-            return Err(bad(format!(
-                "frame {f}: focal lengths ({fx}, {fy}) are not positive numbers"
-            )));
-        }
-        sum += 0.5 * (fx * sx + fy * sy);
-    }
-    let (cx, cy) = (f64::from(k[2]) * sx, f64::from(k[5]) * sy);
-    if !(cx.is_finite() && cy.is_finite()) {
-        return Err(bad(format!(
-            "frame 0: principal point ({cx}, {cy}) is not finite"
-        )));
-    }
-    Ok(Da3Focal {
-        focal: sum / frames as f64,
-        processed,
-        frames,
-        frame0: [f64::from(k[0]) * sx, f64::from(k[4]) * sy, cx, cy],
-    })
+    Da3Camera::from_intrinsics(&k, frames, processed, (width, height))
+        .map_err(|e| bad(e.to_string()))
 }
 
 /// A depth file (`--depth`, `--da3`): the maps and, when the file has
