@@ -29,8 +29,8 @@ mod synth_seq;
 
 use proxypose_solver::{
     bundle_tracks, canonical_pose, chain_tracks, option_table, render, track_csv, track_json,
-    track_tum, AntiAlias, CropResize, Cube, Face, FrameRate, Intrinsics, Pose, RgbImage, TrackFile,
-    TrackSettings, Yuv420Ref, YuvColour,
+    track_tum, AntiAlias, CameraSpec, CropResize, Cube, Face, FrameRate, Intrinsics, Pose,
+    RgbImage, TrackFile, TrackSettings, Yuv420Ref, YuvColour,
 };
 
 // ---------------------------------------------------------------- helpers
@@ -750,6 +750,22 @@ fn apply_depth_is_the_native_one() {
         JsValue::NULL,
     ));
     assert!(e.contains("depth maps of shape"), "{e}");
+}
+
+/// `depthCamera` is the native rule for a depth file's intrinsics: the
+/// camera settings of [`proxypose_solver::Da3Camera::spec`], and its errors.
+#[wasm_bindgen_test]
+fn depth_camera_is_the_native_one() {
+    let k = |fx: f32, cx: f32| [fx, 0.0, cx, 0.0, fx + 1.0, cx - 2.0, 0.0, 0.0, 1.0];
+    let ks: Vec<f32> = k(300.0, 160.0).into_iter().chain(k(310.0, 0.0)).collect();
+    let got: CameraSpec = from_js(&ok(api::depth_camera_js(ks.clone(), 2, 320, 240, 640, 480)));
+    let native = proxypose_solver::Da3Camera::from_intrinsics(&ks, 2, (320, 240), (640, 480))
+        .unwrap()
+        .spec();
+    assert_eq!(got, native);
+    assert_eq!(got.principal_point, Some([320.0, 316.0]));
+    let e = err(api::depth_camera_js(ks, 3, 320, 240, 640, 480));
+    assert!(e.contains("9 per frame"), "{e}");
 }
 
 /// The page's downloads are the command line's files: the wasm writers give
