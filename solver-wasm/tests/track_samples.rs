@@ -101,11 +101,9 @@ fn sample_cases_meet_the_tracking_bounds() {
 /// The harder sample videos (`../shared/data/cases-hard`, one per kind of
 /// damage) against the harder-damage issue's bounds, each video alone: ARE
 /// ≤ 0.5°, RPE-r ≤ 0.2°, ATE ≤ 4 mm, 2D-dist ≤ 0.5 px, every frame below 5°,
-/// and every frame beyond 3° flagged suspect. Three are held to what the
+/// and every frame beyond 3° flagged suspect. wobble-62 is held to what the
 /// tracker gets instead, about 1.2× (docs/measurements.md, Harder damage):
-/// wobble-62's corners move non-rigidly, which a rigid fit cannot follow;
-/// flicker-63's and long-66's rotations, through runs of 13 and 17
-/// single-face frames.
+/// its corners move non-rigidly, which a rigid fit cannot follow.
 #[test]
 fn hard_cases_meet_their_bounds() {
     let cases = common::load_cases_in("cases-hard");
@@ -120,8 +118,6 @@ fn hard_cases_meet_their_bounds() {
         // (ARE °, RPE-r °, ATE mm, 2D px)
         let bounds = match case.name.split('-').next().unwrap() {
             "wobble" => (1.25, 0.4, 7.0, 1.55),
-            "flicker" => (0.7, 0.2, 4.0, 0.5),
-            "long" => (0.7, 0.2, 4.0, 0.5),
             _ => (0.5, 0.2, 4.0, 0.5),
         };
         let mut check = |ok: bool, what: &str| {

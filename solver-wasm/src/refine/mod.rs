@@ -76,7 +76,7 @@ use crate::pnp::{Correspondence, RobustLoss};
 use crate::pose::Pose;
 
 pub use bundle::bundle_adjust;
-pub use smooth::{smooth_track, smooth_track_with_depth};
+pub use smooth::{smooth_track, smooth_track_with_depth, smooth_track_with_priors};
 
 /// Robust loss on the norm of an acceleration residual of the second-order
 /// smoothness prior (see [`SmoothOptions::accel_loss_t`] and
@@ -262,7 +262,8 @@ pub struct CostTerms {
     pub rotation: f64,
     /// `w_at Σ ρ_t(|t_{n+1} − 2t_n + t_{n−1}|²)`.
     pub accel_translation: f64,
-    /// `w_ar Σ ρ_r(|φ_n − φ_{n−1}|²)`.
+    /// `w_ar Σ s_n ρ_r(|φ_n − φ_{n−1}|²)` (`s_n` 1 unless a per-frame factor
+    /// is given, see [`smooth_track_with_priors`]).
     pub accel_rotation: f64,
     /// `Σ_n w_n ρ_n((t_n.z − d_n)²)` of the depth priors ([`DepthTerm`]).
     pub depth: f64,

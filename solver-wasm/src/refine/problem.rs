@@ -65,6 +65,9 @@ pub(crate) struct Problem<'a> {
     offsets: Vec<Vector3<f64>>,
     /// Soft priors on the reference track's depth `t_n.z` (see [`DepthTerm`]).
     depth: Vec<DepthTerm>,
+    /// Factor on the rotation acceleration term centred on frame n (1 where
+    /// absent).
+    rot_accel_scale: Vec<f64>,
 }
 
 /// Linearisation at one state: `A = Σ JᵀWJ`, `g = Σ JᵀWr` in the block layout.
@@ -106,7 +109,22 @@ impl<'a> Problem<'a> {
             frame_start: Vec::new(),
             offsets: vec![Vector3::zeros(); n_tracks],
             depth: Vec::new(),
+            rot_accel_scale: Vec::new(),
         }
+    }
+
+    /// Multiplies the rotation acceleration term centred on frame n by
+    /// `scale[n]` (frames past the slice's end, and unusable factors, keep 1).
+    pub fn set_rot_accel_scale(&mut self, scale: &[f64]) {
+        self.rot_accel_scale = scale
+            .iter()
+            .map(|&s| if s.is_finite() && s >= 0.0 { s } else { 1.0 })
+            .collect();
+    }
+
+    /// The factor on the rotation acceleration term centred on frame `n`.
+    fn rot_accel_factor(&self, n: usize) -> f64 {
+        self.rot_accel_scale.get(n).copied().unwrap_or(1.0)
     }
 
     /// Adds the depth priors `terms` on the reference poses' `t.z`; terms of
@@ -194,10 +212,12 @@ impl<'a> Problem<'a> {
         if o.has_accel() {
             let (loss_t, loss_r) = o.accel_losses();
             let mut phi_prev: Option<Vector3<f64>> = None;
-            for w in poses.windows(2) {
+            for (n, w) in poses.windows(2).enumerate() {
                 let phi = so3_log(&(w[1].r * w[0].r.transpose()));
                 if let Some(prev) = phi_prev {
-                    c.accel_rotation += o.w_ar * loss_r.eval((phi - prev).norm_squared()).0;
+                    c.accel_rotation += o.w_ar
+                        * self.rot_accel_factor(n)
+                        * loss_r.eval((phi - prev).norm_squared()).0;
                 }
                 phi_prev = Some(phi);
             }
@@ -581,10 +601,11 @@ impl LeastSquares for Problem<'_> {
                 }
                 let (b, [j0, j1, j2]) = rotation_accel_from_steps(&steps[i], &steps[n]);
                 let (rho, w_irls) = loss_r.eval(b.norm_squared());
-                lin.cost.accel_rotation += o.w_ar * rho;
-                if o.w_ar > 0.0 {
+                let w_ar = o.w_ar * self.rot_accel_factor(n);
+                lin.cost.accel_rotation += w_ar * rho;
+                if w_ar > 0.0 {
                     let parts = [(n - 1, 0, j0), (n, 0, j1), (n + 1, 0, j2)];
-                    self.add_prior(&mut lin, o.w_ar * w_irls, &b, &parts);
+                    self.add_prior(&mut lin, w_ar * w_irls, &b, &parts);
                 }
             }
         }

@@ -55,6 +55,21 @@ pub fn smooth_track_with_depth(
     opts: &SmoothOptions,
     depth: &[DepthTerm],
 ) -> Result<SmoothResult, SolveError> {
+    smooth_track_with_priors(corr, init, k, opts, depth, &[])
+}
+
+/// [`smooth_track_with_depth`] with the rotation acceleration term centred
+/// on frame n weighted by `rot_accel_scale[n]` on top of
+/// [`SmoothOptions::w_ar`] (1 past the slice's end; non-finite or negative
+/// factors count as 1).
+pub fn smooth_track_with_priors(
+    corr: &[Vec<Correspondence>],
+    init: &[Pose],
+    k: &Intrinsics,
+    opts: &SmoothOptions,
+    depth: &[DepthTerm],
+    rot_accel_scale: &[f64],
+) -> Result<SmoothResult, SolveError> {
     opts.validate()?;
     k.validate()?;
     validate_track(corr, init, "track")?;
@@ -65,6 +80,7 @@ pub fn smooth_track_with_depth(
         }
     }
     problem.set_depth(depth);
+    problem.set_rot_accel_scale(rot_accel_scale);
     problem.finish();
     let state = State {
         poses: init.to_vec(),

@@ -90,6 +90,20 @@ pub struct TrackerOptions {
     /// frame, while one such fragment, fitted alone, can throw the pose and
     /// the velocity off for the frames after it.
     pub min_area_ratio: f64,
+    /// Factor on the smoothing's rotation acceleration weight
+    /// ([`SmoothOptions::w_ar`]) over each run of at least
+    /// [`Self::long_run_min_frames`] consecutive single-face frames. Default
+    /// 0.4; 1 turns it off.
+    ///
+    /// Over a long run of weakly fixed lone faces the zero-acceleration prior
+    /// holds a real steady acceleration back frame after frame, and the tilt
+    /// error that adds up grows with the run's length (docs/measurements.md,
+    /// Harder damage).
+    pub long_run_rot_accel_scale: f64,
+    /// Fewest consecutive single-face frames that
+    /// [`Self::long_run_rot_accel_scale`] applies to. Default 10; 0 turns it
+    /// off.
+    pub long_run_min_frames: usize,
 }
 
 impl Default for TrackerOptions {
@@ -105,6 +119,8 @@ impl Default for TrackerOptions {
             clean_prior_reference_px: 0.5,
             clean_prior_min_scale: 1.0 / 3.0,
             min_area_ratio: 0.4,
+            long_run_rot_accel_scale: 0.4,
+            long_run_min_frames: 10,
         }
     }
 }

@@ -9,7 +9,7 @@ use crate::error::SolveError;
 use crate::frame::{correspondences, FrameStatus};
 use crate::pnp::reprojection_rms;
 use crate::pose::{rotation_angle, Pose};
-use crate::refine::{smooth_track_with_depth, DepthTerm, SmoothOptions};
+use crate::refine::{smooth_track_with_priors, DepthTerm, SmoothOptions};
 
 impl TrackResult {
     /// Re-runs temporal smoothing (`options.smooth`; `None` restores the
@@ -38,7 +38,8 @@ impl TrackResult {
                 opts = self.noise_scaled_smooth_options(opts, options);
                 let corr = self.correspondences();
                 let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
-                let s = smooth_track_with_depth(&corr, &init, &k, &opts, depth)?;
+                let scale = self.long_run_rot_accel_scale(options);
+                let s = smooth_track_with_priors(&corr, &init, &k, &opts, depth, &scale)?;
                 for (i, f) in self.frames.iter_mut().enumerate() {
                     f.pose = s.poses[i];
                     if f.index > 0 {
@@ -51,6 +52,30 @@ impl TrackResult {
         }
         self.flag_suspects(&k, options);
         Ok(())
+    }
+
+    /// The factor on the rotation acceleration prior of each frame:
+    /// [`TrackerOptions::long_run_rot_accel_scale`] on the frames of a run of
+    /// at least [`TrackerOptions::long_run_min_frames`] consecutive
+    /// single-face frames, 1 elsewhere.
+    fn long_run_rot_accel_scale(&self, o: &TrackerOptions) -> Vec<f64> {
+        let n = self.frames.len();
+        let mut out = vec![1.0; n];
+        let mut i = 0;
+        while i < n {
+            if self.frames[i].faces.len() != 1 {
+                i += 1;
+                continue;
+            }
+            let end = (i..n)
+                .find(|&j| self.frames[j].faces.len() != 1)
+                .unwrap_or(n);
+            if o.long_run_min_frames > 0 && end - i >= o.long_run_min_frames {
+                out[i..end].fill(o.long_run_rot_accel_scale);
+            }
+            i = end;
+        }
+        out
     }
 
     /// `opts` with both acceleration weights (`w_ar`, `w_at`) scaled to this
@@ -209,6 +234,39 @@ mod tests {
         assert_eq!(clean.accel_loss_t, base.accel_loss_t);
         let noisy = track_with_rms(&[0.0, 0.8, 0.9, 0.7]).noise_scaled_smooth_options(base, &o);
         assert_eq!((noisy.w_at, noisy.w_ar), (base.w_at, base.w_ar));
+    }
+
+    /// Only runs of at least `long_run_min_frames` single-face frames get
+    /// the weaker rotation prior; frames with no face or two end a run.
+    #[test]
+    fn long_single_face_runs_get_the_weaker_rotation_prior() {
+        let counts = [3, 1, 1, 1, 2, 1, 1, 1, 1, 0, 1, 1, 1, 1, 1];
+        let mut t = track_with_rms(&vec![0.3; counts.len()]);
+        let face = crate::frame::FaceObservation {
+            face: crate::cube::Face::NegZ,
+            color: crate::cube::Face::NegZ,
+            corners: [Vector2::zeros(); 4],
+            area: 1000.0,
+            refined: true,
+        };
+        for (f, &c) in t.frames.iter_mut().zip(&counts) {
+            f.faces = vec![face; c];
+        }
+        let o = TrackerOptions {
+            long_run_min_frames: 5,
+            long_run_rot_accel_scale: 0.25,
+            ..TrackerOptions::default()
+        };
+        let s = t.long_run_rot_accel_scale(&o);
+        let want: Vec<f64> = (0..counts.len())
+            .map(|i| if i >= 10 { 0.25 } else { 1.0 })
+            .collect();
+        assert_eq!(s, want);
+        let off = TrackerOptions {
+            long_run_min_frames: 0,
+            ..o
+        };
+        assert!(t.long_run_rot_accel_scale(&off).iter().all(|&v| v == 1.0));
     }
 
     #[test]

@@ -73,6 +73,14 @@ impl Tracker {
                 options.min_area_ratio
             )));
         }
+        if !(options.long_run_rot_accel_scale.is_finite()
+            && options.long_run_rot_accel_scale >= 0.0)
+        {
+            return Err(SolveError::InvalidInput(format!(
+                "long_run_rot_accel_scale must be finite and >= 0, got {}",
+                options.long_run_rot_accel_scale
+            )));
+        }
         if options.rematch_factor.is_nan() || options.rematch_factor <= 1.0 {
             return Err(SolveError::InvalidInput(
                 "rematch_factor must exceed 1".into(),
