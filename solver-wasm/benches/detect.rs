@@ -1,40 +1,191 @@
 //! Detection + PnP per 512x512 frame (issue target: 1 ms or less on one core;
 //! the authors' OpenCV tracker takes about 50 ms per frame on this kind of
-//! machine).
+//! machine), and detection stage by stage against the floor of one pass over
+//! the frame's bytes (issue 17: a 512×512 RGB frame is 0.8 MB, so one pass is
+//! well under 0.1 ms). After the criterion groups the bench prints each
+//! stage's median time and its multiple of that floor.
+
+use std::time::Instant;
 
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::{Vector2, Vector3};
+use proxypose_solver::detect::contour::{components, trace_outer, Component, ComponentScratch};
+use proxypose_solver::detect::refine::{refine_quad, Labels, RefineScratch, SilhouetteShift};
+use proxypose_solver::detect::segment::{default_colors, segment, PixelBox};
+use proxypose_solver::detect::{fit_quad, polygon};
 use proxypose_solver::matching::identity_colors;
 use proxypose_solver::pose::so3_exp;
 use proxypose_solver::synth::{add_gaussian_noise, chroma_420_round_trip, gaussian_blur};
 use proxypose_solver::{
-    canonical_pose, render, AntiAlias, Cube, DetectOptions, Detector, FrameSolver, Intrinsics,
-    Pose, SolveOptions,
+    canonical_pose, render, AntiAlias, Cube, DetectOptions, Detector, FrameRef, FrameSolver,
+    Intrinsics, Pose, RgbImage, SolveOptions,
 };
 
-fn bench(c: &mut Criterion) {
+/// The bench frame: three faces, blurred, noised and through 4:2:0 chroma.
+fn video_frame() -> (RgbImage, Intrinsics, Cube, Pose) {
     let k = Intrinsics::from_fov_deg(512, 512, 45.0).unwrap();
     let cube = Cube::for_image(512, k.fy);
     let p0 = canonical_pose(&k, Vector2::new(300.0, 200.0));
     let pose = Pose::new(so3_exp(&Vector3::new(0.2, -0.3, 0.1)) * p0.r, p0.t);
     let clean = render(&cube, &pose, &k, AntiAlias::Supersample(2));
     let video = chroma_420_round_trip(&add_gaussian_noise(&gaussian_blur(&clean, 1.0), 3.0, 1));
+    (video, k, cube, pose)
+}
+
+/// The detector's stages, each runnable on its own on one frame's
+/// intermediate results (the same work [`Detector::detect`] does).
+struct Stages<'f> {
+    frame: FrameRef<'f>,
+    opts: DetectOptions,
+    labels: Vec<u8>,
+    roi: Option<PixelBox>,
+    cc: ComponentScratch,
+    contour: Vec<Vector2<f64>>,
+    refine: RefineScratch,
+    /// The start pixels of the components that pass the detector's screens.
+    starts: Vec<(usize, usize)>,
+    /// Their coarse quads and labels.
+    coarse: Vec<([Vector2<f64>; 4], u8)>,
+}
+
+impl<'f> Stages<'f> {
+    fn new(frame: FrameRef<'f>) -> Self {
+        let mut s = Stages {
+            frame,
+            opts: DetectOptions::default(),
+            labels: Vec::new(),
+            roi: None,
+            cc: ComponentScratch::default(),
+            contour: Vec::new(),
+            refine: RefineScratch::default(),
+            starts: Vec::new(),
+            coarse: Vec::new(),
+        };
+        s.segment();
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        let min_area = s.opts.min_area_for(frame.height);
+        let comps = s.components();
+        for c in comps {
+            if (c.pixels as f64) < 0.5 * min_area.max(8.0) || c.touches_border(w, h) {
+                continue;
+            }
+            s.starts.push(c.start);
+            trace_outer(&s.labels, w, h, c.start, &mut s.contour);
+            if let Some(q) = fit_quad(&s.contour, s.opts.approx_epsilon) {
+                if polygon::signed_area(&q).abs() >= 0.7 * min_area {
+                    s.coarse.push((q, c.label));
+                }
+            }
+        }
+        assert_eq!(s.coarse.len(), 3);
+        s
+    }
+
+    fn segment(&mut self) -> usize {
+        let o = &self.opts;
+        self.roi = segment(&self.frame, &o.colors, o.color_threshold, &mut self.labels);
+        self.roi.map_or(0, |b| b.x1 - b.x0)
+    }
+
+    fn components(&mut self) -> Vec<Component> {
+        let roi = self.roi.unwrap();
+        components(&self.labels, self.frame.width as usize, roi, &mut self.cc)
+    }
+
+    fn trace(&mut self) -> usize {
+        let (w, h) = (self.frame.width as usize, self.frame.height as usize);
+        let mut n = 0;
+        for &s in &self.starts {
+            trace_outer(&self.labels, w, h, s, &mut self.contour);
+            n += self.contour.len();
+        }
+        n
+    }
+
+    fn fit(&mut self) -> usize {
+        let (w, h) = (self.frame.width as usize, self.frame.height as usize);
+        let mut n = 0;
+        for &s in &self.starts {
+            trace_outer(&self.labels, w, h, s, &mut self.contour);
+            n += usize::from(fit_quad(&self.contour, self.opts.approx_epsilon).is_some());
+        }
+        n
+    }
+
+    fn refine(&mut self) -> f64 {
+        let o = self.opts;
+        let mut acc = 0.0;
+        for (q, label) in &self.coarse {
+            let labels = Labels {
+                map: &self.labels,
+                face: *label,
+                colors: &o.colors,
+            };
+            let shift = SilhouetteShift::NONE;
+            if let Some((c, _)) = refine_quad(
+                &self.frame,
+                &labels,
+                q,
+                o.edge_window,
+                shift,
+                &mut self.refine,
+            ) {
+                acc += c[0].x;
+            }
+        }
+        acc
+    }
+}
+
+/// One pass over the frame's bytes: their sum.
+fn floor_sum(data: &[u8]) -> u64 {
+    data.chunks(4096)
+        .map(|c| c.iter().map(|&b| u32::from(b)).sum::<u32>() as u64)
+        .sum()
+}
+
+/// Median time of `f`, ms: 15 batches, each long enough for the clock.
+fn median_ms(mut f: impl FnMut()) -> f64 {
+    let t0 = Instant::now();
+    let mut reps = 0u32;
+    while t0.elapsed().as_secs_f64() < 0.02 {
+        f();
+        reps += 1;
+    }
+    let mut v: Vec<f64> = (0..15)
+        .map(|_| {
+            let t = Instant::now();
+            for _ in 0..reps {
+                f();
+            }
+            t.elapsed().as_secs_f64() * 1e3 / f64::from(reps)
+        })
+        .collect();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+fn bench(c: &mut Criterion) {
+    let (video, k, cube, pose) = video_frame();
     let prior = Pose::new(so3_exp(&Vector3::new(0.02, 0.0, 0.01)) * pose.r, pose.t);
     let mut det = Detector::new(DetectOptions::default()).unwrap();
     assert_eq!(det.detect(&video.as_frame()).len(), 3);
     let mut g = c.benchmark_group("frame_512");
-    let colors = proxypose_solver::detect::segment::default_colors();
+    g.bench_function("floor_sum", |b| {
+        b.iter(|| floor_sum(black_box(&video.data)))
+    });
+    let colors = default_colors();
     let mut labels = Vec::new();
     g.bench_function("segment", |b| {
-        b.iter(|| {
-            black_box(proxypose_solver::detect::segment::segment(
-                &video.as_frame(),
-                &colors,
-                70.0,
-                &mut labels,
-            ))
-        })
+        b.iter(|| black_box(segment(&video.as_frame(), &colors, 70.0, &mut labels)))
     });
+    let mut st = Stages::new(video.as_frame());
+    g.bench_function("stage/components", |b| {
+        b.iter(|| black_box(st.components()))
+    });
+    g.bench_function("stage/trace", |b| b.iter(|| black_box(st.trace())));
+    g.bench_function("stage/trace_fit", |b| b.iter(|| black_box(st.fit())));
+    g.bench_function("stage/refine", |b| b.iter(|| black_box(st.refine())));
     g.bench_function("detect", |b| {
         b.iter(|| black_box(det.detect(&video.as_frame())))
     });
@@ -58,6 +209,53 @@ fn bench(c: &mut Criterion) {
         })
     });
     g.finish();
+    stage_summary(&video);
+}
+
+/// Prints each detection stage's median time and its multiple of the floor.
+fn stage_summary(video: &RgbImage) {
+    let mut st = Stages::new(video.as_frame());
+    let mut det = Detector::new(DetectOptions::default()).unwrap();
+    let floor = median_ms(|| {
+        black_box(floor_sum(black_box(&video.data)));
+    });
+    let seg = median_ms(|| {
+        black_box(st.segment());
+    });
+    let comp = median_ms(|| {
+        black_box(st.components());
+    });
+    let trace = median_ms(|| {
+        black_box(st.trace());
+    });
+    let trace_fit = median_ms(|| {
+        black_box(st.fit());
+    });
+    let refine = median_ms(|| {
+        black_box(st.refine());
+    });
+    let detect = median_ms(|| {
+        black_box(det.detect(&video.as_frame()));
+    });
+    println!(
+        "\ndetection stages, 512x512 frame (median ms; x = multiple of the floor, \
+         one pass over the {} bytes):",
+        video.data.len()
+    );
+    let fit = trace_fit - trace;
+    let rest = detect - seg - comp - trace_fit - refine;
+    for (name, t) in [
+        ("floor: one pass (sum)", floor),
+        ("segmentation", seg),
+        ("components", comp),
+        ("contour tracing", trace),
+        ("polygon fitting", fit),
+        ("sub-pixel refinement", refine),
+        ("rest (screens, sort)", rest),
+        ("detect, all", detect),
+    ] {
+        println!("  {name:<22} {t:>8.4} ms  {:>7.1} x", t / floor);
+    }
 }
 
 criterion_group!(benches, bench);

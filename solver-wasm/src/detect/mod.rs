@@ -297,7 +297,7 @@ fn silhouette_scale(area: f64, reference: f64) -> f64 {
 /// Fits a convex quadrilateral to a closed contour: Douglas–Peucker at
 /// `eps * perimeter`, retried with a larger tolerance when noise leaves extra
 /// vertices; the result must cover the contour's area closely.
-fn fit_quad(contour: &[Vector2<f64>], eps: f64) -> Option<[Vector2<f64>; 4]> {
+pub fn fit_quad(contour: &[Vector2<f64>], eps: f64) -> Option<[Vector2<f64>; 4]> {
     if contour.len() < 8 {
         return None;
     }
