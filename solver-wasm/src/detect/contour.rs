@@ -35,8 +35,18 @@ impl Component {
 /// Reusable buffers for [`components`].
 #[derive(Debug, Default, Clone)]
 pub struct ComponentScratch {
+    runs: Vec<Run>,
     parent: Vec<u32>,
     slot: Vec<u32>,
+}
+
+/// A horizontal run of equal non-background labels, inclusive columns.
+#[derive(Debug, Clone, Copy)]
+struct Run {
+    y: usize,
+    x0: usize,
+    x1: usize,
+    label: u8,
 }
 
 fn find(parent: &mut [u32], mut i: u32) -> u32 {
@@ -48,87 +58,112 @@ fn find(parent: &mut [u32], mut i: u32) -> u32 {
     i
 }
 
-/// All 8-connected components of non-background labels inside `roi`.
+/// Joins the sets of `a` and `b` under the smaller root, so that a set's root
+/// is its first run in raster order.
+fn union(parent: &mut [u32], a: u32, b: u32) {
+    let (a, b) = (find(parent, a), find(parent, b));
+    if a != b {
+        let (lo, hi) = if a < b { (a, b) } else { (b, a) };
+        parent[hi as usize] = lo;
+    }
+}
+
+/// Appends the runs of one row (`row` starts at column `x0` of row `y`).
+fn row_runs(row: &[u8], x0: usize, y: usize, runs: &mut Vec<Run>) {
+    let mut x = 0;
+    while x < row.len() {
+        let Some(skip) = row[x..].iter().position(|&l| l != BACKGROUND) else {
+            return;
+        };
+        let s = x + skip;
+        let label = row[s];
+        let len = row[s..]
+            .iter()
+            .position(|&l| l != label)
+            .unwrap_or(row.len() - s);
+        runs.push(Run {
+            y,
+            x0: x0 + s,
+            x1: x0 + s + len - 1,
+            label,
+        });
+        x = s + len;
+    }
+}
+
+/// All 8-connected components of non-background labels inside `roi`, in the
+/// raster order of their first pixels.
+///
+/// Works on runs of equal labels rather than pixels: a face is a few runs a
+/// row, so the union-find touches each run once instead of every pixel four
+/// times.
 pub fn components(
     labels: &[u8],
     width: usize,
     roi: PixelBox,
     scratch: &mut ComponentScratch,
 ) -> Vec<Component> {
-    let bw = roi.x1 - roi.x0 + 1;
-    let bh = roi.y1 - roi.y0 + 1;
-    let none = u32::MAX;
-    let parent = &mut scratch.parent;
+    let ComponentScratch { runs, parent, slot } = scratch;
+    runs.clear();
     parent.clear();
-    parent.resize(bw * bh, none);
-    for by in 0..bh {
-        let y = roi.y0 + by;
-        for bx in 0..bw {
-            let x = roi.x0 + bx;
-            let l = labels[y * width + x];
-            if l == BACKGROUND {
-                continue;
+    let mut prev = 0..0;
+    for y in roi.y0..=roi.y1 {
+        let cur = runs.len();
+        row_runs(
+            &labels[y * width + roi.x0..=y * width + roi.x1],
+            roi.x0,
+            y,
+            runs,
+        );
+        parent.extend(cur as u32..runs.len() as u32);
+        // Runs of the row above that touch a run here, diagonals included.
+        let mut j = prev.start;
+        for i in cur..runs.len() {
+            let r = runs[i];
+            while j < prev.end && runs[j].x1 + 1 < r.x0 {
+                j += 1;
             }
-            let me = (by * bw + bx) as u32;
-            parent[me as usize] = me;
-            // Neighbours already visited in raster order: W, NW, N, NE.
-            let link = |nx: isize, ny: isize, parent: &mut Vec<u32>| {
-                if nx < 0 || ny < 0 || nx as usize >= bw {
-                    return;
+            let mut k = j;
+            while k < prev.end && runs[k].x0 <= r.x1 + 1 {
+                if runs[k].label == r.label {
+                    union(parent, k as u32, i as u32);
                 }
-                let (nx, ny) = (nx as usize, ny as usize);
-                if labels[(roi.y0 + ny) * width + roi.x0 + nx] != l {
-                    return;
-                }
-                let a = find(parent, (ny * bw + nx) as u32);
-                let b = find(parent, me);
-                if a != b {
-                    let (lo, hi) = if a < b { (a, b) } else { (b, a) };
-                    parent[hi as usize] = lo;
-                }
-            };
-            let (bx, by) = (bx as isize, by as isize);
-            link(bx - 1, by, parent);
-            link(bx - 1, by - 1, parent);
-            link(bx, by - 1, parent);
-            link(bx + 1, by - 1, parent);
+                k += 1;
+            }
         }
+        prev = cur..runs.len();
     }
-    // Roots are the smallest index of each component, i.e. its first pixel in
-    // raster order, so the first time a root is seen is at its start pixel.
+    // A set's root is its first run, so the first time a root is seen is at
+    // its component's first pixel.
+    let none = u32::MAX;
     let mut out: Vec<Component> = Vec::new();
-    let slot = &mut scratch.slot;
     slot.clear();
-    slot.resize(bw * bh, none);
-    for i in 0..bw * bh {
-        if parent[i] == none {
-            continue;
-        }
-        let r = find(parent, i as u32) as usize;
-        let (x, y) = (roi.x0 + i % bw, roi.y0 + i / bw);
-        let k = match slot[r] {
+    slot.resize(runs.len(), none);
+    for (i, r) in runs.iter().enumerate() {
+        let root = find(parent, i as u32) as usize;
+        let k = match slot[root] {
             k if k != none => k as usize,
             _ => {
-                slot[r] = out.len() as u32;
+                slot[root] = out.len() as u32;
                 out.push(Component {
-                    label: labels[y * width + x],
+                    label: r.label,
                     pixels: 0,
                     bbox: PixelBox {
-                        x0: x,
-                        y0: y,
-                        x1: x,
-                        y1: y,
+                        x0: r.x0,
+                        y0: r.y,
+                        x1: r.x1,
+                        y1: r.y,
                     },
-                    start: (x, y),
+                    start: (r.x0, r.y),
                 });
                 out.len() - 1
             }
         };
         let c = &mut out[k];
-        c.pixels += 1;
-        c.bbox.x0 = c.bbox.x0.min(x);
-        c.bbox.x1 = c.bbox.x1.max(x);
-        c.bbox.y1 = c.bbox.y1.max(y);
+        c.pixels += r.x1 - r.x0 + 1;
+        c.bbox.x0 = c.bbox.x0.min(r.x0);
+        c.bbox.x1 = c.bbox.x1.max(r.x1);
+        c.bbox.y1 = c.bbox.y1.max(r.y);
     }
     out
 }
@@ -219,6 +254,98 @@ mod tests {
             v.extend(r.bytes().map(|b| if b == b'.' { 0 } else { b - b'0' }));
         }
         (v, w, h)
+    }
+
+    /// The per-pixel union-find that [`components`] replaced: the definition
+    /// its runs must reproduce.
+    fn components_per_pixel(labels: &[u8], width: usize, roi: PixelBox) -> Vec<Component> {
+        let bw = roi.x1 - roi.x0 + 1;
+        let bh = roi.y1 - roi.y0 + 1;
+        let none = u32::MAX;
+        let mut parent = vec![none; bw * bh];
+        for by in 0..bh {
+            for bx in 0..bw {
+                let l = labels[(roi.y0 + by) * width + roi.x0 + bx];
+                if l == BACKGROUND {
+                    continue;
+                }
+                let me = (by * bw + bx) as u32;
+                parent[me as usize] = me;
+                for (dx, dy) in [(-1isize, 0isize), (-1, -1), (0, -1), (1, -1)] {
+                    let (nx, ny) = (bx as isize + dx, by as isize + dy);
+                    if nx < 0 || ny < 0 || nx as usize >= bw {
+                        continue;
+                    }
+                    let (nx, ny) = (nx as usize, ny as usize);
+                    if labels[(roi.y0 + ny) * width + roi.x0 + nx] == l {
+                        union(&mut parent, (ny * bw + nx) as u32, me);
+                    }
+                }
+            }
+        }
+        let mut out: Vec<Component> = Vec::new();
+        let mut slot = vec![none; bw * bh];
+        for i in 0..bw * bh {
+            if parent[i] == none {
+                continue;
+            }
+            let r = find(&mut parent, i as u32) as usize;
+            let (x, y) = (roi.x0 + i % bw, roi.y0 + i / bw);
+            if slot[r] == none {
+                slot[r] = out.len() as u32;
+                out.push(Component {
+                    label: labels[y * width + x],
+                    pixels: 0,
+                    bbox: PixelBox {
+                        x0: x,
+                        y0: y,
+                        x1: x,
+                        y1: y,
+                    },
+                    start: (x, y),
+                });
+            }
+            let c = &mut out[slot[r] as usize];
+            c.pixels += 1;
+            c.bbox.x0 = c.bbox.x0.min(x);
+            c.bbox.x1 = c.bbox.x1.max(x);
+            c.bbox.y1 = c.bbox.y1.max(y);
+        }
+        out
+    }
+
+    #[test]
+    fn runs_give_the_per_pixel_components() {
+        let mut rng = crate::synth::Rng::new(3);
+        let mut scratch = ComponentScratch::default();
+        for case in 0..400 {
+            let (w, h) = (1 + case % 23, 1 + case % 17);
+            // Sparse to dense maps of up to three labels, in blobs and noise.
+            let density = (case % 5) as f64 / 4.0;
+            let labels: Vec<u8> = (0..w * h)
+                .map(|i| {
+                    let blob = ((i % w) / 4 + (i / w) / 3) % 3;
+                    if rng.uniform() < density {
+                        1 + (if rng.uniform() < 0.8 { blob } else { i % 3 }) as u8
+                    } else {
+                        0
+                    }
+                })
+                .collect();
+            let x0 = (case / 3) % w;
+            let y0 = (case / 7) % h;
+            let roi = PixelBox {
+                x0,
+                y0,
+                x1: x0 + (w - 1 - x0) * (case % 2),
+                y1: h - 1,
+            };
+            assert_eq!(
+                components(&labels, w, roi, &mut scratch),
+                components_per_pixel(&labels, w, roi),
+                "case {case}"
+            );
+        }
     }
 
     #[test]
