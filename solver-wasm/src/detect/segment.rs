@@ -25,7 +25,8 @@ pub struct PixelBox {
 
 /// Writes `labels[y * w + x]` = 1 + face index of the nearest colour within
 /// `threshold` (Euclidean RGB distance), else [`BACKGROUND`]. `colors[i]` is the
-/// expected colour of face `i`. Returns the box of labelled pixels, if any.
+/// expected colour of face `i`; of equally near colours the first counts.
+/// Returns the box of labelled pixels, if any.
 pub fn segment(
     frame: &FrameRef<'_>,
     colors: &[[u8; 3]; 6],
@@ -36,55 +37,123 @@ pub fn segment(
     let h = frame.height as usize;
     labels.clear();
     labels.resize(w * h, BACKGROUND);
-    let thr2 = (threshold * threshold) as i32;
+    if w == 0 || h == 0 {
+        return None;
+    }
     // A pixel whose brightest channel is darker than every colour's brightest
-    // channel minus the threshold cannot match any colour: this rejects the black
-    // background (most of a proxy frame) with one comparison.
+    // channel minus the threshold is farther than the threshold from every
+    // colour: this rejects the black background (most of a proxy frame),
+    // whole rows and blocks on one vectorised pass.
     let min_peak = colors
         .iter()
         .map(|c| i32::from(*c.iter().max().unwrap()))
         .min()
         .unwrap();
     let dark_limit = min_peak - threshold.ceil() as i32;
-    let cols: [[i32; 3]; 6] = colors.map(|c| c.map(i32::from));
-    let ch = frame.format.channels();
+    let nearest = Nearest {
+        cols: colors.map(|c| c.map(i32::from)),
+        thr2: (threshold * threshold) as i32,
+    };
+    match frame.format.channels() {
+        3 => segment_rows::<3>(frame.data, w, h, dark_limit, &nearest, labels),
+        _ => segment_rows::<4>(frame.data, w, h, dark_limit, &nearest, labels),
+    }
+}
+
+/// The nearest-colour rule of [`segment`].
+struct Nearest {
+    cols: [[i32; 3]; 6],
+    /// Squared threshold: a pixel is labelled when its distance² is below it.
+    thr2: i32,
+}
+
+impl Nearest {
+    /// Labels the pixels of `pxs` (`CH` bytes each, at most [`BLOCK`]) into
+    /// `labs`.
+    ///
+    /// Every pixel is classified, dark or not, lane by lane without branches
+    /// so that the compiler vectorises it: a dark pixel is farther than the
+    /// threshold from every colour, so it comes out as background anyway.
+    #[inline]
+    fn classify<const CH: usize>(&self, pxs: &[u8], labs: &mut [u8]) {
+        let mut rgb = [[0i32; BLOCK]; 3];
+        for (i, p) in pxs.chunks_exact(CH).take(BLOCK).enumerate() {
+            rgb[0][i] = i32::from(p[0]);
+            rgb[1][i] = i32::from(p[1]);
+            rgb[2][i] = i32::from(p[2]);
+        }
+        let mut best = [i32::MAX; BLOCK];
+        let mut label = [i32::from(BACKGROUND); BLOCK];
+        for (ci, c) in self.cols.iter().enumerate() {
+            let l = ci as i32 + 1;
+            for i in 0..BLOCK {
+                let (dr, dg, db) = (rgb[0][i] - c[0], rgb[1][i] - c[1], rgb[2][i] - c[2]);
+                let d = dr * dr + dg * dg + db * db;
+                // Selects by mask: a conditional store would not vectorise.
+                let nearer = -i32::from(d < best[i]);
+                label[i] ^= (label[i] ^ l) & nearer;
+                best[i] = best[i].min(d);
+            }
+        }
+        for ((lab, &b), &l) in labs.iter_mut().zip(&best).zip(&label) {
+            *lab = if b < self.thr2 { l as u8 } else { BACKGROUND };
+        }
+    }
+}
+
+/// An upper bound of the largest colour byte of `bytes` (pixels of `CH`
+/// bytes; alpha, the fourth, left out): the bitwise or of them all, which
+/// vectorises as plain word ors.
+#[inline(always)]
+fn peak<const CH: usize>(bytes: &[u8]) -> u8 {
+    // Alpha is byte 3 of each 4-byte pixel; a word holds two pixels.
+    let keep: u64 = if CH == 4 { 0x00ff_ffff_00ff_ffff } else { !0 };
+    let words = bytes.chunks_exact(8);
+    let mut tail = 0u8;
+    let start = bytes.len() - words.remainder().len();
+    for (i, &b) in words.remainder().iter().enumerate() {
+        if (start + i) % CH < 3 {
+            tail |= b;
+        }
+    }
+    let acc = words.fold(0u64, |a, w| a | u64::from_le_bytes(w.try_into().unwrap()));
+    (acc & keep).to_le_bytes().iter().fold(tail, |m, &b| m | b)
+}
+
+/// [`segment`] on frames of `CH` bytes a pixel.
+fn segment_rows<const CH: usize>(
+    data: &[u8],
+    w: usize,
+    h: usize,
+    dark_limit: i32,
+    nearest: &Nearest,
+    labels: &mut [u8],
+) -> Option<PixelBox> {
     let mut bbox: Option<PixelBox> = None;
-    for y in 0..h {
-        let row = &frame.data[y * w * ch..(y + 1) * w * ch];
-        let out = &mut labels[y * w..(y + 1) * w];
+    for (y, (row, out)) in data
+        .chunks_exact(w * CH)
+        .zip(labels.chunks_exact_mut(w))
+        .take(h)
+        .enumerate()
+    {
+        if i32::from(peak::<CH>(row)) < dark_limit {
+            continue;
+        }
         let mut row_min = usize::MAX;
         let mut row_max = 0usize;
         for (block, (pxs, labs)) in row
-            .chunks(BLOCK * ch)
+            .chunks(BLOCK * CH)
             .zip(out.chunks_mut(BLOCK))
             .enumerate()
         {
-            // Whole blocks of background are skipped on one vectorised max
-            // (alpha bytes of RGBA count too, which only makes this rarer).
-            if i32::from(pxs.iter().copied().max().unwrap_or(0)) < dark_limit {
+            if i32::from(peak::<CH>(pxs)) < dark_limit {
                 continue;
             }
-            for (xi, (px, lab)) in pxs.chunks_exact(ch).zip(labs.iter_mut()).enumerate() {
-                let x = block * BLOCK + xi;
-                let (r, g, b) = (i32::from(px[0]), i32::from(px[1]), i32::from(px[2]));
-                if r.max(g).max(b) < dark_limit {
-                    continue;
-                }
-                let mut best = i32::MAX;
-                let mut best_i = 0usize;
-                for (i, c) in cols.iter().enumerate() {
-                    let (dr, dg, db) = (r - c[0], g - c[1], b - c[2]);
-                    let d = dr * dr + dg * dg + db * db;
-                    if d < best {
-                        best = d;
-                        best_i = i;
-                    }
-                }
-                if best < thr2 {
-                    *lab = best_i as u8 + 1;
-                    row_min = row_min.min(x);
-                    row_max = row_max.max(x);
-                }
+            nearest.classify::<CH>(pxs, labs);
+            if let Some(first) = labs.iter().position(|&l| l != BACKGROUND) {
+                let last = labs.iter().rposition(|&l| l != BACKGROUND).unwrap_or(first);
+                row_min = row_min.min(block * BLOCK + first);
+                row_max = row_max.max(block * BLOCK + last);
             }
         }
         if row_min != usize::MAX {
@@ -116,6 +185,90 @@ pub fn default_colors() -> [[u8; 3]; 6] {
 mod tests {
     use super::*;
     use crate::image::PixelFormat;
+
+    /// The per-pixel definition that [`segment`]'s blocks must reproduce.
+    fn segment_per_pixel(
+        frame: &FrameRef<'_>,
+        colors: &[[u8; 3]; 6],
+        threshold: f64,
+    ) -> (Vec<u8>, Option<PixelBox>) {
+        let (w, h) = (frame.width as usize, frame.height as usize);
+        let thr2 = (threshold * threshold) as i32;
+        let mut labels = vec![BACKGROUND; w * h];
+        let mut bbox: Option<PixelBox> = None;
+        for y in 0..h {
+            for x in 0..w {
+                let px = frame.rgb(x, y).map(i32::from);
+                let (mut best, mut best_i) = (i32::MAX, 0);
+                for (i, c) in colors.iter().enumerate() {
+                    let d: i32 = (0..3).map(|k| (px[k] - i32::from(c[k])).pow(2)).sum();
+                    if d < best {
+                        (best, best_i) = (d, i);
+                    }
+                }
+                if best < thr2 {
+                    labels[y * w + x] = best_i as u8 + 1;
+                    bbox = Some(bbox.map_or(
+                        PixelBox {
+                            x0: x,
+                            y0: y,
+                            x1: x,
+                            y1: y,
+                        },
+                        |b| PixelBox {
+                            x0: b.x0.min(x),
+                            y0: b.y0,
+                            x1: b.x1.max(x),
+                            y1: y,
+                        },
+                    ));
+                }
+            }
+        }
+        (labels, bbox)
+    }
+
+    #[test]
+    fn blocks_give_the_per_pixel_labels() {
+        let mut rng = crate::synth::Rng::new(5);
+        let mut labels = Vec::new();
+        for case in 0..120usize {
+            let (w, h) = (1 + case * 7 % 75, 1 + case % 9);
+            let format = if case % 2 == 0 {
+                PixelFormat::Rgb8
+            } else {
+                PixelFormat::Rgba8
+            };
+            let ch = format.channels();
+            // Dark frames with patches near the face colours and stray bright
+            // pixels; alpha anything.
+            let colors = default_colors();
+            let mut px = vec![0u8; w * h * ch];
+            for (i, p) in px.chunks_exact_mut(ch).enumerate() {
+                let u = rng.uniform();
+                let base = if u < 0.5 {
+                    [0, 0, 0]
+                } else if u < 0.9 {
+                    colors[(i / 5) % 6]
+                } else {
+                    [255, 255, 255]
+                };
+                for k in 0..3 {
+                    let v = f64::from(base[k]) + 60.0 * rng.normal();
+                    p[k] = v.round().clamp(0.0, 255.0) as u8;
+                }
+                if ch == 4 {
+                    p[3] = (rng.next_u64() & 0xff) as u8;
+                }
+            }
+            let f = FrameRef::new(w as u32, h as u32, &px, format).unwrap();
+            for threshold in [20.0, 70.0, 70.5, 150.0, 442.0] {
+                let b = segment(&f, &colors, threshold, &mut labels);
+                let (want, want_box) = segment_per_pixel(&f, &colors, threshold);
+                assert_eq!((&labels, b), (&want, want_box), "case {case}, {threshold}");
+            }
+        }
+    }
 
     #[test]
     fn labels_nearest_colour_within_threshold() {
