@@ -4,7 +4,7 @@
 
 use nalgebra::Vector2;
 
-use super::line::robust_line;
+use super::line::{robust_line, LineWork};
 use super::model::{face_model, silhouette_models, EdgeModel};
 use super::scanline::{sample_scanlines, Sample, Scanlines, NEIGHBOUR_UNKNOWN};
 use super::sliver::SLIVER_MIN_BIAS;
@@ -69,7 +69,7 @@ pub(super) fn fit_edge(
     if pts.len() < 3 {
         return None;
     }
-    let (mut c0, mut c1, mut rms) = robust_line(&pts, &mut scratch.work)?;
+    let (mut c0, mut c1, mut rms) = robust_line(&pts, &mut scratch.line)?;
     scratch.spread = spread;
     let mut sliver_edge = false;
     if let Some(alt) = &sliver_model {
@@ -80,7 +80,7 @@ pub(super) fn fit_edge(
             neighbour,
             window,
             (c0, c1),
-            &mut scratch.work,
+            &mut scratch.line,
         );
         if let Some((fit, ss)) = refit {
             (c0, c1, rms) = fit;
@@ -204,7 +204,7 @@ fn sliver_refit(
     neighbour: u8,
     window: usize,
     (c0, c1): (f64, f64),
-    work: &mut Vec<f64>,
+    work: &mut LineWork,
 ) -> Option<((f64, f64, f64), Vec<f64>)> {
     let (sp, ss) = edge_points(lines, samples, alt, neighbour, window);
     if sp.len() < 3 {

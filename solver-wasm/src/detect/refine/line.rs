@@ -2,9 +2,23 @@
 
 use super::median;
 
+/// Reusable buffers of [`robust_line`]: the weights, the residuals and a copy
+/// of them to take the median of.
+#[derive(Debug, Default, Clone)]
+pub(super) struct LineWork {
+    weights: Vec<f64>,
+    res: Vec<f64>,
+    sorted: Vec<f64>,
+}
+
 /// Huber-weighted least squares fit of `minor = c0 + c1 * major`; returns
 /// `(c0, c1, robust rms)`.
-pub(super) fn robust_line(pts: &[(f64, f64)], work: &mut Vec<f64>) -> Option<(f64, f64, f64)> {
+pub(super) fn robust_line(pts: &[(f64, f64)], work: &mut LineWork) -> Option<(f64, f64, f64)> {
+    let LineWork {
+        weights: work,
+        res,
+        sorted,
+    } = work;
     let n = pts.len();
     let mean_x = pts.iter().map(|p| p.0).sum::<f64>() / n as f64;
     work.clear();
@@ -32,11 +46,11 @@ pub(super) fn robust_line(pts: &[(f64, f64)], work: &mut Vec<f64>) -> Option<(f6
         }
         // Huber weights with a scale floor: edge points scatter ~0.1 px on
         // clean renders, far more where another edge or noise intrudes.
-        let mut res: Vec<f64> = pts
-            .iter()
-            .map(|p| (p.1 - (c0 + c1 * (p.0 - mean_x))).abs())
-            .collect();
-        let mad = median(&mut res.clone()) * 1.4826;
+        res.clear();
+        res.extend(pts.iter().map(|p| (p.1 - (c0 + c1 * (p.0 - mean_x))).abs()));
+        sorted.clear();
+        sorted.extend_from_slice(res);
+        let mad = median(sorted) * 1.4826;
         let delta = (1.5 * mad).max(0.15);
         for (wt, r) in work.iter_mut().zip(res.iter_mut()) {
             *wt = if *r <= delta { 1.0 } else { delta / *r };

@@ -98,6 +98,7 @@ pub struct Labels<'a> {
 pub struct RefineScratch {
     samples: Vec<Sample>,
     work: Vec<f64>,
+    line: line::LineWork,
     spread: Vec<f64>,
 }
 

@@ -23,20 +23,70 @@ pub(super) struct EdgeModel {
     pub origin: [f64; 3],
     /// Whether windows stop at a second region beyond the edge.
     pub truncate: bool,
+    /// The basis's Gram matrix terms, fixed per model: [`EdgeModel::explains`]
+    /// runs on every window pixel.
+    gram: Gram,
+}
+
+/// `a·a`, `b·b`, `a·b` of the basis `[a, b]`, and the floored values that
+/// [`EdgeModel::explains`] divides by.
+struct Gram {
+    aa: f64,
+    bb: f64,
+    ab: f64,
+    /// `aa` floored at 1e-9 (one basis colour).
+    aa_floor: f64,
+    /// The determinant floored at 1e-9 (two basis colours).
+    det: f64,
 }
 
 impl EdgeModel {
+    /// A model of `functional` (`offset` outside, `offset + scale` inside)
+    /// whose pixels are mixtures of the `basis` colours relative to `origin`.
+    pub fn new(
+        functional: [f64; 3],
+        offset: f64,
+        scale: f64,
+        basis: [[f64; 3]; 2],
+        origin: [f64; 3],
+        truncate: bool,
+    ) -> Self {
+        let [a, b] = basis;
+        let (aa, bb, ab) = (dot3(&a, &a), dot3(&b, &b), dot3(&a, &b));
+        EdgeModel {
+            functional,
+            offset,
+            scale,
+            basis,
+            origin,
+            truncate,
+            gram: Gram {
+                aa,
+                bb,
+                ab,
+                aa_floor: aa.max(1e-9),
+                det: (aa * bb - ab * ab).max(1e-9),
+            },
+        }
+    }
+
     /// Whether `c` is close to a mixture the model allows.
     pub fn explains(&self, c: &[f64; 3]) -> bool {
         let d = sub3(c, &self.origin);
         // Least squares in the span of the (one or two) basis colours.
         let [a, b] = self.basis;
-        let (aa, bb, ab) = (dot3(&a, &a), dot3(&b, &b), dot3(&a, &b));
-        let (da, db) = (dot3(&d, &a), dot3(&d, &b));
+        let Gram {
+            aa,
+            bb,
+            ab,
+            aa_floor,
+            det,
+        } = self.gram;
+        let da = dot3(&d, &a);
         let (x, y) = if bb < 1e-9 {
-            (da / aa.max(1e-9), 0.0)
+            (da / aa_floor, 0.0)
         } else {
-            let det = (aa * bb - ab * ab).max(1e-9);
+            let db = dot3(&d, &b);
             ((da * bb - db * ab) / det, (db * aa - da * ab) / det)
         };
         let (x, y) = (x.clamp(-0.2, 1.2), y.clamp(-0.2, 1.2));
@@ -68,14 +118,14 @@ pub(super) fn silhouette_models(
     } else {
         diff
     };
-    let luma = EdgeModel {
+    let luma = EdgeModel::new(
         functional,
-        offset: dot3(&functional, outside),
-        scale: dot3(&functional, &diff),
-        basis: [diff, [0.0; 3]],
-        origin: *outside,
-        truncate: true,
-    };
+        dot3(&functional, outside),
+        dot3(&functional, &diff),
+        [diff, [0.0; 3]],
+        *outside,
+        true,
+    );
     let mut sliver_model = None;
     if let Some(cs) = sliver_color(lines, samples, &diff, outside, labels, work) {
         // A neighbouring face seen edge-on, too thin to be labelled,
@@ -91,14 +141,14 @@ pub(super) fn silhouette_models(
             diff[1] - k_s * cs[1],
             diff[2] - k_s * cs[2],
         ];
-        let m = EdgeModel {
-            functional: perp,
-            offset: dot3(&perp, outside),
-            scale: dot3(&perp, &diff),
-            basis: [diff, cs],
-            origin: *outside,
-            truncate: true,
-        };
+        let m = EdgeModel::new(
+            perp,
+            dot3(&perp, outside),
+            dot3(&perp, &diff),
+            [diff, cs],
+            *outside,
+            true,
+        );
         if m.scale.abs() >= 10.0 {
             sliver_model = Some(m);
         }
@@ -171,12 +221,12 @@ pub(super) fn face_model(
         inside[1] - k_n * cn[1],
         inside[2] - k_n * cn[2],
     ];
-    EdgeModel {
-        functional: perp,
-        offset: 0.0,
-        scale: dot3(&perp, inside),
-        basis: [*inside, cn],
-        origin: [0.0; 3],
-        truncate: false,
-    }
+    EdgeModel::new(
+        perp,
+        0.0,
+        dot3(&perp, inside),
+        [*inside, cn],
+        [0.0; 3],
+        false,
+    )
 }

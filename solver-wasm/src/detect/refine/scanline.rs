@@ -53,6 +53,8 @@ pub(super) struct Scanlines<'f> {
     pub s_in: f64,
     /// Image width and height.
     pub dims: [isize; 2],
+    /// Bytes from a pixel to the next along x and along y.
+    step: [isize; 2],
 }
 
 impl<'f> Scanlines<'f> {
@@ -71,6 +73,7 @@ impl<'f> Scanlines<'f> {
             return None;
         }
         let n = outward_normal(&a, &b, g)?;
+        let ch = frame.format.channels() as isize;
         let ax = if d.x.abs() >= d.y.abs() { 0 } else { 1 };
         let mx = 1 - ax;
         Some(Scanlines {
@@ -83,18 +86,16 @@ impl<'f> Scanlines<'f> {
             mx,
             s_in: -n[mx].signum(),
             dims: [frame.width as isize, frame.height as isize],
+            step: [ch, ch * frame.width as isize],
         })
     }
 
-    /// The RGB of the pixel at `major` along the edge and `minor` across it.
+    /// The RGB of the pixel at `major` along the edge and `minor` across it
+    /// (both in the image).
     #[inline]
     pub fn px(&self, major: isize, minor: isize) -> [f64; 3] {
-        let (x, y) = if self.ax == 0 {
-            (major, minor)
-        } else {
-            (minor, major)
-        };
-        let c = self.frame.rgb(x as usize, y as usize);
+        let i = (major * self.step[self.ax] + minor * self.step[self.mx]) as usize;
+        let c = &self.frame.data[i..i + 3];
         [f64::from(c[0]), f64::from(c[1]), f64::from(c[2])]
     }
 }
@@ -330,8 +331,24 @@ fn outer_extent(
     })
 }
 
+/// Separation (px) beyond which [`segment_hits_box`] rejects a segment by its
+/// bounding box: far above the rounding of the clipping on image coordinates
+/// (under 1e-9 px), so both answers agree.
+const BOX_CLEARANCE: f64 = 1e-3;
+
 /// Whether the segment `p0`–`p1` meets the box `x ∈ bx, y ∈ by` (Liang–Barsky).
+///
+/// A segment whose own box lies clear of the box by more than
+/// [`BOX_CLEARANCE`] is answered without the clipping's divisions, which
+/// would reject it as well: most of the face's other edges are far from a
+/// scanline's window.
 fn segment_hits_box(p0: (f64, f64), p1: (f64, f64), bx: (f64, f64), by: (f64, f64)) -> bool {
+    let far = |u: f64, v: f64, (lo, hi): (f64, f64)| {
+        u.max(v) < lo - BOX_CLEARANCE || u.min(v) > hi + BOX_CLEARANCE
+    };
+    if far(p0.0, p1.0, bx) || far(p0.1, p1.1, by) {
+        return false;
+    }
     let (dx, dy) = (p1.0 - p0.0, p1.1 - p0.1);
     let (mut t0, mut t1) = (0.0f64, 1.0f64);
     for (p, q) in [
