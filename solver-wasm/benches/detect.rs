@@ -78,8 +78,6 @@ impl<'f> Stages<'f> {
             }
         }
         assert_eq!(s.coarse.len(), 3);
-        let n = s.components().len();
-        eprintln!("ROI {:?} comps {n}", s.roi);
         s
     }
 
