@@ -64,9 +64,10 @@ PathLike = Union[str, "os.PathLike[str]"]
 # settings of a track: a Track writes its own files.
 _OUTPUT_OPTIONS = {"out", "csv", "tum", "fps", "timing", "vis", "source", "source_query"}
 
-# Depth maps (docs/depth.md) are read by the command line only so far; the
-# parser would accept them and this package's frame loop ignore them.
-_CLI_ONLY_OPTIONS = {"depth", "da3"}
+# Depth maps (docs/depth.md): only track() of a video path takes them, as
+# `proxypose track` does (the file is read for the video's size); elsewhere
+# the parser would accept them and the frame loop ignore them.
+_DEPTH_OPTIONS = {"depth", "da3"}
 
 
 def _option_argv(options: Dict[str, Any]) -> List[str]:
@@ -76,10 +77,10 @@ def _option_argv(options: Dict[str, Any]) -> List[str]:
     checks them, so each is refused with the message its option gets."""
     argv: List[str] = []
     for key, value in options.items():
-        if key in _CLI_ONLY_OPTIONS:
+        if key in _DEPTH_OPTIONS:
             raise TypeError(
-                f"{key!r}: a depth map is taken by the command line "
-                f"(proxypose track --{key} FILE.npz), not yet by the Python package"
+                f"{key!r}: a depth map is taken by track() of a video path "
+                f"(proxypose.track(path, {key}=FILE.npz)), not here"
             )
         if key in _OUTPUT_OPTIONS:
             raise TypeError(
@@ -112,8 +113,12 @@ def _track_argv(
     principal_point: Optional[Sequence[float]],
     smooth: bool,
     options: Dict[str, Any],
+    depth: Optional[Tuple[str, str]] = None,
 ) -> List[str]:
-    """The command line of a tracking run with these settings."""
+    """The command line of a tracking run with these settings; ``depth``:
+    ``(option, path)`` of a depth map (``"depth"`` or ``"da3"``), whose
+    intrinsics are the camera when neither ``fov_deg`` nor ``focal_px`` is
+    given, as on the command line."""
     o: Dict[str, Any] = {}
     if query is not None:
         o["query"] = tuple(query)
@@ -126,7 +131,8 @@ def _track_argv(
     else:
         if principal_point is not None:
             raise ValueError("principal_point needs focal_px (a principal point with a field of view is ambiguous)")
-        o["fov_deg"] = 45.0 if fov_deg is None else fov_deg
+        if fov_deg is not None or depth is None:
+            o["fov_deg"] = 45.0 if fov_deg is None else fov_deg
     if not smooth:
         o["no_smooth"] = True
     for k, v in options.items():
@@ -135,7 +141,10 @@ def _track_argv(
         if k in o:
             raise TypeError(f"option {k!r} is given twice")
         o[k] = v
-    return _option_argv(o)
+    argv = _option_argv(o)
+    if depth is not None:
+        argv.extend([f"--{depth[0]}", depth[1]])
+    return argv
 
 
 class Track:
@@ -401,10 +410,12 @@ def read_frames(path: PathLike) -> FrameReader:
 def track(
     source: Union[PathLike, np.ndarray, Iterable[np.ndarray]],
     query: Optional[Sequence[float]] = None,
-    fov_deg: Optional[float] = 45.0,
+    fov_deg: Optional[float] = None,
     focal_px: Optional[float] = None,
     principal_point: Optional[Sequence[float]] = None,
     smooth: bool = True,
+    depth: Optional[PathLike] = None,
+    da3: Optional[PathLike] = None,
     **options: Any,
 ) -> Track:
     """Tracks the proxy cube through a proxy video.
@@ -421,12 +432,21 @@ def track(
       in proxy-video pixels (x right, y down, pixel centres at integers).
       ``None``: the cube's canonical corner is found in frame 1.
     - ``fov_deg``: horizontal field of view of the proxy camera, degrees
-      (default 45, the generator's). Ignored when ``focal_px`` is given.
+      (default 45, the generator's, or a depth file's intrinsics). Not with
+      ``focal_px``.
     - ``focal_px``: focal length, px (instead of ``fov_deg``).
     - ``principal_point``: ``(cx, cy)``, px, with ``focal_px`` (default the
       image centre).
     - ``smooth``: run temporal smoothing (``False``: the per-frame poses,
       ``--no-smooth``).
+    - ``depth``: a depth map of the video, ``.npz`` with ``depth`` ``(N, H,
+      W)`` in metres and optionally ``intrinsics`` ``(N, 3, 3)`` in map
+      pixels (then they are the camera unless ``fov_deg`` or ``focal_px`` is
+      given), as ``proxypose track --depth`` takes it (docs/depth.md): the
+      track is made metric (``units`` ``"m"``, ``t`` in metres) with the
+      map's depth as a soft prior. A video path only. ``da3``: a Depth
+      Anything 3 result, the same with its intrinsics required
+      (``--da3``). A metric track is not re-smoothed or bundled.
     - ``**options``: the detector and smoothing options of ``proxypose
       track``, named as on the command line with ``_`` for ``-``
       (``color_threshold=60`` is ``--color-threshold 60``; a switch is
@@ -439,7 +459,18 @@ def track(
     option value, no cube in frame 1, frames of another size, ...),
     ``TypeError`` (unknown option, frames not uint8).
     """
-    argv = _track_argv(query, fov_deg, focal_px, principal_point, smooth, options)
+    if depth is not None and da3 is not None:
+        raise ValueError("give depth or da3, not both")
+    depth_file = None
+    if depth is not None or da3 is not None:
+        if not isinstance(source, (str, bytes, os.PathLike)):
+            raise TypeError(
+                "depth=/da3= take the video as a path (the map is read for its size), "
+                f"not {type(source).__name__}"
+            )
+        key, value = ("depth", depth) if depth is not None else ("da3", da3)
+        depth_file = (key, os.fsdecode(value) if isinstance(value, bytes) else os.fspath(value))
+    argv = _track_argv(query, fov_deg, focal_px, principal_point, smooth, options, depth_file)
     if isinstance(source, (str, bytes, os.PathLike)):
         path = os.fsdecode(source) if isinstance(source, bytes) else os.fspath(source)
         native, warns = _native.track_path(path, argv)

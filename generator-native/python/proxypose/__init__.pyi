@@ -98,15 +98,18 @@ def read_frames(path: PathLike) -> FrameReader:
 def track(
     source: Union[PathLike, npt.NDArray[np.uint8], Iterable[npt.NDArray[np.uint8]]],
     query: Optional[Sequence[float]] = None,
-    fov_deg: Optional[float] = 45.0,
+    fov_deg: Optional[float] = None,
     focal_px: Optional[float] = None,
     principal_point: Optional[Sequence[float]] = None,
     smooth: bool = True,
+    depth: Optional[PathLike] = None,
+    da3: Optional[PathLike] = None,
     **options: Any,
 ) -> Track:
     """Tracks the proxy cube through a proxy video (path, (N, H, W, 3) array or
-    iterable of frames); query in px, fov_deg in degrees, focal_px and
-    principal_point in px; options as `proxypose track` names them."""
+    iterable of frames); query in px, fov_deg in degrees (default 45),
+    focal_px and principal_point in px; depth/da3 a depth .npz of a video
+    path (a metric track); options as `proxypose track` names them."""
 
 def read_track(path: PathLike) -> Track:
     """Reads a proxypose.track/1 file."""

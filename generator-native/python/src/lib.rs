@@ -280,6 +280,13 @@ impl Track {
     /// form) on the kept corners, without detecting again: the solver's
     /// `TrackResult::resmooth`, as the page's re-solve runs it.
     fn resmooth(&self, py: Python<'_>, argv: Vec<String>) -> PyResult<Track> {
+        // The priors' weights are per scene unit², and the map is not kept.
+        if let Some(u) = &self.file.units {
+            return Err(value_error(format!(
+                "a track in {u:?} (made with a depth map) is not re-smoothed: its priors are \
+                 per scene unit; track again with the new options and depth="
+            )));
+        }
         let a = track_args(&argv)?;
         let base = self.settings.map(|s| s.tracker).unwrap_or_default();
         let mut options = a.smooth.apply_prior_scale(base);
@@ -316,18 +323,37 @@ fn track_path(
     argv: Vec<String>,
     fps: Option<f64>,
 ) -> PyResult<(Track, Vec<String>)> {
-    let settings = track_args(&argv)?.settings();
-    let run = py
+    let a = track_args(&argv)?;
+    let depth = a.depth.load_for(&path).map_err(any_error)?;
+    let settings = match &depth {
+        Some(d) => d.settings_for(a.settings(), a.camera_given()),
+        None => a.settings(),
+    };
+    let mut run = py
         .detach(|| track_video(&path, &settings, |_, _| {}))
         .map_err(|e| match e {
             TrackError::Video(v) => video_error(v),
             e => value_error(e),
         })?;
     let fps = fps_or(fps, run.fps)?;
-    Ok((
-        Track::from_result(run.result, Some(run.settings), fps),
-        run.info.warnings,
-    ))
+    let mut warnings = run.info.warnings;
+    let metric = match &depth {
+        Some(d) => {
+            let info = py
+                .detach(|| d.apply(&mut run.result, &run.settings))
+                .map_err(any_error)?;
+            if let Some(w) = &info.warning {
+                warnings.push(format!("{}: {w}", d.path.display()));
+            }
+            Some(info)
+        }
+        None => None,
+    };
+    let mut track = Track::from_result(run.result, Some(run.settings), fps);
+    if let Some(info) = metric {
+        track.file.to_metric(info).map_err(value_error)?;
+    }
+    Ok((track, warnings))
 }
 
 /// A streaming tracker: the solver's `TrackSession`, made at the first frame
@@ -501,6 +527,18 @@ fn bundle(
         Command::Bundle(a) => bundle_options(&a),
         _ => unreachable!("parsed as the bundle command"),
     };
+    // The priors' weights are per scene unit², and every track's scale is
+    // what the adjustment estimates.
+    if let Some((i, u)) = tracks
+        .iter()
+        .enumerate()
+        .find_map(|(i, t)| t.file.units.as_ref().map(|u| (i, u)))
+    {
+        return Err(value_error(format!(
+            "track {i}: a track in {u:?} (made with a depth map); bundle adjustment takes \
+             unitless tracks: track the proxies without depth=/da3="
+        )));
+    }
     let results: Vec<TrackResult> = tracks.iter().map(|t| t.result.clone()).collect();
     let fps: Vec<FrameRate> = tracks.iter().map(|t| t.fps).collect();
     let ba = py

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use clap::Args;
-use proxypose_solver::{CameraSpec, DepthInfo, DepthMaps};
+use proxypose_solver::{DepthInfo, DepthMaps, TrackResult, TrackSettings};
 
 use super::Flat;
 use crate::generate::da3::{read_depth, DepthFile};
@@ -69,8 +69,34 @@ impl Loaded {
 
     /// The camera its intrinsics give a video (focal length and principal
     /// point, as `generate --da3` reads them), when it has them.
-    pub fn camera(&self) -> Option<CameraSpec> {
+    pub fn camera(&self) -> Option<proxypose_solver::CameraSpec> {
         self.file.camera.map(|c| c.spec())
+    }
+
+    /// `settings` with this map's camera where it has intrinsics and
+    /// `camera_given` is false (no --fov-deg or --focal): the map is of the
+    /// tracked video, so its camera is the track's.
+    pub fn settings_for(&self, mut settings: TrackSettings, camera_given: bool) -> TrackSettings {
+        if !camera_given {
+            if let Some(c) = self.camera() {
+                settings.camera = c;
+            }
+        }
+        settings
+    }
+
+    /// Applies the map to a finished track of the video it is of
+    /// ([`TrackResult::apply_depth`] in the track's own camera, with the
+    /// tracker options it was made with); errors name the file.
+    pub fn apply(
+        &self,
+        result: &mut TrackResult,
+        settings: &TrackSettings,
+    ) -> anyhow::Result<DepthInfo> {
+        let k = result.intrinsics;
+        result
+            .apply_depth(&k, self.maps(), &settings.tracker, &Default::default())
+            .map_err(|e| self.error(e))
     }
 
     /// A solver error about the maps, naming the file.

@@ -8,7 +8,7 @@ mod batch;
 pub mod bundle;
 mod chain;
 pub(crate) mod demo;
-mod depth;
+pub mod depth;
 mod eval;
 mod generate;
 mod generate_windows;

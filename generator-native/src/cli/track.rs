@@ -129,6 +129,12 @@ fn fps_value(s: &str) -> Result<FrameRate, String> {
 }
 
 impl TrackArgs {
+    /// Whether a camera was given (--fov-deg or --focal), which a depth
+    /// map's intrinsics then do not replace.
+    pub fn camera_given(&self) -> bool {
+        self.camera.fov_deg.is_some() || self.camera.focal.is_some()
+    }
+
     /// The tracking settings these arguments ask for.
     pub fn settings(&self) -> TrackSettings {
         let mut tracker = self
@@ -312,14 +318,9 @@ pub fn track_and_write(
     if let Some(f) = fps_override {
         run.fps = f;
     }
-    // The map is of the tracked video, so its camera is the track's.
     let metric = depth
         .map(|d| {
-            let k = run.result.intrinsics;
-            let info = run
-                .result
-                .apply_depth(&k, d.maps(), &settings.tracker, &Default::default())
-                .map_err(|e| d.error(e))?;
+            let info = d.apply(&mut run.result, settings)?;
             d.report(&info);
             anyhow::Ok(info)
         })
@@ -370,12 +371,10 @@ pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
         anyhow::bail!("--source is shown beside the proxy in the --vis overlay; give --vis too");
     }
     let depth = a.depth.load_for(&a.input)?;
-    let mut settings = a.settings();
-    if a.camera.fov_deg.is_none() && a.camera.focal.is_none() {
-        if let Some(c) = depth.as_ref().and_then(Loaded::camera) {
-            settings.camera = c;
-        }
-    }
+    let settings = match &depth {
+        Some(d) => d.settings_for(a.settings(), a.camera_given()),
+        None => a.settings(),
+    };
     let source = a.source.as_ref().map(|p| SourcePanel {
         path: p.clone(),
         query: a.source_query,

@@ -58,7 +58,7 @@ impl TrackResult {
     /// [`TrackerOptions::long_run_rot_accel_scale`] on the frames of a run of
     /// at least [`TrackerOptions::long_run_min_frames`] consecutive
     /// single-face frames, 1 elsewhere.
-    fn long_run_rot_accel_scale(&self, o: &TrackerOptions) -> Vec<f64> {
+    pub(crate) fn long_run_rot_accel_scale(&self, o: &TrackerOptions) -> Vec<f64> {
         let n = self.frames.len();
         let mut out = vec![1.0; n];
         let mut i = 0;
