@@ -40,7 +40,7 @@ use chain_seq::{long_truth, run_chain};
 use depth_seq::{depth_error, depth_maps, metric_ate_mm, MapSpec};
 use proxypose_solver::chain::{chain_tracks_with_depth, ChainDepth};
 use proxypose_solver::synth::Rng;
-use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
+use proxypose_solver::track::{TrackResult, TrackerOptions};
 use proxypose_solver::{DepthInfo, DepthMaps, DepthOptions, Intrinsics, Pose};
 use synth_seq::{generate, render_proxy, Kind, Params};
 
@@ -196,11 +196,7 @@ fn run_chained(kind: Kind, seed: u64, frames: usize) -> Row {
 fn run_sample(case: &common::Case) -> Row {
     let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
     let opts = TrackerOptions::default();
-    let mut tracker = Tracker::new(case.intrinsics, case.cube, Some(case.query), opts).unwrap();
-    for f in &frames {
-        tracker.push(&f.as_frame()).unwrap();
-    }
-    let track = tracker.finish().unwrap();
+    let track = common::pushed(case, &frames, opts).finish().unwrap();
     let k = case.intrinsics;
     row(
         "sample",

@@ -9,7 +9,7 @@ mod common;
 
 use nalgebra::Vector2;
 use proxypose_solver::metrics::{align, MM_PER_UNIT};
-use proxypose_solver::track::{Tracker, TrackerOptions};
+use proxypose_solver::track::TrackerOptions;
 
 fn main() {
     let name = std::env::args().nth(1).unwrap_or_else(|| "dropout".into());
@@ -22,11 +22,7 @@ fn main() {
         .filter(|c| c.name.starts_with(&name))
     {
         let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
-        let mut t = Tracker::new(case.intrinsics, case.cube, Some(case.query), opts).unwrap();
-        for f in &frames {
-            t.push(&f.as_frame()).unwrap();
-        }
-        let r = t.finish().unwrap();
+        let r = common::pushed(case, &frames, opts).finish().unwrap();
         println!(
             "{} reg {:?} sil {:.3}",
             case.name, r.registration_px, r.silhouette_shift_px

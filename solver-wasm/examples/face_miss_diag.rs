@@ -18,7 +18,7 @@ use proxypose_solver::detect::segment::segment;
 use proxypose_solver::matching::{is_front_facing, project_faces};
 use proxypose_solver::metrics::align;
 use proxypose_solver::pose::rotation_angle;
-use proxypose_solver::track::{Tracker, TrackerOptions};
+use proxypose_solver::track::TrackerOptions;
 use proxypose_solver::Face;
 
 fn main() {
@@ -29,10 +29,7 @@ fn main() {
         .filter(|c| c.name.starts_with(&name))
     {
         let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
-        let mut t = Tracker::new(case.intrinsics, case.cube, Some(case.query), opts).unwrap();
-        for f in &frames {
-            t.push(&f.as_frame()).unwrap();
-        }
+        let t = common::pushed(case, &frames, opts);
         let det = t.detector().clone();
         let r = t.finish().unwrap();
         {

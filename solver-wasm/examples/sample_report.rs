@@ -10,7 +10,7 @@ mod common;
 
 use proxypose_solver::metrics::{evaluate, mask_excluding, EvalOptions, MM_PER_UNIT};
 use proxypose_solver::refine::AccelLoss;
-use proxypose_solver::track::{Tracker, TrackerOptions};
+use proxypose_solver::track::TrackerOptions;
 
 /// `old` with its kind (`l2`, `huber`, `cauchy`) and/or scale replaced; a
 /// scale given to L2 makes it Huber.
@@ -85,11 +85,7 @@ fn main() {
     let mut sums = [0.0; 5];
     for case in &cases {
         let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
-        let mut t = Tracker::new(case.intrinsics, case.cube, Some(case.query), opts).unwrap();
-        for f in &frames {
-            t.push(&f.as_frame()).unwrap();
-        }
-        let r = t.finish().unwrap();
+        let r = common::pushed(case, &frames, opts).finish().unwrap();
         let m = evaluate(
             &r.poses(),
             &case.poses,

@@ -308,6 +308,22 @@ pub fn convert_kernel(
     out
 }
 
+/// A tracker of `case` from its true query with every one of `frames`
+/// pushed, not yet finished (so its detector can still be asked).
+pub fn pushed(
+    case: &Case,
+    frames: &[RgbImage],
+    opts: proxypose_solver::track::TrackerOptions,
+) -> proxypose_solver::track::Tracker {
+    let mut t =
+        proxypose_solver::track::Tracker::new(case.intrinsics, case.cube, Some(case.query), opts)
+            .unwrap();
+    for f in frames {
+        t.push(&f.as_frame()).unwrap();
+    }
+    t
+}
+
 /// Tracks `frames` of `case` from its true query and scores the track against
 /// its ground truth: what the sample tests, the decoding test and
 /// `decode_compare` all measure.
@@ -320,13 +336,7 @@ pub fn track_and_score(
     proxypose_solver::metrics::Metrics,
 ) {
     use proxypose_solver::metrics::{evaluate, EvalOptions};
-    let mut t =
-        proxypose_solver::track::Tracker::new(case.intrinsics, case.cube, Some(case.query), opts)
-            .unwrap();
-    for f in frames {
-        t.push(&f.as_frame()).unwrap();
-    }
-    let r = t.finish().unwrap();
+    let r = pushed(case, frames, opts).finish().unwrap();
     let m = evaluate(
         &r.poses(),
         &case.poses,
