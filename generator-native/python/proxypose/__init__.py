@@ -64,9 +64,8 @@ PathLike = Union[str, "os.PathLike[str]"]
 # settings of a track: a Track writes its own files.
 _OUTPUT_OPTIONS = {"out", "csv", "tum", "fps", "timing", "vis", "source", "source_query"}
 
-# Depth maps (docs/depth.md): only track() of a video path takes them, as
-# `proxypose track` does (the file is read for the video's size); elsewhere
-# the parser would accept them and the frame loop ignore them.
+# Depth maps (docs/depth.md): track() and Tracker take them as arguments of
+# their own; anywhere else (resmooth, bundle) they mean nothing.
 _DEPTH_OPTIONS = {"depth", "da3"}
 
 
@@ -79,8 +78,8 @@ def _option_argv(options: Dict[str, Any]) -> List[str]:
     for key, value in options.items():
         if key in _DEPTH_OPTIONS:
             raise TypeError(
-                f"{key!r}: a depth map is taken by track() of a video path "
-                f"(proxypose.track(path, {key}=FILE.npz)), not here"
+                f"{key!r}: a depth map is taken by track() and Tracker "
+                f"(proxypose.track(video, {key}=FILE.npz)), not here"
             )
         if key in _OUTPUT_OPTIONS:
             raise TypeError(
@@ -104,6 +103,16 @@ def _option_argv(options: Dict[str, Any]) -> List[str]:
         else:
             argv.extend([flag, str(value)])
     return argv
+
+
+def _depth_file(depth: Optional[PathLike], da3: Optional[PathLike]) -> Optional[Tuple[str, str]]:
+    """``(option, path)`` of the depth map asked for, if any."""
+    if depth is not None and da3 is not None:
+        raise ValueError("give depth or da3, not both")
+    if depth is None and da3 is None:
+        return None
+    key, value = ("depth", depth) if depth is not None else ("da3", da3)
+    return key, os.fsdecode(value) if isinstance(value, bytes) else os.fspath(value)
 
 
 def _track_argv(
@@ -334,14 +343,16 @@ class Tracker:
     def __init__(
         self,
         query: Optional[Sequence[float]] = None,
-        fov_deg: Optional[float] = 45.0,
+        fov_deg: Optional[float] = None,
         focal_px: Optional[float] = None,
         principal_point: Optional[Sequence[float]] = None,
         smooth: bool = True,
         fps: Optional[float] = None,
+        depth: Optional[PathLike] = None,
+        da3: Optional[PathLike] = None,
         **options: Any,
     ) -> None:
-        argv = _track_argv(query, fov_deg, focal_px, principal_point, smooth, options)
+        argv = _track_argv(query, fov_deg, focal_px, principal_point, smooth, options, _depth_file(depth, da3))
         self._native = _native.Tracker(argv, fps)
 
     def push(self, frame: np.ndarray) -> Dict[str, Any]:
@@ -362,9 +373,12 @@ class Tracker:
         return self._native.frames()
 
     def finish(self) -> Track:
-        """Smooths the track (unless ``smooth=False``), flags suspect frames
-        and returns it."""
-        return Track(self._native.finish())
+        """Smooths the track (unless ``smooth=False``), flags suspect frames,
+        applies the depth map if one was given, and returns it."""
+        track = Track(self._native.finish())
+        for w in self._native.warnings():
+            warnings.warn(w, stacklevel=2)
+        return track
 
 
 class FrameReader:
@@ -444,7 +458,8 @@ def track(
       pixels (then they are the camera unless ``fov_deg`` or ``focal_px`` is
       given), as ``proxypose track --depth`` takes it (docs/depth.md): the
       track is made metric (``units`` ``"m"``, ``t`` in metres) with the
-      map's depth as a soft prior. A video path only. ``da3``: a Depth
+      map's depth as a soft prior; with arrays or frames, one map per frame,
+      read at the first frame for its size. ``da3``: a Depth
       Anything 3 result, the same with its intrinsics required
       (``--da3``). A metric track is not re-smoothed or bundled.
     - ``**options``: the detector and smoothing options of ``proxypose
@@ -459,18 +474,7 @@ def track(
     option value, no cube in frame 1, frames of another size, ...),
     ``TypeError`` (unknown option, frames not uint8).
     """
-    if depth is not None and da3 is not None:
-        raise ValueError("give depth or da3, not both")
-    depth_file = None
-    if depth is not None or da3 is not None:
-        if not isinstance(source, (str, bytes, os.PathLike)):
-            raise TypeError(
-                "depth=/da3= take the video as a path (the map is read for its size), "
-                f"not {type(source).__name__}"
-            )
-        key, value = ("depth", depth) if depth is not None else ("da3", da3)
-        depth_file = (key, os.fsdecode(value) if isinstance(value, bytes) else os.fspath(value))
-    argv = _track_argv(query, fov_deg, focal_px, principal_point, smooth, options, depth_file)
+    argv = _track_argv(query, fov_deg, focal_px, principal_point, smooth, options, _depth_file(depth, da3))
     if isinstance(source, (str, bytes, os.PathLike)):
         path = os.fsdecode(source) if isinstance(source, bytes) else os.fspath(source)
         native, warns = _native.track_path(path, argv)
@@ -494,7 +498,10 @@ def track(
         h, w, c = a.shape
         t.push(a.tobytes(), w, h, c)
         del a, frame
-    return Track(t.finish())
+    track = Track(t.finish())
+    for w in t.warnings():
+        warnings.warn(w, stacklevel=2)
+    return track
 
 
 def _options_doc() -> str:

@@ -71,11 +71,13 @@ class Tracker:
     def __init__(
         self,
         query: Optional[Sequence[float]] = None,
-        fov_deg: Optional[float] = 45.0,
+        fov_deg: Optional[float] = None,
         focal_px: Optional[float] = None,
         principal_point: Optional[Sequence[float]] = None,
         smooth: bool = True,
         fps: Optional[float] = None,
+        depth: Optional[PathLike] = None,
+        da3: Optional[PathLike] = None,
         **options: Any,
     ) -> None: ...
     def push(self, frame: npt.NDArray[np.uint8]) -> Dict[str, Any]:
@@ -108,8 +110,8 @@ def track(
 ) -> Track:
     """Tracks the proxy cube through a proxy video (path, (N, H, W, 3) array or
     iterable of frames); query in px, fov_deg in degrees (default 45),
-    focal_px and principal_point in px; depth/da3 a depth .npz of a video
-    path (a metric track); options as `proxypose track` names them."""
+    focal_px and principal_point in px; depth/da3 a depth .npz of the
+    video (a metric track); options as `proxypose track` names them."""
 
 def read_track(path: PathLike) -> Track:
     """Reads a proxypose.track/1 file."""

@@ -25,6 +25,7 @@ use pyo3::prelude::*;
 use pyo3::types::PyBytes;
 
 use proxypose::cli::bundle::options as bundle_options;
+use proxypose::cli::depth::{load as load_depth, Loaded};
 use proxypose::cli::{load_track, Cli, Command, TrackArgs};
 use proxypose::eval::{camera_mismatch, evaluate_track};
 use proxypose::gt::GroundTruth;
@@ -363,6 +364,13 @@ struct Tracker {
     settings: TrackSettings,
     session: Option<TrackSession>,
     fps: FrameRate,
+    /// The depth file asked for (`--depth`/`--da3`: whether intrinsics are
+    /// required), read at the first frame for its size, as the command line
+    /// reads it for the video's.
+    depth_file: Option<(PathBuf, bool)>,
+    camera_given: bool,
+    depth: Option<Loaded>,
+    warnings: Vec<String>,
 }
 
 #[pymethods]
@@ -371,11 +379,21 @@ impl Tracker {
     #[new]
     #[pyo3(signature = (argv, fps=None))]
     fn new(argv: Vec<String>, fps: Option<f64>) -> PyResult<Self> {
+        let a = track_args(&argv)?;
         Ok(Tracker {
-            settings: track_args(&argv)?.settings(),
+            settings: a.settings(),
             session: None,
             fps: fps_or(fps, FrameRate::from_estimate_or_default(None))?,
+            depth_file: a.depth.file().map(|(p, k)| (p.to_path_buf(), k)),
+            camera_given: a.camera_given(),
+            depth: None,
+            warnings: Vec::new(),
         })
+    }
+
+    /// Warnings of the finished track (a depth map valid only in part).
+    fn warnings(&self) -> Vec<String> {
+        self.warnings.clone()
     }
 
     /// Tracks one frame of `width × height` pixels of `channels` (3: RGB, 4:
@@ -398,6 +416,13 @@ impl Tracker {
                 )))
             }
         };
+        if self.session.is_none() {
+            if let Some((path, need_k)) = &self.depth_file {
+                let d = load_depth(path, *need_k, width, height).map_err(any_error)?;
+                self.settings = d.settings_for(self.settings, self.camera_given);
+                self.depth = Some(d);
+            }
+        }
         let settings = self.settings;
         if self.session.is_none() {
             self.session = Some(
@@ -429,14 +454,29 @@ impl Tracker {
         let Some(session) = self.session.as_mut() else {
             return Err(value_error("no frames were tracked"));
         };
-        let result = py
+        let mut result = py
             .detach(|| session.finish().cloned())
             .map_err(|e| solve_error(&e, &settings, None))?;
-        Ok(Track::from_result(
-            result,
-            Some(*session.settings()),
-            self.fps,
-        ))
+        let made_with = *session.settings();
+        let metric = match &self.depth {
+            Some(d) => {
+                let info = py
+                    .detach(|| d.apply(&mut result, &made_with))
+                    .map_err(any_error)?;
+                self.warnings.extend(
+                    info.warning
+                        .iter()
+                        .map(|w| format!("{}: {w}", d.path.display())),
+                );
+                Some(info)
+            }
+            None => None,
+        };
+        let mut track = Track::from_result(result, Some(made_with), self.fps);
+        if let Some(info) = metric {
+            track.file.to_metric(info).map_err(value_error)?;
+        }
+        Ok(track)
     }
 }
 

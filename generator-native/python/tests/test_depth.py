@@ -68,9 +68,13 @@ def test_metric_tracks_are_not_resmoothed_or_bundled_and_bad_maps_are_refused(cl
     unitless = proxypose.track(video, query=QUERY)
     with pytest.raises(ValueError, match="track 1: a track in \"m\""):
         proxypose.bundle([unitless, metric])
+    # Frames in an array, or pushed one by one, with the map: the path's track.
     frames = np.stack(list(proxypose.read_frames(video)))
-    with pytest.raises(TypeError, match="depth=/da3= take the video as a path"):
-        proxypose.track(frames, query=QUERY, depth=maps)
+    assert proxypose.track(frames, query=QUERY, depth=maps).to_json() == metric.to_json()
+    t = proxypose.Tracker(query=QUERY, depth=maps)
+    for f in frames:
+        t.push(f)
+    assert t.finish().to_json() == metric.to_json()
     with pytest.raises(ValueError, match="depth or da3, not both"):
         proxypose.track(video, query=QUERY, depth=maps, da3=maps)
     # The command line's messages: another frame count, no intrinsics for --da3.
