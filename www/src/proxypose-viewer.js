@@ -417,7 +417,12 @@ export class ProxyPoseViewer extends HTMLElement {
     this._chainSpec = chain;
     this._depth = depth ? { blob: depth, name: depth.name } : null;
     // A dropped map's intrinsics are the camera of its first solve, then the
-    // form's (which shows them).
+    // form's (which shows them) until the next drop, which gets back the
+    // camera the form had before.
+    if (this._cameraBeforeMap) {
+      this._pendingSettings = { ...(this._pendingSettings ?? {}), ...this._cameraBeforeMap };
+      this._cameraBeforeMap = null;
+    }
     this._depthCamera = !!depth;
     if (query) this._pendingSettings = { ...(this._pendingSettings ?? SETTINGS_DEFAULT), query: query.join(',') };
     return this.solveJobs(jobs);
@@ -463,6 +468,8 @@ export class ProxyPoseViewer extends HTMLElement {
         // The depth map's camera, shown in the form so that applying the
         // settings later keeps it.
         const pp = r.mapCamera.principal_point;
+        const f = this.$('.settings').elements;
+        this._cameraBeforeMap = Object.fromEntries(['camera', 'focal_px', 'principal_point'].filter((k) => f[k]).map((k) => [k, f[k].value]));
         this._applySettings({ camera: 'focal', focal_px: r.mapCamera.focal_px, principal_point: `${pp[0]},${pp[1]}` });
         this.lastConfig = this._config();
       }

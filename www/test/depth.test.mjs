@@ -283,6 +283,12 @@ test('a depth .npz with intrinsics sets the camera, as proxypose track --depth t
     await page.evaluate(() => document.querySelector('proxypose-viewer').apply());
     assert.equal((await again).intrinsics.fx, doc.intrinsics.fx);
     checkFiles(await pageFiles(page), cli, 're-applied page, map camera');
+    // The next proxy dropped without a map is solved in the camera the form
+    // had before the map's.
+    const next = page.evaluate(() => new Promise((r) => document.querySelector('proxypose-viewer').addEventListener('track', (e) => r(e.detail), { once: true })));
+    await page.setInputFiles('#proxy-input', []);
+    await page.setInputFiles('#proxy-input', [proxy]);
+    assert.equal((await next).intrinsics.fx, UNITLESS.intrinsics.fx);
     assert.deepEqual(page.errors, []);
   } finally {
     await context.close();

@@ -327,10 +327,10 @@ fn track_path(
     let a = track_args(&argv)?;
     let depth = a.depth.load_for(&path).map_err(any_error)?;
     let settings = match &depth {
-        Some(d) => d.settings_for(a.settings(), a.camera_given()),
+        Some(d) => d.settings_for(a.settings(), a.camera.given()),
         None => a.settings(),
     };
-    let mut run = py
+    let run = py
         .detach(|| track_video(&path, &settings, |_, _| {}))
         .map_err(|e| match e {
             TrackError::Video(v) => video_error(v),
@@ -338,23 +338,40 @@ fn track_path(
         })?;
     let fps = fps_or(fps, run.fps)?;
     let mut warnings = run.info.warnings;
-    let metric = match &depth {
-        Some(d) => {
-            let info = py
-                .detach(|| d.apply(&mut run.result, &run.settings))
-                .map_err(any_error)?;
-            if let Some(w) = &info.warning {
-                warnings.push(format!("{}: {w}", d.path.display()));
-            }
-            Some(info)
-        }
-        None => None,
-    };
-    let mut track = Track::from_result(run.result, Some(run.settings), fps);
-    if let Some(info) = metric {
-        track.file.to_metric(info).map_err(value_error)?;
-    }
+    let track = finished(
+        py,
+        run.result,
+        run.settings,
+        fps,
+        depth.as_ref(),
+        &mut warnings,
+    )?;
     Ok((track, warnings))
+}
+
+/// The Track of a finished `result`, made metric by `depth` when there is
+/// one (as `proxypose track --depth` does), the map's warning added to
+/// `warnings`.
+fn finished(
+    py: Python<'_>,
+    mut result: TrackResult,
+    settings: TrackSettings,
+    fps: FrameRate,
+    depth: Option<&Loaded>,
+    warnings: &mut Vec<String>,
+) -> PyResult<Track> {
+    let Some(d) = depth else {
+        return Ok(Track::from_result(result, Some(settings), fps));
+    };
+    let info = py
+        .detach(|| d.apply(&mut result, &settings))
+        .map_err(any_error)?;
+    if let Some(w) = &info.warning {
+        warnings.push(format!("{}: {w}", d.path.display()));
+    }
+    let mut track = Track::from_result(result, Some(settings), fps);
+    track.file.to_metric(info).map_err(value_error)?;
+    Ok(track)
 }
 
 /// A streaming tracker: the solver's `TrackSession`, made at the first frame
@@ -385,7 +402,7 @@ impl Tracker {
             session: None,
             fps: fps_or(fps, FrameRate::from_estimate_or_default(None))?,
             depth_file: a.depth.file().map(|(p, k)| (p.to_path_buf(), k)),
-            camera_given: a.camera_given(),
+            camera_given: a.camera.given(),
             depth: None,
             warnings: Vec::new(),
         })
@@ -454,28 +471,18 @@ impl Tracker {
         let Some(session) = self.session.as_mut() else {
             return Err(value_error("no frames were tracked"));
         };
-        let mut result = py
+        let result = py
             .detach(|| session.finish().cloned())
             .map_err(|e| solve_error(&e, &settings, None))?;
         let made_with = *session.settings();
-        let metric = match &self.depth {
-            Some(d) => {
-                let info = py
-                    .detach(|| d.apply(&mut result, &made_with))
-                    .map_err(any_error)?;
-                self.warnings.extend(
-                    info.warning
-                        .iter()
-                        .map(|w| format!("{}: {w}", d.path.display())),
-                );
-                Some(info)
-            }
-            None => None,
-        };
-        let mut track = Track::from_result(result, Some(made_with), self.fps);
-        if let Some(info) = metric {
-            track.file.to_metric(info).map_err(value_error)?;
-        }
+        let track = finished(
+            py,
+            result,
+            made_with,
+            self.fps,
+            self.depth.as_ref(),
+            &mut self.warnings,
+        )?;
         Ok(track)
     }
 }

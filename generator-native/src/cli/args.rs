@@ -121,6 +121,12 @@ pub struct CameraArgs {
 }
 
 impl CameraArgs {
+    /// Whether a camera was given (--fov-deg or --focal), which a depth
+    /// map's intrinsics then do not replace.
+    pub fn given(&self) -> bool {
+        self.fov_deg.is_some() || self.focal.is_some()
+    }
+
     /// The camera asked for (the solver's default, 45°, when neither
     /// option is given).
     pub fn spec(&self) -> CameraSpec {

@@ -173,7 +173,7 @@ pub(super) fn run(a: &ChainArgs) -> anyhow::Result<()> {
         (Some(_), None) => a.depth.load_for(&files[0])?,
     };
     let window_camera = match depth.as_ref().and_then(depth::Loaded::camera) {
-        Some(c) if a.camera.fov_deg.is_none() && a.camera.focal.is_none() => c,
+        Some(c) if !a.camera.given() => c,
         _ => a.camera.spec(),
     };
     // Track every window (each refusal names its file), then chain in one

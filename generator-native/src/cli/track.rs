@@ -129,12 +129,6 @@ fn fps_value(s: &str) -> Result<FrameRate, String> {
 }
 
 impl TrackArgs {
-    /// Whether a camera was given (--fov-deg or --focal), which a depth
-    /// map's intrinsics then do not replace.
-    pub fn camera_given(&self) -> bool {
-        self.camera.fov_deg.is_some() || self.camera.focal.is_some()
-    }
-
     /// The tracking settings these arguments ask for.
     pub fn settings(&self) -> TrackSettings {
         let mut tracker = self
@@ -372,7 +366,7 @@ pub(super) fn run(a: &TrackArgs) -> anyhow::Result<()> {
     }
     let depth = a.depth.load_for(&a.input)?;
     let settings = match &depth {
-        Some(d) => d.settings_for(a.settings(), a.camera_given()),
+        Some(d) => d.settings_for(a.settings(), a.camera.given()),
         None => a.settings(),
     };
     let source = a.source.as_ref().map(|p| SourcePanel {

@@ -7,7 +7,7 @@
 //! processed size comes from `depth` (`[N, H, W]`), `conf`, or
 //! `processed_images` (`[N, H, W, 3]`). The focal length is the mean of `fx`
 //! and `fy` over frames after rescaling (square pixels). The released
-//! pipeline's camera is frame 0's ([`Da3Focal::frame0`]): its focal lengths
+//! pipeline's camera is frame 0's ([`Da3Camera::frame0`]): its focal lengths
 //! and principal point, each axis scaled by the size ratio.
 
 use std::path::Path;
@@ -17,13 +17,9 @@ use proxypose_solver::{Da3Camera, DepthMaps};
 use super::npy::Npz;
 use super::{GenerateError, Result};
 
-/// What the file says, rescaled to a `width × height` video (the solver's
-/// rule, [`Da3Camera::from_intrinsics`]).
-pub type Da3Focal = Da3Camera;
-
 /// Reads `path` and returns the focal length in pixels of the `width ×
 /// height` source video.
-pub fn focal_from_da3(path: &Path, width: u32, height: u32) -> Result<Da3Focal> {
+pub fn focal_from_da3(path: &Path, width: u32, height: u32) -> Result<Da3Camera> {
     let bad = |msg: String| GenerateError::Invalid(format!("{}: {msg}", path.display()));
     let mut z = Npz::open(path)?;
     let (shape, k) = z.read_f32("intrinsics")?;
@@ -69,7 +65,7 @@ pub struct DepthFile {
     /// `depth`, metres, one map per frame of the video it was made from.
     pub maps: DepthMaps,
     /// The camera of `intrinsics` ([`focal_from_da3`]); `None` without them.
-    pub camera: Option<Da3Focal>,
+    pub camera: Option<Da3Camera>,
 }
 
 /// Reads `depth` (`[N, H, W]`, metres; `[H, W]` is one frame) and, when
