@@ -54,11 +54,13 @@ fn median(mut v: Vec<f64>) -> f64 {
     v[v.len() / 2]
 }
 
-/// Seconds to decode every frame of `path` with `threads` FFmpeg threads.
+/// Seconds to decode every frame of `path` with `threads` FFmpeg threads,
+/// as tracking's decoding thread does: 4:2:0 frames left as planes (the
+/// detector converts the part it reads).
 fn decode_only(path: &Path, threads: usize) -> f64 {
     let t0 = Instant::now();
     let mut src = open_video_with_threads(path, threads).unwrap_or_else(|e| fail(e));
-    while src.next_frame().unwrap_or_else(|e| fail(e)).is_some() {}
+    while src.next_picture().unwrap_or_else(|e| fail(e)).is_some() {}
     t0.elapsed().as_secs_f64()
 }
 

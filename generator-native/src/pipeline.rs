@@ -8,10 +8,12 @@ use std::sync::mpsc::sync_channel;
 use std::time::{Duration, Instant};
 
 pub use proxypose_solver::{CameraSpec, FrameRate, TrackSettings};
-use proxypose_solver::{SolveError, TrackResult, TrackSession};
+use proxypose_solver::{
+    DetectedFrame, FrameDetector, FrameReport, SolveError, TrackResult, TrackSession,
+};
 use serde::Serialize;
 
-use crate::video::{open_video_with_threads, FrameSource, RgbImage, VideoError, VideoInfo};
+use crate::video::{open_video_with_threads, FrameSource, Picture, VideoError, VideoInfo};
 
 /// Frame rate assumed where the input does not tell (a frame folder).
 pub const DEFAULT_FPS: f64 = 24.0;
@@ -251,14 +253,25 @@ pub fn track_video_with(
     } else {
         let mut decode = Duration::ZERO;
         let mut track = Duration::ZERO;
+        let mut detector: Option<FrameDetector> = None;
         loop {
             let t0 = Instant::now();
-            let Some(frame) = source.next_frame()? else {
+            let Some(frame) = source.next_picture()? else {
                 break;
             };
             let t1 = Instant::now();
             decode += t1 - t0;
-            session.push(&frame.as_frame()).map_err(solve)?;
+            // Frame 1 calibrates the detector; the later frames go through
+            // the same detection the overlapped loop runs on its thread.
+            match detector.as_mut() {
+                None => {
+                    push_first(&mut session, &frame).map_err(solve)?;
+                    detector = session.frame_detector();
+                }
+                Some(d) => {
+                    session.push_detected(detect(d, &frame)).map_err(solve)?;
+                }
+            }
             track += t1.elapsed();
             progress(session.frames() as u64, &info);
         }
@@ -306,12 +319,12 @@ fn track_overlapped(
     progress: &mut dyn FnMut(u64, &VideoInfo),
 ) -> Result<(Duration, Duration), TrackError> {
     std::thread::scope(|scope| {
-        let (frames_tx, frames_rx) = sync_channel::<Result<RgbImage, VideoError>>(AHEAD);
+        let (frames_tx, frames_rx) = sync_channel::<Result<Picture, VideoError>>(AHEAD);
         let decoder = scope.spawn(move || {
             let mut busy = Duration::ZERO;
             loop {
                 let t0 = Instant::now();
-                let next = source.next_frame().transpose();
+                let next = source.next_picture().transpose();
                 busy += t0.elapsed();
                 // Stops at the end, at an error, or when the reader has gone.
                 let Some(next) = next else { break };
@@ -329,7 +342,7 @@ fn track_overlapped(
             return Ok((join(decoder), track));
         };
         let t0 = Instant::now();
-        session.push(&first?.as_frame()).map_err(solve)?;
+        push_first(session, &first?).map_err(solve)?;
         track += t0.elapsed();
         progress(session.frames() as u64, info);
         let mut detector = session
@@ -340,7 +353,7 @@ fn track_overlapped(
             let mut busy = Duration::ZERO;
             for next in frames_rx {
                 let t0 = Instant::now();
-                let next = next.map(|f| detector.detect(&f.as_frame()));
+                let next = next.map(|f| detect(&mut detector, &f));
                 busy += t0.elapsed();
                 let failed = next.is_err();
                 if detected_tx.send(next).is_err() || failed {
@@ -359,6 +372,23 @@ fn track_overlapped(
         let detect = join(detecting);
         Ok((join(decoder), track + detect))
     })
+}
+
+/// Tracks frame 1, which calibrates the session's detector.
+fn push_first(session: &mut TrackSession, frame: &Picture) -> Result<FrameReport, SolveError> {
+    match frame {
+        Picture::Rgb(f) => session.push(&f.as_frame()),
+        Picture::Yuv420(f) => session.push_yuv420(&f.as_yuv(), 0),
+    }
+}
+
+/// Detects a frame after the first: a YUV one converted to RGB only where
+/// its faces can be ([`FrameDetector::detect_yuv420`], the same quads).
+fn detect(detector: &mut FrameDetector, frame: &Picture) -> DetectedFrame {
+    match frame {
+        Picture::Rgb(f) => detector.detect(&f.as_frame()),
+        Picture::Yuv420(f) => detector.detect_yuv420(&f.as_yuv()),
+    }
 }
 
 /// Waits for a pipeline thread, passing its panic on as this thread's.

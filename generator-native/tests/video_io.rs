@@ -887,3 +887,53 @@ fn threaded_decoding_gives_the_same_bytes() {
         assert!(frames(1) == frames(3), "{}", path.display());
     }
 }
+
+/// Tracking from the decoder's planes, which converts only the blocks where
+/// the cube can be (`FrameSource::next_picture`, `detect_yuv420`), gives
+/// the track of every frame converted whole and pushed as RGB, byte for
+/// byte, threaded or not: on the bundled example and, when present, every
+/// sample and harder sample video.
+#[test]
+fn tracking_from_planes_equals_tracking_whole_frames() {
+    use proxypose::pipeline::{track_video_with, Parallel, TrackSettings};
+    use proxypose_solver::{TrackFile, TrackSession};
+    let _g = heavy();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut videos = vec![root.join("assets/demo/proxy.mp4")];
+    videos.extend(sample_videos());
+    let hard = root.join("../../shared/data/cases-hard");
+    if let Ok(dir) = std::fs::read_dir(&hard) {
+        let mut v: Vec<PathBuf> = dir
+            .map(|e| e.unwrap().path().join("video.mp4"))
+            .filter(|p| p.is_file())
+            .collect();
+        v.sort();
+        videos.extend(v);
+    } else {
+        eprintln!(
+            "skipped the harder samples: {} does not exist",
+            hard.display()
+        );
+    }
+    let settings = TrackSettings::default();
+    for path in &videos {
+        let (src, frames) = read_all(path);
+        let info = src.info().clone();
+        let mut session = TrackSession::new(info.width, info.height, &settings).unwrap();
+        for f in &frames {
+            session.push(&f.as_frame()).unwrap();
+        }
+        let whole =
+            serde_json::to_string(&TrackFile::from_result(session.finish().unwrap())).unwrap();
+        for threads in [1, 0] {
+            let run =
+                track_video_with(path, &settings, Parallel::threads(threads), |_, _| {}).unwrap();
+            let planes = serde_json::to_string(&TrackFile::from_result(&run.result)).unwrap();
+            assert!(
+                planes == whole,
+                "{} with --threads {threads}",
+                path.display()
+            );
+        }
+    }
+}

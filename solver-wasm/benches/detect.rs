@@ -10,15 +10,18 @@ use std::time::Instant;
 use criterion::{black_box, criterion_group, criterion_main, Criterion};
 use nalgebra::{Vector2, Vector3};
 use proxypose_solver::detect::contour::{components, trace_outer, Component, ComponentScratch};
+use proxypose_solver::detect::partial_rgb::PartialRgb;
 use proxypose_solver::detect::refine::{refine_quad, Labels, RefineScratch, SilhouetteShift};
 use proxypose_solver::detect::segment::{default_colors, segment, PixelBox};
 use proxypose_solver::detect::{fit_quad, polygon};
 use proxypose_solver::matching::identity_colors;
 use proxypose_solver::pose::so3_exp;
-use proxypose_solver::synth::{add_gaussian_noise, chroma_420_round_trip, gaussian_blur};
+use proxypose_solver::synth::{
+    add_gaussian_noise, chroma_420_round_trip, gaussian_blur, rgb_to_i420,
+};
 use proxypose_solver::{
     canonical_pose, render, AntiAlias, Cube, DetectOptions, Detector, FrameRef, FrameSolver,
-    Intrinsics, Pose, RgbImage, SolveOptions,
+    Intrinsics, Pose, RgbImage, SolveOptions, Yuv420Ref, YuvColour,
 };
 
 /// The bench frame: three faces, blurred, noised and through 4:2:0 chroma.
@@ -189,6 +192,12 @@ fn bench(c: &mut Criterion) {
     g.bench_function("detect", |b| {
         b.iter(|| black_box(det.detect(&video.as_frame())))
     });
+    let planes = rgb_to_i420(&video);
+    let yuv = Yuv420Ref::packed(512, 512, &planes, YuvColour::default()).unwrap();
+    let mut partial = PartialRgb::new();
+    g.bench_function("detect_yuv420", |b| {
+        b.iter(|| black_box(det.detect_yuv420(&yuv, &mut partial)))
+    });
     let mut solver = FrameSolver::new(k, cube, SolveOptions::default()).unwrap();
     g.bench_function("detect_and_pnp", |b| {
         b.iter(|| {
@@ -237,6 +246,24 @@ fn stage_summary(video: &RgbImage) {
     let detect = median_ms(|| {
         black_box(det.detect(&video.as_frame()));
     });
+    // From the decoder's planes: the whole conversion then detection, and
+    // detection converting only where faces can be.
+    let planes = rgb_to_i420(video);
+    let (w, h) = (video.width, video.height);
+    let yuv = Yuv420Ref::packed(w, h, &planes, YuvColour::default()).unwrap();
+    let mut rgb = RgbImage::new(w, h);
+    let convert = median_ms(|| {
+        yuv.to_rgb_into(&mut rgb);
+        black_box(&rgb);
+    });
+    let convert_detect = median_ms(|| {
+        yuv.to_rgb_into(&mut rgb);
+        black_box(det.detect(&rgb.as_frame()));
+    });
+    let mut partial = PartialRgb::new();
+    let from_planes = median_ms(|| {
+        black_box(det.detect_yuv420(&yuv, &mut partial));
+    });
     println!(
         "\ndetection stages, 512x512 frame (median ms; x = multiple of the floor, \
          one pass over the {} bytes):",
@@ -256,6 +283,13 @@ fn stage_summary(video: &RgbImage) {
     ] {
         println!("  {name:<22} {t:>8.4} ms  {:>7.1} x", t / floor);
     }
+    println!(
+        "from I420 planes (the decoder's): whole conversion {convert:.4} ms, \
+         conversion + detect {convert_detect:.4} ms, detect_yuv420 {from_planes:.4} ms \
+         ({:.1}% of the pixels converted; {:.1}x faster)",
+        100.0 * partial.converted_fraction(),
+        convert_detect / from_planes
+    );
 }
 
 criterion_group!(benches, bench);

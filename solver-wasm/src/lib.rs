@@ -64,7 +64,7 @@ pub use da3_camera::Da3Camera;
 pub use error::SolveError;
 pub use image::{FrameRef, PixelFormat, RgbImage};
 pub use pose::{Pose, Velocity};
-pub use yuv::{Yuv420Ref, YuvColour, YuvMatrix};
+pub use yuv::{Yuv420Frame, Yuv420Ref, YuvColour, YuvMatrix};
 
 pub use canonical::canonical_pose;
 pub use proxy_geometry::{PrincipalPointRule, ProxyGeometry, SourceFocal};

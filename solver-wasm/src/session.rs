@@ -12,6 +12,7 @@ use nalgebra::Vector2;
 use serde::{Deserialize, Serialize};
 
 use crate::camera::{CameraSpec, Intrinsics};
+use crate::detect::partial_rgb::PartialRgb;
 use crate::detect::{Detector, Quad};
 use crate::error::SolveError;
 use crate::frame::FrameStatus;
@@ -84,9 +85,18 @@ impl FrameReport {
 #[derive(Debug, Clone)]
 pub struct FrameDetector {
     detector: Detector,
+    /// The RGB of the last YUV frame, where detection reads it.
+    rgb: PartialRgb,
 }
 
 impl FrameDetector {
+    fn new(detector: Detector) -> Self {
+        FrameDetector {
+            detector,
+            rgb: PartialRgb::new(),
+        }
+    }
+
     /// Detects the faces of one frame, for [`TrackSession::push_detected`].
     pub fn detect(&mut self, frame: &FrameRef<'_>) -> DetectedFrame {
         DetectedFrame {
@@ -94,6 +104,24 @@ impl FrameDetector {
             height: frame.height,
             quads: self.detector.detect(frame),
         }
+    }
+
+    /// Detects the faces of one YUV 4:2:0 frame (not rotated): the quads of
+    /// [`detect`](Self::detect) on its conversion
+    /// ([`yuv420_to_rgb`](crate::yuv::yuv420_to_rgb)), bit for bit, but
+    /// converting only the blocks where a face can be
+    /// ([`Detector::detect_yuv420`]), most of a proxy frame being black.
+    pub fn detect_yuv420(&mut self, frame: &Yuv420Ref<'_>) -> DetectedFrame {
+        DetectedFrame {
+            width: frame.width,
+            height: frame.height,
+            quads: self.detector.detect_yuv420(frame, &mut self.rgb),
+        }
+    }
+
+    /// Fraction of the last YUV frame's pixels converted to RGB (0–1).
+    pub fn converted_fraction(&self) -> f64 {
+        self.rgb.converted_fraction()
     }
 }
 
@@ -104,6 +132,13 @@ pub struct DetectedFrame {
     width: u32,
     height: u32,
     quads: Vec<Quad>,
+}
+
+impl DetectedFrame {
+    /// The faces found, by decreasing area.
+    pub fn quads(&self) -> &[Quad] {
+        &self.quads
+    }
 }
 
 /// A streaming tracking run: [`new`](Self::new), [`push`](Self::push) each
@@ -242,9 +277,7 @@ impl TrackSession {
     /// [`push_detected`](Self::push_detected) must come in frame order.
     pub fn frame_detector(&self) -> Option<FrameDetector> {
         let tracker = self.tracker.as_ref()?;
-        (!tracker.frames().is_empty()).then(|| FrameDetector {
-            detector: tracker.detector().clone(),
-        })
+        (!tracker.frames().is_empty()).then(|| FrameDetector::new(tracker.detector().clone()))
     }
 
     /// Tracks the next frame (2 onwards) from what a
@@ -457,10 +490,7 @@ mod tests {
         for f in detected {
             b.push_detected(f).unwrap();
         }
-        let wrong = FrameDetector {
-            detector: Detector::default(),
-        }
-        .detect(&RgbImage::new(8, 8).as_frame());
+        let wrong = FrameDetector::new(Detector::default()).detect(&RgbImage::new(8, 8).as_frame());
         assert!(matches!(
             b.clone().push_detected(wrong),
             Err(SolveError::InvalidFrame(_))

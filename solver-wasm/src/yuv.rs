@@ -244,6 +244,80 @@ impl<'a> Yuv420Ref<'a> {
     }
 }
 
+/// An owned YUV 4:2:0 frame (`I420`, rows unpadded): a decoder's planes
+/// copied out of its reused buffers, to be detected on another thread.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Yuv420Frame {
+    width: u32,
+    height: u32,
+    /// Luma, `width` bytes a row (private: [`as_yuv`](Self::as_yuv)
+    /// relies on the sizes [`copy_of`](Self::copy_of) gave them).
+    y: Vec<u8>,
+    /// Cb and Cr, `ceil(width / 2)` bytes a row, `ceil(height / 2)` rows.
+    u: Vec<u8>,
+    v: Vec<u8>,
+    /// Matrix and range.
+    pub colour: YuvColour,
+}
+
+impl Yuv420Frame {
+    /// Copies the planes of `f` (de-interleaving `NV12` chroma).
+    pub fn copy_of(f: &Yuv420Ref<'_>) -> Self {
+        let (w, h) = (f.width as usize, f.height as usize);
+        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+        let mut y = Vec::with_capacity(w * h);
+        for r in 0..h {
+            y.extend_from_slice(&f.y[r * f.y_stride..r * f.y_stride + w]);
+        }
+        let chroma = |plane: &[u8]| {
+            let mut out = Vec::with_capacity(cw * ch);
+            for r in 0..ch {
+                let row = &plane[r * f.uv_stride..];
+                if f.uv_step == 1 {
+                    out.extend_from_slice(&row[..cw]);
+                } else {
+                    out.extend((0..cw).map(|i| row[i * f.uv_step]));
+                }
+            }
+            out
+        };
+        Yuv420Frame {
+            width: f.width,
+            height: f.height,
+            u: chroma(f.u),
+            v: chroma(f.v),
+            y,
+            colour: f.colour,
+        }
+    }
+
+    /// Width of the picture, px.
+    pub fn width(&self) -> u32 {
+        self.width
+    }
+
+    /// Height of the picture, px.
+    pub fn height(&self) -> u32 {
+        self.height
+    }
+
+    /// The frame as the borrowed planes the solver reads.
+    pub fn as_yuv(&self) -> Yuv420Ref<'_> {
+        let cw = (self.width as usize).div_ceil(2);
+        Yuv420Ref {
+            width: self.width,
+            height: self.height,
+            y: &self.y,
+            u: &self.u,
+            v: &self.v,
+            y_stride: self.width as usize,
+            uv_stride: cw,
+            uv_step: 1,
+            colour: self.colour,
+        }
+    }
+}
+
 /// Fractional bits of the conversion's fixed-point coefficients: 14 keeps
 /// every intermediate of the widest matrix (BT.2020's blue) inside `i32`
 /// with chroma at 6 fractional bits, and rounds coefficients to 1e-4.
@@ -252,6 +326,7 @@ const COEF_BITS: u32 = 14;
 /// Fixed-point conversion coefficients: `R = cy (Y − y0) + crv V'`,
 /// `G = cy (Y − y0) − cgu U' − cgv V'`, `B = cy (Y − y0) + cbu U'`, with
 /// `U' = U − 128`, `V' = V − 128`, all scaled by `2^COEF_BITS`.
+#[derive(Debug, Clone, Copy)]
 struct Coefficients {
     y0: i32,
     cy: i32,
@@ -304,6 +379,68 @@ const LANCZOS_AFTER: [i32; 6] = [31, -136, 913, 278, -70, 8];
 /// Fractional bits of the interpolated chroma handed to the matrix.
 const CHROMA_BITS: u32 = 4;
 
+/// Upper bounds of the largest of R, G and B that [`yuv420_to_rgb`] gives a
+/// pixel, from bounds of its luma and chroma ([`at`](Self::at)).
+///
+/// Exact in the conversion's own integers: every channel is monotone in the
+/// luma and in each interpolated chroma value, and an interpolated value is
+/// bounded by its taps' positive weights on one end of its range and their
+/// negative weights on the other; so a block whose bound is below a level
+/// holds no pixel at or above it, which lets detection skip converting it.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct PeakBound {
+    k: Coefficients,
+    /// The positive part of the chroma filter's 2-D weights (×2^20) and the
+    /// negative part.
+    pos: i64,
+    neg: i64,
+}
+
+impl PeakBound {
+    pub(crate) fn new(colour: YuvColour) -> Self {
+        // The outer products of the horizontal and vertical taps: the largest
+        // positive part over the siting combinations bounds them all (each
+        // sums to 2^20, so the negative part is 2^20 minus it).
+        let pos = [LANCZOS_BEFORE, LANCZOS_AFTER]
+            .iter()
+            .flat_map(|h| [LANCZOS_BEFORE, LANCZOS_AFTER].map(move |v| (*h, v)))
+            .map(|(h, v)| {
+                h.iter()
+                    .flat_map(|&a| v.iter().map(move |&b| i64::from((a * b).max(0))))
+                    .sum::<i64>()
+            })
+            .max()
+            .unwrap_or(0);
+        PeakBound {
+            k: Coefficients::new(colour),
+            pos,
+            neg: (1i64 << 20) - pos,
+        }
+    }
+
+    /// The bound for a pixel whose luma is at most `y_max` and whose chroma
+    /// filter taps all read centred samples (value − 128) within `u` and `v`
+    /// (inclusive ranges).
+    #[inline]
+    pub(crate) fn at(&self, y_max: u8, u: (i32, i32), v: (i32, i32)) -> i32 {
+        let k = &self.k;
+        let chroma_round = 1i64 << (20 - CHROMA_BITS - 1);
+        let interp = |hi: i32, lo: i32| {
+            (self.pos * i64::from(hi) + self.neg * i64::from(lo) + chroma_round)
+                >> (20 - CHROMA_BITS)
+        };
+        let (u_hi, u_lo) = (interp(u.1, u.0), interp(u.0, u.1));
+        let (v_hi, v_lo) = (interp(v.1, v.0), interp(v.0, v.1));
+        let l = ((i64::from(y_max) - i64::from(k.y0)) * i64::from(k.cy)) << CHROMA_BITS;
+        let round = 1i64 << (COEF_BITS + CHROMA_BITS - 1);
+        let shift = COEF_BITS + CHROMA_BITS;
+        let r = (l + i64::from(k.crv) * v_hi + round) >> shift;
+        let g = (l - i64::from(k.cgu) * u_lo - i64::from(k.cgv) * v_lo + round) >> shift;
+        let b = (l + i64::from(k.cbu) * u_hi + round) >> shift;
+        r.max(g).max(b).clamp(0, 255) as i32
+    }
+}
+
 /// Converts a YUV 4:2:0 frame to packed RGB8 (rounded, clamped to 0–255).
 ///
 /// Chroma is upsampled with a separable Lanczos-3 filter at its siting
@@ -317,113 +454,259 @@ const CHROMA_BITS: u32 = 4;
 /// the passes cannot change a byte (a test holds it to the per-pixel
 /// definition).
 pub fn yuv420_to_rgb(f: &Yuv420Ref<'_>, out: &mut RgbImage) {
-    let (w, h) = (f.width as usize, f.height as usize);
     // Reuses the buffer's allocation: a shell converts every frame into one.
     out.width = f.width;
     out.height = f.height;
-    out.data.resize(w * h * 3, 0);
-    let cw = w.div_ceil(2);
-    let ch = h.div_ceil(2) as isize;
-    let k = Coefficients::new(f.colour);
-    // One luma row's chroma after the vertical pass (×1024), with three
-    // repeated samples on each side so the horizontal taps need no clamping.
-    let mut vu = vec![0i32; cw + 6];
-    let mut vv = vec![0i32; cw + 6];
-    // The chroma planes minus 128, packed (stride cw) and de-interleaved
-    // once: each chroma row is read by six taps of two luma rows.
-    let centred = |plane: &[u8]| -> Vec<i32> {
-        let mut out = Vec::with_capacity(cw * ch as usize);
-        for r in 0..ch as usize {
-            let src = &plane[r * f.uv_stride..];
-            if f.uv_step == 1 {
-                out.extend(src[..cw].iter().map(|&p| i32::from(p) - 128));
-            } else {
-                let src = &src[..(cw - 1) * f.uv_step + 1];
-                out.extend((0..cw).map(|i| i32::from(src[i * f.uv_step]) - 128));
+    out.data.resize(f.width as usize * f.height as usize * 3, 0);
+    RectConverter::default().convert(f, &mut out.data, 0..f.height as usize, 0..f.width as usize);
+}
+
+/// The conversion of [`yuv420_to_rgb`] restricted to a rectangle, with its
+/// row buffers kept between calls: a pixel comes out with the bytes the
+/// whole frame's conversion gives it, since each output pixel's sums read
+/// the same (edge-clamped) chroma samples wherever the rectangle lies.
+#[derive(Debug, Clone, Default)]
+pub(crate) struct RectConverter {
+    /// The chroma planes minus 128 over the rectangle's chroma window
+    /// (packed, de-interleaved once: each chroma row is read by six taps of
+    /// two luma rows).
+    pu: Vec<i32>,
+    pv: Vec<i32>,
+    /// One luma row's chroma after the vertical pass (×1024), padded by three
+    /// repeated samples where the window meets the frame's edge, so the
+    /// horizontal taps need no clamping.
+    vu: Vec<i32>,
+    vv: Vec<i32>,
+    /// After the horizontal pass (×2^20): the chroma of the even luma columns
+    /// (2i, a quarter sample before chroma i) and of the odd ones (2i + 1).
+    ue: Vec<i32>,
+    uo: Vec<i32>,
+    ve: Vec<i32>,
+    vo: Vec<i32>,
+    /// One row's chroma per luma column (×2^CHROMA_BITS) and its R, G, B.
+    cu: Vec<i32>,
+    cv: Vec<i32>,
+    rr: Vec<u8>,
+    gg: Vec<u8>,
+    bb: Vec<u8>,
+}
+
+impl RectConverter {
+    /// Writes the RGB of rows `rows` and columns `cols` of `f` into `out`
+    /// (packed RGB8 of the whole frame, `width × height × 3` bytes). `cols`
+    /// starts on an even column (a chroma sample's first); empty ranges
+    /// write nothing.
+    pub(crate) fn convert(
+        &mut self,
+        f: &Yuv420Ref<'_>,
+        out: &mut [u8],
+        rows: std::ops::Range<usize>,
+        cols: std::ops::Range<usize>,
+    ) {
+        let rows = rows.start..rows.end.min(f.height as usize);
+        let cols = cols.start..cols.end.min(f.width as usize);
+        if rows.is_empty() || cols.is_empty() {
+            return;
+        }
+        let window = self.centre(f, rows.clone(), cols.clone());
+        let k = Coefficients::new(f.colour);
+        for yy in rows {
+            self.row(f, &k, &window, out, yy, cols.clone());
+        }
+    }
+
+    /// [`convert`](Self::convert) of band `i`'s rows (`band` rows a band)
+    /// and columns `spans[i]` for every band: the chroma window is centred
+    /// once for all of them.
+    pub(crate) fn convert_spans(
+        &mut self,
+        f: &Yuv420Ref<'_>,
+        out: &mut [u8],
+        band: usize,
+        spans: &[(usize, usize)],
+    ) {
+        let (w, h) = (f.width as usize, f.height as usize);
+        let live = |&(i, &(a, b)): &(usize, &(usize, usize))| a < b.min(w) && i * band < h;
+        let mut union: Option<(usize, usize, usize, usize)> = None;
+        for (i, &(a, b)) in spans.iter().enumerate().filter(live) {
+            let (r0, r1) = (i * band, ((i + 1) * band).min(h));
+            union = Some(union.map_or((r0, r1, a, b.min(w)), |(u0, u1, c0, c1)| {
+                (u0.min(r0), u1.max(r1), c0.min(a), c1.max(b.min(w)))
+            }));
+        }
+        let Some((r0, r1, c0, c1)) = union else {
+            return;
+        };
+        let window = self.centre(f, r0..r1, c0..c1);
+        let k = Coefficients::new(f.colour);
+        for (i, &(a, b)) in spans.iter().enumerate().filter(live) {
+            for yy in i * band..((i + 1) * band).min(h) {
+                self.row(f, &k, &window, out, yy, a..b.min(w));
             }
         }
-        out
-    };
-    let (pu, pv) = (centred(f.u), centred(f.v));
-    // After the horizontal pass (×2^20): the chroma of the even luma columns
-    // (2i, a quarter sample before chroma i) and of the odd ones (2i + 1).
-    let mut ue = vec![0i32; cw];
-    let mut uo = vec![0i32; cw];
-    let mut ve = vec![0i32; cw];
-    let mut vo = vec![0i32; cw];
-    // One row's chroma per luma column (×2^CHROMA_BITS; two spare columns
-    // for an odd width) and its R, G, B.
-    let mut cu = vec![0i32; 2 * cw];
-    let mut cv = vec![0i32; 2 * cw];
-    let (mut rr, mut gg, mut bb) = (vec![0u8; w], vec![0u8; w], vec![0u8; w]);
-    let round = 1i32 << (COEF_BITS + CHROMA_BITS - 1);
-    let shift = COEF_BITS + CHROMA_BITS;
-    let chroma_round = 1i32 << (20 - CHROMA_BITS - 1);
-    for yy in 0..h {
+    }
+
+    /// Centres the chroma samples that rows `rows` and columns `cols` read
+    /// (taps three samples out, clamped to the frame) into `pu` and `pv`.
+    fn centre(
+        &mut self,
+        f: &Yuv420Ref<'_>,
+        rows: std::ops::Range<usize>,
+        cols: std::ops::Range<usize>,
+    ) -> Window {
+        let (w, h) = (f.width as usize, f.height as usize);
+        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+        let (ci0, ci1) = (cols.start / 2, cols.end.div_ceil(2));
+        let c0 = ci0.saturating_sub(3);
+        let width = (ci1 + 3).min(cw) - c0;
+        let r0 = (rows.start / 2).saturating_sub(3);
+        let r1 = ((rows.end - 1) / 2 + 4).min(ch);
+        for (dst, plane) in [(&mut self.pu, f.u), (&mut self.pv, f.v)] {
+            dst.clear();
+            for r in r0..r1 {
+                let src = &plane[r * f.uv_stride + c0 * f.uv_step..];
+                if f.uv_step == 1 {
+                    dst.extend(src[..width].iter().map(|&p| i32::from(p) - 128));
+                } else {
+                    dst.extend((0..width).map(|i| i32::from(src[i * f.uv_step]) - 128));
+                }
+            }
+        }
+        Window { r0, c0, width }
+    }
+
+    /// Converts columns `cols` (starting on an even column) of row `yy`,
+    /// whose chroma `window` holds.
+    fn row(
+        &mut self,
+        f: &Yuv420Ref<'_>,
+        k: &Coefficients,
+        window: &Window,
+        out: &mut [u8],
+        yy: usize,
+        cols: std::ops::Range<usize>,
+    ) {
+        debug_assert!(
+            cols.start.is_multiple_of(2),
+            "a span starts on an even column"
+        );
+        let (w, h) = (f.width as usize, f.height as usize);
+        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+        // Output chroma columns ci0..ci1; their taps read chroma columns
+        // ci0 − 3 ..= ci1 + 2 and rows (yy / 2) − 3 ..= (yy / 2) + 3, clamped.
+        let (ci0, ci1) = (cols.start / 2, cols.end.div_ceil(2));
+        let (c_lo, c_hi) = (ci0.saturating_sub(3), (ci1 + 3).min(cw));
+        let sw = c_hi - c_lo;
+        let n = ci1 - ci0;
+        // Padded index p of the vertical pass holds chroma column
+        // clamp(ci0 + p − 3); the columns inside the frame start at `at`.
+        let at = c_lo + 3 - ci0;
+        let m = cols.end - cols.start;
+        for v in [&mut self.vu, &mut self.vv] {
+            v.resize(n + 6, 0);
+        }
+        for v in [&mut self.ue, &mut self.uo, &mut self.ve, &mut self.vo] {
+            v.resize(n, 0);
+        }
+        for v in [&mut self.cu, &mut self.cv] {
+            v.resize(2 * n, 0);
+        }
+        for v in [&mut self.rr, &mut self.gg, &mut self.bb] {
+            v.resize(m, 0);
+        }
+        let round = 1i32 << (COEF_BITS + CHROMA_BITS - 1);
+        let shift = COEF_BITS + CHROMA_BITS;
+        let chroma_round = 1i32 << (20 - CHROMA_BITS - 1);
         let j = (yy / 2) as isize;
-        let (first, weights) = if yy % 2 == 0 {
+        let (first, weights) = if yy.is_multiple_of(2) {
             (j - 3, &LANCZOS_BEFORE)
         } else {
             (j - 2, &LANCZOS_AFTER)
         };
-        for (dst, plane) in [(&mut vu, &pu), (&mut vv, &pv)] {
-            let acc = &mut dst[3..3 + cw];
+        let skip = c_lo - window.c0;
+        for (dst, plane) in [(&mut self.vu, &self.pu), (&mut self.vv, &self.pv)] {
+            let dst = &mut dst[..n + 6];
+            let acc = &mut dst[at..at + sw];
             acc.fill(0);
             for (t, &wt) in weights.iter().enumerate() {
-                let row = (first + t as isize).clamp(0, ch - 1) as usize * cw;
-                for (a, &c) in acc.iter_mut().zip(&plane[row..row + cw]) {
+                let r = (first + t as isize).clamp(0, ch as isize - 1) as usize;
+                let row = (r - window.r0) * window.width + skip;
+                for (a, &c) in acc.iter_mut().zip(&plane[row..row + sw]) {
                     *a += wt * c;
                 }
             }
-            let (lo, hi) = (dst[3], dst[2 + cw]);
-            dst[..3].fill(lo);
-            dst[3 + cw..].fill(hi);
+            // Repeated edge samples where the window passes the frame's
+            // edge (only there: elsewhere the window holds real columns).
+            let (lo, hi) = (dst[at], dst[at + sw - 1]);
+            dst[..at].fill(lo);
+            dst[at + sw..].fill(hi);
         }
         // Horizontal taps: column 2i reads padded samples i .. i + 5 with the
         // "before" weights, column 2i + 1 samples i + 1 .. i + 6 with "after".
-        for (src, even, odd) in [(&vu, &mut ue, &mut uo), (&vv, &mut ve, &mut vo)] {
+        for (src, even, odd) in [
+            (&self.vu, &mut self.ue, &mut self.uo),
+            (&self.vv, &mut self.ve, &mut self.vo),
+        ] {
+            let (even, odd) = (&mut even[..n], &mut odd[..n]);
             even.fill(0);
             odd.fill(0);
             for t in 0..6 {
                 let (wb, wa) = (LANCZOS_BEFORE[t], LANCZOS_AFTER[t]);
-                for (e, &s) in even.iter_mut().zip(&src[t..t + cw]) {
+                for (e, &s) in even.iter_mut().zip(&src[t..t + n]) {
                     *e += wb * s;
                 }
-                for (o, &s) in odd.iter_mut().zip(&src[t + 1..t + 1 + cw]) {
+                for (o, &s) in odd.iter_mut().zip(&src[t + 1..t + 1 + n]) {
                     *o += wa * s;
                 }
             }
         }
         // The matrix on whole rows (chroma de-interleaved into luma
         // columns), then one interleaving pass into RGB.
-        for (dst, even, odd) in [(&mut cu, &ue, &uo), (&mut cv, &ve, &vo)] {
-            for (pair, (&e, &o)) in dst.chunks_exact_mut(2).zip(even.iter().zip(odd.iter())) {
+        for (dst, even, odd) in [
+            (&mut self.cu, &self.ue, &self.uo),
+            (&mut self.cv, &self.ve, &self.vo),
+        ] {
+            for (pair, (&e, &o)) in dst[..2 * n]
+                .chunks_exact_mut(2)
+                .zip(even[..n].iter().zip(odd[..n].iter()))
+            {
                 // ×2^20 from the two passes down to ×2^CHROMA_BITS.
                 pair[0] = (e + chroma_round) >> (20 - CHROMA_BITS);
                 pair[1] = (o + chroma_round) >> (20 - CHROMA_BITS);
             }
         }
-        let yrow = &f.y[yy * f.y_stride..yy * f.y_stride + w];
-        for (((((r, g), b), &luma), &u), &v) in rr
+        let yrow = &f.y[yy * f.y_stride + cols.start..yy * f.y_stride + cols.end];
+        for (((((r, g), b), &luma), &u), &v) in self.rr[..m]
             .iter_mut()
-            .zip(gg.iter_mut())
-            .zip(bb.iter_mut())
+            .zip(self.gg[..m].iter_mut())
+            .zip(self.bb[..m].iter_mut())
             .zip(yrow)
-            .zip(&cu[..w])
-            .zip(&cv[..w])
+            .zip(&self.cu[..m])
+            .zip(&self.cv[..m])
         {
             let l = ((i32::from(luma) - k.y0) * k.cy) << CHROMA_BITS;
             *r = ((l + k.crv * v + round) >> shift).clamp(0, 255) as u8;
             *g = ((l - k.cgu * u - k.cgv * v + round) >> shift).clamp(0, 255) as u8;
             *b = ((l + k.cbu * u + round) >> shift).clamp(0, 255) as u8;
         }
-        let orow = &mut out.data[yy * w * 3..(yy + 1) * w * 3];
-        for (px, ((&r, &g), &b)) in orow.chunks_exact_mut(3).zip(rr.iter().zip(&gg).zip(&bb)) {
+        let orow = &mut out[(yy * w + cols.start) * 3..(yy * w + cols.end) * 3];
+        for (px, ((&r, &g), &b)) in orow
+            .chunks_exact_mut(3)
+            .zip(self.rr[..m].iter().zip(&self.gg[..m]).zip(&self.bb[..m]))
+        {
             px[0] = r;
             px[1] = g;
             px[2] = b;
         }
     }
+}
+
+/// The chroma samples a [`RectConverter`] centred: rows `r0..`, columns
+/// `c0..c0 + width`.
+struct Window {
+    r0: usize,
+    c0: usize,
+    width: usize,
 }
 
 #[cfg(test)]

@@ -7,12 +7,12 @@ use ffmpeg_next::format::Pixel;
 use ffmpeg_next::{codec, decoder, ffi, format, frame, media, Packet};
 
 use proxypose_solver::image::rotate_clockwise;
-use proxypose_solver::Yuv420Ref;
+use proxypose_solver::{Yuv420Frame, Yuv420Ref};
 
 use super::scaler::{Plane, Scaler, YuvColour, DECODE_SCALE_FLAGS};
 use super::{
-    decoder_threading, ffmpeg_url, init_ffmpeg, rgb_len, FrameSource, Result, RgbImage, VideoError,
-    VideoInfo,
+    decoder_threading, ffmpeg_url, init_ffmpeg, rgb_len, FrameSource, Picture, Result, RgbImage,
+    VideoError, VideoInfo,
 };
 
 /// Frames of a video file, decoded by FFmpeg and converted to RGB8 by swscale.
@@ -31,7 +31,7 @@ pub struct FfmpegSource {
     /// Size of the frames before rotation; fixed by the first decoded frame.
     coded_size: (u32, u32),
     /// The first frame, decoded by `open` to prove the video has one.
-    pending: Option<RgbImage>,
+    pending: Option<Picture>,
     eof_sent: bool,
     finished: bool,
     frames_read: u64,
@@ -119,8 +119,8 @@ impl FfmpegSource {
         };
         match source.decode_next()? {
             Some(first) => {
-                source.info.width = first.width;
-                source.info.height = first.height;
+                source.info.width = first.width();
+                source.info.height = first.height();
                 source.pending = Some(first);
                 Ok(source)
             }
@@ -140,7 +140,7 @@ impl FfmpegSource {
 
     /// Runs the send-packet / receive-frame loop until one frame comes out or the
     /// decoder is drained.
-    fn decode_next(&mut self) -> Result<Option<RgbImage>> {
+    fn decode_next(&mut self) -> Result<Option<Picture>> {
         if self.finished {
             return Ok(None);
         }
@@ -199,13 +199,14 @@ impl FfmpegSource {
         }
     }
 
-    /// Converts the frame in `self.decoded` to a packed RGB8 image.
+    /// The frame in `self.decoded` as a [`Picture`].
     ///
-    /// 4:2:0 frames (nearly every proxy: H.264 yuv420p) go through the
-    /// solver's own conversion, the one the page uses on WebCodecs' planes of
-    /// the same file, so both shells hand the tracker the same pixels; other
-    /// formats through swscale.
-    fn convert(&mut self) -> Result<RgbImage> {
+    /// 4:2:0 frames (nearly every proxy: H.264 yuv420p) stay YUV for the
+    /// solver's own conversion, the one the page uses on WebCodecs' planes
+    /// of the same file, so both shells hand the tracker the same pixels
+    /// (rotated ones are converted here, then turned); other formats go
+    /// through swscale.
+    fn convert(&mut self) -> Result<Picture> {
         let (w, h) = (self.decoded.width(), self.decoded.height());
         if w == 0 || h == 0 || self.decoded.format() == Pixel::None {
             return Err(self.decode_error("decoding", ffmpeg_next::Error::InvalidData));
@@ -215,8 +216,12 @@ impl FfmpegSource {
         }
         let colour = YuvColour::of_frame(&self.decoded);
         if (w, h) == self.coded_size {
-            if let Some(img) = self.convert_420(colour)? {
-                return Ok(rotate_clockwise(img, self.info.rotation));
+            if let Some(yuv) = self.planes_420(colour)? {
+                if self.info.rotation.is_multiple_of(360) {
+                    return Ok(Picture::Yuv420(yuv));
+                }
+                let img = yuv.as_yuv().to_rgb();
+                return Ok(Picture::Rgb(rotate_clockwise(img, self.info.rotation)));
             }
         }
         if !self
@@ -257,12 +262,12 @@ impl FfmpegSource {
         let packed = copy_packed_rgb(&self.rgb, ow, oh).ok_or_else(|| {
             self.decode_error("converting to RGB", ffmpeg_next::Error::InvalidData)
         })?;
-        Ok(rotate_clockwise(packed, self.info.rotation))
+        Ok(Picture::Rgb(rotate_clockwise(packed, self.info.rotation)))
     }
 
-    /// The solver's conversion of a `yuv420p`/`yuvj420p`/`nv12` frame, or
-    /// `None` for any other format (or a matrix the solver does not know).
-    fn convert_420(&self, colour: YuvColour) -> Result<Option<RgbImage>> {
+    /// The planes of a `yuv420p`/`yuvj420p`/`nv12` frame, copied, or `None`
+    /// for any other format (or a matrix the solver does not know).
+    fn planes_420(&self, colour: YuvColour) -> Result<Option<Yuv420Frame>> {
         let f = &self.decoded;
         let Some(colour) = colour.solver() else {
             return Ok(None);
@@ -289,7 +294,7 @@ impl FfmpegSource {
             frame: self.frames_read + u64::from(self.pending.is_some()),
             reason: format!("converting to RGB: {e}"),
         })?;
-        Ok(Some(frame.to_rgb()))
+        Ok(Some(Yuv420Frame::copy_of(&frame)))
     }
 }
 
@@ -303,6 +308,10 @@ impl FrameSource for FfmpegSource {
     }
 
     fn next_frame(&mut self) -> Result<Option<RgbImage>> {
+        Ok(self.next_picture()?.map(Picture::into_rgb))
+    }
+
+    fn next_picture(&mut self) -> Result<Option<Picture>> {
         let frame = match self.pending.take() {
             Some(f) => Some(f),
             None => self.decode_next()?,

@@ -25,6 +25,7 @@ use std::path::Path;
 use std::sync::Once;
 
 pub use proxypose_solver::RgbImage;
+use proxypose_solver::Yuv420Frame;
 
 pub use atomic::{remove_partial_outputs, while_locked, write_atomic, PartialGuard};
 pub(crate) use atomic::{sync_dir, TEMP_SUFFIX};
@@ -77,8 +78,53 @@ pub trait FrameSource: Send {
     /// calls return `Ok(None)`. A source is not restartable.
     fn next_frame(&mut self) -> Result<Option<RgbImage>>;
 
+    /// [`next_frame`](FrameSource::next_frame) as the decoder gave it: a
+    /// 4:2:0 frame the solver can read (not rotated, at the first frame's
+    /// size) stays YUV, so that a tracker converts only the blocks it
+    /// needs ([`Picture`]); anything else comes as RGB.
+    fn next_picture(&mut self) -> Result<Option<Picture>> {
+        Ok(self.next_frame()?.map(Picture::Rgb))
+    }
+
     /// Number of frames returned so far.
     fn frames_read(&self) -> u64;
+}
+
+/// One decoded frame, in the layout a tracker reads best.
+#[derive(Debug, Clone)]
+pub enum Picture {
+    /// Packed RGB8, upright.
+    Rgb(RgbImage),
+    /// YUV 4:2:0 planes, upright, in a layout and colour the solver's
+    /// conversion ([`proxypose_solver::yuv::yuv420_to_rgb`]) reads.
+    Yuv420(Yuv420Frame),
+}
+
+impl Picture {
+    /// Width, px.
+    pub fn width(&self) -> u32 {
+        match self {
+            Picture::Rgb(f) => f.width,
+            Picture::Yuv420(f) => f.width(),
+        }
+    }
+
+    /// Height, px.
+    pub fn height(&self) -> u32 {
+        match self {
+            Picture::Rgb(f) => f.height,
+            Picture::Yuv420(f) => f.height(),
+        }
+    }
+
+    /// The frame as RGB: YUV goes through the solver's conversion, the one
+    /// every shell uses.
+    pub fn into_rgb(self) -> RgbImage {
+        match self {
+            Picture::Rgb(f) => f,
+            Picture::Yuv420(f) => f.as_yuv().to_rgb(),
+        }
+    }
 }
 
 /// Opens a video file or a folder of numbered PNG/JPEG frames.

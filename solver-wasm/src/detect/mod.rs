@@ -2,6 +2,7 @@
 //! quadrilateral fitting and sub-pixel corner refinement (paper Supp. A.2).
 
 pub mod contour;
+pub mod partial_rgb;
 pub mod polygon;
 pub mod refine;
 pub mod segment;
@@ -12,9 +13,12 @@ use serde::{Deserialize, Serialize};
 use crate::cube::Face;
 use crate::error::SolveError;
 use crate::image::FrameRef;
+use crate::yuv::Yuv420Ref;
 
 use contour::{components, trace_outer, ComponentScratch};
+use partial_rgb::PartialRgb;
 use refine::{refine_quad, EdgeLine, RefineScratch};
+use segment::Spans;
 
 /// How corners are refined after the polygon fit.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -178,17 +182,48 @@ impl Detector {
         })
     }
 
+    /// [`detect`](Self::detect) on a YUV 4:2:0 frame, converting to RGB (in
+    /// `rgb`, reused between frames) only the blocks that can hold a face and
+    /// a margin around them: the quads of [`detect`](Self::detect) on the
+    /// whole frame's conversion, bit for bit, at a fraction of the
+    /// conversion's cost. When the corner refinement read beyond the
+    /// converted part, the rest is converted and the frame detected again.
+    pub fn detect_yuv420(&mut self, frame: &Yuv420Ref<'_>, rgb: &mut PartialRgb) -> Vec<Quad> {
+        let o = self.options;
+        // The scanlines reach the window plus a few pixels past an edge
+        // (RefineScratch::note_reads); twice that rarely needs a second pass.
+        let margin = 2 * (o.edge_window + 4);
+        rgb.convert_for(frame, &o.colors, o.color_threshold, margin);
+        let quads = self.detect_within(&rgb.frame(), Some(rgb.spans()));
+        if self.refine.take_reads().all(|r| rgb.covers(&r)) {
+            return quads;
+        }
+        rgb.complete(frame);
+        self.detect(&rgb.frame())
+    }
+
     /// Finds face quadrilaterals in `frame`: at most one per colour (the largest
     /// valid one), sorted by decreasing area.
     pub fn detect(&mut self, frame: &FrameRef<'_>) -> Vec<Quad> {
+        self.detect_within(frame, None)
+    }
+
+    /// [`detect`](Self::detect) of a frame that is black outside `within`.
+    fn detect_within(&mut self, frame: &FrameRef<'_>, within: Option<Spans<'_>>) -> Vec<Quad> {
+        self.refine.take_reads().for_each(drop);
         let o = self.options;
         let (w, h) = (frame.width as usize, frame.height as usize);
         let mut out: Vec<Quad> = Vec::new();
         if w < 3 || h < 3 {
             return out;
         }
-        let Some(roi) = segment::segment(frame, &o.colors, o.color_threshold, &mut self.labels)
-        else {
+        let Some(roi) = segment::segment_within(
+            frame,
+            &o.colors,
+            o.color_threshold,
+            within,
+            &mut self.labels,
+        ) else {
             return out;
         };
         let comps = components(&self.labels, w, roi, &mut self.cc);

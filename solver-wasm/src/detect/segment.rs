@@ -33,6 +33,28 @@ pub fn segment(
     threshold: f64,
     labels: &mut Vec<u8>,
 ) -> Option<PixelBox> {
+    segment_within(frame, colors, threshold, None, labels)
+}
+
+/// Column spans of a frame, one per band of `band` rows: where a partly
+/// converted frame holds pixels (elsewhere it is black).
+#[derive(Debug, Clone, Copy)]
+pub struct Spans<'a> {
+    /// Rows per band.
+    pub band: usize,
+    /// Per band, the columns `x0..x1` that may hold anything but black.
+    pub cols: &'a [(usize, usize)],
+}
+
+/// [`segment`] of a frame that is black outside `within` (all of it when
+/// `None`): only the spans are read, since black is background.
+pub fn segment_within(
+    frame: &FrameRef<'_>,
+    colors: &[[u8; 3]; 6],
+    threshold: f64,
+    within: Option<Spans<'_>>,
+    labels: &mut Vec<u8>,
+) -> Option<PixelBox> {
     let w = frame.width as usize;
     let h = frame.height as usize;
     labels.clear();
@@ -40,24 +62,42 @@ pub fn segment(
     if w == 0 || h == 0 {
         return None;
     }
-    // A pixel whose brightest channel is darker than every colour's brightest
-    // channel minus the threshold is farther than the threshold from every
-    // colour: this rejects the black background (most of a proxy frame),
-    // whole rows and blocks on one vectorised pass.
+    // Rejects the black background (most of a proxy frame), whole rows and
+    // blocks on one vectorised pass.
+    let dark_limit = dark_limit(colors, threshold);
+    let nearest = Nearest {
+        cols: colors.map(|c| c.map(i32::from)),
+        thr2: (threshold * threshold) as i32,
+    };
+    if dark_limit <= 0 && within.is_some() {
+        // Black is near a face colour: the black outside the spans counts.
+        return segment_within(frame, colors, threshold, None, labels);
+    }
+    let cols = |y: usize| match within {
+        Some(s) => s
+            .cols
+            .get(y / s.band.max(1))
+            .map_or(0..0, |&(a, b)| a..b.min(w)),
+        None => 0..w,
+    };
+    match frame.format.channels() {
+        3 => segment_rows::<3>(frame.data, w, h, dark_limit, &nearest, cols, labels),
+        _ => segment_rows::<4>(frame.data, w, h, dark_limit, &nearest, cols, labels),
+    }
+}
+
+/// The channel level below which a pixel is background whatever its other
+/// channels: a pixel whose brightest channel is darker than every colour's
+/// brightest channel minus the threshold is farther than the threshold from
+/// every colour. [`segment`] skips such rows and blocks, and
+/// [`PartialRgb`](super::partial_rgb::PartialRgb) leaves them unconverted.
+pub(crate) fn dark_limit(colors: &[[u8; 3]; 6], threshold: f64) -> i32 {
     let min_peak = colors
         .iter()
         .map(|c| i32::from(*c.iter().max().unwrap()))
         .min()
         .unwrap();
-    let dark_limit = min_peak - threshold.ceil() as i32;
-    let nearest = Nearest {
-        cols: colors.map(|c| c.map(i32::from)),
-        thr2: (threshold * threshold) as i32,
-    };
-    match frame.format.channels() {
-        3 => segment_rows::<3>(frame.data, w, h, dark_limit, &nearest, labels),
-        _ => segment_rows::<4>(frame.data, w, h, dark_limit, &nearest, labels),
-    }
+    min_peak - threshold.ceil() as i32
 }
 
 /// The nearest-colour rule of [`segment`].
@@ -120,13 +160,15 @@ fn peak<const CH: usize>(bytes: &[u8]) -> u8 {
     (acc & keep).to_le_bytes().iter().fold(tail, |m, &b| m | b)
 }
 
-/// [`segment`] on frames of `CH` bytes a pixel.
+/// [`segment`] on frames of `CH` bytes a pixel, reading the columns
+/// `cols(y)` of each row `y` (the rest stays background).
 fn segment_rows<const CH: usize>(
     data: &[u8],
     w: usize,
     h: usize,
     dark_limit: i32,
     nearest: &Nearest,
+    cols: impl Fn(usize) -> std::ops::Range<usize>,
     labels: &mut [u8],
 ) -> Option<PixelBox> {
     let mut bbox: Option<PixelBox> = None;
@@ -136,6 +178,12 @@ fn segment_rows<const CH: usize>(
         .take(h)
         .enumerate()
     {
+        let span = cols(y);
+        if span.is_empty() {
+            continue;
+        }
+        let x0 = span.start;
+        let (row, out) = (&row[span.start * CH..span.end * CH], &mut out[span]);
         if i32::from(peak::<CH>(row)) < dark_limit {
             continue;
         }
@@ -152,8 +200,8 @@ fn segment_rows<const CH: usize>(
             nearest.classify::<CH>(pxs, labs);
             if let Some(first) = labs.iter().position(|&l| l != BACKGROUND) {
                 let last = labs.iter().rposition(|&l| l != BACKGROUND).unwrap_or(first);
-                row_min = row_min.min(block * BLOCK + first);
-                row_max = row_max.max(block * BLOCK + last);
+                row_min = row_min.min(x0 + block * BLOCK + first);
+                row_max = row_max.max(x0 + block * BLOCK + last);
             }
         }
         if row_min != usize::MAX {

@@ -100,6 +100,41 @@ pub struct RefineScratch {
     work: Vec<f64>,
     line: line::LineWork,
     spread: Vec<f64>,
+    /// Where refinement read since [`take_reads`](Self::take_reads) last
+    /// emptied this.
+    reads: Vec<ReadStrip>,
+}
+
+/// Pixels within `reach` px (along either axis) of the segment `a`–`b`:
+/// what the scanlines across one edge may read.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ReadStrip {
+    /// The edge's end points, px.
+    pub a: Vector2<f64>,
+    pub b: Vector2<f64>,
+    /// How far the reads reach from the edge, px.
+    pub reach: f64,
+}
+
+impl RefineScratch {
+    /// Where refinement read pixels since the last call (strips around the
+    /// edges it fitted), emptying the record: a caller that gave
+    /// refinement a partly converted frame checks that it read only
+    /// converted pixels.
+    pub fn take_reads(&mut self) -> std::vec::Drain<'_, ReadStrip> {
+        self.reads.drain(..)
+    }
+
+    /// Notes the pixels the scanlines across the edge `a`–`b` may read with
+    /// windows up to `window`: the window, the two level pixels beyond it
+    /// and the rounding of the edge point (see [`scanline::sample_scanlines`]).
+    fn note_reads(&mut self, a: Vector2<f64>, b: Vector2<f64>, window: usize) {
+        self.reads.push(ReadStrip {
+            a,
+            b,
+            reach: window as f64 + 4.0,
+        });
+    }
 }
 
 const LUMA: [f64; 3] = [0.299, 0.587, 0.114];
@@ -224,6 +259,7 @@ fn edge_lines(
     }; 4];
     let mut blurs = [f64::NAN; 4];
     for (i, line) in lines.iter_mut().enumerate() {
+        scratch.note_reads(guide[i], guide[(i + 1) % 4], window.max(2));
         // Short edges of small or foreshortened faces cannot hold the full
         // window clear of their corners: retry with narrower ones.
         *line = (2..=window.max(2))
