@@ -19,7 +19,7 @@ use crate::frame::FrameStatus;
 use crate::image::{rotate_clockwise, FrameRef, PixelFormat, RgbImage};
 use crate::refine::SmoothOptions;
 use crate::track::{TrackResult, TrackedFrame, Tracker, TrackerOptions};
-use crate::yuv::Yuv420Ref;
+use crate::yuv::{Yuv420Frame, Yuv420Ref};
 
 /// Everything a tracking run is made with besides the frames: the camera,
 /// the query pixel and the tracker's options. It is also the `settings`
@@ -156,9 +156,24 @@ pub struct TrackSession {
     /// does not read directly (padded rows today; converted YUV 4:2:0 frames
     /// next), so that such a frame costs no allocation.
     scratch: Vec<u8>,
-    /// The size of the RGB frame `scratch` holds when the last frame pushed
-    /// was a converted YUV one ([`converted_frame`](Self::converted_frame)).
-    converted: Option<(u32, u32)>,
+    /// What [`converted_frame`](Self::converted_frame) shows of the last
+    /// frame pushed.
+    converted: Converted,
+    /// The RGB of the last YUV frame where detection read it, and that
+    /// frame's planes, to convert the rest should a shell show it.
+    partial: PartialRgb,
+    planes: Option<Yuv420Frame>,
+}
+
+/// The last frame's RGB as a [`TrackSession`] holds it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Converted {
+    /// Not a YUV frame.
+    None,
+    /// Converted whole, this size, in `scratch`.
+    Whole(u32, u32),
+    /// Converted where detection read, in `partial`; `planes` hold the frame.
+    Partial,
 }
 
 impl TrackSession {
@@ -200,7 +215,9 @@ impl TrackSession {
             result: None,
             failed: None,
             scratch: Vec::new(),
-            converted: None,
+            converted: Converted::None,
+            partial: PartialRgb::new(),
+            planes: None,
         })
     }
 
@@ -231,7 +248,7 @@ impl TrackSession {
     /// face found in frame 1 (is this a proxy video?)"), since every later
     /// pose would hang on a guess, and takes no more frames.
     pub fn push(&mut self, frame: &FrameRef<'_>) -> Result<FrameReport, SolveError> {
-        self.converted = None;
+        self.converted = Converted::None;
         let settings = self.settings;
         let Some(tracker) = self.tracker.as_mut() else {
             return Err(self.closed());
@@ -284,7 +301,7 @@ impl TrackSession {
     /// [`frame_detector`](Self::frame_detector) found in it: the same result
     /// as [`push`](Self::push) of its pixels.
     pub fn push_detected(&mut self, frame: DetectedFrame) -> Result<FrameReport, SolveError> {
-        self.converted = None;
+        self.converted = Converted::None;
         let Some(tracker) = self.tracker.as_mut() else {
             return Err(self.closed());
         };
@@ -333,11 +350,37 @@ impl TrackSession {
     /// rotation). The planes go through the solver's one conversion
     /// ([`yuv420_to_rgb`](crate::yuv::yuv420_to_rgb)), which every shell
     /// uses, so a video tracks the same wherever it is decoded.
+    ///
+    /// From frame 2 on (unrotated), only the blocks where a face can be are
+    /// converted ([`Detector::detect_yuv420`], the same quads), and the rest
+    /// only when a shell asks to show the frame
+    /// ([`converted_frame`](Self::converted_frame)).
     pub fn push_yuv420(
         &mut self,
         frame: &Yuv420Ref<'_>,
         rotation_cw: u32,
     ) -> Result<FrameReport, SolveError> {
+        let started = self
+            .tracker
+            .as_ref()
+            .is_some_and(|t| !t.frames().is_empty());
+        if started && rotation_cw.is_multiple_of(360) {
+            let tracker = self.tracker.as_mut().expect("a started session");
+            let quads = tracker
+                .detector_mut()
+                .detect_yuv420(frame, &mut self.partial);
+            let out = self.push_detected(DetectedFrame {
+                width: frame.width,
+                height: frame.height,
+                quads,
+            });
+            match self.planes.as_mut() {
+                Some(p) => p.copy_from(frame),
+                None => self.planes = Some(Yuv420Frame::copy_of(frame)),
+            }
+            self.converted = Converted::Partial;
+            return out;
+        }
         let mut img = RgbImage {
             width: 0,
             height: 0,
@@ -346,19 +389,27 @@ impl TrackSession {
         frame.to_rgb_into(&mut img);
         let img = rotate_clockwise(img, rotation_cw);
         let out = self.push(&img.as_frame());
-        self.converted = Some((img.width, img.height));
+        self.converted = Converted::Whole(img.width, img.height);
         self.scratch = img.data;
         out
     }
 
     /// The last frame pushed, when it came through
     /// [`push_yuv420`](Self::push_yuv420): the RGB pixels the tracker read
-    /// (after the display rotation). A shell shows these, so that what is
-    /// drawn under the track is what was tracked, and no second conversion
-    /// runs. `None` after a frame pushed in any other form.
-    pub fn converted_frame(&self) -> Option<FrameRef<'_>> {
-        let (w, h) = self.converted?;
-        FrameRef::new(w, h, &self.scratch, PixelFormat::Rgb8).ok()
+    /// (after the display rotation), converting the part detection did not
+    /// need. A shell shows these, so that what is drawn under the track is
+    /// what was tracked, and no pixel is converted twice. `None` after a
+    /// frame pushed in any other form.
+    pub fn converted_frame(&mut self) -> Option<FrameRef<'_>> {
+        match self.converted {
+            Converted::None => None,
+            Converted::Whole(w, h) => FrameRef::new(w, h, &self.scratch, PixelFormat::Rgb8).ok(),
+            Converted::Partial => {
+                let planes = self.planes.as_ref()?;
+                self.partial.complete(&planes.as_yuv());
+                Some(self.partial.frame())
+            }
+        }
     }
 
     /// Fills the reused buffer (`width × height × channels` bytes, rows
@@ -630,7 +681,29 @@ mod tests {
         let turned = rotate_clockwise(rgb.clone(), 90);
         let f = s.converted_frame().unwrap();
         assert_eq!((f.width, f.height, f.data), (256, 256, &turned.data[..]));
+        // Unturned from frame 2 on, converted where detection read and the
+        // rest on asking.
+        s.push_yuv420(&yuv, 0).unwrap();
+        assert_eq!(s.converted_frame().unwrap().data, &rgb.data[..]);
         s.push(&rgb.as_frame()).unwrap();
         assert!(s.converted_frame().is_none());
+    }
+
+    /// Frames 2 onwards pushed as YUV track as their whole conversion does.
+    #[test]
+    fn yuv_frames_track_as_their_conversion() {
+        let frames: Vec<RgbImage> = (0..5)
+            .map(|i| canonical([Q[0] + 3.0 * i as f64, Q[1] + 1.5 * i as f64]))
+            .collect();
+        let mut a = TrackSession::new(256, 256, &settings(Some(Q))).unwrap();
+        let mut b = a.clone();
+        for f in &frames {
+            let i420 = crate::synth::rgb_to_i420(f);
+            let yuv = Yuv420Ref::packed(256, 256, &i420, Default::default()).unwrap();
+            a.push(&yuv.to_rgb().as_frame()).unwrap();
+            b.push_yuv420(&yuv, 0).unwrap();
+        }
+        let (ta, tb) = (a.finish().unwrap().clone(), b.finish().unwrap().clone());
+        assert_eq!(format!("{ta:?}"), format!("{tb:?}"));
     }
 }

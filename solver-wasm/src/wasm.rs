@@ -249,7 +249,7 @@ impl JsTracker {
     /// under the track are the tracked ones, and the browser converts no
     /// frame a second time.
     #[wasm_bindgen(js_name = frameRgba)]
-    pub fn frame_rgba(&self) -> Option<Vec<u8>> {
+    pub fn frame_rgba(&mut self) -> Option<Vec<u8>> {
         let f = self.session.converted_frame()?;
         let mut out = Vec::with_capacity(f.data.len() / 3 * 4);
         for p in f.data.chunks_exact(3) {

@@ -263,14 +263,29 @@ pub struct Yuv420Frame {
 impl Yuv420Frame {
     /// Copies the planes of `f` (de-interleaving `NV12` chroma).
     pub fn copy_of(f: &Yuv420Ref<'_>) -> Self {
+        let mut out = Yuv420Frame {
+            width: 0,
+            height: 0,
+            y: Vec::new(),
+            u: Vec::new(),
+            v: Vec::new(),
+            colour: f.colour,
+        };
+        out.copy_from(f);
+        out
+    }
+
+    /// Makes this a copy of `f`, reusing its allocations.
+    pub fn copy_from(&mut self, f: &Yuv420Ref<'_>) {
         let (w, h) = (f.width as usize, f.height as usize);
         let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
-        let mut y = Vec::with_capacity(w * h);
+        self.y.clear();
         for r in 0..h {
-            y.extend_from_slice(&f.y[r * f.y_stride..r * f.y_stride + w]);
+            self.y
+                .extend_from_slice(&f.y[r * f.y_stride..r * f.y_stride + w]);
         }
-        let chroma = |plane: &[u8]| {
-            let mut out = Vec::with_capacity(cw * ch);
+        for (out, plane) in [(&mut self.u, f.u), (&mut self.v, f.v)] {
+            out.clear();
             for r in 0..ch {
                 let row = &plane[r * f.uv_stride..];
                 if f.uv_step == 1 {
@@ -279,16 +294,8 @@ impl Yuv420Frame {
                     out.extend((0..cw).map(|i| row[i * f.uv_step]));
                 }
             }
-            out
-        };
-        Yuv420Frame {
-            width: f.width,
-            height: f.height,
-            u: chroma(f.u),
-            v: chroma(f.v),
-            y,
-            colour: f.colour,
         }
+        (self.width, self.height, self.colour) = (f.width, f.height, f.colour);
     }
 
     /// Width of the picture, px.

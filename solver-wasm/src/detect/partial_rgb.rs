@@ -115,8 +115,21 @@ impl PartialRgb {
     pub fn complete(&mut self, f: &Yuv420Ref<'_>) {
         let (w, h) = (f.width as usize, f.height as usize);
         self.resize(w, h);
-        let spans = vec![(0, w); h.div_ceil(BLOCK)];
-        self.set_spans(f, &spans);
+        // Only what is missing: left and right of each band's span.
+        let left: Vec<(usize, usize)> = self
+            .spans
+            .iter()
+            .map(|&(a, b)| if a < b { (0, a) } else { (0, w) })
+            .collect();
+        let right: Vec<(usize, usize)> = self
+            .spans
+            .iter()
+            .map(|&(a, b)| if a < b { (b, w) } else { (0, 0) })
+            .collect();
+        let data = &mut self.image.data;
+        self.converter.convert_spans(f, data, BLOCK, &left);
+        self.converter.convert_spans(f, data, BLOCK, &right);
+        self.spans.fill((0, w));
     }
 
     /// Whether every pixel of `b` is converted.

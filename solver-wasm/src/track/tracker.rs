@@ -147,6 +147,12 @@ impl Tracker {
         &self.detector
     }
 
+    /// The detector itself, for a caller that detects frames 2 onwards in
+    /// another form ([`Detector::detect_yuv420`]) and pushes the quads.
+    pub(crate) fn detector_mut(&mut self) -> &mut Detector {
+        &mut self.detector
+    }
+
     /// Matches and solves the next frame from the quads [`detector`](Self::detector)
     /// found in its `width × height` pixels, elsewhere. Frame 1 must come
     /// through [`push`](Self::push), since it calibrates the detector on its
