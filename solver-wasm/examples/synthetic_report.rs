@@ -4,7 +4,8 @@
 //! how many sequences have a catastrophic frame (> 10°: a flip or a wrong face
 //! assignment), and how many frames beyond 2° were left unflagged:
 //! `cargo run --release -p proxypose-solver --example synthetic_report -- [--n N] [--seed S]
-//! [--set sample|hard] [--kind K] [--threads T] [--worst W] [--no-smooth]`: `--set
+//! [--set sample|hard] [--kind K] [--threads T] [--worst W] [--no-smooth]
+//! [--no-border-corners]`: `--set
 //! hard` runs the harder damage kinds (ringing, bleed, wobble, flicker, spin,
 //! motion-blur, partial, lowres, long), the default the sample kinds (clean,
 //! soft, diffusion, fast, dropout, slow, far); `--kind` keeps one of the set.
@@ -143,6 +144,7 @@ fn main() {
             "--threads" => threads = val().parse().expect("a count"),
             "--worst" => worst = val().parse().expect("a count"),
             "--no-smooth" => opts.smooth = None,
+            "--no-border-corners" => opts.solve.detect.border_corners = false,
             _ => panic!("unknown argument {a}"),
         }
     }

@@ -9,8 +9,8 @@ use crate::detect::{DetectOptions, Detector, Quad};
 use crate::error::SolveError;
 use crate::image::FrameRef;
 use crate::matching::{
-    front_winding, identity_colors, is_front_facing, match_quads, project_faces, FaceMatch,
-    MatchOptions,
+    front_winding, front_winding_quad, identity_colors, is_front_facing, match_quads,
+    project_faces, FaceMatch, MatchOptions,
 };
 use crate::pnp::{face_pose_candidates, refine_pose, Correspondence, LmOptions, RobustLoss};
 use crate::pose::Pose;
@@ -79,20 +79,37 @@ pub struct FaceObservation {
     pub area: f64,
     /// Whether the corners were refined to sub-pixel accuracy.
     pub refined: bool,
+    /// Corners that are not observed (where the image border cuts the face,
+    /// see [`Quad::clipped`]): `corners[i]` is no vertex when `clipped[i]`.
+    #[serde(default, skip_serializing_if = "none_clipped")]
+    pub clipped: [bool; 4],
+}
+
+fn none_clipped(c: &[bool; 4]) -> bool {
+    !c.iter().any(|&c| c)
 }
 
 impl FaceObservation {
-    /// The four 2D–3D correspondences of this face.
-    pub fn correspondences(&self, cube: &Cube) -> [Correspondence; 4] {
+    /// The 2D–3D correspondences of this face: its four corners, less those
+    /// the image border cut.
+    pub fn correspondences(&self, cube: &Cube) -> Vec<Correspondence> {
         // Unrefined corners (polygon vertices on the contour) are good to about
         // a pixel, refined ones to a fraction of one.
         let w = if self.refined { 1.0 } else { 0.25 };
         let v = self.face.vertices();
-        std::array::from_fn(|i| Correspondence {
-            object: cube.vertex(v[i]),
-            image: self.corners[i],
-            weight: w,
-        })
+        (0..4)
+            .filter(|&i| !self.clipped[i])
+            .map(|i| Correspondence {
+                object: cube.vertex(v[i]),
+                image: self.corners[i],
+                weight: w,
+            })
+            .collect()
+    }
+
+    /// Whether the image border cut the face (some corners are unobserved).
+    pub fn is_clipped(&self) -> bool {
+        !none_clipped(&self.clipped)
     }
 }
 
@@ -236,10 +253,12 @@ impl FrameSolver {
             .iter()
             .map(|m| {
                 let q = &quads[m.quad];
-                let qc = front_winding(&q.corners);
+                let (qc, qk) = front_winding_quad(q);
                 let mut corners = [Vector2::zeros(); 4];
-                for (k, c) in qc.iter().enumerate() {
-                    corners[(k + m.shift) % 4] = *c;
+                let mut clipped = [false; 4];
+                for k in 0..4 {
+                    corners[(k + m.shift) % 4] = qc[k];
+                    clipped[(k + m.shift) % 4] = qk[k];
                 }
                 FaceObservation {
                     face: m.face,
@@ -247,6 +266,7 @@ impl FrameSolver {
                     corners,
                     area: q.area,
                     refined: q.refined,
+                    clipped,
                 }
             })
             .collect()
@@ -269,7 +289,15 @@ impl FrameSolver {
             if m.is_empty() {
                 return last;
             }
-            let faces = Self::observations(quads, &m);
+            let mut faces = Self::observations(quads, &m);
+            // A border-cut face holds two or three corners: it adds to a
+            // whole face's pose, and cannot fix one alone.
+            if faces.iter().all(|f| f.is_clipped()) {
+                faces.clear();
+            }
+            if faces.is_empty() {
+                return last;
+            }
             if let Some(l) = &last {
                 if l.faces
                     .iter()
@@ -299,6 +327,24 @@ impl FrameSolver {
     /// error stands far above the others' (a sliver seen edge-on, a merged or
     /// clipped region): one bad quad must not drag a frame.
     fn refine_dropping_outliers(
+        &self,
+        faces: Vec<FaceObservation>,
+        init: &Pose,
+    ) -> (Vec<FaceObservation>, crate::pnp::PnpResult) {
+        let whole: Vec<FaceObservation> =
+            faces.iter().filter(|f| !f.is_clipped()).copied().collect();
+        let cut = whole.len() < faces.len();
+        let (kept, r) = self.drop_outliers(faces, init);
+        // Cut faces that leave the fit untrusted go, so that they never cost
+        // a frame its whole faces' pose.
+        if cut && r.rms_px > self.options.max_rms_px && !whole.is_empty() {
+            return self.drop_outliers(whole, init);
+        }
+        (kept, r)
+    }
+
+    /// [`Self::refine_dropping_outliers`] on the faces as given.
+    fn drop_outliers(
         &self,
         mut faces: Vec<FaceObservation>,
         init: &Pose,
@@ -335,7 +381,12 @@ impl FrameSolver {
             if e < self.options.outlier_face_px.max(3.0 * others) {
                 break;
             }
-            faces.remove(worst);
+            if faces.iter().filter(|f| !f.is_clipped()).count() == 1 && !faces[worst].is_clipped() {
+                // Without their whole face the cut ones cannot stand.
+                faces.retain(|f| !f.is_clipped());
+            } else {
+                faces.remove(worst);
+            }
             r = refine_pose(
                 &correspondences(&faces, &self.cube),
                 &self.intrinsics,
@@ -382,9 +433,17 @@ impl FrameSolver {
         let motion = |s: &Solved| self.motion_cost(&s.pose, prior);
         let mut best = self.fit_from(quads, prior, colors)?;
         let mut best_total = best.score + motion(&best);
-        // IPPE on the largest assigned face gives starts independent of the prior,
-        // which matters after fast motion.
-        let big = *best.faces.iter().max_by(|a, c| a.area.total_cmp(&c.area))?;
+        // IPPE on the largest assigned whole face gives starts independent of
+        // the prior, which matters after fast motion.
+        let Some(big) = best
+            .faces
+            .iter()
+            .filter(|f| !f.is_clipped())
+            .max_by(|a, c| a.area.total_cmp(&c.area))
+            .copied()
+        else {
+            return Some(best);
+        };
         for (cand, _) in face_pose_candidates(&self.cube, big.face, &big.corners, &self.intrinsics)
         {
             if let Some(s) = self.fit_from(quads, &cand, colors) {
@@ -416,7 +475,7 @@ impl FrameSolver {
         let mut best: Option<Solved> = None;
         // Hypotheses from the two largest quads: their colour names the face,
         // the four cyclic orders and two IPPE solutions give eight starts each.
-        for q in quads.iter().take(2) {
+        for q in quads.iter().filter(|q| !q.is_clipped()).take(2) {
             let face = colors[q.color.index()].unwrap_or(q.color);
             let qc = front_winding(&q.corners);
             for shift in 0..4 {

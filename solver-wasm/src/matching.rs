@@ -76,6 +76,61 @@ pub fn front_winding(q: &[Vector2<f64>; 4]) -> [Vector2<f64>; 4] {
     }
 }
 
+/// A quad's corners in [`front_winding`] order, with its [`Quad::clipped`]
+/// flags in the same order.
+pub fn front_winding_quad(q: &Quad) -> ([Vector2<f64>; 4], [bool; 4]) {
+    let c = &q.clipped;
+    if signed_area(&q.corners) <= 0.0 {
+        (q.corners, *c)
+    } else {
+        (
+            [q.corners[0], q.corners[3], q.corners[2], q.corners[1]],
+            [c[0], c[3], c[2], c[1]],
+        )
+    }
+}
+
+/// A border-cut quad ([`Quad::is_clipped`]) is assigned only to the face its
+/// colour names, and only where each of its own corners lies within this
+/// multiple of its size (square root of its visible area) of the face's
+/// projected vertex, and each vertex the border hid is projected outside the
+/// image or within that distance of its border: with half its corners
+/// missing, a looser rule would let the cut outline pass for another face.
+pub const CLIPPED_MAX_DISTANCE: f64 = 0.5;
+
+/// [`quad_face_distance`] for a border-cut quad (`clipped` flags in the
+/// quad's order): the largest distance over its own corners, `None` for a
+/// shift under which a hidden vertex would be projected farther than `limit`
+/// px inside the `width × height` image.
+fn clipped_face_distance(
+    quad: &[Vector2<f64>; 4],
+    clipped: &[bool; 4],
+    proj: &[Vector2<f64>; 4],
+    limit: f64,
+    width: f64,
+    height: f64,
+) -> (f64, usize) {
+    let depth = |p: &Vector2<f64>| p.x.min(p.y).min(width - 1.0 - p.x).min(height - 1.0 - p.y);
+    let mut best = (f64::INFINITY, 0);
+    for shift in 0..4 {
+        let mut d = 0.0f64;
+        for k in 0..4 {
+            let p = &proj[(k + shift) % 4];
+            if clipped[k] {
+                if depth(p) > limit {
+                    d = f64::INFINITY;
+                }
+            } else {
+                d = d.max((quad[k] - p).norm());
+            }
+        }
+        if d < best.0 {
+            best = (d, shift);
+        }
+    }
+    best
+}
+
 /// Smallest over cyclic shifts of the largest corner distance between `quad`
 /// (in [`front_winding`] order) and `proj` (a face in vertex order): `(distance, shift)`.
 pub fn quad_face_distance(quad: &[Vector2<f64>; 4], proj: &[Vector2<f64>; 4]) -> (f64, usize) {
@@ -110,15 +165,34 @@ pub fn match_quads(
     let mut shifts = [[0usize; 6]; 6];
     let mut dist = [[f64::INFINITY; 6]; 6];
     for (j, q) in quads.iter().take(n).enumerate() {
-        let qc = front_winding(&q.corners);
+        let (qc, clipped) = front_winding_quad(q);
         let size = q.area.max(1.0).sqrt();
         for f in Face::ALL {
             let Some(p) = proj[f.index()] else { continue };
-            let (d, s) = quad_face_distance(&qc, &p);
+            let believed = color_to_face[q.color.index()];
+            let (d, s) = if q.is_clipped() {
+                if believed.unwrap_or(q.color) != f || !is_front_facing(cube, pose, f) {
+                    continue;
+                }
+                let limit = CLIPPED_MAX_DISTANCE * size;
+                let (d, s) = clipped_face_distance(
+                    &qc,
+                    &clipped,
+                    &p,
+                    limit,
+                    f64::from(k.width),
+                    f64::from(k.height),
+                );
+                if d > limit {
+                    continue;
+                }
+                (d, s)
+            } else {
+                quad_face_distance(&qc, &p)
+            };
             if d > opts.max_distance * size {
                 continue;
             }
-            let believed = color_to_face[q.color.index()];
             let penalty = match believed {
                 Some(b) if b != f => opts.color_penalty * size,
                 _ => 0.0,
@@ -225,9 +299,55 @@ mod tests {
                     refined: true,
                     edge_rms: 0.1,
                     lines: None,
+                    clipped: [false; 4],
                 }
             })
             .collect()
+    }
+
+    /// A border-cut quad is the face its colour names only where the vertex
+    /// it lacks is projected off the image (or near its border).
+    #[test]
+    fn a_cut_quad_matches_only_where_its_hidden_vertex_is_off_the_image() {
+        let (k, cube, p) = setup();
+        let f = Face::PosX;
+        let v0 = project_faces(&cube, &p, &k)[f.index()].unwrap()[0];
+        // The same view, the image cut 10 px to the right of vertex 0.
+        let cut = Intrinsics {
+            cx: k.cx - v0.x - 10.0,
+            ..k
+        };
+        let quad = |kk: &Intrinsics, color: Face| {
+            let c = project_faces(&cube, &p, kk)[f.index()].unwrap();
+            Quad {
+                color,
+                corners: c,
+                area: 0.8 * signed_area(&c).abs(),
+                pixels: 0,
+                refined: true,
+                edge_rms: 0.1,
+                lines: None,
+                clipped: [true, false, false, false],
+            }
+        };
+        let run = |q: Quad, kk: &Intrinsics| {
+            match_quads(
+                &[q],
+                &cube,
+                &p,
+                kk,
+                &identity_colors(),
+                &MatchOptions::default(),
+            )
+        };
+        let m = run(quad(&cut, f), &cut);
+        assert_eq!(m.len(), 1);
+        assert_eq!((m[0].face, m[0].shift), (f, 0));
+        assert!(m[0].distance < 1e-9);
+        // Its hidden vertex would be in plain view: not this face.
+        assert!(run(quad(&k, f), &k).is_empty());
+        // Another colour's cut quad is not taken for this face.
+        assert!(run(quad(&cut, Face::PosY), &cut).is_empty());
     }
 
     #[test]

@@ -75,6 +75,10 @@ pub struct FileFace {
     pub area: f64,
     /// Whether the corners were refined to sub-pixel accuracy.
     pub refined: bool,
+    /// Corners not observed (the image border cut the face there): absent
+    /// when every corner was.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub clipped: Option<[bool; 4]>,
 }
 
 /// One frame of a track document.
@@ -236,6 +240,7 @@ impl TrackFile {
                             corners: o.corners.map(|c| [c.x, c.y]),
                             area: o.area,
                             refined: o.refined,
+                            clipped: o.is_clipped().then_some(o.clipped),
                         })
                         .collect(),
                     window: None,
@@ -333,6 +338,7 @@ impl TrackFile {
                                     corners: c.corners.map(|p| Vector2::new(p[0], p[1])),
                                     area: c.area,
                                     refined: c.refined,
+                                    clipped: c.clipped.unwrap_or_default(),
                                 })
                             })
                             .collect(),

@@ -77,7 +77,8 @@ fn one_face_and_half_outside() {
     assert_eq!(r.status, FrameStatus::Detected);
     assert_eq!(r.faces.len(), 1);
     assert!((r.pose.unwrap().t - front.t).norm() < 2e-3);
-    // The cube half outside the image: no panic, border faces are dropped.
+    // The cube half outside the image: no panic, and a face the border cuts
+    // keeps only its corners inside the image.
     let p = canonical_pose(&k, Vector2::new(505.0, 256.0));
     let img = render(&cube, &p, &k, AntiAlias::Supersample(2));
     let r = solve_frame(
@@ -89,7 +90,11 @@ fn one_face_and_half_outside() {
     )
     .unwrap();
     for q in &r.quads {
-        assert!(q.corners.iter().all(|c| c.x < 511.0));
+        assert!(q
+            .corners
+            .iter()
+            .zip(&q.clipped)
+            .all(|(c, cut)| *cut || c.x < 511.0));
     }
 }
 

@@ -117,7 +117,7 @@ fn hard_cases_meet_their_bounds() {
         );
         // (ARE °, RPE-r °, ATE mm, 2D px)
         let bounds = match case.name.split('-').next().unwrap() {
-            "wobble" => (1.25, 0.4, 7.0, 1.55),
+            "wobble" => (1.15, 0.33, 5.0, 1.1),
             _ => (0.5, 0.2, 4.0, 0.5),
         };
         let mut check = |ok: bool, what: &str| {

@@ -1,6 +1,7 @@
 //! Per-frame detection of the cube's faces: colour segmentation, outer contours,
 //! quadrilateral fitting and sub-pixel corner refinement (paper Supp. A.2).
 
+mod clipped;
 pub mod contour;
 pub mod polygon;
 pub mod refine;
@@ -46,6 +47,10 @@ pub struct DetectOptions {
     pub approx_epsilon: f64,
     /// Drop contours that touch the image border (their corners are unknown).
     pub reject_border: bool,
+    /// With [`Self::reject_border`], keep a border-touching contour for the
+    /// face corners it does show ([`Quad::clipped`] flags the others): a
+    /// face cut by the border still has real corners and edges.
+    pub border_corners: bool,
     /// Corner refinement method.
     pub refinement: CornerRefinement,
     /// Half-width of the scanline window across an edge, px (3–8; larger
@@ -74,6 +79,7 @@ impl Default for DetectOptions {
             min_area: 500.0,
             approx_epsilon: 0.02,
             reject_border: true,
+            border_corners: true,
             refinement: CornerRefinement::EdgeLines,
             edge_window: 4,
             colors: segment::default_colors(),
@@ -154,6 +160,17 @@ pub struct Quad {
     /// The fitted edge lines (edge `i` from corner `i` to `i + 1`), when refined.
     #[serde(skip)]
     pub lines: Option<[EdgeLine; 4]>,
+    /// Corners that are not the face's (where the image border cuts it,
+    /// see [`DetectOptions::border_corners`]); all `false` for a whole face.
+    #[serde(default)]
+    pub clipped: [bool; 4],
+}
+
+impl Quad {
+    /// Whether the image border cuts the face (some corners are not its own).
+    pub fn is_clipped(&self) -> bool {
+        self.clipped.iter().any(|&c| c)
+    }
 }
 
 /// Face detector with reusable buffers: create once, call [`Detector::detect`]
@@ -198,7 +215,8 @@ impl Detector {
             if (c.pixels as f64) < 0.5 * min_area.max(8.0) {
                 continue;
             }
-            if o.reject_border && c.touches_border(w, h) {
+            let at_border = o.reject_border && c.touches_border(w, h);
+            if at_border && !o.border_corners {
                 continue;
             }
             let Some(face) = Face::from_index(usize::from(c.label) - 1) else {
@@ -208,6 +226,28 @@ impl Detector {
                 continue;
             }
             trace_outer(&self.labels, w, h, c.start, &mut self.contour);
+            if at_border {
+                let labels = refine::Labels {
+                    map: &self.labels,
+                    face: c.label,
+                    colors: &o.colors,
+                };
+                let q = clipped::clipped_quad(
+                    frame,
+                    &labels,
+                    &self.contour,
+                    face,
+                    c.pixels,
+                    &o,
+                    min_area,
+                    &mut self.refine,
+                );
+                if let Some(q) = q {
+                    out.retain(|q| q.color != face);
+                    out.push(q);
+                }
+                continue;
+            }
             let Some(coarse) = fit_quad(&self.contour, o.approx_epsilon) else {
                 continue;
             };
@@ -271,6 +311,7 @@ impl Detector {
                 refined,
                 edge_rms,
                 lines,
+                clipped: [false; 4],
             });
         }
         out.sort_by(|a, b| b.area.total_cmp(&a.area));

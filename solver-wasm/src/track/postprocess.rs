@@ -248,6 +248,7 @@ mod tests {
             corners: [Vector2::zeros(); 4],
             area: 1000.0,
             refined: true,
+            clipped: [false; 4],
         };
         for (f, &c) in t.frames.iter_mut().zip(&counts) {
             f.faces = vec![face; c];

@@ -125,16 +125,19 @@ impl Tracker {
     /// Detects, matches and solves the next frame.
     pub fn push(&mut self, frame: &FrameRef<'_>) -> Result<&TrackedFrame, SolveError> {
         self.check_size(frame.width, frame.height)?;
-        let quads = self.detector.detect(frame);
+        let mut quads = self.detector.detect(frame);
         if !self.frames.is_empty() {
             return self.push_quads(frame.width, frame.height, quads);
         }
+        // Frame 1 calibrates on, and learns the colours from, whole faces.
+        quads.retain(|q| !q.is_clipped());
         let calibrated = self.calibrate(&quads);
-        let quads = if calibrated {
+        let mut quads = if calibrated {
             self.detector.detect(frame)
         } else {
             quads
         };
+        quads.retain(|q| !q.is_clipped());
         let tracked = self.first_frame(quads)?;
         self.frames.push(tracked);
         Ok(self.frames.last().unwrap())
@@ -236,6 +239,7 @@ impl Tracker {
                         corners,
                         area: q.area,
                         refined: q.refined,
+                        clipped: [false; 4],
                     });
                 }
             }
@@ -346,7 +350,9 @@ impl Tracker {
                 Some(c) if is_front_facing(&self.cube, prior, face) => signed_area(&c).abs(),
                 _ => 0.0,
             };
-            predicted < large || q.area >= ratio * predicted
+            // A cut face's visible area is not its area; matching checks
+            // its corners against the prediction instead.
+            q.is_clipped() || predicted < large || q.area >= ratio * predicted
         });
         quads
     }
