@@ -91,17 +91,28 @@ fn fast_spin_does_not_flip_faces() {
 #[test]
 fn track_document_round_trips() {
     let s = common::synthetic(8, [300.0, 220.0], 3.0, false, 2);
-    let r = track(&s, Some(s.query), TrackerOptions::default());
+    let mut r = track(&s, Some(s.query), TrackerOptions::default());
+    // A face the image border cut keeps which corners were not observed.
+    r.frames[3].faces[0].clipped = [true, false, false, true];
     let doc = TrackFile::from_result(&r);
     let text = serde_json::to_string(&doc).unwrap();
+    assert_eq!(text.matches("\"clipped\"").count(), 1);
     let back: TrackFile = serde_json::from_str(&text).unwrap();
     back.validate().unwrap();
     assert_eq!(back.frames.len(), 8);
     let again = back.to_result();
     for (a, b) in again.frames.iter().zip(&r.frames) {
         assert!((a.pose.t - b.pose.t).norm() < 1e-12);
-        assert_eq!(a.faces.len(), b.faces.len());
+        assert_eq!(a.faces, b.faces);
     }
+    assert_eq!(
+        again.correspondences()[3].len(),
+        r.correspondences()[3].len()
+    );
+    assert_eq!(
+        r.correspondences()[3].len() + 2,
+        4 * r.frames[3].faces.len()
+    );
     // Readers accept extra fields.
     let mut v: serde_json::Value = serde_json::from_str(&text).unwrap();
     v["settings"] = serde_json::json!({"anything": 1});
