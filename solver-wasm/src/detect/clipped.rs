@@ -21,24 +21,6 @@ use crate::image::FrameRef;
 /// than the border cut itself.
 pub const BORDER_CORNER_MARGIN_PX: f64 = 4.0;
 
-/// The most contour points on the image border that a four-vertex outline
-/// with no edge along the border may have (see [`outline_quad`]): a longer
-/// cut hidden inside a polygon edge bends the edges next to it.
-const MAX_UNCUT_BORDER_PX: usize = 12;
-
-/// A polygon vertex within this (px) of an image side lies on it (the
-/// contour runs through the centres of the outermost pixels).
-const ON_SIDE_PX: f64 = 1.5;
-
-/// The image sides (bits: left, top, right, bottom) that `p` lies on.
-fn sides(p: &Vector2<f64>, w: usize, h: usize) -> u8 {
-    let (w, h) = (w as f64, h as f64);
-    u8::from(p.x <= ON_SIDE_PX)
-        | u8::from(p.y <= ON_SIDE_PX) << 1
-        | u8::from(p.x >= w - 1.0 - ON_SIDE_PX) << 2
-        | u8::from(p.y >= h - 1.0 - ON_SIDE_PX) << 3
-}
-
 /// Whether `p` is at least `margin` px inside the image.
 fn inside(p: &Vector2<f64>, w: usize, h: usize, margin: f64) -> bool {
     let (w, h) = (w as f64 - 1.0, h as f64 - 1.0);
@@ -62,49 +44,67 @@ fn meet(
     Some(a0 + da * s)
 }
 
-/// The quad of a border-cut outline `v` (a convex polygon in contour order)
-/// and which of its corners the border made: the polygon's edges along the
-/// border must form one run (or none, for four vertices), and three or four
-/// real edges the rest. With four, the corner beyond the border is where
-/// the two edges next to the run meet; with three, the run's ends stand in
-/// for the two corners. `on_border` counts the contour's points on the
-/// border.
-fn outline_quad(
-    v: &[Vector2<f64>],
-    on_border: usize,
-    w: usize,
-    h: usize,
-) -> Option<([Vector2<f64>; 4], [bool; 4])> {
-    let n = v.len();
-    let border: Vec<bool> = (0..n)
-        .map(|i| sides(&v[i], w, h) & sides(&v[(i + 1) % n], w, h) != 0)
-        .collect();
-    // The first real edge after the border run.
-    let starts: Vec<usize> = (0..n)
-        .filter(|&i| border[(i + n - 1) % n] && !border[i])
-        .collect();
-    if starts.is_empty() && n == 4 && !border.iter().any(|&b| b) {
-        // The border clips a corner by less than the polygon tolerance: with
-        // a cut of a few pixels the outline is the whole quad, and the corner
-        // at the border is dropped by its margin after refinement; a longer
-        // cut would bend the edges next to it.
-        return (on_border <= MAX_UNCUT_BORDER_PX).then(|| ([v[0], v[1], v[2], v[3]], [false; 4]));
-    }
-    let [s] = starts[..] else { return None };
-    let real = (0..n).take_while(|k| !border[(s + k) % n]).count();
-    let at = |k: usize| v[(s + k) % n];
-    match real {
+/// The contour points on the image border, as one cyclic run `(first,
+/// last)` of indices; `None` when there are none, several runs (the border
+/// cuts the face twice) or the whole contour.
+fn border_run(contour: &[Vector2<f64>], w: usize, h: usize) -> Option<(usize, usize)> {
+    let n = contour.len();
+    let on = |i: usize| !inside(&contour[i % n], w, h, 0.5);
+    let starts: Vec<usize> = (0..n).filter(|&i| on(i) && !on(i + n - 1)).collect();
+    let [a] = starts[..] else { return None };
+    let len = (0..n).take_while(|k| on(a + k)).count();
+    Some((a, (a + len - 1) % n))
+}
+
+/// The quad of a border-cut outline and which of its corners the border
+/// made. `v` are the outline's vertices from the end of the border run,
+/// along the face's edges, to its start: with four edges the corner beyond
+/// the border is where the two edges next to the run meet; with three, the
+/// run's ends stand in for the two corners the border hides.
+fn outline_quad(v: &[Vector2<f64>]) -> Option<([Vector2<f64>; 4], [bool; 4])> {
+    match v.len() - 1 {
         4 => {
-            let x = meet(&at(3), &at(4), &at(0), &at(1))?;
+            let x = meet(&v[3], &v[4], &v[0], &v[1])?;
             // Edges that nearly agree in direction would put it far away.
-            if (x - at(0)).norm() > perimeter(v) {
+            if (x - v[0]).norm() > perimeter(v) {
                 return None;
             }
-            Some(([x, at(1), at(2), at(3)], [true, false, false, false]))
+            Some(([x, v[1], v[2], v[3]], [true, false, false, false]))
         }
-        3 => Some(([at(0), at(1), at(2), at(3)], [true, false, false, true])),
+        3 => Some(([v[0], v[1], v[2], v[3]], [true, false, false, true])),
         _ => None,
     }
+}
+
+/// The outline's vertices for [`outline_quad`]: the polygon vertices `idx`
+/// (contour order) off the border run `(a, b)` and away from its ends,
+/// between the run's ends `b` and `a`. The run is always an edge of its own: a polygon tolerance that
+/// hid it inside an edge would bend the edges next to it.
+fn outline_vertices(
+    contour: &[Vector2<f64>],
+    idx: &[usize],
+    (a, b): (usize, usize),
+) -> Vec<Vector2<f64>> {
+    let n = contour.len();
+    let run = (b + n - a) % n;
+    let from_b = |i: usize| (i + n - b) % n;
+    // A vertex next to a run end is where the same edge meets the border.
+    let near_end = |i: usize| {
+        [a, b]
+            .iter()
+            .any(|&e| (contour[i] - contour[e]).norm() < BORDER_CORNER_MARGIN_PX)
+    };
+    let mut off: Vec<usize> = idx
+        .iter()
+        .copied()
+        .filter(|&i| (i + n - a) % n > run && !near_end(i))
+        .collect();
+    off.sort_by_key(|&i| from_b(i));
+    std::iter::once(b)
+        .chain(off)
+        .chain((a != b).then_some(a))
+        .map(|i| contour[i])
+        .collect()
 }
 
 /// The quad of a colour component that touches the image border, with its
@@ -134,16 +134,17 @@ pub(super) fn clipped_quad(
         return None;
     }
     let per = perimeter(contour);
-    let on_border = contour.iter().filter(|p| !inside(p, w, h, 0.5)).count();
-    // From a finer tolerance than a whole face's: a short border run must
-    // stay an edge of its own.
-    let (coarse, mut clipped) = [0.5, 1.0, 1.5, 2.0].iter().find_map(|scale| {
+    let run = border_run(contour, w, h)?;
+    let (coarse, mut clipped) = [1.0, 1.5, 2.0].iter().find_map(|scale| {
         let idx = approx_closed(contour, o.approx_epsilon * scale * per);
-        if !(4..=7).contains(&idx.len()) {
-            return None;
+        let v = outline_vertices(contour, &idx, run);
+        if v.len() == 4 && run.0 == run.1 {
+            // The border touches one corner: the outline is the whole quad,
+            // and that corner goes by its margin after refinement.
+            let q = [v[0], v[1], v[2], v[3]];
+            return is_convex_quad(&q).then_some((q, [false; 4]));
         }
-        let v: Vec<_> = idx.iter().map(|&i| contour[i]).collect();
-        outline_quad(&v, on_border, w, h).filter(|(q, _)| is_convex_quad(q))
+        outline_quad(&v).filter(|(q, _)| is_convex_quad(q))
     })?;
     let (corners, lines) = refine_quad(
         frame,
@@ -194,34 +195,43 @@ mod tests {
 
     #[test]
     fn a_cut_corner_is_where_the_edges_next_to_the_border_meet() {
-        // A diamond whose left corner (-10, 50) the side x = 0 cuts off.
-        let poly = [
+        // A diamond whose left corner (-10, 50) the side x = 0 cuts off,
+        // from the run's end (0, 40) round to its start (0, 60).
+        let v5 = [
             v(0.0, 40.0),
             v(20.0, 20.0),
             v(50.0, 40.0),
             v(20.0, 80.0),
             v(0.0, 60.0),
         ];
-        let (q, cut) = outline_quad(&poly, 20, 100, 100).unwrap();
+        let (q, cut) = outline_quad(&v5).unwrap();
         assert_eq!(cut, [true, false, false, false]);
         assert!((q[0] - v(-10.0, 50.0)).norm() < 1e-9, "{:?}", q[0]);
-        // The hidden corner lies on the lines of the two edges by the border.
-        let on = |p: Vector2<f64>, a: Vector2<f64>, b: Vector2<f64>| {
-            let d = b - a;
-            ((p - a).x * d.y - (p - a).y * d.x).abs() / d.norm() < 1e-9
-        };
-        assert!(on(q[0], poly[0], poly[1]) && on(q[0], poly[4], poly[3]));
+        assert_eq!(&q[1..], &v5[1..4]);
     }
 
     #[test]
     fn three_real_edges_leave_two_face_corners() {
-        let poly = [v(0.0, 10.0), v(40.0, 12.0), v(45.0, 70.0), v(0.0, 75.0)];
-        let (q, cut) = outline_quad(&poly, 20, 100, 100).unwrap();
+        let v4 = [v(0.0, 10.0), v(40.0, 12.0), v(45.0, 70.0), v(0.0, 75.0)];
+        let (q, cut) = outline_quad(&v4).unwrap();
         assert_eq!(cut, [true, false, false, true]);
-        assert_eq!(q, [poly[0], poly[1], poly[2], poly[3]]);
-        // Two separate border runs (a face across the whole image) give none.
-        let across = [v(0.0, 10.0), v(99.0, 12.0), v(99.0, 60.0), v(0.0, 70.0)];
-        assert!(outline_quad(&across, 40, 100, 100).is_none());
+        assert_eq!(q, v4);
+        // Two real edges or five are not a face's outline.
+        assert!(outline_quad(&v4[..3]).is_none());
+    }
+
+    #[test]
+    fn the_border_run_is_an_edge_of_its_own() {
+        // A contour along x = 0 from index 8 to 11, then back round: the
+        // polygon vertex 10 inside the run goes, the run's ends come in.
+        let mut c: Vec<Vector2<f64>> = (0..8).map(|i| v(10.0 + i as f64, 5.0 + i as f64)).collect();
+        c.extend((0..4).map(|i| v(0.0, 20.0 - i as f64)));
+        assert_eq!(border_run(&c, 100, 100), Some((8, 11)));
+        let out = outline_vertices(&c, &[2, 5, 10], (8, 11));
+        assert_eq!(out, vec![c[11], c[2], c[5], c[8]]);
+        // Two runs: the border cuts the face twice.
+        c[3] = v(99.0, 3.0);
+        assert!(border_run(&c, 100, 100).is_none());
     }
 
     /// A green face (two of its corners off the image's left side) next to a
