@@ -80,9 +80,20 @@ pub fn segment_within(
             .map_or(0..0, |&(a, b)| a..b.min(w)),
         None => 0..w,
     };
+    let data = frame.data;
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        // SAFETY: the CPU runs AVX2 instructions, checked just above.
+        return unsafe {
+            match frame.format.channels() {
+                3 => segment_rows_avx2::<3>(data, w, h, dark_limit, &nearest, cols, labels),
+                _ => segment_rows_avx2::<4>(data, w, h, dark_limit, &nearest, cols, labels),
+            }
+        };
+    }
     match frame.format.channels() {
-        3 => segment_rows::<3>(frame.data, w, h, dark_limit, &nearest, cols, labels),
-        _ => segment_rows::<4>(frame.data, w, h, dark_limit, &nearest, cols, labels),
+        3 => segment_rows::<3>(data, w, h, dark_limit, &nearest, cols, labels),
+        _ => segment_rows::<4>(data, w, h, dark_limit, &nearest, cols, labels),
     }
 }
 
@@ -114,7 +125,7 @@ impl Nearest {
     /// Every pixel is classified, dark or not, lane by lane without branches
     /// so that the compiler vectorises it: a dark pixel is farther than the
     /// threshold from every colour, so it comes out as background anyway.
-    #[inline]
+    #[inline(always)]
     fn classify<const CH: usize>(&self, pxs: &[u8], labs: &mut [u8]) {
         let mut rgb = [[0i32; BLOCK]; 3];
         for (i, p) in pxs.chunks_exact(CH).take(BLOCK).enumerate() {
@@ -160,8 +171,28 @@ fn peak<const CH: usize>(bytes: &[u8]) -> u8 {
     (acc & keep).to_le_bytes().iter().fold(tail, |m, &b| m | b)
 }
 
+/// [`segment_rows`] compiled with AVX2, which [`segment_within`] runs where
+/// the CPU has it (integer arithmetic: the same labels either way).
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+unsafe fn segment_rows_avx2<const CH: usize>(
+    data: &[u8],
+    w: usize,
+    h: usize,
+    dark_limit: i32,
+    nearest: &Nearest,
+    cols: impl Fn(usize) -> std::ops::Range<usize>,
+    labels: &mut [u8],
+) -> Option<PixelBox> {
+    segment_rows::<CH>(data, w, h, dark_limit, nearest, cols, labels)
+}
+
 /// [`segment`] on frames of `CH` bytes a pixel, reading the columns
 /// `cols(y)` of each row `y` (the rest stays background).
+#[inline(always)]
 fn segment_rows<const CH: usize>(
     data: &[u8],
     w: usize,
