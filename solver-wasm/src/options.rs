@@ -328,6 +328,20 @@ pub fn option_table() -> Vec<OptionInfo> {
         .advanced()
         .help("Drop faces that touch the image border (their corners may be cut off)."),
         Entry::new(
+            "border_corners",
+            "tracker.solve.detect.border_corners",
+            Detection,
+            "Corners of border-cut faces",
+            Bool,
+            Value::Bool(det.border_corners),
+        )
+        .cli("--no-border-corners")
+        .advanced()
+        .help(
+            "Of a face the image border cuts, use the corners the border leaves (with \
+             reject_border; off: drop such faces whole).",
+        ),
+        Entry::new(
             "huber_px",
             "tracker.solve.huber_px",
             Detection,

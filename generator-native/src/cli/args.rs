@@ -294,6 +294,10 @@ pub struct DetectArgs {
     /// Keep faces that touch the image border (their corners may be cut off).
     #[arg(long)]
     pub keep_border: bool,
+    /// Drop every face that touches the image border, instead of using the
+    /// corners of such a face that the border does not cut.
+    #[arg(long)]
+    pub no_border_corners: bool,
     /// Keep the polygon's pixel corners instead of refining them to sub-pixel.
     #[arg(long)]
     pub no_refine: bool,
@@ -348,6 +352,9 @@ impl DetectArgs {
         }
         if self.keep_border {
             d.reject_border = false;
+        }
+        if self.no_border_corners {
+            d.border_corners = false;
         }
         if self.no_refine {
             d.refinement = proxypose_solver::detect::CornerRefinement::None;
