@@ -233,6 +233,41 @@ pub fn color_transform(img: &RgbImage, m: &[[f64; 3]; 3], offset: [f64; 3]) -> R
     out
 }
 
+/// A `w × h` image of flat-coloured convex polygons on black, in order (a
+/// later one adds to an earlier one where they overlap), each pixel the
+/// colour times its 4×4-supersampled coverage: hand-made scenes for
+/// detector tests (a face cut by the border, a sliver beside a face).
+pub fn paint_polygons(
+    w: u32,
+    h: u32,
+    polygons: &[(&[nalgebra::Vector2<f64>], [u8; 3])],
+) -> RgbImage {
+    let mut acc = vec![0.0f64; (w * h * 3) as usize];
+    for (poly, c) in polygons {
+        crate::render::polygon_coverage(
+            poly,
+            w,
+            h,
+            crate::render::AntiAlias::Supersample(4),
+            |x, y, cov| {
+                let i = ((y * w + x) * 3) as usize;
+                for ch in 0..3 {
+                    acc[i + ch] += cov * f64::from(c[ch]);
+                }
+            },
+        )
+        .expect("a test polygon of 3 to 8 finite vertices");
+    }
+    RgbImage {
+        width: w,
+        height: h,
+        data: acc
+            .iter()
+            .map(|v| v.round().clamp(0.0, 255.0) as u8)
+            .collect(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -240,39 +240,20 @@ mod tests {
     #[test]
     fn a_face_cut_by_the_border_gives_its_visible_corners() {
         use crate::detect::{DetectOptions, Detector};
-        use crate::render::{polygon_coverage, AntiAlias};
-        use crate::synth::gaussian_blur;
-        use crate::RgbImage;
+        use crate::synth::{gaussian_blur, paint_polygons};
         let (w, h) = (160u32, 128u32);
-        let mut acc = vec![0.0f64; (w * h * 3) as usize];
-        let mut paint = |poly: &[Vector2<f64>], c: [u8; 3]| {
-            polygon_coverage(poly, w, h, AntiAlias::Supersample(4), |x, y, cov| {
-                let i = ((y * w + x) * 3) as usize;
-                for ch in 0..3 {
-                    acc[i + ch] += cov * f64::from(c[ch]);
-                }
-            })
-            .unwrap();
-        };
         let green = [
             v(-20.3, 20.2),
             v(60.7, 25.4),
             v(64.1, 98.3),
             v(-15.6, 104.9),
         ];
-        paint(&green, Face::PosX.color());
-        paint(
-            &[v(60.7, 25.4), v(130.2, 30.1), v(128.5, 96.2), v(64.1, 98.3)],
-            Face::PosY.color(),
+        let right = [v(60.7, 25.4), v(130.2, 30.1), v(128.5, 96.2), v(64.1, 98.3)];
+        let img = paint_polygons(
+            w,
+            h,
+            &[(&green, Face::PosX.color()), (&right, Face::PosY.color())],
         );
-        let img = RgbImage {
-            width: w,
-            height: h,
-            data: acc
-                .iter()
-                .map(|v| v.round().clamp(0.0, 255.0) as u8)
-                .collect(),
-        };
         let img = gaussian_blur(&img, 1.0);
         let quads = Detector::new(DetectOptions::default())
             .unwrap()

@@ -348,7 +348,7 @@ fn fallback_line(q: &[Vector2<f64>; 4], i: usize, g: &Vector2<f64>, outset: f64)
 #[cfg(test)]
 mod tests {
     use crate::detect::{DetectOptions, Detector};
-    use crate::render::{polygon_coverage, AntiAlias};
+    use crate::synth::paint_polygons;
     use crate::synth::{chroma_420_round_trip, gaussian_blur};
     use crate::{Face, RgbImage};
     use nalgebra::Vector2;
@@ -359,35 +359,14 @@ mod tests {
     /// edge-on in a video.
     fn face_with_sliver(sliver: Option<f64>) -> RgbImage {
         let (w, h) = (128u32, 128u32);
-        let mut acc = vec![0.0f64; (w * h * 3) as usize];
-        let mut paint = |poly: &[Vector2<f64>], c: [u8; 3]| {
-            polygon_coverage(poly, w, h, AntiAlias::Supersample(4), |x, y, cov| {
-                let i = ((y * w + x) * 3) as usize;
-                for ch in 0..3 {
-                    acc[i + ch] += cov * f64::from(c[ch]);
-                }
-            })
-            .unwrap();
-        };
         let v = |x: f64, y: f64| Vector2::new(x, y);
-        paint(
-            &[v(30.3, 40.0), v(95.6, 40.0), v(92.1, 100.4), v(33.2, 97.7)],
-            Face::PosY.color(),
-        );
-        if let Some(s) = sliver {
-            paint(
-                &[v(30.3, 40.0), v(95.6, 40.0 - s), v(95.6, 40.0)],
-                Face::PosZ.color(),
-            );
+        let face = [v(30.3, 40.0), v(95.6, 40.0), v(92.1, 100.4), v(33.2, 97.7)];
+        let wedge = sliver.map(|s| [v(30.3, 40.0), v(95.6, 40.0 - s), v(95.6, 40.0)]);
+        let mut polygons: Vec<(&[Vector2<f64>], [u8; 3])> = vec![(&face, Face::PosY.color())];
+        if let Some(wedge) = &wedge {
+            polygons.push((wedge, Face::PosZ.color()));
         }
-        let img = RgbImage {
-            width: w,
-            height: h,
-            data: acc
-                .iter()
-                .map(|v| v.round().clamp(0.0, 255.0) as u8)
-                .collect(),
-        };
+        let img = paint_polygons(w, h, &polygons);
         chroma_420_round_trip(&gaussian_blur(&img, 1.0))
     }
 
