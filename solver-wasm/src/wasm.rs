@@ -251,9 +251,11 @@ impl JsTracker {
     #[wasm_bindgen(js_name = frameRgba)]
     pub fn frame_rgba(&mut self) -> Option<Vec<u8>> {
         let f = self.session.converted_frame()?;
-        let mut out = Vec::with_capacity(f.data.len() / 3 * 4);
-        for p in f.data.chunks_exact(3) {
-            out.extend_from_slice(&[p[0], p[1], p[2], 255]);
+        // Filled in place, pixel by fixed-size pixel, which compiles to a
+        // tight loop (pushing four bytes at a time does not).
+        let mut out = vec![255u8; f.data.len() / 3 * 4];
+        for (o, p) in out.chunks_exact_mut(4).zip(f.data.chunks_exact(3)) {
+            o[..3].copy_from_slice(p);
         }
         Some(out)
     }
