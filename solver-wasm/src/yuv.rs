@@ -584,7 +584,7 @@ impl RectConverter {
 
     /// Converts columns `cols` (starting on an even column) of row `yy`,
     /// whose chroma `window` holds: compiled for AVX2 too and run so where
-    /// the CPU has it (about 1.4× faster on these passes; integer
+    /// the CPU has it, since wider vectors speed these passes up (integer
     /// arithmetic, so the bytes are the same either way).
     fn row(
         &mut self,

@@ -2,10 +2,10 @@
 //! face can be.
 //!
 //! A proxy frame is mostly black background, and converting it all to RGB
-//! cost more than detecting the cube in it (1.5 ms against 0.4 ms at
-//! 512×512). A block of pixels whose luma and chroma bound every channel
-//! below the segmentation's dark limit can hold no face colour, so it is
-//! left black here (which segments the same: background) and only the
+//! cost more than detecting the cube in it (docs/measurements.md,
+//! Detection from the decoder's planes). A block of pixels whose luma and
+//! chroma bound every channel below the segmentation's dark limit can hold
+//! no face colour, so it is left black here (which segments the same: background) and only the
 //! other blocks, with a margin for the corner refinement's scanlines, are
 //! converted. Every converted pixel has the bytes of the whole frame's
 //! conversion, and [`Detector::detect_yuv420`](super::Detector::detect_yuv420)
@@ -13,7 +13,7 @@
 //! so detection finds exactly what it finds on the whole frame.
 
 use super::refine::ReadStrip;
-use super::segment::{dark_limit, PixelBox, Spans};
+use super::segment::{dark_limit, Spans};
 use crate::image::{FrameRef, RgbImage};
 use crate::yuv::{PeakBound, RectConverter, Yuv420Ref};
 
@@ -133,7 +133,8 @@ impl PartialRgb {
     }
 
     /// Whether every pixel of `b` is converted.
-    pub fn covers_box(&self, b: &PixelBox) -> bool {
+    #[cfg(test)]
+    fn covers_box(&self, b: &super::segment::PixelBox) -> bool {
         (b.y0 / BLOCK..=b.y1 / BLOCK).all(|band| {
             self.spans
                 .get(band)
@@ -329,6 +330,7 @@ fn min_max(px: &[u8]) -> (u8, u8) {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::detect::segment::PixelBox;
     use crate::synth::Rng;
     use crate::yuv::{yuv420_to_rgb, YuvColour};
 
