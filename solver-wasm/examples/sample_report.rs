@@ -2,7 +2,7 @@
 //! command line) and prints the paper's metrics against ground truth:
 //! `cargo run --release -p proxypose-solver --example sample_report [-- --no-smooth] [w_t=..]
 //! [w_r=..] [w_at=..] [w_ar=..] [loss_at=l2|huber|cauchy] [acc_t=MM] [loss_ar=..] [acc_r=DEG]
-//! [huber=PX] [window=PX] [min_area=PX2] [register=0|1] [border=0|1]` (settings on top of the
+//! [huber=PX] [cauchy=PX] [window=PX] [min_area=PX2] [register=0|1] [border=0|1]` (settings on top of the
 //! default smoothing; `acc_t`, `acc_r` are the acceleration losses' scales in
 //! mm/frame² and °/frame²).
 #[path = "../tests/common/mod.rs"]
@@ -67,6 +67,9 @@ fn main() {
             "acc_r" => s.accel_loss_r = accel_loss(s.accel_loss_r, None, Some(v)),
             "huber" => {
                 s.loss = proxypose_solver::pnp::RobustLoss::Huber { scale_px: v };
+            }
+            "cauchy" => {
+                s.loss = proxypose_solver::pnp::RobustLoss::Cauchy { scale_px: v };
             }
             "window" => opts.solve.detect.edge_window = v as usize,
             "min_area" => opts.solve.detect.min_area = v,

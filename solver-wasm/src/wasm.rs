@@ -25,7 +25,7 @@ use crate::cube::{Cube, Face};
 use crate::da3_camera::Da3Camera;
 use crate::depth::{DepthMaps, DepthOptions};
 use crate::error::SolveError;
-use crate::image::{FrameRef, PixelFormat};
+use crate::image::{rotate_clockwise, FrameRef, PixelFormat};
 use crate::metrics::{evaluate, mask_excluding, EvalOptions};
 use crate::options::option_table;
 use crate::points_file::PointsFile;
@@ -97,6 +97,30 @@ fn doc_from_js(doc: JsValue) -> JsResult<TrackFile> {
 
 /// The default [`TrackSettings`] (the camera's default explicit), for a
 /// settings object to start from.
+/// Packed RGB bytes as opaque RGBA, for `new ImageData`.
+fn opaque_rgba(rgb: &[u8]) -> Vec<u8> {
+    // Filled in place, pixel by fixed-size pixel, which compiles to a
+    // tight loop (pushing four bytes at a time does not).
+    let mut out = vec![255u8; rgb.len() / 3 * 4];
+    for (o, p) in out.chunks_exact_mut(4).zip(rgb.chunks_exact(3)) {
+        o[..3].copy_from_slice(p);
+    }
+    out
+}
+
+/// One decoded YUV 4:2:0 frame (the bytes and `layout` that
+/// [`pushYuv`](JsTracker::push_yuv) takes) as opaque RGBA bytes, upright:
+/// the pixels [`frameRgba`](JsTracker::frame_rgba) gives for it. The page
+/// keeps a solve's frames as planes and converts them after the track is
+/// shown, so that showing the track waits for no frame but the first.
+#[wasm_bindgen(js_name = yuvRgba)]
+pub fn yuv_rgba(data: &[u8], layout: JsValue) -> JsResult<Vec<u8>> {
+    let layout: YuvFrameLayout = from_js_required(layout, "YUV frame layout")?;
+    let frame = layout.frame(data).map_err(js_err)?;
+    let img = rotate_clockwise(frame.to_rgb(), layout.rotation);
+    Ok(opaque_rgba(&img.data))
+}
+
 #[wasm_bindgen(js_name = defaultConfig)]
 pub fn default_config() -> JsResult<JsValue> {
     to_js(&TrackSettings::default().normalized())
@@ -251,13 +275,7 @@ impl JsTracker {
     #[wasm_bindgen(js_name = frameRgba)]
     pub fn frame_rgba(&mut self) -> Option<Vec<u8>> {
         let f = self.session.converted_frame()?;
-        // Filled in place, pixel by fixed-size pixel, which compiles to a
-        // tight loop (pushing four bytes at a time does not).
-        let mut out = vec![255u8; f.data.len() / 3 * 4];
-        for (o, p) in out.chunks_exact_mut(4).zip(f.data.chunks_exact(3)) {
-            o[..3].copy_from_slice(p);
-        }
-        Some(out)
+        Some(opaque_rgba(f.data))
     }
 
     /// Frames pushed so far.

@@ -1300,8 +1300,13 @@ fn frame_rgba_is_the_converted_frame_the_tracker_read() {
         let want = Yuv420Ref::packed(W, H, &i420, YuvColour::default())
             .unwrap()
             .to_rgb();
-        assert_eq!(t.frame_rgba().expect("a converted frame"), rgba(&want));
+        let shown = t.frame_rgba().expect("a converted frame");
+        assert_eq!(shown, rgba(&want));
+        // What the page converts after the solve is what was shown here.
+        assert_eq!(ok(api::yuv_rgba(&i420, layout.clone())), shown);
     }
+    let e = err(api::yuv_rgba(&[0u8; 16], layout.clone()));
+    assert!(e.contains("plane 1 starts at byte"), "{e}");
     ok(t.push(&rgba(&video.frames[2]), W, H));
     assert!(
         t.frame_rgba().is_none(),

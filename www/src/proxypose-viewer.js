@@ -12,7 +12,9 @@
 // Properties: .track (proxypose.track/1 of the first proxy, or the chained
 // track of a long video's windows), .tracks (all), .windowTracks (a chain's
 // windows' own tracks), .bundle, .timing, .settings, .state ('idle' |
-// 'loading' | 'solving' | 'ready' | 'error'). Methods: solveFiles(files,
+// 'loading' | 'solving' | 'ready' | 'error'), .framesShown (a promise: the
+// track comes with each proxy's first frame, the other frames after it).
+// Methods: solveFiles(files,
 // {source, query, chain, depth}), resolve(),
 // metrics(gt), trackFile('json'|'csv'|'tum'), downloadOverlayVideo().
 // Events: 'track' (detail: the track), 'progress', 'solve-error'.
@@ -39,34 +41,40 @@ function startWorker() {
   return new Worker(URL.createObjectURL(blob), options);
 }
 
-/** Request/response over the worker; progress messages go to the request's
- * `onEvent`. */
+/** Request/response over the worker; progress and frames messages go to
+ * the request's `onEvent`, frames also after the answer (a solve's `done`
+ * with `framesFollow`, until the last proxy's frames). */
 class SolverClient {
   constructor() {
     this.worker = startWorker();
     this.next = 1;
     this.pending = new Map();
+    this.events = new Map();
     this.worker.onmessage = (e) => {
       const m = e.data;
-      const p = this.pending.get(m.id);
-      if (!p) return;
       if (m.type === 'progress' || m.type === 'frames') {
-        p.onEvent?.(m);
+        this.events.get(m.id)?.(m);
+        if (m.type === 'frames' && m.job === m.jobs - 1) this.events.delete(m.id);
         return;
       }
+      const p = this.pending.get(m.id);
+      if (!p) return;
       this.pending.delete(m.id);
+      if (!(m.type === 'done' && m.framesFollow)) this.events.delete(m.id);
       if (m.type === 'error') p.reject(new Error(m.message));
       else p.resolve(m);
     };
     this.worker.onerror = (e) => {
       for (const p of this.pending.values()) p.reject(new Error(`solver worker failed: ${e.message ?? 'could not start'}`));
       this.pending.clear();
+      this.events.clear();
     };
   }
   request(msg, { transfer = [], onEvent = null } = {}) {
     const id = this.next++;
+    if (onEvent) this.events.set(id, onEvent);
     return new Promise((resolve, reject) => {
-      this.pending.set(id, { resolve, reject, onEvent });
+      this.pending.set(id, { resolve, reject });
       this.worker.postMessage({ ...msg, id }, transfer);
     });
   }
@@ -238,6 +246,9 @@ export class ProxyPoseViewer extends HTMLElement {
     this.windowTracks = null;
     this.timing = null;
     this.frames = []; // per proxy: ImageBitmap[]
+    // Settles when the last solve's frames have all come (see _solve).
+    this.framesShown = Promise.resolve();
+    this._framesComplete = false;
     this.fps = [];
     this.current = 0; // which proxy is shown
     this.frame = 0;
@@ -447,11 +458,18 @@ export class ProxyPoseViewer extends HTMLElement {
   async _solve(sendFrames) {
     const config = this._config();
     const t0 = performance.now();
+    const sentAt = performance.timeOrigin + t0;
     this._busy(true);
     this._status(`${this._chainSpec ? 'Chaining' : 'Solving'} ${this.jobs.map((j) => j.name).join(', ')}…`);
-    // Frames arrive per proxy while it solves; they are shown only with
-    // the track they belong to, so a failed solve leaves nothing half-shown.
-    this._incoming = sendFrames ? { frames: [], fps: [] } : null;
+    // Each proxy's first frame comes with the track, its other frames
+    // after it (the worker makes them once the track is sent); they are
+    // shown only with the track they belong to, so a failed solve leaves
+    // nothing half-shown.
+    const incoming = sendFrames ? { frames: [], shown: null } : null;
+    if (incoming) {
+      this._framesComplete = false;
+      this.framesShown = new Promise((resolve) => (incoming.shown = resolve));
+    }
     try {
       const r = await this.client.request(
         {
@@ -459,9 +477,13 @@ export class ProxyPoseViewer extends HTMLElement {
           sourceTrack: this._sourceDoc ?? undefined, chain: this._chainSpec ?? undefined, depth: this._depth ?? undefined,
           depthCamera: this._depthCamera || undefined,
         },
-        { onEvent: (m) => this._onWorkerEvent(m) },
+        { onEvent: (m) => this._onWorkerEvent(m, incoming) },
       );
-      if (this._incoming) ({ frames: this.frames, fps: this.fps } = this._incoming);
+      if (incoming) {
+        r.first.forEach((b, j) => (incoming.frames[j] = [b]));
+        this.frames = incoming.frames;
+        this.fps = r.fps;
+      }
       this.lastConfig = config;
       this._depthCamera = false;
       if (r.mapCamera) {
@@ -482,12 +504,13 @@ export class ProxyPoseViewer extends HTMLElement {
       } else {
         this._sourceDoc = null;
       }
+      if (r.timing?.[0]) Object.assign(r.timing[0], { sent_at: sentAt, received_at: performance.timeOrigin + performance.now() });
       this._finish(r, performance.now() - t0);
     } catch (e) {
+      incoming?.shown();
       this._clearShown();
       this._fail(e);
     } finally {
-      this._incoming = null;
       this._busy(false);
     }
   }
@@ -1044,7 +1067,7 @@ export class ProxyPoseViewer extends HTMLElement {
     return lines.join('\n');
   }
 
-  _onWorkerEvent(m) {
+  _onWorkerEvent(m, incoming) {
     if (m.type === 'progress') {
       const p = this.$('progress');
       p.classList.remove('hidden');
@@ -1052,9 +1075,16 @@ export class ProxyPoseViewer extends HTMLElement {
       p.value = m.frame;
       this._status(`Proxy ${m.job + 1}/${m.jobs}: frame ${m.frame}${m.total ? ` of ${m.total}` : ''}`);
       this.dispatchEvent(new CustomEvent('progress', { detail: m }));
-    } else if (m.type === 'frames' && this._incoming) {
-      this._incoming.frames[m.job] = m.bitmaps;
-      this._incoming.fps[m.job] = m.fps;
+    } else if (m.type === 'frames' && incoming) {
+      // After the track (see _solve): frames 2 on of proxy `m.job`.
+      incoming.frames[m.job] = [...(incoming.frames[m.job] ?? []), ...m.bitmaps];
+      if (m.job === m.jobs - 1) incoming.shown();
+      if (incoming.frames !== this.frames) return;
+      // A solve of the element stops the frames of its last one (the
+      // worker's `release`); the next solve then asks for them again.
+      if (m.job === m.jobs - 1 && !m.cancelled && !m.error) this._framesComplete = true;
+      if (m.error) this._status(m.error, true);
+      this._drawFrame();
     }
   }
 
@@ -1195,7 +1225,7 @@ export class ProxyPoseViewer extends HTMLElement {
       JSON.stringify({ ...this.lastConfig, tracker: { ...this.lastConfig.tracker, smooth: 0 } });
     this.$('.apply-info').textContent = same ? 're-smoothing only' : 're-detecting';
     if (same) return this._resmooth();
-    return this._solve(this.frames.length !== this.jobs.length);
+    return this._solve(!this._framesComplete);
   }
 
   // ---- display ----
@@ -1421,6 +1451,7 @@ export class ProxyPoseViewer extends HTMLElement {
 
   /** Records the overlay, frame by frame at the video's rate, as WebM. */
   async overlayVideo() {
+    await this.framesShown;
     const t = this.tracks[this.current];
     const canvas = document.createElement('canvas');
     const ctx = canvas.getContext('2d');

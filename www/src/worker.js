@@ -17,6 +17,10 @@
 //               {type: 'proxyTrackGeometry', id, track, width, height, u, v}
 //               {type: 'trackInSource', id, track, geometry}
 // Messages out: {type: 'progress'|'frames'|'track'|'done'|'error'|'result', id, ...}
+//               A solve with `sendFrames` answers `done` with each proxy's
+//               first frame (`first`, `framesFollow: true`), then one
+//               `frames` message per proxy with its other frames
+//               (`bitmaps`, frames 2 on; `job` of `jobs`).
 //
 // Everything about tracking is the solver's: the frame loop and its frame-1
 // checks (Tracker = the solver's TrackSession), bundle adjustment, the file
@@ -75,12 +79,30 @@ const sessions = new Map();
 
 /** Frees an element's trackers (a new solve, or the element left the page). */
 function release(owner) {
+  // Its frames still being made are of a track it no longer shows.
+  showing.delete(owner);
   const s = sessions.get(owner);
   if (s) for (const t of s.trackers) t.free();
   sessions.delete(owner);
 }
 
 const post = (msg, transfer = []) => self.postMessage(msg, transfer);
+
+/** Per element (`owner`), the solve whose frames are being made (see
+ * `sendShown`). */
+const showing = new Map();
+
+/** Settles in a new task (a message to itself: timers are clamped when
+ * nested), after the messages already waiting. */
+const nextTask = () =>
+  new Promise((resolve) => {
+    const { port1, port2 } = new MessageChannel();
+    port1.onmessage = () => {
+      port1.close();
+      resolve();
+    };
+    port2.postMessage(null);
+  });
 
 /** A user-facing reason why a file cannot be read. */
 class ReadError extends Error {}
@@ -421,6 +443,10 @@ function sent(session, tracks, settings) {
 }
 
 async function solve(msg) {
+  // Wall-clock times (ms since the epoch, which the page and the worker
+  // share) of the solve's start and answer: the page's `timing` tells from
+  // them how long the request waited and the answer took to arrive.
+  const startedAt = performance.timeOrigin + performance.now();
   await ready;
   const { id, owner, sendFrames, chain } = msg;
   // A chain's windows are tracked as windows, never re-solved as one
@@ -445,6 +471,9 @@ async function solve(msg) {
   const tracks = [];
   const settings = [];
   const timing = [];
+  const firstShowns = [];
+  const keptFrames = [];
+  const fpsOf = [];
   for (let j = 0; j < jobs.length; j++) {
     const job = jobs[j];
     const t0 = performance.now();
@@ -453,10 +482,13 @@ async function solve(msg) {
     let tracker = null;
     let solveMs = 0;
     let n = 0;
-    const bitmaps = [];
+    // The frames shown: the first made at once, the rest kept as decoded
+    // and made after the track is sent (see `sendShown`).
+    let firstShown = null;
+    const kept = [];
     // Where a file's time goes (the page's `timing`): waiting for the next
-    // frame (demux, decode, copying its planes out), solving, and making
-    // the frames shown.
+    // frame (demux, decode, copying its planes out), solving, and keeping
+    // or making the frames shown.
     const stats = { copy_ms: 0 };
     let waitMs = 0;
     let drawMs = 0;
@@ -503,7 +535,9 @@ async function solve(msg) {
         solveMs += performance.now() - s0;
         if (sendFrames) {
           const d0 = performance.now();
-          bitmaps.push(shownFrame(frame.yuv ? tracker.frameRgba() : frame.rgba, frame.width, frame.height));
+          if (n === 0) firstShown = shownFrame(frame.yuv ? tracker.frameRgba() : frame.rgba, frame.width, frame.height);
+          // `frames` reuses its plane buffer for the next frame.
+          else kept.push(frame.yuv ? { yuv: frame.yuv.slice(), layout: frame.layout } : { rgba: frame.rgba, width: frame.width, height: frame.height });
           drawMs += performance.now() - d0;
         }
         n++;
@@ -527,20 +561,64 @@ async function solve(msg) {
       for (const t of trackers) t.free();
       throw e;
     }
-    // The bitmaps the browser was still making when the last frame was
-    // solved count as drawing.
+    // A first frame the browser was still making counts as drawing.
     const b0 = performance.now();
-    const shown = await Promise.all(bitmaps);
+    if (firstShown) firstShowns.push(await firstShown);
     drawMs += performance.now() - b0;
+    keptFrames.push(kept);
+    fpsOf.push(fps);
     timing.push({
       frames: n, total_ms: performance.now() - t0, count_ms: countMs, decode_ms: waitMs - stats.copy_ms,
       copy_ms: stats.copy_ms, draw_ms: drawMs, solve_ms: solveMs, per_frame_ms: solveMs / n,
     });
-    if (sendFrames) post({ type: 'frames', id, job: j, fps, bitmaps: shown }, shown);
   }
   const session = { trackers, jobs, trackerOptions: config?.tracker ?? {}, geometry, windows, depth };
   sessions.set(owner, session);
-  post({ type: 'done', id, ...combined(session, withDepth(session, tracks), settings), timing, mapCamera });
+  const done = { type: 'done', id, ...combined(session, withDepth(session, tracks), settings), timing, mapCamera, fps: fpsOf };
+  Object.assign(timing[0] ?? {}, { started_at: startedAt, answered_at: performance.timeOrigin + performance.now() });
+  if (!sendFrames) {
+    post(done);
+    return;
+  }
+  post({ ...done, first: firstShowns, framesFollow: true }, firstShowns);
+  const token = { owner };
+  showing.set(owner, token);
+  // Not awaited: the next message (the page's metrics, another element's
+  // solve) is handled between frames, and the element's next solve stops
+  // it (`release`).
+  sendShown(id, keptFrames, fpsOf, token);
+}
+
+/** Makes and sends each proxy's frames after the first (kept by `solve`
+ * as decoded), a `frames` message per proxy: after the track, so that the
+ * page shows a track as soon as it is solved and its frames as they come. */
+async function sendShown(id, keptFrames, fpsOf, token) {
+  const jobs = keptFrames.length;
+  for (let j = 0; j < jobs; j++) {
+    const m = { type: 'frames', id, job: j, jobs, fps: fpsOf[j], bitmaps: [] };
+    try {
+      const made = [];
+      for (const f of keptFrames[j]) {
+        // A task a frame, so that messages that came meanwhile are handled
+        // between frames (a bitmap's promise may settle without one).
+        await nextTask();
+        if (showing.get(token.owner) !== token) {
+          for (const b of await Promise.all(made)) b.close();
+          post({ type: 'frames', id, job: jobs - 1, jobs, fps: fpsOf[j], bitmaps: [], cancelled: true });
+          return;
+        }
+        made.push(f.yuv ? shownFrame(solver.yuvRgba(f.yuv, f.layout), f.layout.width, f.layout.height) : shownFrame(f.rgba, f.width, f.height));
+      }
+      m.bitmaps = await Promise.all(made);
+    } catch (e) {
+      // The track is already the page's: a frame that cannot be shown is
+      // reported with the frames, not as a failed solve.
+      m.error = `frames of proxy ${j + 1} cannot be shown: ${e.message}`;
+    }
+    keptFrames[j] = null;
+    post(m, m.bitmaps);
+  }
+  if (showing.get(token.owner) === token) showing.delete(token.owner);
 }
 
 /** What a solve or re-smoothing sends back for the proxies' `tracks`: one

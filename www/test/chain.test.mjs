@@ -26,9 +26,11 @@ after(async () => {
   await env?.server.close();
 });
 
-/** The viewer's chained track and what it shows. */
-const shown = (page) => page.evaluate(() => {
+/** The viewer's chained track and what it shows, once its frames (which
+ * follow the track) have all come. */
+const shown = (page) => page.evaluate(async () => {
   const v = document.querySelector('proxypose-viewer');
+  await v.framesShown;
   return {
     track: v.track,
     windows: v.windowTracks?.length ?? 0,

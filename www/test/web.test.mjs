@@ -351,12 +351,17 @@ test('upload through the drop zone, ground truth, settings, downloads, screensho
     const gtFile = path.join(WORK, `${c.id}-gt.json`);
     fs.writeFileSync(gtFile, JSON.stringify(c.gt));
     const times = [];
+    const uploads = [];
     const parts = [];
     for (let i = 0; i < 3; i++) {
       // An input keeps its files; clear it so that the same file counts as new.
       await page.setInputFiles('#proxy-input', []);
       const t0 = await page.evaluate(() => {
         const v = document.querySelector('proxypose-viewer');
+        // From the moment the page has the file (the input's change, seen
+        // before the page's own listener): Playwright's upload is the
+        // test's time, not the page's.
+        window.__picked = new Promise((r) => document.addEventListener('change', () => r(performance.now()), { once: true, capture: true }));
         window.__track = new Promise((r, j) => {
           v.addEventListener('track', () => r(performance.now()), { once: true });
           setTimeout(() => j(new Error('no track event within 60 s')), 60000);
@@ -364,22 +369,43 @@ test('upload through the drop zone, ground truth, settings, downloads, screensho
         return performance.now();
       });
       await page.setInputFiles('#proxy-input', i === 0 ? [c.video, gtFile] : [c.video]);
-      const t1 = await page.evaluate(() => window.__track);
-      times.push(t1 - t0);
+      const [picked, t1] = await page.evaluate(() => Promise.all([window.__picked, window.__track]));
+      times.push(t1 - picked);
+      uploads.push(picked - t0);
       parts.push(await page.evaluate(() => document.querySelector('proxypose-viewer').timing));
     }
     bench(`file to track, ${c.name} (49 frames 512x512 MP4), first / warm (target <= 250 ms)`,
-      `${times[0].toFixed(0)} ms / ${median(times.slice(1)).toFixed(0)} ms`);
+      `${times[0].toFixed(0)} ms / ${median(times.slice(1)).toFixed(0)} ms (before it, the test's upload: ${uploads.map((x) => x.toFixed(0)).join(' / ')} ms)`);
     // Where it goes: the worker's time on the file (counting its frames;
     // waiting for decoded frames; copying their planes out; making the
     // frames shown; the solver's pushes and finish) and the rest (the page:
     // reading the file, messages, drawing the result).
     const ms = (x) => x.toFixed(0);
-    bench('file to track, first / warm runs: worker (frame count, decode, copy, draw, solve), page rest (ms)', times.map((w, i) => {
+    bench('file to track, first / warm runs: worker (frame count, decode, copy, draw, solve), page rest (of it: the request waiting, the answer arriving, the worker outside the files) (ms)', times.map((w, i) => {
       const p = parts[i];
-      return `${ms(p.total_ms)} (${ms(p.count_ms)}, ${ms(p.decode_ms)}, ${ms(p.copy_ms)}, ${ms(p.draw_ms)}, ${ms(p.solve_ms)}), ${ms(w - p.total_ms)}`;
+      return `${ms(p.total_ms)} (${ms(p.count_ms)}, ${ms(p.decode_ms)}, ${ms(p.copy_ms)}, ${ms(p.draw_ms)}, ${ms(p.solve_ms)}), ${ms(w - p.total_ms)} (${ms(p.started_at - p.sent_at)}, ${ms(p.received_at - p.answered_at)}, ${ms(p.answered_at - p.started_at - p.total_ms)})`;
     }).join(' / '));
     assert.ok(median(times.slice(1)) < 3000, 'far too slow');
+    // The frames come after the track: every one of them, each its own.
+    const got = await page.evaluate(async () => {
+      const el = document.querySelector('proxypose-viewer');
+      await el.framesShown;
+      const all = el.frames[0];
+      const c = new OffscreenCanvas(all[0].width, all[0].height);
+      const ctx = c.getContext('2d');
+      const sum = (b) => {
+        ctx.drawImage(b, 0, 0);
+        return ctx.getImageData(0, 0, c.width, c.height).data.reduce((a, x) => a + x, 0);
+      };
+      return {
+        n: all.length, frames: el.track.frames.length,
+        sizes: [...new Set(all.map((b) => `${b.width}x${b.height}`))],
+        sums: [0, 24, all.length - 1].map((i) => sum(all[i])),
+      };
+    });
+    assert.equal(got.n, got.frames, 'one shown frame per tracked frame');
+    assert.deepEqual(got.sizes, ['512x512']);
+    assert.equal(new Set(got.sums).size, 3, `frames 1, 25 and the last are drawn alike: ${got.sums}`);
     const v = page.locator('proxypose-viewer');
     await page.waitForFunction(() => document.querySelector('proxypose-viewer').shadowRoot.querySelector('.metrics-box table'));
     await page.waitForFunction(() => /\((webgl2|webgpu)\)/.test(document.querySelector('proxypose-viewer').shadowRoot.querySelector('.backend').textContent));
