@@ -264,8 +264,10 @@ async function colourTags(track) {
 /** Yields every decoded frame of a video, in order: `{width, height, yuv,
  * layout}` for YUV 4:2:0 frames, else `{width, height, rgba}`; with `draw`,
  * also `canvas` holding the frame for display. With `stats`, adds the time
- * spent copying planes out to its `copy_ms`. */
-async function* frames(job, { draw = false, stats = { copy_ms: 0 } } = {}) {
+ * spent copying planes out to its `copy_ms`. With `keep`, every frame's
+ * planes are a buffer of its own (the caller keeps them), else one buffer
+ * is reused. */
+async function* frames(job, { draw = false, stats = { copy_ms: 0 }, keep = false } = {}) {
   const { track } = await openVideo(job);
   const tags = await colourTags(track);
   const sink = new VideoSampleSink(track);
@@ -279,7 +281,7 @@ async function* frames(job, { draw = false, stats = { copy_ms: 0 } } = {}) {
       const out = { width, height };
       if (YUV_FORMATS.has(sample.format)) {
         const size = sample.allocationSize();
-        if (!buffer || buffer.byteLength !== size) buffer = new Uint8Array(size);
+        if (keep || !buffer || buffer.byteLength !== size) buffer = new Uint8Array(size);
         const c0 = performance.now();
         const planes = await sample.copyTo(buffer);
         stats.copy_ms += performance.now() - c0;
@@ -494,7 +496,7 @@ async function solve(msg) {
     let drawMs = 0;
     let w0 = performance.now();
     try {
-      for await (const frame of frames(job, { stats })) {
+      for await (const frame of frames(job, { stats, keep: sendFrames })) {
         waitMs += performance.now() - w0;
         if (!tracker) {
           // A track whose camera is the proxy's size is in the proxy camera.
@@ -536,8 +538,7 @@ async function solve(msg) {
         if (sendFrames) {
           const d0 = performance.now();
           if (n === 0) firstShown = shownFrame(frame.yuv ? tracker.frameRgba() : frame.rgba, frame.width, frame.height);
-          // `frames` reuses its plane buffer for the next frame.
-          else kept.push(frame.yuv ? { yuv: frame.yuv.slice(), layout: frame.layout } : { rgba: frame.rgba, width: frame.width, height: frame.height });
+          else kept.push(frame.yuv ? { yuv: frame.yuv, layout: frame.layout } : { rgba: frame.rgba, width: frame.width, height: frame.height });
           drawMs += performance.now() - d0;
         }
         n++;
