@@ -283,10 +283,17 @@ fn stage_summary(video: &RgbImage) {
     ] {
         println!("  {name:<22} {t:>8.4} ms  {:>7.1} x", t / floor);
     }
+    println!("from I420 planes (the decoder's):");
+    for (name, t) in [
+        ("whole conversion", convert),
+        ("conversion + detect", convert_detect),
+        ("detect_yuv420", from_planes),
+    ] {
+        println!("  {name:<22} {t:>8.4} ms  {:>7.1} x", t / floor);
+    }
     println!(
-        "from I420 planes (the decoder's): whole conversion {convert:.4} ms, \
-         conversion + detect {convert_detect:.4} ms, detect_yuv420 {from_planes:.4} ms \
-         ({:.1}% of the pixels converted; {:.1}x faster)",
+        "  (detect_yuv420 converts {:.1}% of the pixels; {:.1}x faster than \
+         conversion + detect)",
         100.0 * partial.converted_fraction(),
         convert_detect / from_planes
     );

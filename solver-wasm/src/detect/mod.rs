@@ -184,6 +184,8 @@ pub struct Detector {
     /// Settings in use.
     pub options: DetectOptions,
     labels: Vec<u8>,
+    /// The box of the non-background pixels in `labels`, if any.
+    labelled: Option<segment::PixelBox>,
     cc: ComponentScratch,
     contour: Vec<Vector2<f64>>,
     refine: RefineScratch,
@@ -234,13 +236,15 @@ impl Detector {
         if w < 3 || h < 3 {
             return out;
         }
-        let Some(roi) = segment::segment_within(
+        self.labelled = segment::resegment_within(
             frame,
             &o.colors,
             o.color_threshold,
             within,
             &mut self.labels,
-        ) else {
+            self.labelled,
+        );
+        let Some(roi) = self.labelled else {
             return out;
         };
         let comps = components(&self.labels, w, roi, &mut self.cc);

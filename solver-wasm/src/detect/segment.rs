@@ -55,10 +55,45 @@ pub fn segment_within(
     within: Option<Spans<'_>>,
     labels: &mut Vec<u8>,
 ) -> Option<PixelBox> {
+    labels.clear();
+    labels.resize(frame.width as usize * frame.height as usize, BACKGROUND);
+    label_within(frame, colors, threshold, within, labels)
+}
+
+/// [`segment_within`] into the label map of the previous frame of the same
+/// size, whose labels lie within `previous` (the box it returned): only that
+/// box is cleared, not the whole map (mostly background already).
+pub(crate) fn resegment_within(
+    frame: &FrameRef<'_>,
+    colors: &[[u8; 3]; 6],
+    threshold: f64,
+    within: Option<Spans<'_>>,
+    labels: &mut Vec<u8>,
+    previous: Option<PixelBox>,
+) -> Option<PixelBox> {
+    let w = frame.width as usize;
+    if labels.len() != w * frame.height as usize {
+        return segment_within(frame, colors, threshold, within, labels);
+    }
+    if let Some(b) = previous {
+        for row in labels.chunks_exact_mut(w).take(b.y1 + 1).skip(b.y0) {
+            row[b.x0..=b.x1].fill(BACKGROUND);
+        }
+    }
+    label_within(frame, colors, threshold, within, labels)
+}
+
+/// [`segment_within`] into `labels`, which must hold `w × h` background
+/// labels.
+fn label_within(
+    frame: &FrameRef<'_>,
+    colors: &[[u8; 3]; 6],
+    threshold: f64,
+    within: Option<Spans<'_>>,
+    labels: &mut [u8],
+) -> Option<PixelBox> {
     let w = frame.width as usize;
     let h = frame.height as usize;
-    labels.clear();
-    labels.resize(w * h, BACKGROUND);
     if w == 0 || h == 0 {
         return None;
     }
@@ -71,7 +106,7 @@ pub fn segment_within(
     };
     if dark_limit <= 0 && within.is_some() {
         // Black is near a face colour: the black outside the spans counts.
-        return segment_within(frame, colors, threshold, None, labels);
+        return label_within(frame, colors, threshold, None, labels);
     }
     let cols = |y: usize| match within {
         Some(s) => s
@@ -127,6 +162,56 @@ impl Nearest {
     /// threshold from every colour, so it comes out as background anyway.
     #[inline(always)]
     fn classify<const CH: usize>(&self, pxs: &[u8], labs: &mut [u8]) {
+        if self.thr2 <= i32::from(u16::MAX) {
+            self.classify_u16::<CH>(pxs, labs);
+        } else {
+            self.classify_i32::<CH>(pxs, labs);
+        }
+    }
+
+    /// [`classify`](Self::classify) in 16-bit lanes, twice as many a vector,
+    /// for a squared threshold that fits them: distances² saturate at
+    /// `u16::MAX`, which changes neither the nearest colour of a pixel within
+    /// the threshold (its distance² is below the saturation, every farther
+    /// colour's at or above it stays farther) nor the background of the rest.
+    #[inline(always)]
+    fn classify_u16<const CH: usize>(&self, pxs: &[u8], labs: &mut [u8]) {
+        let mut rgb = [[0u16; BLOCK]; 3];
+        for (i, p) in pxs.chunks_exact(CH).take(BLOCK).enumerate() {
+            rgb[0][i] = u16::from(p[0]);
+            rgb[1][i] = u16::from(p[1]);
+            rgb[2][i] = u16::from(p[2]);
+        }
+        let mut best = [u16::MAX; BLOCK];
+        let mut label = [u16::from(BACKGROUND); BLOCK];
+        for (ci, c) in self.cols.iter().enumerate() {
+            let l = ci as u16 + 1;
+            let c = c.map(|v| v as u16);
+            for i in 0..BLOCK {
+                let (dr, dg, db) = (
+                    rgb[0][i].abs_diff(c[0]),
+                    rgb[1][i].abs_diff(c[1]),
+                    rgb[2][i].abs_diff(c[2]),
+                );
+                let d = (dr * dr).saturating_add(dg * dg).saturating_add(db * db);
+                let nearer = 0u16.wrapping_sub(u16::from(d < best[i]));
+                label[i] ^= (label[i] ^ l) & nearer;
+                best[i] = best[i].min(d);
+            }
+        }
+        let thr2 = self.thr2 as u32;
+        for ((lab, &b), &l) in labs.iter_mut().zip(&best).zip(&label) {
+            *lab = if u32::from(b) < thr2 {
+                l as u8
+            } else {
+                BACKGROUND
+            };
+        }
+    }
+
+    /// [`classify`](Self::classify) in 32-bit lanes, for any threshold.
+    #[inline(always)]
+    fn classify_i32<const CH: usize>(&self, pxs: &[u8], labs: &mut [u8]) {
         let mut rgb = [[0i32; BLOCK]; 3];
         for (i, p) in pxs.chunks_exact(CH).take(BLOCK).enumerate() {
             rgb[0][i] = i32::from(p[0]);
@@ -346,6 +431,36 @@ mod tests {
                 let (want, want_box) = segment_per_pixel(&f, &colors, threshold);
                 assert_eq!((&labels, b), (&want, want_box), "case {case}, {threshold}");
             }
+        }
+    }
+
+    #[test]
+    fn resegmenting_gives_the_fresh_labels() {
+        // Frames of one size in a row, each with a bright patch somewhere
+        // else: clearing only the last frame's box must leave no stale label.
+        let mut rng = crate::synth::Rng::new(9);
+        let colors = default_colors();
+        let (w, h) = (70usize, 40usize);
+        let (mut reused, mut fresh) = (Vec::new(), Vec::new());
+        let mut previous = None;
+        for case in 0..40usize {
+            let mut px = vec![0u8; w * h * 3];
+            let (x0, y0) = (
+                (rng.uniform() * 60.0) as usize,
+                (rng.uniform() * 30.0) as usize,
+            );
+            if case % 7 != 3 {
+                for y in y0..y0 + 10 {
+                    for x in x0..x0 + 10 {
+                        let c = colors[(x + y + case) % 6];
+                        px[(y * w + x) * 3..(y * w + x) * 3 + 3].copy_from_slice(&c);
+                    }
+                }
+            }
+            let f = FrameRef::new(w as u32, h as u32, &px, PixelFormat::Rgb8).unwrap();
+            previous = resegment_within(&f, &colors, 70.0, None, &mut reused, previous);
+            let want = segment(&f, &colors, 70.0, &mut fresh);
+            assert_eq!((&reused, previous), (&fresh, want), "case {case}");
         }
     }
 
