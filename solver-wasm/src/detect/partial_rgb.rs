@@ -26,9 +26,11 @@ pub struct PartialRgb {
     image: RgbImage,
     /// Per band of [`BLOCK`] rows: the converted columns, `x0..x1`.
     spans: Vec<(usize, usize)>,
+    /// The spans being placed, kept for their allocation.
+    next_spans: Vec<(usize, usize)>,
     converter: RectConverter,
-    /// Per chroma tile: min and max of the centred U and V samples.
-    tiles: Vec<[i32; 4]>,
+    /// The planes' bounds per block, of the frame being converted.
+    scratch: Bounds,
     /// Per block: whether it may hold a face colour.
     lit: Vec<bool>,
 }
@@ -86,7 +88,9 @@ impl PartialRgb {
         // widened by the margin (a box per band rather than an exact
         // dilation: cheaper to convert as whole row runs).
         let mb = margin.div_ceil(BLOCK) as isize;
-        let mut spans = vec![(0usize, 0usize); bh];
+        let mut spans = std::mem::take(&mut self.next_spans);
+        spans.clear();
+        spans.resize(bh, (0, 0));
         for (by, span) in spans.iter_mut().enumerate() {
             let (lo, hi) = (
                 (by as isize - mb).max(0) as usize,
@@ -108,6 +112,7 @@ impl PartialRgb {
             }
         }
         self.set_spans(f, &spans);
+        self.next_spans = spans;
     }
 
     /// Converts the rest of `f`: the buffer then holds its whole conversion,
@@ -201,65 +206,16 @@ impl PartialRgb {
             self.lit.resize(bw * bh, true);
             return;
         }
-        let (w, h) = (f.width as usize, f.height as usize);
-        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
-        let ct = BLOCK / 2;
-        // Chroma tiles line up with luma blocks: tile (tx, ty) is block (tx, ty).
-        // Element-wise min and max down each band's rows first (contiguous
-        // bytes, which vectorise), then one reduction per tile or block.
-        self.tiles.clear();
-        let mut packed = Vec::new();
-        let (mut lo, mut hi) = (vec![0u8; 2 * cw], vec![0u8; 2 * cw]);
-        for ty in 0..bh {
-            lo.fill(u8::MAX);
-            hi.fill(u8::MIN);
-            for r in ty * ct..((ty + 1) * ct).min(ch) {
-                for (plane, at) in [(f.u, 0usize), (f.v, cw)] {
-                    let row = &plane[r * f.uv_stride..];
-                    let row: &[u8] = if f.uv_step == 1 {
-                        &row[..cw]
-                    } else {
-                        packed.clear();
-                        packed.extend((0..cw).map(|i| row[i * f.uv_step]));
-                        &packed
-                    };
-                    for ((l, h), &p) in lo[at..at + cw]
-                        .iter_mut()
-                        .zip(&mut hi[at..at + cw])
-                        .zip(row)
-                    {
-                        *l = (*l).min(p);
-                        *h = (*h).max(p);
-                    }
-                }
-            }
-            for tx in 0..bw {
-                let (c0, c1) = (tx * ct, ((tx + 1) * ct).min(cw));
-                let (ul, _) = min_max(&lo[c0..c1]);
-                let (_, uh) = min_max(&hi[c0..c1]);
-                let (vl, _) = min_max(&lo[cw + c0..cw + c1]);
-                let (_, vh) = min_max(&hi[cw + c0..cw + c1]);
-                self.tiles.push([
-                    i32::from(ul) - 128,
-                    i32::from(uh) - 128,
-                    i32::from(vl) - 128,
-                    i32::from(vh) - 128,
-                ]);
-            }
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") {
+            // SAFETY: the CPU runs AVX2 instructions, checked just above.
+            unsafe { self.scratch.bounds_avx2(f, bw, bh) };
+        } else {
+            self.scratch.bounds(f, bw, bh);
         }
-        // Brightest luma per block, the same way.
-        let mut y_max = Vec::with_capacity(bw * bh);
-        let mut band = vec![0u8; w];
-        for by in 0..bh {
-            band.fill(0);
-            for y in by * BLOCK..((by + 1) * BLOCK).min(h) {
-                let row = &f.y[y * f.y_stride..y * f.y_stride + w];
-                for (m, &p) in band.iter_mut().zip(row) {
-                    *m = (*m).max(p);
-                }
-            }
-            y_max.extend(band.chunks(BLOCK).map(|px| min_max(px).1));
-        }
+        #[cfg(not(target_arch = "x86_64"))]
+        self.scratch.bounds(f, bw, bh);
+        let Bounds { tiles, y_max, .. } = &self.scratch;
         // A block's taps reach three chroma samples past its tile, so the
         // tiles around it bound them.
         let bound = PeakBound::new(f.colour);
@@ -268,7 +224,7 @@ impl PartialRgb {
                 let mut t = [i32::MAX, i32::MIN, i32::MAX, i32::MIN];
                 for ty in by.saturating_sub(1)..(by + 2).min(bh) {
                     for tx in bx.saturating_sub(1)..(bx + 2).min(bw) {
-                        let s = self.tiles[ty * bw + tx];
+                        let s = tiles[ty * bw + tx];
                         t = [
                             t[0].min(s[0]),
                             t[1].max(s[1]),
@@ -302,6 +258,108 @@ impl PartialRgb {
             *old = new;
         }
         self.converter.convert_spans(f, data, BLOCK, spans);
+    }
+}
+
+/// Per-frame bounds of the planes' blocks, and the row buffers that make them.
+#[derive(Debug, Clone, Default)]
+struct Bounds {
+    /// Per chroma tile: min and max of the centred U and V samples.
+    tiles: Vec<[i32; 4]>,
+    /// Per block: its brightest luma.
+    y_max: Vec<u8>,
+    /// Element-wise min and max of a band's U then V rows.
+    lo: Vec<u8>,
+    hi: Vec<u8>,
+    /// Element-wise max of a band's luma rows.
+    band: Vec<u8>,
+    /// A chroma row de-interleaved (NV12).
+    packed: Vec<u8>,
+}
+
+impl Bounds {
+    /// [`bounds`](Self::bounds) compiled with AVX2, which
+    /// [`PartialRgb::convert_for`] runs where the CPU has it (integer
+    /// min and max: the same bounds either way).
+    ///
+    /// # Safety
+    /// The CPU must support AVX2.
+    #[cfg(target_arch = "x86_64")]
+    #[target_feature(enable = "avx2")]
+    unsafe fn bounds_avx2(&mut self, f: &Yuv420Ref<'_>, bw: usize, bh: usize) {
+        self.bounds(f, bw, bh)
+    }
+
+    /// The chroma bounds of each tile and the brightest luma of each block.
+    #[inline(always)]
+    fn bounds(&mut self, f: &Yuv420Ref<'_>, bw: usize, bh: usize) {
+        let (w, h) = (f.width as usize, f.height as usize);
+        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
+        let ct = BLOCK / 2;
+        // Chroma tiles line up with luma blocks: tile (tx, ty) is block (tx, ty).
+        // Element-wise min and max down each band's rows first (contiguous
+        // bytes, which vectorise), then one reduction per tile or block.
+        let Bounds {
+            tiles,
+            y_max,
+            lo,
+            hi,
+            band,
+            packed,
+        } = self;
+        tiles.clear();
+        lo.resize(2 * cw, 0);
+        hi.resize(2 * cw, 0);
+        for ty in 0..bh {
+            lo.fill(u8::MAX);
+            hi.fill(u8::MIN);
+            for r in ty * ct..((ty + 1) * ct).min(ch) {
+                for (plane, at) in [(f.u, 0usize), (f.v, cw)] {
+                    let row = &plane[r * f.uv_stride..];
+                    let row: &[u8] = if f.uv_step == 1 {
+                        &row[..cw]
+                    } else {
+                        packed.clear();
+                        packed.extend((0..cw).map(|i| row[i * f.uv_step]));
+                        &packed[..]
+                    };
+                    for ((l, h), &p) in lo[at..at + cw]
+                        .iter_mut()
+                        .zip(&mut hi[at..at + cw])
+                        .zip(row)
+                    {
+                        *l = (*l).min(p);
+                        *h = (*h).max(p);
+                    }
+                }
+            }
+            for tx in 0..bw {
+                let (c0, c1) = (tx * ct, ((tx + 1) * ct).min(cw));
+                let (ul, _) = min_max(&lo[c0..c1]);
+                let (_, uh) = min_max(&hi[c0..c1]);
+                let (vl, _) = min_max(&lo[cw + c0..cw + c1]);
+                let (_, vh) = min_max(&hi[cw + c0..cw + c1]);
+                tiles.push([
+                    i32::from(ul) - 128,
+                    i32::from(uh) - 128,
+                    i32::from(vl) - 128,
+                    i32::from(vh) - 128,
+                ]);
+            }
+        }
+        // Brightest luma per block, the same way.
+        y_max.clear();
+        band.resize(w, 0);
+        for by in 0..bh {
+            band.fill(0);
+            for y in by * BLOCK..((by + 1) * BLOCK).min(h) {
+                let row = &f.y[y * f.y_stride..y * f.y_stride + w];
+                for (m, &p) in band.iter_mut().zip(row) {
+                    *m = (*m).max(p);
+                }
+            }
+            y_max.extend(band.chunks(BLOCK).map(|px| min_max(px).1));
+        }
     }
 }
 

@@ -49,6 +49,7 @@ pub(super) fn fit_edge(
             &outside,
             labels,
             &mut scratch.work,
+            &mut scratch.picks,
         )
     } else {
         let model = face_model(
@@ -65,26 +66,36 @@ pub(super) fn fit_edge(
     if model.scale.abs() < 10.0 {
         return None;
     }
-    let (pts, spread) = edge_points(&lines, &scratch.samples, &model, neighbour, window);
+    let RefineScratch {
+        samples,
+        line,
+        pts,
+        spread,
+        alt_pts,
+        alt_spread,
+        ..
+    } = scratch;
+    edge_points(&lines, samples, &model, neighbour, window, pts, spread);
     if pts.len() < 3 {
         return None;
     }
-    let (mut c0, mut c1, mut rms) = robust_line(&pts, &mut scratch.line)?;
-    scratch.spread = spread;
+    let (mut c0, mut c1, mut rms) = robust_line(pts, line)?;
     let mut sliver_edge = false;
     if let Some(alt) = &sliver_model {
         let refit = sliver_refit(
             &lines,
-            &scratch.samples,
+            samples,
             alt,
             neighbour,
             window,
             (c0, c1),
-            &mut scratch.line,
+            line,
+            (alt_pts, alt_spread),
         );
-        if let Some((fit, ss)) = refit {
+        if let Some(fit) = refit {
             (c0, c1, rms) = fit;
-            scratch.spread = ss;
+            // The blur is measured on the line that is kept.
+            std::mem::swap(spread, alt_spread);
             sliver_edge = true;
         }
     }
@@ -142,10 +153,12 @@ fn edge_points(
     model: &EdgeModel,
     neighbour: u8,
     window: usize,
-) -> (Vec<(f64, f64)>, Vec<f64>) {
+    pts: &mut Vec<(f64, f64)>,
+    spread: &mut Vec<f64>,
+) {
     let s_in = lines.s_in;
-    let mut pts: Vec<(f64, f64)> = Vec::with_capacity(samples.len());
-    let mut spread = Vec::with_capacity(samples.len());
+    pts.clear();
+    spread.clear();
     for smp in samples {
         if smp.neighbour != neighbour && !(neighbour == 0 && smp.neighbour == NEIGHBOUR_UNKNOWN) {
             continue;
@@ -190,13 +203,13 @@ fn edge_points(
             spread.push(m2 / m0 - mean * mean);
         }
     }
-    (pts, spread)
 }
 
-/// The line `(c0, c1, rms)` of the sliver model `alt` and its spreads, when
-/// it lies at least [`SLIVER_MIN_BIAS`] inwards of the luma line `luma`
-/// (`minor = c0 + c1 · major`) at either end of the edge; `None` keeps the
-/// luma line.
+/// The line `(c0, c1, rms)` of the sliver model `alt` (its points and
+/// spreads in `sp`, `ss`), when it lies at least [`SLIVER_MIN_BIAS`] inwards
+/// of the luma line `luma` (`minor = c0 + c1 · major`) at either end of the
+/// edge; `None` keeps the luma line.
+#[allow(clippy::too_many_arguments)]
 fn sliver_refit(
     lines: &Scanlines<'_>,
     samples: &[Sample],
@@ -205,18 +218,19 @@ fn sliver_refit(
     window: usize,
     (c0, c1): (f64, f64),
     work: &mut LineWork,
-) -> Option<((f64, f64, f64), Vec<f64>)> {
-    let (sp, ss) = edge_points(lines, samples, alt, neighbour, window);
+    (sp, ss): (&mut Vec<(f64, f64)>, &mut Vec<f64>),
+) -> Option<(f64, f64, f64)> {
+    edge_points(lines, samples, alt, neighbour, window, sp, ss);
     if sp.len() < 3 {
         return None;
     }
-    let (s0, s1, srms) = robust_line(&sp, work)?;
+    let (s0, s1, srms) = robust_line(sp, work)?;
     // Outward distance of the luma line from the sliver model's at the
     // edge's two ends.
     let (a, b, ax, s_in) = (lines.a, lines.b, lines.ax, lines.s_in);
     let at = |x: f64| (c0 + c1 * x - s0 - s1 * x) * -s_in;
     let bias = at(a[ax]).max(at(b[ax]));
-    (bias >= SLIVER_MIN_BIAS).then_some(((s0, s1, srms), ss))
+    (bias >= SLIVER_MIN_BIAS).then_some((s0, s1, srms))
 }
 
 /// The line `minor = c0 + c1 · major` as `normal · p = offset`, the normal

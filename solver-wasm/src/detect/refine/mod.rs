@@ -99,7 +99,14 @@ pub struct RefineScratch {
     samples: Vec<Sample>,
     work: Vec<f64>,
     line: line::LineWork,
+    /// An edge's points and membership spreads, and those of the sliver
+    /// model's refit.
+    pts: Vec<(f64, f64)>,
     spread: Vec<f64>,
+    alt_pts: Vec<(f64, f64)>,
+    alt_spread: Vec<f64>,
+    /// The sliver colours picked along an edge.
+    picks: Vec<[f64; 3]>,
     /// Where refinement read since [`take_reads`](Self::take_reads) last
     /// emptied this.
     reads: Vec<ReadStrip>,

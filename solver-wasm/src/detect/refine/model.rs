@@ -109,6 +109,7 @@ pub(super) fn silhouette_models(
     outside: &[f64; 3],
     labels: &Labels<'_>,
     work: &mut Vec<f64>,
+    picks: &mut Vec<[f64; 3]>,
 ) -> (EdgeModel, Option<EdgeModel>) {
     // Face against black: luma, which keeps full resolution in yuv420p
     // video; the window stops short of any third region.
@@ -127,7 +128,7 @@ pub(super) fn silhouette_models(
         true,
     );
     let mut sliver_model = None;
-    if let Some(cs) = sliver_color(lines, samples, &diff, outside, labels, work) {
+    if let Some(cs) = sliver_color(lines, samples, &diff, outside, labels, work, picks) {
         // A neighbouring face seen edge-on, too thin to be labelled,
         // lies between this face and the background along part of the
         // edge. Luma would count its pixels as this face's (a yellow

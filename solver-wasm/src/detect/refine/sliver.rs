@@ -67,26 +67,31 @@ pub(super) fn sliver_color(
     outside: &[f64; 3],
     labels: &Labels<'_>,
     work: &mut Vec<f64>,
+    picks: &mut Vec<[f64; 3]>,
 ) -> Option<[f64; 3]> {
     let s_in = lines.s_in as isize;
     let dd = dot3(diff, diff);
     if dd < 1e-9 {
         return None;
     }
-    // The other faces' colours and the 2×2 normal matrices of the mixtures.
-    let others: Vec<([f64; 3], f64, f64, f64)> = labels
-        .colors
-        .iter()
-        .enumerate()
-        .filter(|(i, _)| i + 1 != usize::from(labels.face))
-        .filter_map(|(_, col)| {
-            let p = sub3(&col.map(f64::from), outside);
-            let (pp, dp) = (dot3(&p, &p), dot3(diff, &p));
-            let det = dd * pp - dp * dp;
-            (det > 1e-6 * dd * pp).then_some((p, pp, dp, det))
-        })
-        .collect();
-    let mut picks: Vec<[f64; 3]> = Vec::new();
+    // The other faces' colours and the 2×2 normal matrices of the mixtures
+    // (one per other colour, in a fixed array: this runs on every edge).
+    let mut others = [([0.0; 3], 0.0, 0.0, 0.0); 6];
+    let mut n_others = 0;
+    for (i, col) in labels.colors.iter().enumerate() {
+        if i + 1 == usize::from(labels.face) {
+            continue;
+        }
+        let p = sub3(&col.map(f64::from), outside);
+        let (pp, dp) = (dot3(&p, &p), dot3(diff, &p));
+        let det = dd * pp - dp * dp;
+        if det > 1e-6 * dd * pp {
+            others[n_others] = (p, pp, dp, det);
+            n_others += 1;
+        }
+    }
+    let others = &others[..n_others];
+    picks.clear();
     let mut scanlines = 0usize;
     for smp in samples
         .iter()
@@ -110,7 +115,7 @@ pub(super) fn sliver_color(
             if dot3(&r, &r) < SLIVER_RESIDUAL * SLIVER_RESIDUAL {
                 continue;
             }
-            for (p, pp, dp, det) in &others {
+            for (p, pp, dp, det) in others {
                 let cp = dot3(&c, p);
                 let a = (cd * pp - cp * dp) / det;
                 let b = (cp * dd - cd * dp) / det;
