@@ -184,8 +184,9 @@ pub struct Detector {
     /// Settings in use.
     pub options: DetectOptions,
     labels: Vec<u8>,
-    /// The box of the non-background pixels in `labels`, if any.
-    labelled: Option<segment::PixelBox>,
+    /// The width of `labels` and the box of its non-background pixels, if
+    /// any.
+    labelled: Option<(usize, segment::PixelBox)>,
     cc: ComponentScratch,
     contour: Vec<Vector2<f64>>,
     refine: RefineScratch,
@@ -236,7 +237,7 @@ impl Detector {
         if w < 3 || h < 3 {
             return out;
         }
-        self.labelled = segment::resegment_within(
+        let roi = segment::resegment_within(
             frame,
             &o.colors,
             o.color_threshold,
@@ -244,7 +245,8 @@ impl Detector {
             &mut self.labels,
             self.labelled,
         );
-        let Some(roi) = self.labelled else {
+        self.labelled = roi.map(|b| (w, b));
+        let Some(roi) = roi else {
             return out;
         };
         let comps = components(&self.labels, w, roi, &mut self.cc);

@@ -60,22 +60,25 @@ pub fn segment_within(
     label_within(frame, colors, threshold, within, labels)
 }
 
-/// [`segment_within`] into the label map of the previous frame of the same
-/// size, whose labels lie within `previous` (the box it returned): only that
-/// box is cleared, not the whole map (mostly background already).
+/// [`segment_within`] into the label map of the previous frame, whose
+/// labels lie within `previous` (its width and the box it returned; `None`
+/// when it had none): when the frame is as wide and as large, only that box
+/// is cleared, not the whole map (mostly background already).
 pub(crate) fn resegment_within(
     frame: &FrameRef<'_>,
     colors: &[[u8; 3]; 6],
     threshold: f64,
     within: Option<Spans<'_>>,
     labels: &mut Vec<u8>,
-    previous: Option<PixelBox>,
+    previous: Option<(usize, PixelBox)>,
 ) -> Option<PixelBox> {
     let w = frame.width as usize;
-    if labels.len() != w * frame.height as usize {
+    let same_map =
+        labels.len() == w * frame.height as usize && previous.is_none_or(|(width, _)| width == w);
+    if !same_map {
         return segment_within(frame, colors, threshold, within, labels);
     }
-    if let Some(b) = previous {
+    if let Some((_, b)) = previous {
         for row in labels.chunks_exact_mut(w).take(b.y1 + 1).skip(b.y0) {
             row[b.x0..=b.x1].fill(BACKGROUND);
         }
@@ -436,18 +439,23 @@ mod tests {
 
     #[test]
     fn resegmenting_gives_the_fresh_labels() {
-        // Frames of one size in a row, each with a bright patch somewhere
-        // else: clearing only the last frame's box must leave no stale label.
+        // Frames in a row, each with a bright patch somewhere else, now and
+        // then as many pixels in another shape: clearing only the last
+        // frame's box must leave no stale label.
         let mut rng = crate::synth::Rng::new(9);
         let colors = default_colors();
-        let (w, h) = (70usize, 40usize);
         let (mut reused, mut fresh) = (Vec::new(), Vec::new());
         let mut previous = None;
         for case in 0..40usize {
+            let (w, h) = if case % 5 == 4 {
+                (40, 70)
+            } else {
+                (70usize, 40usize)
+            };
             let mut px = vec![0u8; w * h * 3];
             let (x0, y0) = (
-                (rng.uniform() * 60.0) as usize,
-                (rng.uniform() * 30.0) as usize,
+                (rng.uniform() * (w - 10) as f64) as usize,
+                (rng.uniform() * (h - 10) as f64) as usize,
             );
             if case % 7 != 3 {
                 for y in y0..y0 + 10 {
@@ -458,9 +466,10 @@ mod tests {
                 }
             }
             let f = FrameRef::new(w as u32, h as u32, &px, PixelFormat::Rgb8).unwrap();
-            previous = resegment_within(&f, &colors, 70.0, None, &mut reused, previous);
+            let got = resegment_within(&f, &colors, 70.0, None, &mut reused, previous);
             let want = segment(&f, &colors, 70.0, &mut fresh);
-            assert_eq!((&reused, previous), (&fresh, want), "case {case}");
+            assert_eq!((&reused, got), (&fresh, want), "case {case}");
+            previous = got.map(|b| (w, b));
         }
     }
 
