@@ -184,6 +184,9 @@ pub struct Detector {
     /// Settings in use.
     pub options: DetectOptions,
     labels: Vec<u8>,
+    /// The width of `labels` and the box of its non-background pixels, if
+    /// any.
+    labelled: Option<(usize, segment::PixelBox)>,
     cc: ComponentScratch,
     contour: Vec<Vector2<f64>>,
     refine: RefineScratch,
@@ -234,13 +237,16 @@ impl Detector {
         if w < 3 || h < 3 {
             return out;
         }
-        let Some(roi) = segment::segment_within(
+        let roi = segment::resegment_within(
             frame,
             &o.colors,
             o.color_threshold,
             within,
             &mut self.labels,
-        ) else {
+            self.labelled,
+        );
+        self.labelled = roi.map(|b| (w, b));
+        let Some(roi) = roi else {
             return out;
         };
         let comps = components(&self.labels, w, roi, &mut self.cc);
