@@ -18,3 +18,10 @@ fi
 if command -v rustup >/dev/null 2>&1; then
   rustup target list --installed | grep -q wasm32-unknown-unknown || rustup target add wasm32-unknown-unknown
 fi
+
+# A static FFmpeg of the system's version with only what the tools use, into
+# .ffmpeg (a few minutes, once): Debian's shared libraries make every start of
+# `proxypose` slow. SYSTEM_FFMPEG=1 keeps linking those.
+if [ -z "${SYSTEM_FFMPEG:-}" ]; then
+  "$(dirname "$0")/build-ffmpeg.sh"
+fi
