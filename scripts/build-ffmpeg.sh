@@ -88,8 +88,10 @@ for archive in "http://deb.debian.org/debian $codename" \
   dl="$src/$suite"
   mkdir -p "$dl"
   curl -fsSL -o "$dl/InRelease" "$base/dists/$suite/InRelease"
+  rm -f "$dl/Release"
   gpgv --keyring /usr/share/keyrings/debian-archive-keyring.gpg \
-    --output "$dl/Release" "$dl/InRelease" 2>/dev/null
+    --output "$dl/Release" "$dl/InRelease" 2>"$dl/gpgv.log" ||
+    { cat "$dl/gpgv.log" >&2; echo "build-ffmpeg: $base/dists/$suite/InRelease: bad signature" >&2; exit 1; }
   want="$(awk '/^SHA256:/{s=1;next} /^[^ ]/{s=0} s && $3=="main/source/Sources.xz"{print $1}' "$dl/Release")"
   curl -fsSL -o "$dl/Sources.xz" "$base/dists/$suite/main/source/Sources.xz"
   echo "$want  $dl/Sources.xz" | sha256sum -c --quiet -
@@ -121,8 +123,8 @@ tar -xJf "$src/$orig" -C "$build" --strip-components=1
 tar -xJf "$src/$debian" -C "$build"
 # Debian's patches, as its packages are built.
 if [ -f "$build/debian/patches/series" ]; then
-  grep -v '^\s*#' "$build/debian/patches/series" | while read -r p _; do
-    [ -n "$p" ] && patch -d "$build" -p1 -s <"$build/debian/patches/$p"
+  for p in $(awk '!/^[[:space:]]*(#|$)/{print $1}' "$build/debian/patches/series"); do
+    patch -d "$build" -p1 -s <"$build/debian/patches/$p"
   done
 fi
 cd "$build"
