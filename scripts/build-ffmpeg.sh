@@ -152,6 +152,8 @@ rm -rf "$build"
 # ffmpeg-sys-next's build script reruns only when PKG_CONFIG_PATH changes, and
 # it does not: its cached link lines would still name the system libraries.
 if command -v cargo >/dev/null 2>&1; then
+  # `clean -p` without --release cleans the dev profile only.
   cargo clean -q -p ffmpeg-sys-next 2>/dev/null || true
+  cargo clean -q -p ffmpeg-sys-next --release 2>/dev/null || true
 fi
 echo "build-ffmpeg: FFmpeg $version built into $prefix in $(( $(date +%s) - start )) s" >&2
