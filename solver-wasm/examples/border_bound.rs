@@ -26,12 +26,8 @@ fn main() {
     let mut opts = TrackerOptions::default();
     // The bound is of the track without border-cut faces.
     opts.solve.detect.border_corners = false;
-    for case in common::load_cases()
-        .iter()
-        .filter(|c| c.name.starts_with(&name))
-    {
-        let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
-        let t = common::pushed(case, &frames, opts);
+    for (case, frames, t) in common::pushed_cases(&name, opts) {
+        let case = &case;
         let det = t.detector().clone();
         let r = t.finish().unwrap();
         let o = r.noise_scaled_smooth_options(opts.smooth.unwrap(), &opts);

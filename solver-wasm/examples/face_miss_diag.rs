@@ -24,12 +24,8 @@ use proxypose_solver::Face;
 fn main() {
     let name = std::env::args().nth(1).unwrap_or_else(|| "flicker".into());
     let opts = TrackerOptions::default();
-    for case in common::load_cases()
-        .iter()
-        .filter(|c| c.name.starts_with(&name))
-    {
-        let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
-        let t = common::pushed(case, &frames, opts);
+    for (case, frames, t) in common::pushed_cases(&name, opts) {
+        let case = &case;
         let det = t.detector().clone();
         let r = t.finish().unwrap();
         {

@@ -11,12 +11,7 @@ use proxypose_solver::track::TrackerOptions;
 fn main() {
     let name = std::env::args().nth(1).unwrap_or_else(|| "wobble".into());
     let opts = TrackerOptions::default();
-    for case in common::load_cases()
-        .iter()
-        .filter(|c| c.name.starts_with(&name))
-    {
-        let frames = common::decode(&case.video, case.intrinsics.width, case.intrinsics.height);
-        let t = common::pushed(case, &frames, opts);
+    for (case, _, t) in common::pushed_cases(&name, opts) {
         let r = t.finish().unwrap();
         let corr = r.correspondences();
         let est = r.poses();

@@ -324,6 +324,23 @@ pub fn pushed(
     t
 }
 
+/// The sample cases whose name starts with `prefix`, each with its decoded
+/// frames and a tracker of all of them as [`pushed`] makes it: the developer
+/// diagnostics' loop.
+pub fn pushed_cases(
+    prefix: &str,
+    opts: proxypose_solver::track::TrackerOptions,
+) -> impl Iterator<Item = (Case, Vec<RgbImage>, proxypose_solver::track::Tracker)> + '_ {
+    load_cases()
+        .into_iter()
+        .filter(move |c| c.name.starts_with(prefix))
+        .map(move |c| {
+            let frames = decode(&c.video, c.intrinsics.width, c.intrinsics.height);
+            let t = pushed(&c, &frames, opts);
+            (c, frames, t)
+        })
+}
+
 /// Tracks `frames` of `case` from its true query and scores the track against
 /// its ground truth: what the sample tests, the decoding test and
 /// `decode_compare` all measure.
