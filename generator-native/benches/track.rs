@@ -1,10 +1,11 @@
 //! End-to-end tracking time per frame: decode (in-process FFmpeg), detect,
-//! solve, smooth, for 512x512 H.264 proxy videos, in three ways in one run:
+//! solve, smooth, for 512x512 H.264 proxy videos, in four ways in one run:
 //! `1 thread` (`--threads 1`: decoding and tracking on one thread),
 //! `ffmpeg threads` (FFmpeg's frame threads, tracking after each frame on the
-//! calling thread: the path before overlapping) and `overlapped` (the
-//! default: decoding and detection on threads of their own, ahead of the
-//! matching), plus decoding alone with one thread and with FFmpeg's.
+//! calling thread: the path before overlapping), `1 detector` (decoding and
+//! detection on a thread each, ahead of the matching) and `overlapped` (the
+//! default: as `1 detector` with one detecting thread a core), plus decoding
+//! alone with one thread and with FFmpeg's.
 //!
 //! `cargo bench -p proxypose --bench track [-- VIDEO...]`: the bundled example
 //! and the sample cases in `../shared/data/cases` when present (or the videos
@@ -82,6 +83,14 @@ fn main() {
             Parallel {
                 decoder_threads: 0,
                 overlap: false,
+                detectors: 1,
+            },
+        ),
+        (
+            "1 detector",
+            Parallel {
+                detectors: 1,
+                ..Parallel::default()
             },
         ),
         ("overlapped", Parallel::default()),
@@ -126,7 +135,7 @@ fn main() {
                 base / total
             );
         }
-        speedups.push(base / median(runs[2].iter().map(|t| t.total_s).collect()));
+        speedups.push(base / median(runs[ways.len() - 1].iter().map(|t| t.total_s).collect()));
         for (way, d) in ["decode, 1 thread", "decode, ffmpeg"].iter().zip(decodes) {
             println!(
                 "{short:<40} {:>6} {way:>14} {:>9.2}",

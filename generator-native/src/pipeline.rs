@@ -192,6 +192,11 @@ pub struct Parallel {
     /// PnP (which need the previous pose, so stay in frame order): decoding
     /// and detection then overlap with matching instead of adding to it.
     pub overlap: bool,
+    /// Detecting threads when overlapped (at least 1), frames dealt to them
+    /// in turn: detection is most of a frame's work and needs no other
+    /// frame, so one thread of it would bound the run on a machine with
+    /// cores to spare.
+    pub detectors: usize,
 }
 
 impl Default for Parallel {
@@ -203,15 +208,30 @@ impl Default for Parallel {
 impl Parallel {
     /// The command line's `--threads N`: 1 runs everything on the calling
     /// thread (FFmpeg's included), as before threads were used; any other
-    /// count (0: as many as the machine has) decodes with that many FFmpeg
-    /// threads and overlaps decoding and detection with matching.
+    /// count (0: one a core) detects on that many threads, overlapped with
+    /// decoding and matching. FFmpeg decodes on one thread of its own where
+    /// the detectors number two or fewer (its frame threads then only add
+    /// work to cores the detectors already keep busy), with as many threads
+    /// as the detectors beyond that, where one decoding thread would bound
+    /// the run.
     pub fn threads(n: usize) -> Self {
+        let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+        let detectors = if n == 0 { cores } else { n }.clamp(1, MAX_DETECTORS);
         Parallel {
-            decoder_threads: n,
+            decoder_threads: match n {
+                1 => 1,
+                _ if detectors <= 2 => 1,
+                _ => detectors,
+            },
             overlap: n != 1,
+            detectors,
         }
     }
 }
+
+/// More detecting threads than this only add memory ([`AHEAD`] frames
+/// each): matching, which stays on one thread, is then the bound.
+const MAX_DETECTORS: usize = 16;
 
 /// Frames a stage may run ahead of the next, decoded or detected: a bound on
 /// memory (a few frames, whatever the video's length) with room to absorb one
@@ -249,7 +269,14 @@ pub fn track_video_with(
     let opened = start.elapsed();
     let solve = |e| TrackError::solve(path, settings, e);
     let (decode, track) = if parallel.overlap {
-        track_overlapped(source, &mut session, &info, &solve, &mut progress)?
+        track_overlapped(
+            source,
+            &mut session,
+            &info,
+            parallel.detectors,
+            &solve,
+            &mut progress,
+        )?
     } else {
         let mut decode = Duration::ZERO;
         let mut track = Duration::ZERO;
@@ -309,19 +336,29 @@ pub fn track_video_with(
 }
 
 /// The overlapped frame loop of [`track_video_with`]; returns the busy time
-/// of decoding and of tracking (detection on its thread plus matching on
+/// of decoding and of tracking (detection on its threads plus matching on
 /// this one), which overlap in wall-clock time.
+///
+/// Frame `k` after the first goes to detector `k mod n` and is taken back
+/// from it in the same turn, so the frames reach matching in order and an
+/// error (sent on in a frame's place) arrives where that frame would have.
 fn track_overlapped(
     mut source: Box<dyn FrameSource>,
     session: &mut TrackSession,
     info: &VideoInfo,
+    detectors: usize,
     solve: &dyn Fn(SolveError) -> TrackError,
     progress: &mut dyn FnMut(u64, &VideoInfo),
 ) -> Result<(Duration, Duration), TrackError> {
+    let n = detectors.max(1);
     std::thread::scope(|scope| {
-        let (frames_tx, frames_rx) = sync_channel::<Result<Picture, VideoError>>(AHEAD);
+        let (first_tx, first_rx) = sync_channel::<Result<Picture, VideoError>>(1);
+        let (to_detect, frames_rx): (Vec<_>, Vec<_>) = (0..n)
+            .map(|_| sync_channel::<Result<Picture, VideoError>>(AHEAD))
+            .unzip();
         let decoder = scope.spawn(move || {
             let mut busy = Duration::ZERO;
+            let mut k = 0usize;
             loop {
                 let t0 = Instant::now();
                 let next = source.next_picture().transpose();
@@ -329,47 +366,64 @@ fn track_overlapped(
                 // Stops at the end, at an error, or when the reader has gone.
                 let Some(next) = next else { break };
                 let failed = next.is_err();
-                if frames_tx.send(next).is_err() || failed {
+                let tx = if k == 0 {
+                    &first_tx
+                } else {
+                    &to_detect[(k - 1) % n]
+                };
+                if tx.send(next).is_err() || failed {
                     break;
                 }
+                k += 1;
             }
             busy
         });
         let mut track = Duration::ZERO;
         // Frame 1 here, before any detection runs ahead: it calibrates the
         // detector the later frames are detected with.
-        let Ok(first) = frames_rx.recv() else {
+        let Ok(first) = first_rx.recv() else {
             return Ok((join(decoder), track));
         };
         let t0 = Instant::now();
         push_first(session, &first?).map_err(solve)?;
         track += t0.elapsed();
         progress(session.frames() as u64, info);
-        let mut detector = session
+        let detector = session
             .frame_detector()
             .expect("a session that took frame 1 detects frames 2 onwards");
-        let (detected_tx, detected_rx) = sync_channel(AHEAD);
-        let detecting = scope.spawn(move || {
-            let mut busy = Duration::ZERO;
-            for next in frames_rx {
-                let t0 = Instant::now();
-                let next = next.map(|f| detect(&mut detector, &f));
-                busy += t0.elapsed();
-                let failed = next.is_err();
-                if detected_tx.send(next).is_err() || failed {
-                    break;
+        let mut detected = Vec::with_capacity(n);
+        let mut detecting = Vec::with_capacity(n);
+        for frames in frames_rx {
+            let mut detector = detector.clone();
+            let (tx, rx) = sync_channel(AHEAD);
+            detected.push(rx);
+            detecting.push(scope.spawn(move || {
+                let mut busy = Duration::ZERO;
+                for next in frames {
+                    let t0 = Instant::now();
+                    let next = next.map(|f| detect(&mut detector, &f));
+                    busy += t0.elapsed();
+                    let failed = next.is_err();
+                    if tx.send(next).is_err() || failed {
+                        break;
+                    }
                 }
-            }
-            busy
-        });
-        for next in &detected_rx {
+                busy
+            }));
+        }
+        // A detector's channel closes once the frames dealt to it are done,
+        // so the first closed one in turn is the end of the video.
+        for k in 0.. {
+            let Ok(next) = detected[k % n].recv() else {
+                break;
+            };
             let t0 = Instant::now();
             session.push_detected(next?).map_err(solve)?;
             track += t0.elapsed();
             progress(session.frames() as u64, info);
         }
-        drop(detected_rx);
-        let detect = join(detecting);
+        drop(detected);
+        let detect: Duration = detecting.into_iter().map(join).sum();
         Ok((join(decoder), track + detect))
     })
 }

@@ -925,7 +925,9 @@ fn tracking_from_planes_equals_tracking_whole_frames() {
         }
         let whole =
             serde_json::to_string(&TrackFile::from_result(session.finish().unwrap())).unwrap();
-        for threads in [1, 0] {
+        // 3: three detecting threads, so frames wrap round the detectors
+        // unevenly, and FFmpeg's frame threads.
+        for threads in [1, 0, 3] {
             let run =
                 track_video_with(path, &settings, Parallel::threads(threads), |_, _| {}).unwrap();
             let planes = serde_json::to_string(&TrackFile::from_result(&run.result)).unwrap();
@@ -935,5 +937,54 @@ fn tracking_from_planes_equals_tracking_whole_frames() {
                 path.display()
             );
         }
+    }
+}
+
+/// A frame that fails to decode mid-video stops tracking with that frame's
+/// error, whatever the threads: with several detectors the error must still
+/// arrive in the failing frame's turn, after every earlier frame was
+/// matched, and not as an end of video or another frame's error.
+#[test]
+fn a_failing_frame_stops_tracking_with_its_error_at_any_thread_count() {
+    use proxypose::pipeline::{track_video_with, Parallel, TrackError, TrackSettings};
+    let _g = heavy();
+    let root = Path::new(env!("CARGO_MANIFEST_DIR"));
+    let (_, frames) = read_all(&root.join("assets/demo/proxy.mp4"));
+    let tmp = tempfile::tempdir().unwrap();
+    let dir = tmp.path().join("frames");
+    std::fs::create_dir(&dir).unwrap();
+    for (i, f) in frames.iter().take(12).enumerate() {
+        let name = dir.join(format!("{:04}.png", i + 1));
+        image::save_buffer(
+            &name,
+            &f.data,
+            f.width,
+            f.height,
+            image::ExtendedColorType::Rgb8,
+        )
+        .unwrap();
+    }
+    // Cut short after its header: the folder's size check at opening passes,
+    // reading the frame in its turn fails.
+    let bad = dir.join("0007.png");
+    let png = std::fs::read(&bad).unwrap();
+    std::fs::write(&bad, &png[..200]).unwrap();
+    for threads in [1, 0, 2, 3] {
+        let mut seen = 0;
+        let err = track_video_with(
+            &dir,
+            &TrackSettings::default(),
+            Parallel::threads(threads),
+            |n, _| seen = n,
+        )
+        .expect_err("a corrupt frame fails the run");
+        let TrackError::Video(err) = err else {
+            panic!("--threads {threads}: {err}")
+        };
+        assert_names(&err, &bad);
+        assert_eq!(
+            seen, 6,
+            "--threads {threads}: frames tracked before the bad one"
+        );
     }
 }

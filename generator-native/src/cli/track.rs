@@ -100,10 +100,10 @@ pub struct TrackArgs {
     /// Keep the per-frame poses: skip temporal smoothing.
     #[arg(long)]
     pub no_smooth: bool,
-    /// Threads: 1 decodes and tracks on one thread; any other count decodes
-    /// with that many FFmpeg threads (0: one a core) and overlaps decoding
-    /// and detection with the matching of earlier frames. The track is the
-    /// same whatever the count.
+    /// Threads: 1 decodes and tracks on one thread; any other count (0: one
+    /// a core) detects faces on that many threads, overlapped with decoding
+    /// (FFmpeg's own threads too beyond 2) and with the matching of earlier
+    /// frames. The track is the same whatever the count.
     #[arg(long, value_name = "N", default_value_t = 0)]
     pub threads: usize,
     /// Detector and per-frame solver settings.
