@@ -7,7 +7,7 @@ use ffmpeg_next::format::Pixel;
 use ffmpeg_next::{codec, decoder, ffi, format, frame, media, Packet};
 
 use proxypose_solver::image::rotate_clockwise;
-use proxypose_solver::{Yuv420Frame, Yuv420Ref};
+use proxypose_solver::Yuv420Ref;
 
 use super::scaler::{Plane, Scaler, YuvColour, DECODE_SCALE_FLAGS};
 use super::{
@@ -265,36 +265,97 @@ impl FfmpegSource {
         Ok(Picture::Rgb(rotate_clockwise(packed, self.info.rotation)))
     }
 
-    /// The planes of a `yuv420p`/`yuvj420p`/`nv12` frame, copied, or `None`
-    /// for any other format (or a matrix the solver does not know).
-    fn planes_420(&self, colour: YuvColour) -> Result<Option<Yuv420Frame>> {
-        let f = &self.decoded;
+    /// The planes of a `yuv420p`/`yuvj420p`/`nv12` frame, taken out of
+    /// `self.decoded`, or `None` for any other format (or a matrix the
+    /// solver does not know).
+    fn planes_420(&mut self, colour: YuvColour) -> Result<Option<YuvPicture>> {
         let Some(colour) = colour.solver() else {
             return Ok(None);
         };
-        let (w, h) = (f.width(), f.height());
-        let frame = match f.format() {
-            Pixel::YUV420P | Pixel::YUVJ420P => Yuv420Ref::new(
-                w,
-                h,
-                f.data(0),
-                f.stride(0),
-                f.data(1),
-                f.data(2),
-                f.stride(1),
-                colour,
-            ),
-            Pixel::NV12 => {
-                Yuv420Ref::nv12(w, h, f.data(0), f.stride(0), f.data(1), f.stride(1), colour)
-            }
-            _ => return Ok(None),
-        };
-        let frame = frame.map_err(|e| VideoError::Decode {
-            path: self.path.clone(),
-            frame: self.frames_read + u64::from(self.pending.is_some()),
-            reason: format!("converting to RGB: {e}"),
-        })?;
-        Ok(Some(Yuv420Frame::copy_of(&frame)))
+        if !matches!(
+            self.decoded.format(),
+            Pixel::YUV420P | Pixel::YUVJ420P | Pixel::NV12
+        ) {
+            return Ok(None);
+        }
+        let frame = std::mem::replace(&mut self.decoded, frame::Video::empty());
+        match YuvPicture::new(frame, colour) {
+            Ok(p) => Ok(Some(p)),
+            Err(e) => Err(VideoError::Decode {
+                path: self.path.clone(),
+                frame: self.frames_read + u64::from(self.pending.is_some()),
+                reason: format!("converting to RGB: {e}"),
+            }),
+        }
+    }
+}
+
+/// A decoded 4:2:0 frame's planes, left in the decoder's reference-counted
+/// buffer instead of copied out: the decoder takes the next frame's buffer
+/// from its pool, so handing a frame to another thread costs no copy of its
+/// pixels.
+pub struct YuvPicture {
+    frame: frame::Video,
+    colour: proxypose_solver::YuvColour,
+}
+
+impl std::fmt::Debug for YuvPicture {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("YuvPicture")
+            .field("width", &self.width())
+            .field("height", &self.height())
+            .field("format", &self.frame.format())
+            .field("colour", &self.colour)
+            .finish()
+    }
+}
+
+impl YuvPicture {
+    /// Checks once that the frame's planes make a [`Yuv420Ref`], so that
+    /// [`as_yuv`](Self::as_yuv) cannot fail.
+    fn new(
+        frame: frame::Video,
+        colour: proxypose_solver::YuvColour,
+    ) -> std::result::Result<Self, proxypose_solver::SolveError> {
+        planes_of(&frame, colour)?;
+        Ok(YuvPicture { frame, colour })
+    }
+
+    /// The planes as the solver reads them.
+    pub fn as_yuv(&self) -> Yuv420Ref<'_> {
+        planes_of(&self.frame, self.colour).expect("planes checked when the picture was made")
+    }
+
+    /// Width, px.
+    pub fn width(&self) -> u32 {
+        self.frame.width()
+    }
+
+    /// Height, px.
+    pub fn height(&self) -> u32 {
+        self.frame.height()
+    }
+}
+
+/// The planes of a `yuv420p`/`yuvj420p`/`nv12` frame.
+fn planes_of(
+    f: &frame::Video,
+    colour: proxypose_solver::YuvColour,
+) -> std::result::Result<Yuv420Ref<'_>, proxypose_solver::SolveError> {
+    let (w, h) = (f.width(), f.height());
+    if f.format() == Pixel::NV12 {
+        Yuv420Ref::nv12(w, h, f.data(0), f.stride(0), f.data(1), f.stride(1), colour)
+    } else {
+        Yuv420Ref::new(
+            w,
+            h,
+            f.data(0),
+            f.stride(0),
+            f.data(1),
+            f.data(2),
+            f.stride(1),
+            colour,
+        )
     }
 }
 

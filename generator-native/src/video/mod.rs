@@ -25,12 +25,11 @@ use std::path::Path;
 use std::sync::Once;
 
 pub use proxypose_solver::RgbImage;
-use proxypose_solver::Yuv420Frame;
 
 pub use atomic::{remove_partial_outputs, while_locked, write_atomic, PartialGuard};
 pub(crate) use atomic::{sync_dir, TEMP_SUFFIX};
 pub use error::{Result, VideoError};
-pub use ffmpeg_source::FfmpegSource;
+pub use ffmpeg_source::{FfmpegSource, YuvPicture};
 pub use folder::{natural_cmp, ImageFolderSource};
 pub use writer::{OutputKind, Quality, VideoWriter, WriterOptions};
 
@@ -91,13 +90,13 @@ pub trait FrameSource: Send {
 }
 
 /// One decoded frame, in the layout a tracker reads best.
-#[derive(Debug, Clone)]
+#[derive(Debug)]
 pub enum Picture {
     /// Packed RGB8, upright.
     Rgb(RgbImage),
     /// YUV 4:2:0 planes, upright, in a layout and colour the solver's
     /// conversion ([`proxypose_solver::yuv::yuv420_to_rgb`]) reads.
-    Yuv420(Yuv420Frame),
+    Yuv420(YuvPicture),
 }
 
 impl Picture {
