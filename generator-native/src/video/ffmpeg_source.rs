@@ -65,7 +65,7 @@ impl FfmpegSource {
                 e.to_string()
             },
         };
-        let input = format::input(&ffmpeg_url(path)?).map_err(unreadable)?;
+        let input = open_input(&ffmpeg_url(path)?).map_err(unreadable)?;
         let stream =
             input
                 .streams()
@@ -288,6 +288,66 @@ impl FfmpegSource {
             }),
         }
     }
+}
+
+/// Opens a media file as `format::input` does, but skips
+/// `avformat_find_stream_info` where the container's header already says
+/// all that decoding uses: an MP4/MOV with one video stream whose size, frame
+/// rate and frame count its index gives. Probing would decode a frame and
+/// throw it away, a few ms of each run; anything else is probed as before.
+fn open_input(url: &str) -> std::result::Result<format::context::Input, ffmpeg_next::Error> {
+    let c_url = std::ffi::CString::new(url).map_err(|_| ffmpeg_next::Error::InvalidData)?;
+    // SAFETY: the calls follow FFmpeg's API: `ps` starts null, is filled by
+    // a successful avformat_open_input and is closed on every failure after
+    // it; the stream pointers read belong to that context.
+    unsafe {
+        let mut ps = std::ptr::null_mut();
+        let r = ffi::avformat_open_input(
+            &mut ps,
+            c_url.as_ptr(),
+            std::ptr::null_mut(),
+            std::ptr::null_mut(),
+        );
+        if r < 0 {
+            return Err(ffmpeg_next::Error::from(r));
+        }
+        if !header_suffices(ps) {
+            let r = ffi::avformat_find_stream_info(ps, std::ptr::null_mut());
+            if r < 0 {
+                ffi::avformat_close_input(&mut ps);
+                return Err(ffmpeg_next::Error::from(r));
+            }
+        }
+        Ok(format::context::Input::wrap(ps))
+    }
+}
+
+/// Whether an opened (unprobed) input's header is enough to decode it: see
+/// [`open_input`].
+///
+/// # Safety
+/// `ps` must be a context that `avformat_open_input` opened.
+unsafe fn header_suffices(ps: *mut ffi::AVFormatContext) -> bool {
+    let ctx = &*ps;
+    let name = std::ffi::CStr::from_ptr((*ctx.iformat).name).to_string_lossy();
+    if !name.split(',').any(|n| n == "mov" || n == "mp4") {
+        return false;
+    }
+    let streams = std::slice::from_raw_parts(ctx.streams, ctx.nb_streams as usize);
+    let mut video = streams
+        .iter()
+        .map(|&st| &*st)
+        .filter(|st| (*st.codecpar).codec_type == ffi::AVMediaType::AVMEDIA_TYPE_VIDEO);
+    let (Some(st), None) = (video.next(), video.next()) else {
+        return false;
+    };
+    let par = &*st.codecpar;
+    par.codec_id != ffi::AVCodecID::AV_CODEC_ID_NONE
+        && par.width > 0
+        && par.height > 0
+        && st.avg_frame_rate.num > 0
+        && st.avg_frame_rate.den > 0
+        && st.nb_frames > 0
 }
 
 /// A decoded 4:2:0 frame's planes, left in the decoder's reference-counted
