@@ -249,18 +249,31 @@ impl TrackSession {
     /// pose would hang on a guess, and takes no more frames.
     pub fn push(&mut self, frame: &FrameRef<'_>) -> Result<FrameReport, SolveError> {
         self.converted = Converted::None;
+        self.push_via(frame.width, frame.height, &mut |d| d.detect(frame))
+    }
+
+    /// [`push`](Self::push) of a frame that `detect` finds the faces of (see
+    /// [`Tracker::push_with`]), with frame 1's refusals explained.
+    fn push_via(
+        &mut self,
+        width: u32,
+        height: u32,
+        detect: &mut dyn FnMut(&mut Detector) -> Vec<Quad>,
+    ) -> Result<FrameReport, SolveError> {
         let settings = self.settings;
         let Some(tracker) = self.tracker.as_mut() else {
             return Err(self.closed());
         };
         let first = tracker.frames().is_empty();
-        let pushed = tracker.push(frame).map(FrameReport::of);
+        let pushed = tracker
+            .push_with(width, height, detect)
+            .map(FrameReport::of);
         if !first {
             return pushed;
         }
-        let faces_found = || {
+        let mut faces_found = || {
             Detector::new(settings.tracker.solve.detect)
-                .map(|mut d| d.detect(frame).len())
+                .map(|mut d| detect(&mut d).len())
                 .unwrap_or(0)
         };
         let refused = match pushed {
@@ -351,29 +364,21 @@ impl TrackSession {
     /// ([`yuv420_to_rgb`](crate::yuv::yuv420_to_rgb)), which every shell
     /// uses, so a video tracks the same wherever it is decoded.
     ///
-    /// From frame 2 on (unrotated), only the blocks where a face can be are
-    /// converted ([`Detector::detect_yuv420`], the same quads), and the rest
-    /// only when a shell asks to show the frame
+    /// Unrotated frames, the first included, are converted only in the
+    /// blocks where a face can be ([`Detector::detect_yuv420`], the same
+    /// quads), and the rest only when a shell asks to show the frame
     /// ([`converted_frame`](Self::converted_frame)).
     pub fn push_yuv420(
         &mut self,
         frame: &Yuv420Ref<'_>,
         rotation_cw: u32,
     ) -> Result<FrameReport, SolveError> {
-        let started = self
-            .tracker
-            .as_ref()
-            .is_some_and(|t| !t.frames().is_empty());
-        if started && rotation_cw.is_multiple_of(360) {
-            let tracker = self.tracker.as_mut().expect("a started session");
-            let quads = tracker
-                .detector_mut()
-                .detect_yuv420(frame, &mut self.partial);
-            let out = self.push_detected(DetectedFrame {
-                width: frame.width,
-                height: frame.height,
-                quads,
+        if rotation_cw.is_multiple_of(360) {
+            let mut partial = std::mem::take(&mut self.partial);
+            let out = self.push_via(frame.width, frame.height, &mut |d| {
+                d.detect_yuv420(frame, &mut partial)
             });
+            self.partial = partial;
             match self.planes.as_mut() {
                 Some(p) => p.copy_from(frame),
                 None => self.planes = Some(Yuv420Frame::copy_of(frame)),

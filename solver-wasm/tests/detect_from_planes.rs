@@ -3,7 +3,8 @@
 //! detection on the whole frame's conversion finds, on every kind of
 //! synthetic damage (dark textured backgrounds, ringing, chroma bleed,
 //! motion blur, low resolution, ...), with the detector the tracker
-//! calibrates on frame 1.
+//! calibrates on frame 1, and frame 1 itself must calibrate it as its whole
+//! conversion does.
 
 mod synth_seq;
 
@@ -29,8 +30,20 @@ fn planes_give_the_quads_of_the_whole_conversion() {
         let mut session = TrackSession::new(w, h, &settings).unwrap();
         let planes: Vec<Vec<u8>> = s.frames.iter().map(rgb_to_i420).collect();
         let first = Yuv420Ref::packed(w, h, &planes[0], YuvColour::default()).unwrap();
-        session.push_yuv420(&first, 0).unwrap();
-        let mut whole = session.frame_detector().unwrap();
+        let report = session.push_yuv420(&first, 0).unwrap();
+        // Frame 1 too converts only where a face can be, and calibrates as
+        // its whole conversion does.
+        let mut from_rgb = TrackSession::new(w, h, &settings).unwrap();
+        let expected = from_rgb.push(&first.to_rgb().as_frame()).unwrap();
+        assert_eq!(
+            format!("{report:?}"),
+            format!("{expected:?}"),
+            "{} frame 1",
+            kind.name()
+        );
+        // The detector calibrated on frame 1's whole conversion, on whole
+        // conversions, against the one calibrated on its planes, on planes.
+        let mut whole = from_rgb.frame_detector().unwrap();
         let mut partial = session.frame_detector().unwrap();
         let mut full = RgbImage::new(1, 1);
         let before = converted;

@@ -124,16 +124,29 @@ impl Tracker {
 
     /// Detects, matches and solves the next frame.
     pub fn push(&mut self, frame: &FrameRef<'_>) -> Result<&TrackedFrame, SolveError> {
-        self.check_size(frame.width, frame.height)?;
-        let mut quads = self.detector.detect(frame);
+        self.push_with(frame.width, frame.height, &mut |d| d.detect(frame))
+    }
+
+    /// [`push`](Self::push) of a `width × height` frame that `detect` finds
+    /// the faces of with the detector it is given (twice on frame 1, which
+    /// may recalibrate the detector in between): a frame held in another form
+    /// ([`Detector::detect_yuv420`]) then tracks as its pixels would.
+    pub(crate) fn push_with(
+        &mut self,
+        width: u32,
+        height: u32,
+        detect: &mut dyn FnMut(&mut Detector) -> Vec<Quad>,
+    ) -> Result<&TrackedFrame, SolveError> {
+        self.check_size(width, height)?;
+        let mut quads = detect(&mut self.detector);
         if !self.frames.is_empty() {
-            return self.push_quads(frame.width, frame.height, quads);
+            return self.push_quads(width, height, quads);
         }
         // Frame 1 calibrates on, and learns the colours from, whole faces.
         quads.retain(|q| !q.is_clipped());
         let calibrated = self.calibrate(&quads);
         let mut quads = if calibrated {
-            self.detector.detect(frame)
+            detect(&mut self.detector)
         } else {
             quads
         };
@@ -148,12 +161,6 @@ impl Tracker {
     /// the same quads [`push`](Self::push) would find.
     pub fn detector(&self) -> &Detector {
         &self.detector
-    }
-
-    /// The detector itself, for a caller that detects frames 2 onwards in
-    /// another form ([`Detector::detect_yuv420`]) and pushes the quads.
-    pub(crate) fn detector_mut(&mut self) -> &mut Detector {
-        &mut self.detector
     }
 
     /// Matches and solves the next frame from the quads [`detector`](Self::detector)
