@@ -11,6 +11,9 @@
 use crate::error::SolveError;
 use crate::image::RgbImage;
 
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+
 /// Matrix coefficients of the YUV → RGB conversion (ITU-R recommendation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -496,6 +499,12 @@ pub(crate) struct RectConverter {
     rr: Vec<u8>,
     gg: Vec<u8>,
     bb: Vec<u8>,
+    /// The AVX2 kernel's buffers.
+    #[cfg(target_arch = "x86_64")]
+    simd: avx2::Rows,
+    /// Converts with the portable passes even where the CPU has AVX2, so
+    /// that tests can compare the two.
+    portable: bool,
 }
 
 impl RectConverter {
@@ -515,8 +524,8 @@ impl RectConverter {
         if rows.is_empty() || cols.is_empty() {
             return;
         }
-        let window = self.centre(f, rows.clone(), cols.clone());
         let k = Coefficients::new(f.colour);
+        let window = self.centre(f, &k, rows.clone(), cols.clone());
         for yy in rows {
             self.row(f, &k, &window, out, yy, cols.clone());
         }
@@ -544,8 +553,8 @@ impl RectConverter {
         let Some((r0, r1, c0, c1)) = union else {
             return;
         };
-        let window = self.centre(f, r0..r1, c0..c1);
         let k = Coefficients::new(f.colour);
+        let window = self.centre(f, &k, r0..r1, c0..c1);
         for (i, &(a, b)) in spans.iter().enumerate().filter(live) {
             for yy in i * band..((i + 1) * band).min(h) {
                 self.row(f, &k, &window, out, yy, a..b.min(w));
@@ -553,11 +562,24 @@ impl RectConverter {
         }
     }
 
+    /// Whether to convert with the AVX2 kernel: where the CPU has it and
+    /// the matrix fits its multiplies.
+    fn simd(&self, k: &Coefficients) -> bool {
+        #[cfg(target_arch = "x86_64")]
+        if !self.portable && std::arch::is_x86_feature_detected!("avx2") {
+            return avx2::fits(k);
+        }
+        let _ = k;
+        false
+    }
+
     /// Centres the chroma samples that rows `rows` and columns `cols` read
-    /// (taps three samples out, clamped to the frame) into `pu` and `pv`.
+    /// (taps three samples out, clamped to the frame) into `pu` and `pv`
+    /// (or the AVX2 kernel's rows, where it runs).
     fn centre(
         &mut self,
         f: &Yuv420Ref<'_>,
+        k: &Coefficients,
         rows: std::ops::Range<usize>,
         cols: std::ops::Range<usize>,
     ) -> Window {
@@ -568,6 +590,18 @@ impl RectConverter {
         let width = (ci1 + 3).min(cw) - c0;
         let r0 = (rows.start / 2).saturating_sub(3);
         let r1 = ((rows.end - 1) / 2 + 4).min(ch);
+        let window = Window {
+            r0,
+            c0,
+            width,
+            simd: self.simd(k),
+        };
+        #[cfg(target_arch = "x86_64")]
+        if window.simd {
+            // SAFETY: `simd` holds only where the CPU runs AVX2.
+            unsafe { avx2::centre(&mut self.simd, f, &window, r1) };
+            return window;
+        }
         for (dst, plane) in [(&mut self.pu, f.u), (&mut self.pv, f.v)] {
             dst.clear();
             for r in r0..r1 {
@@ -579,7 +613,7 @@ impl RectConverter {
                 }
             }
         }
-        Window { r0, c0, width }
+        window
     }
 
     /// Converts columns `cols` (starting on an even column) of row `yy`,
@@ -595,6 +629,12 @@ impl RectConverter {
         yy: usize,
         cols: std::ops::Range<usize>,
     ) {
+        #[cfg(target_arch = "x86_64")]
+        if window.simd {
+            // SAFETY: `simd` holds only where the CPU runs AVX2.
+            unsafe { avx2::row(&mut self.simd, f, k, window, out, yy, cols) };
+            return;
+        }
         #[cfg(target_arch = "x86_64")]
         if std::arch::is_x86_feature_detected!("avx2") {
             // SAFETY: the CPU runs AVX2 instructions, checked just above.
@@ -753,6 +793,8 @@ struct Window {
     r0: usize,
     c0: usize,
     width: usize,
+    /// Whether the rows are converted with the AVX2 kernel.
+    simd: bool,
 }
 
 #[cfg(test)]
@@ -874,6 +916,83 @@ mod tests {
             }
         }
     }
+    /// Random planes of a `w`×`h` frame as I420 and as NV12, strides padded
+    /// by `pad`.
+    fn random_planes(w: u32, h: u32, pad: usize, seed: u32) -> [Vec<u8>; 4] {
+        let (cw, chh) = (w.div_ceil(2) as usize, h.div_ceil(2) as usize);
+        let cs = cw + pad;
+        let y = bytes((w as usize + pad) * h as usize, seed);
+        let u = bytes(cs * chh, seed + 10);
+        let v = bytes(cs * chh, seed + 20);
+        let uv = u.iter().zip(&v).flat_map(|(a, b)| [*a, *b]).collect();
+        [y, u, v, uv]
+    }
+
+    /// The AVX2 kernel gives the portable passes' bytes: odd and even sizes,
+    /// I420 and NV12, every matrix and range, whole frames, rectangles and
+    /// spans at any offset including the frame's edges.
+    #[test]
+    fn simd_kernel_equals_the_portable_passes() {
+        if !RectConverter::default().simd(&Coefficients::new(YuvColour::default())) {
+            eprintln!("no SIMD kernel on this CPU: nothing to compare");
+            return;
+        }
+        let colours: Vec<YuvColour> = [YuvMatrix::Bt601, YuvMatrix::Bt709, YuvMatrix::Bt2020]
+            .into_iter()
+            .flat_map(|matrix| [false, true].map(|full_range| YuvColour { matrix, full_range }))
+            .collect();
+        let mut rng = 0x2545_f491u32;
+        let mut next = |n: usize| {
+            rng = rng.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (rng >> 8) as usize % n.max(1)
+        };
+        let sizes = (1..=40u32)
+            .flat_map(|w| [w % 7 + 1, w, 41 - w].map(move |h| (w, h)))
+            .chain([(511, 37), (37, 511), (512, 64), (97, 33)]);
+        let (mut fast, mut slow) = (RectConverter::default(), RectConverter::default());
+        slow.portable = true;
+        for (n, (w, h)) in sizes.enumerate() {
+            let pad = n % 3 * 5;
+            let [y, u, v, uv] = random_planes(w, h, pad, n as u32);
+            let (ys, cs) = (w as usize + pad, w.div_ceil(2) as usize + pad);
+            let colour = colours[n % colours.len()];
+            let i420 = Yuv420Ref::new(w, h, &y, ys, &u, &v, cs, colour).unwrap();
+            let nv12 = Yuv420Ref::nv12(w, h, &y, ys, &uv, 2 * cs, colour).unwrap();
+            let (wu, hu) = (w as usize, h as usize);
+            for f in [i420, nv12] {
+                let mut a = vec![0u8; wu * hu * 3];
+                let mut b = vec![1u8; wu * hu * 3];
+                fast.convert(&f, &mut a, 0..hu, 0..wu);
+                slow.convert(&f, &mut b, 0..hu, 0..wu);
+                assert!(a == b, "{w}x{h} {colour:?} step {}", f.uv_step);
+                for _ in 0..6 {
+                    // Rectangles from anywhere to anywhere, edges included.
+                    let c0 = 2 * next(wu.div_ceil(2) + 1);
+                    let c1 = c0 + next(wu + 3);
+                    let r0 = next(hu + 1);
+                    let r1 = r0 + next(hu + 3);
+                    a.fill(0);
+                    b.fill(0);
+                    fast.convert(&f, &mut a, r0..r1, c0..c1);
+                    slow.convert(&f, &mut b, r0..r1, c0..c1);
+                    assert!(a == b, "{w}x{h} rows {r0}..{r1} cols {c0}..{c1}");
+                    let band = next(8) + 1;
+                    let spans: Vec<(usize, usize)> = (0..hu.div_ceil(band))
+                        .map(|_| {
+                            let a = 2 * next(wu.div_ceil(2) + 1);
+                            (a, a + next(wu + 1))
+                        })
+                        .collect();
+                    a.fill(0);
+                    b.fill(0);
+                    fast.convert_spans(&f, &mut a, band, &spans);
+                    slow.convert_spans(&f, &mut b, band, &spans);
+                    assert!(a == b, "{w}x{h} band {band} spans {spans:?}");
+                }
+            }
+        }
+    }
+
     use crate::math;
 
     /// BT.601 limited YUV of an RGB colour (floating point, the textbook formula).

@@ -1,0 +1,281 @@
+//! The AVX2 kernel of [`RectConverter`](super::RectConverter): the portable
+//! row passes' sums in 16-bit multiply-adds (`vpmaddwd`), which give the same
+//! exact integers, so the same bytes (a test holds the two paths together).
+//!
+//! The 32-bit multiplies of the portable passes are slow on x86; every
+//! product here is of two `i16`: the vertical pass multiplies the chroma of
+//! two rows at once (their bytes interleaved), and the vertical sums,
+//! which do not fit `i16`, are split into `lo + 2^SPLIT_BITS · hi` so the
+//! horizontal taps multiply both halves in one `vpmaddwd` with the weights
+//! `(w, 2^SPLIT_BITS · w)`.
+
+use std::arch::x86_64::*;
+
+use super::{
+    Coefficients, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_AFTER, LANCZOS_BEFORE,
+};
+
+/// Low bits of a split vertical sum: 2^5 times the largest tap (913) still
+/// fits `i16`, and the high part (|sum| < 2^18 → < 2^13) does too.
+const SPLIT_BITS: u32 = 5;
+
+// The kernel takes the interpolated chroma as the high half of a 32-bit lane
+// and the channels from one 32-bit shift of each: it needs these shifts.
+const _: () = assert!(20 - CHROMA_BITS == 16);
+const _: () = assert!(COEF_BITS + CHROMA_BITS >= 16);
+
+/// The kernel's row buffers.
+#[derive(Debug, Clone, Default)]
+pub(super) struct Rows {
+    /// The window's chroma samples as they are (de-interleaved, not
+    /// centred: the centring is one subtraction from each sum), with slack
+    /// for whole vectors read past the last row's end.
+    u: Vec<u8>,
+    v: Vec<u8>,
+    /// One luma row's vertical sums (×1024), split `(lo, hi)`, padded as
+    /// the portable pass pads them.
+    su: Vec<i32>,
+    sv: Vec<i32>,
+}
+
+/// Whether the matrix's coefficients fit the kernel's `i16` multiplies
+/// (all do for the matrices and ranges there are; the blue one, which does
+/// not, is multiplied in 32 bits).
+pub(super) fn fits(k: &Coefficients) -> bool {
+    [k.cy, k.crv, -k.cgu, -k.cgv]
+        .iter()
+        .all(|&c| i16::try_from(c).is_ok())
+}
+
+/// A lane of two `i16`: `lo` in the low half.
+fn pair(lo: i32, hi: i32) -> i32 {
+    (lo & 0xffff) | (hi << 16)
+}
+
+/// Copies the chroma rows `window.r0..r1`, columns `window.c0..` of `f`
+/// into `rows`.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+pub(super) unsafe fn centre(rows: &mut Rows, f: &Yuv420Ref<'_>, window: &Window, r1: usize) {
+    let width = window.width;
+    for (dst, plane) in [(&mut rows.u, f.u), (&mut rows.v, f.v)] {
+        dst.clear();
+        for r in window.r0..r1 {
+            let src = &plane[r * f.uv_stride + window.c0 * f.uv_step..];
+            if f.uv_step == 1 {
+                dst.extend_from_slice(&src[..width]);
+            } else {
+                dst.extend((0..width).map(|i| src[i * f.uv_step]));
+            }
+        }
+        dst.extend([0; 16]);
+    }
+}
+
+/// 16-byte masks that gather channel `ch` of 16 pixels into bytes
+/// `16 c .. 16 c + 16` of their packed RGB (`-128` zeroes a byte).
+const fn rgb_masks() -> [[[i8; 16]; 3]; 3] {
+    let mut m = [[[-128i8; 16]; 3]; 3];
+    let mut c = 0;
+    while c < 3 {
+        let mut j = 0;
+        while j < 16 {
+            let k = 16 * c + j;
+            m[c][k % 3][j] = (k / 3) as i8;
+            j += 1;
+        }
+        c += 1;
+    }
+    m
+}
+const RGB_MASKS: [[[i8; 16]; 3]; 3] = rgb_masks();
+
+#[inline(always)]
+unsafe fn load(s: &[i32], at: usize) -> __m256i {
+    _mm256_loadu_si256(s[at..at + 8].as_ptr().cast())
+}
+
+/// The kernel of [`RectConverter::row`](super::RectConverter): the same
+/// passes over the same padded columns.
+///
+/// # Safety
+/// The CPU must support AVX2.
+#[target_feature(enable = "avx2")]
+#[allow(clippy::too_many_arguments)]
+pub(super) unsafe fn row(
+    rows: &mut Rows,
+    f: &Yuv420Ref<'_>,
+    k: &Coefficients,
+    window: &Window,
+    out: &mut [u8],
+    yy: usize,
+    cols: std::ops::Range<usize>,
+) {
+    let w = f.width as usize;
+    let cw = w.div_ceil(2);
+    let (ci0, ci1) = (cols.start / 2, cols.end.div_ceil(2));
+    let (c_lo, c_hi) = (ci0.saturating_sub(3), (ci1 + 3).min(cw));
+    let sw = c_hi - c_lo;
+    let n = ci1 - ci0;
+    let at = c_lo + 3 - ci0;
+    let m = cols.end - cols.start;
+    let skip = c_lo - window.c0;
+    // Room for whole vectors past the last column.
+    let len = n.next_multiple_of(16) + 32;
+    let j = (yy / 2) as isize;
+    let (first, weights) = if yy.is_multiple_of(2) {
+        (j - 3, &LANCZOS_BEFORE)
+    } else {
+        (j - 2, &LANCZOS_AFTER)
+    };
+    let ch = (f.height as usize).div_ceil(2);
+    let vw: [__m256i; 3] =
+        std::array::from_fn(|q| _mm256_set1_epi32(pair(weights[2 * q], weights[2 * q + 1])));
+    // The sums of raw samples less the weights' sum (1024) times 128 are
+    // the sums of the centred samples.
+    let centring = _mm256_set1_epi32(128 * weights.iter().sum::<i32>());
+    let low = _mm256_set1_epi32((1 << SPLIT_BITS) - 1);
+    let split = |s: __m256i| {
+        let s = _mm256_sub_epi32(s, centring);
+        _mm256_or_si256(
+            _mm256_slli_epi32(_mm256_srai_epi32(s, SPLIT_BITS as i32), 16),
+            _mm256_and_si256(s, low),
+        )
+    };
+    let base: [[usize; 2]; 3] = std::array::from_fn(|q| {
+        std::array::from_fn(|i| {
+            let r = (first + (2 * q + i) as isize).clamp(0, ch as isize - 1) as usize;
+            (r - window.r0) * window.width + skip
+        })
+    });
+    for (dst, src) in [(&mut rows.su, &rows.u), (&mut rows.sv, &rows.v)] {
+        dst.resize(len, 0);
+        for p in (0..sw).step_by(16) {
+            let (mut lo, mut hi) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+            for (&[a, b], &wq) in base.iter().zip(&vw) {
+                let a = _mm_loadu_si128(src[a + p..a + p + 16].as_ptr().cast());
+                let b = _mm_loadu_si128(src[b + p..b + p + 16].as_ptr().cast());
+                // Rows a and b side by side: one multiply-add takes both taps.
+                let pairs_lo = _mm256_cvtepu8_epi16(_mm_unpacklo_epi8(a, b));
+                let pairs_hi = _mm256_cvtepu8_epi16(_mm_unpackhi_epi8(a, b));
+                lo = _mm256_add_epi32(lo, _mm256_madd_epi16(pairs_lo, wq));
+                hi = _mm256_add_epi32(hi, _mm256_madd_epi16(pairs_hi, wq));
+            }
+            _mm256_storeu_si256(dst[at + p..at + p + 8].as_mut_ptr().cast(), split(lo));
+            _mm256_storeu_si256(dst[at + p + 8..at + p + 16].as_mut_ptr().cast(), split(hi));
+        }
+        // Repeated edge samples, as the portable pass has them.
+        let (lo, hi) = (dst[at], dst[at + sw - 1]);
+        dst[..at].fill(lo);
+        dst[at + sw..n + 6].fill(hi);
+    }
+
+    let hw = |w: &[i32; 6]| -> [__m256i; 6] {
+        std::array::from_fn(|t| _mm256_set1_epi32(pair(w[t], w[t] << SPLIT_BITS)))
+    };
+    let (wb, wa) = (hw(&LANCZOS_BEFORE), hw(&LANCZOS_AFTER));
+    let chroma_round = _mm256_set1_epi32(1 << (20 - CHROMA_BITS - 1));
+    let y0 = _mm256_set1_epi16(k.y0 as i16);
+    let luma_even = _mm256_set1_epi32(pair(k.cy, 0));
+    let luma_odd = _mm256_set1_epi32(pair(0, k.cy));
+    let round = _mm256_set1_epi32(1 << (COEF_BITS + CHROMA_BITS - 1));
+    let red = _mm256_set1_epi32(pair(0, k.crv));
+    let green = _mm256_set1_epi32(pair(-k.cgu, -k.cgv));
+    let blue = _mm256_set1_epi32(k.cbu);
+    let masks: [[__m256i; 3]; 3] = std::array::from_fn(|c| {
+        std::array::from_fn(|ch| {
+            _mm256_broadcastsi128_si256(_mm_loadu_si128(RGB_MASKS[c][ch].as_ptr().cast()))
+        })
+    });
+
+    let ystart = yy * f.y_stride + cols.start;
+    let yrow = &f.y[ystart..ystart + m];
+    let orow = &mut out[(yy * w + cols.start) * 3..(yy * w + cols.end) * 3];
+    let (su, sv) = (&rows.su, &rows.sv);
+    for i in (0..n).step_by(16) {
+        let x = 2 * i;
+        let mut ybuf = [0u8; 32];
+        let luma: &[u8] = if x + 32 <= m {
+            &yrow[x..x + 32]
+        } else {
+            ybuf[..m - x].copy_from_slice(&yrow[x..]);
+            &ybuf
+        };
+        // Sixteen pixels' channels, as i16 in pixel order, per half.
+        let mut chans = [[_mm256_setzero_si256(); 2]; 3];
+        for half in 0..2 {
+            let ii = i + 8 * half;
+            // Horizontal taps of the even columns (before) and odd (after),
+            // rounded so the interpolated chroma is the high half.
+            let taps = |s: &[i32]| {
+                let mut even = chroma_round;
+                let mut odd = chroma_round;
+                for t in 0..6 {
+                    even = _mm256_add_epi32(even, _mm256_madd_epi16(load(s, ii + t), wb[t]));
+                    odd = _mm256_add_epi32(odd, _mm256_madd_epi16(load(s, ii + t + 1), wa[t]));
+                }
+                (even, odd)
+            };
+            let (ue, uo) = taps(su);
+            let (ve, vo) = taps(sv);
+            let uv = |u: __m256i, v: __m256i| _mm256_blend_epi16(_mm256_srli_epi32(u, 16), v, 0xaa);
+            let (uve, uvo) = (uv(ue, ve), uv(uo, vo));
+            let y = _mm256_cvtepu8_epi16(_mm_loadu_si128(luma[16 * half..].as_ptr().cast()));
+            let y = _mm256_slli_epi16(_mm256_sub_epi16(y, y0), CHROMA_BITS as i32);
+            let le = _mm256_add_epi32(_mm256_madd_epi16(y, luma_even), round);
+            let lo = _mm256_add_epi32(_mm256_madd_epi16(y, luma_odd), round);
+            // Even pixels' channel in the low half, odd ones' in the high.
+            let join = |e: __m256i, o: __m256i| {
+                _mm256_blend_epi16(
+                    _mm256_srai_epi32(e, (COEF_BITS + CHROMA_BITS) as i32),
+                    _mm256_srai_epi32(o, (COEF_BITS + CHROMA_BITS - 16) as i32),
+                    0xaa,
+                )
+            };
+            chans[0][half] = join(
+                _mm256_add_epi32(le, _mm256_madd_epi16(uve, red)),
+                _mm256_add_epi32(lo, _mm256_madd_epi16(uvo, red)),
+            );
+            chans[1][half] = join(
+                _mm256_add_epi32(le, _mm256_madd_epi16(uve, green)),
+                _mm256_add_epi32(lo, _mm256_madd_epi16(uvo, green)),
+            );
+            chans[2][half] = join(
+                _mm256_add_epi32(le, _mm256_mullo_epi32(_mm256_srai_epi32(ue, 16), blue)),
+                _mm256_add_epi32(lo, _mm256_mullo_epi32(_mm256_srai_epi32(uo, 16), blue)),
+            );
+        }
+        // Clamped to bytes, pixels 0..16 in the low 128 bits and 16..32 in
+        // the high (the in-lane pack interleaves them).
+        let [r, g, b] =
+            chans.map(|[a, b]| _mm256_permute4x64_epi64(_mm256_packus_epi16(a, b), 0xd8));
+        let mut obuf = [0u8; 96];
+        let dst: &mut [u8] = if x + 32 <= m {
+            &mut orow[3 * x..3 * x + 96]
+        } else {
+            &mut obuf
+        };
+        for (c, mask) in masks.iter().enumerate() {
+            let v = _mm256_or_si256(
+                _mm256_or_si256(
+                    _mm256_shuffle_epi8(r, mask[0]),
+                    _mm256_shuffle_epi8(g, mask[1]),
+                ),
+                _mm256_shuffle_epi8(b, mask[2]),
+            );
+            _mm_storeu_si128(
+                dst[16 * c..16 * c + 16].as_mut_ptr().cast(),
+                _mm256_castsi256_si128(v),
+            );
+            _mm_storeu_si128(
+                dst[48 + 16 * c..64 + 16 * c].as_mut_ptr().cast(),
+                _mm256_extracti128_si256(v, 1),
+            );
+        }
+        if x + 32 > m {
+            orow[3 * x..].copy_from_slice(&obuf[..3 * (m - x)]);
+        }
+    }
+}
