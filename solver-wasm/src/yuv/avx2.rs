@@ -2,12 +2,15 @@
 //! row passes' sums in 16-bit multiply-adds (`vpmaddwd`), which give the same
 //! exact integers, so the same bytes (a test holds the two paths together).
 //!
-//! The 32-bit multiplies of the portable passes are slow on x86; every
-//! product here is of two `i16`: the vertical pass multiplies the chroma of
-//! two rows at once (their bytes interleaved), and the vertical sums,
-//! which do not fit `i16`, are split into `lo + 2^SPLIT_BITS · hi` so the
-//! horizontal taps multiply both halves in one `vpmaddwd` with the weights
-//! `(w, 2^SPLIT_BITS · w)`.
+//! The 32-bit multiplies of the portable passes are slow on x86, and the
+//! multiplier is what the kernel waits on, so every product here is of two
+//! `i16` and there are as few as the sums allow: the vertical pass
+//! multiplies the chroma of two rows at once (their bytes interleaved); the
+//! vertical sums, which do not fit `i16`, are split into
+//! `lo + 2^SPLIT_BITS · hi` so that one `vpmaddwd` with the weights
+//! `(w, 2^SPLIT_BITS · w)` takes a whole tap; and the horizontal pass takes
+//! the sum and the difference of a chroma sample's even and odd columns,
+//! whose mirrored weights pair up their taps (7 multiplies for 12 taps).
 
 use std::arch::x86_64::*;
 
@@ -15,9 +18,19 @@ use super::{
     Coefficients, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_AFTER, LANCZOS_BEFORE,
 };
 
-/// Low bits of a split vertical sum: 2^5 times the largest tap (913) still
-/// fits `i16`, and the high part (|sum| < 2^18 → < 2^13) does too.
-const SPLIT_BITS: u32 = 5;
+/// Low bits of a split vertical sum: 2^4 times the largest paired tap
+/// (2 · 913) still fits `i16`, and so does the high part of the sum of two
+/// sums (|sum| < 2^18).
+const SPLIT_BITS: u32 = 4;
+
+// The horizontal pass pairs the taps of mirrored weights.
+const _: () = {
+    let mut t = 0;
+    while t < 6 {
+        assert!(LANCZOS_AFTER[t] == LANCZOS_BEFORE[5 - t]);
+        t += 1;
+    }
+};
 
 // The kernel takes the interpolated chroma as the high half of a 32-bit lane
 // and the channels from one 32-bit shift of each: it needs these shifts.
@@ -40,9 +53,9 @@ pub(super) struct Rows {
 
 /// Whether the matrix's coefficients fit the kernel's `i16` multiplies
 /// (all do for the matrices and ranges there are; the blue one, which does
-/// not, is multiplied in 32 bits).
+/// not, is taken as `2^14 + rest`).
 pub(super) fn fits(k: &Coefficients) -> bool {
-    [k.cy, k.crv, -k.cgu, -k.cgv]
+    [k.cy, k.crv, -k.cgu, -k.cgv, k.cbu - (1 << 14)]
         .iter()
         .all(|&c| i16::try_from(c).is_ok())
 }
@@ -92,9 +105,15 @@ const fn rgb_masks() -> [[[i8; 16]; 3]; 3] {
 }
 const RGB_MASKS: [[[i8; 16]; 3]; 3] = rgb_masks();
 
+/// Eight lanes of `s` from `at`.
+///
+/// # Safety
+/// `at + 8 <= s.len()`: unchecked, as the taps' loads are most of the
+/// kernel's instructions (the caller checks the bound once a row).
 #[inline(always)]
 unsafe fn load(s: &[i32], at: usize) -> __m256i {
-    _mm256_loadu_si256(s[at..at + 8].as_ptr().cast())
+    debug_assert!(at + 8 <= s.len());
+    _mm256_loadu_si256(s.as_ptr().add(at).cast())
 }
 
 /// The kernel of [`RectConverter::row`](super::RectConverter): the same
@@ -172,18 +191,24 @@ pub(super) unsafe fn row(
         dst[at + sw..n + 6].fill(hi);
     }
 
-    let hw = |w: &[i32; 6]| -> [__m256i; 6] {
-        std::array::from_fn(|t| _mm256_set1_epi32(pair(w[t], w[t] << SPLIT_BITS)))
-    };
-    let (wb, wa) = (hw(&LANCZOS_BEFORE), hw(&LANCZOS_AFTER));
-    let chroma_round = _mm256_set1_epi32(1 << (20 - CHROMA_BITS - 1));
+    // Column 2i's taps are samples P0..P5 (padded i..) with weights B, and
+    // column 2i + 1's P1..P6 with B mirrored: their sum is
+    // B0 (P0 + P6) + (B1 + B5)(P1 + P5) + (B2 + B4)(P2 + P4) + 2 B3 P3 and
+    // their difference B0 (P0 − P6) + (B1 − B5)(P1 − P5) + (B2 − B4)(P2 − P4).
+    let b = LANCZOS_BEFORE;
+    let tap = |w: i32| _mm256_set1_epi32(pair(w, w << SPLIT_BITS));
+    let sum_w = [tap(b[0]), tap(b[1] + b[5]), tap(b[2] + b[4]), tap(2 * b[3])];
+    let diff_w = [tap(b[0]), tap(b[1] - b[5]), tap(b[2] - b[4])];
+    // Twice the rounding of ×2^20 to ×2^CHROMA_BITS, as the sum is twice a column's.
+    let chroma_round = _mm256_set1_epi32(1 << (20 - CHROMA_BITS));
     let y0 = _mm256_set1_epi16(k.y0 as i16);
     let luma_even = _mm256_set1_epi32(pair(k.cy, 0));
     let luma_odd = _mm256_set1_epi32(pair(0, k.cy));
     let round = _mm256_set1_epi32(1 << (COEF_BITS + CHROMA_BITS - 1));
     let red = _mm256_set1_epi32(pair(0, k.crv));
     let green = _mm256_set1_epi32(pair(-k.cgu, -k.cgv));
-    let blue = _mm256_set1_epi32(k.cbu);
+    let blue = _mm256_set1_epi32(pair(k.cbu - (1 << 14), 0));
+    let high = _mm256_set1_epi32(!0xffff);
     let masks: [[__m256i; 3]; 3] = std::array::from_fn(|c| {
         std::array::from_fn(|ch| {
             _mm256_broadcastsi128_si256(_mm_loadu_si128(RGB_MASKS[c][ch].as_ptr().cast()))
@@ -194,9 +219,11 @@ pub(super) unsafe fn row(
     let yrow = &f.y[ystart..ystart + m];
     let orow = &mut out[(yy * w + cols.start) * 3..(yy * w + cols.end) * 3];
     let (su, sv) = (&rows.su, &rows.sv);
+    // The last taps' loads end here.
+    assert!(su.len().min(sv.len()) >= n.next_multiple_of(16) + 15);
+    let (mut ybuf, mut obuf) = ([0u8; 32], [0u8; 96]);
     for i in (0..n).step_by(16) {
         let x = 2 * i;
-        let mut ybuf = [0u8; 32];
         let luma: &[u8] = if x + 32 <= m {
             &yrow[x..x + 32]
         } else {
@@ -209,19 +236,38 @@ pub(super) unsafe fn row(
             let ii = i + 8 * half;
             // Horizontal taps of the even columns (before) and odd (after),
             // rounded so the interpolated chroma is the high half.
+            // Both columns' taps, rounded so the interpolated chroma is the
+            // high half (the sums are exact, so halving the sum ± the
+            // difference is too).
             let taps = |s: &[i32]| {
-                let mut even = chroma_round;
-                let mut odd = chroma_round;
-                for t in 0..6 {
-                    even = _mm256_add_epi32(even, _mm256_madd_epi16(load(s, ii + t), wb[t]));
-                    odd = _mm256_add_epi32(odd, _mm256_madd_epi16(load(s, ii + t + 1), wa[t]));
+                let p: [__m256i; 7] = std::array::from_fn(|t| load(s, ii + t));
+                let mut sum = _mm256_add_epi32(chroma_round, _mm256_madd_epi16(p[3], sum_w[3]));
+                let mut diff = _mm256_setzero_si256();
+                for t in 0..3 {
+                    let (a, b) = (p[t], p[6 - t]);
+                    sum =
+                        _mm256_add_epi32(sum, _mm256_madd_epi16(_mm256_add_epi16(a, b), sum_w[t]));
+                    diff = _mm256_add_epi32(
+                        diff,
+                        _mm256_madd_epi16(_mm256_sub_epi16(a, b), diff_w[t]),
+                    );
                 }
-                (even, odd)
+                (
+                    _mm256_srai_epi32(_mm256_add_epi32(sum, diff), 1),
+                    _mm256_srai_epi32(_mm256_sub_epi32(sum, diff), 1),
+                )
             };
             let (ue, uo) = taps(su);
             let (ve, vo) = taps(sv);
             let uv = |u: __m256i, v: __m256i| _mm256_blend_epi16(_mm256_srli_epi32(u, 16), v, 0xaa);
             let (uve, uvo) = (uv(ue, ve), uv(uo, vo));
+            // cbu U = (cbu − 2^14) U + 2^14 U, with U the high half of `u`.
+            let blue_of = |u: __m256i, uv: __m256i| {
+                _mm256_add_epi32(
+                    _mm256_madd_epi16(uv, blue),
+                    _mm256_srai_epi32(_mm256_and_si256(u, high), 2),
+                )
+            };
             let y = _mm256_cvtepu8_epi16(_mm_loadu_si128(luma[16 * half..].as_ptr().cast()));
             let y = _mm256_slli_epi16(_mm256_sub_epi16(y, y0), CHROMA_BITS as i32);
             let le = _mm256_add_epi32(_mm256_madd_epi16(y, luma_even), round);
@@ -243,15 +289,14 @@ pub(super) unsafe fn row(
                 _mm256_add_epi32(lo, _mm256_madd_epi16(uvo, green)),
             );
             chans[2][half] = join(
-                _mm256_add_epi32(le, _mm256_mullo_epi32(_mm256_srai_epi32(ue, 16), blue)),
-                _mm256_add_epi32(lo, _mm256_mullo_epi32(_mm256_srai_epi32(uo, 16), blue)),
+                _mm256_add_epi32(le, blue_of(ue, uve)),
+                _mm256_add_epi32(lo, blue_of(uo, uvo)),
             );
         }
         // Clamped to bytes, pixels 0..16 in the low 128 bits and 16..32 in
         // the high (the in-lane pack interleaves them).
         let [r, g, b] =
             chans.map(|[a, b]| _mm256_permute4x64_epi64(_mm256_packus_epi16(a, b), 0xd8));
-        let mut obuf = [0u8; 96];
         let dst: &mut [u8] = if x + 32 <= m {
             &mut orow[3 * x..3 * x + 96]
         } else {
