@@ -154,13 +154,14 @@ pub(super) unsafe fn row(
         std::array::from_fn(|q| _mm256_set1_epi32(pair(weights[2 * q], weights[2 * q + 1])));
     // The sums of raw samples less the weights' sum (1024) times 128 are
     // the sums of the centred samples.
-    let centring = _mm256_set1_epi32(128 * weights.iter().sum::<i32>());
+    let centring = _mm256_set1_epi32(-128 * weights.iter().sum::<i32>());
     let low = _mm256_set1_epi32((1 << SPLIT_BITS) - 1);
+    // The high half of s << (16 − SPLIT_BITS) is s >> SPLIT_BITS.
     let split = |s: __m256i| {
-        let s = _mm256_sub_epi32(s, centring);
-        _mm256_or_si256(
-            _mm256_slli_epi32(_mm256_srai_epi32(s, SPLIT_BITS as i32), 16),
+        _mm256_blend_epi16(
             _mm256_and_si256(s, low),
+            _mm256_slli_epi32(s, 16 - SPLIT_BITS as i32),
+            0xaa,
         )
     };
     let base: [[usize; 2]; 3] = std::array::from_fn(|q| {
@@ -172,7 +173,7 @@ pub(super) unsafe fn row(
     for (dst, src) in [(&mut rows.su, &rows.u), (&mut rows.sv, &rows.v)] {
         dst.resize(len, 0);
         for p in (0..sw).step_by(16) {
-            let (mut lo, mut hi) = (_mm256_setzero_si256(), _mm256_setzero_si256());
+            let (mut lo, mut hi) = (centring, centring);
             for (&[a, b], &wq) in base.iter().zip(&vw) {
                 let a = _mm_loadu_si128(src[a + p..a + p + 16].as_ptr().cast());
                 let b = _mm_loadu_si128(src[b + p..b + p + 16].as_ptr().cast());
@@ -201,10 +202,12 @@ pub(super) unsafe fn row(
     let diff_w = [tap(b[0]), tap(b[1] - b[5]), tap(b[2] - b[4])];
     // Twice the rounding of ×2^20 to ×2^CHROMA_BITS, as the sum is twice a column's.
     let chroma_round = _mm256_set1_epi32(1 << (20 - CHROMA_BITS));
-    let y0 = _mm256_set1_epi16(k.y0 as i16);
+
     let luma_even = _mm256_set1_epi32(pair(k.cy, 0));
     let luma_odd = _mm256_set1_epi32(pair(0, k.cy));
-    let round = _mm256_set1_epi32(1 << (COEF_BITS + CHROMA_BITS - 1));
+    // The rounding, less the luma offset's term (cy · y0 · 2^CHROMA_BITS).
+    let round =
+        _mm256_set1_epi32((1 << (COEF_BITS + CHROMA_BITS - 1)) - ((k.y0 * k.cy) << CHROMA_BITS));
     let red = _mm256_set1_epi32(pair(0, k.crv));
     let green = _mm256_set1_epi32(pair(-k.cgu, -k.cgv));
     let blue = _mm256_set1_epi32(pair(k.cbu - (1 << 14), 0));
@@ -269,7 +272,7 @@ pub(super) unsafe fn row(
                 )
             };
             let y = _mm256_cvtepu8_epi16(_mm_loadu_si128(luma[16 * half..].as_ptr().cast()));
-            let y = _mm256_slli_epi16(_mm256_sub_epi16(y, y0), CHROMA_BITS as i32);
+            let y = _mm256_slli_epi16(y, CHROMA_BITS as i32);
             let le = _mm256_add_epi32(_mm256_madd_epi16(y, luma_even), round);
             let lo = _mm256_add_epi32(_mm256_madd_epi16(y, luma_odd), round);
             // Even pixels' channel in the low half, odd ones' in the high.
