@@ -504,6 +504,7 @@ pub(crate) struct RectConverter {
     simd: avx2::Rows,
     /// Converts with the portable passes even where the CPU has AVX2, so
     /// that tests can compare the two.
+    #[cfg(target_arch = "x86_64")]
     portable: bool,
 }
 
@@ -564,13 +565,9 @@ impl RectConverter {
 
     /// Whether to convert with the AVX2 kernel: where the CPU has it and
     /// the matrix fits its multiplies.
+    #[cfg(target_arch = "x86_64")]
     fn simd(&self, k: &Coefficients) -> bool {
-        #[cfg(target_arch = "x86_64")]
-        if !self.portable && std::arch::is_x86_feature_detected!("avx2") {
-            return avx2::fits(k);
-        }
-        let _ = k;
-        false
+        !self.portable && std::arch::is_x86_feature_detected!("avx2") && avx2::fits(k)
     }
 
     /// Centres the chroma samples that rows `rows` and columns `cols` read
@@ -583,6 +580,9 @@ impl RectConverter {
         rows: std::ops::Range<usize>,
         cols: std::ops::Range<usize>,
     ) -> Window {
+        // Only the AVX2 kernel's choice depends on the matrix.
+        #[cfg(not(target_arch = "x86_64"))]
+        let _ = k;
         let (w, h) = (f.width as usize, f.height as usize);
         let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
         let (ci0, ci1) = (cols.start / 2, cols.end.div_ceil(2));
@@ -594,6 +594,7 @@ impl RectConverter {
             r0,
             c0,
             width,
+            #[cfg(target_arch = "x86_64")]
             simd: self.simd(k),
         };
         #[cfg(target_arch = "x86_64")]
@@ -794,6 +795,7 @@ struct Window {
     c0: usize,
     width: usize,
     /// Whether the rows are converted with the AVX2 kernel.
+    #[cfg(target_arch = "x86_64")]
     simd: bool,
 }
 
@@ -918,6 +920,7 @@ mod tests {
     }
     /// Random planes of a `w`×`h` frame as I420 and as NV12, strides padded
     /// by `pad`.
+    #[cfg(target_arch = "x86_64")]
     fn random_planes(w: u32, h: u32, pad: usize, seed: u32) -> [Vec<u8>; 4] {
         let (cw, chh) = (w.div_ceil(2) as usize, h.div_ceil(2) as usize);
         let cs = cw + pad;
@@ -931,6 +934,7 @@ mod tests {
     /// The AVX2 kernel gives the portable passes' bytes: odd and even sizes,
     /// I420 and NV12, every matrix and range, whole frames, rectangles and
     /// spans at any offset including the frame's edges.
+    #[cfg(target_arch = "x86_64")]
     #[test]
     fn simd_kernel_equals_the_portable_passes() {
         if !RectConverter::default().simd(&Coefficients::new(YuvColour::default())) {
