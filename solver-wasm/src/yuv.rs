@@ -677,18 +677,17 @@ impl RectConverter {
             cols.start.is_multiple_of(2),
             "a span starts on an even column"
         );
-        let (w, h) = (f.width as usize, f.height as usize);
-        let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
-        // Output chroma columns ci0..ci1; their taps read chroma columns
-        // ci0 − 3 ..= ci1 + 2 and rows (yy / 2) − 3 ..= (yy / 2) + 3, clamped.
-        let (ci0, ci1) = (cols.start / 2, cols.end.div_ceil(2));
-        let (c_lo, c_hi) = (ci0.saturating_sub(3), (ci1 + 3).min(cw));
-        let sw = c_hi - c_lo;
-        let n = ci1 - ci0;
-        // Padded index p of the vertical pass holds chroma column
-        // clamp(ci0 + p − 3); the columns inside the frame start at `at`.
-        let at = c_lo + 3 - ci0;
-        let m = cols.end - cols.start;
+        let w = f.width as usize;
+        let RowTaps {
+            n,
+            sw,
+            at,
+            m,
+            skip,
+            first,
+            weights,
+            ch,
+        } = RowTaps::new(f, window, yy, &cols);
         for v in [&mut self.vu, &mut self.vv] {
             v.resize(n + 6, 0);
         }
@@ -704,13 +703,6 @@ impl RectConverter {
         let round = 1i32 << (COEF_BITS + CHROMA_BITS - 1);
         let shift = COEF_BITS + CHROMA_BITS;
         let chroma_round = 1i32 << (20 - CHROMA_BITS - 1);
-        let j = (yy / 2) as isize;
-        let (first, weights) = if yy.is_multiple_of(2) {
-            (j - 3, &LANCZOS_BEFORE)
-        } else {
-            (j - 2, &LANCZOS_AFTER)
-        };
-        let skip = c_lo - window.c0;
         for (dst, plane) in [(&mut self.vu, &self.pu), (&mut self.vv, &self.pv)] {
             let dst = &mut dst[..n + 6];
             let acc = &mut dst[at..at + sw];
@@ -784,6 +776,53 @@ impl RectConverter {
             px[0] = r;
             px[1] = g;
             px[2] = b;
+        }
+    }
+}
+
+/// Where one row's span reads its chroma, for the portable passes and the
+/// AVX2 kernel alike.
+struct RowTaps {
+    /// Chroma columns the span outputs (`ci0..ci0 + n`, `ci0` its first).
+    n: usize,
+    /// Chroma columns the horizontal taps read inside the frame
+    /// (`ci0 − 3 ..= ci0 + n + 2`, clamped): `sw` of them, the first at
+    /// padded index `at` of the vertical pass (whose index p holds column
+    /// clamp(ci0 + p − 3)) and at `skip` in the centred window's rows.
+    sw: usize,
+    at: usize,
+    skip: usize,
+    /// Luma pixels of the span.
+    m: usize,
+    /// The first of the six chroma rows the vertical taps read (unclamped)
+    /// and their weights: a luma row sits a quarter of a chroma row before
+    /// or after its nearest one.
+    first: isize,
+    weights: &'static [i32; 6],
+    /// Chroma rows of the frame.
+    ch: usize,
+}
+
+impl RowTaps {
+    fn new(f: &Yuv420Ref<'_>, window: &Window, yy: usize, cols: &std::ops::Range<usize>) -> Self {
+        let cw = (f.width as usize).div_ceil(2);
+        let (ci0, ci1) = (cols.start / 2, cols.end.div_ceil(2));
+        let (c_lo, c_hi) = (ci0.saturating_sub(3), (ci1 + 3).min(cw));
+        let j = (yy / 2) as isize;
+        let (first, weights) = if yy.is_multiple_of(2) {
+            (j - 3, &LANCZOS_BEFORE)
+        } else {
+            (j - 2, &LANCZOS_AFTER)
+        };
+        RowTaps {
+            n: ci1 - ci0,
+            sw: c_hi - c_lo,
+            at: c_lo + 3 - ci0,
+            skip: c_lo - window.c0,
+            m: cols.end - cols.start,
+            first,
+            weights,
+            ch: (f.height as usize).div_ceil(2),
         }
     }
 }

@@ -15,7 +15,7 @@
 use std::arch::x86_64::*;
 
 use super::{
-    Coefficients, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_AFTER, LANCZOS_BEFORE,
+    Coefficients, RowTaps, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_AFTER, LANCZOS_BEFORE,
 };
 
 /// Low bits of a split vertical sum: 2^4 times the largest paired tap
@@ -133,23 +133,18 @@ pub(super) unsafe fn row(
     cols: std::ops::Range<usize>,
 ) {
     let w = f.width as usize;
-    let cw = w.div_ceil(2);
-    let (ci0, ci1) = (cols.start / 2, cols.end.div_ceil(2));
-    let (c_lo, c_hi) = (ci0.saturating_sub(3), (ci1 + 3).min(cw));
-    let sw = c_hi - c_lo;
-    let n = ci1 - ci0;
-    let at = c_lo + 3 - ci0;
-    let m = cols.end - cols.start;
-    let skip = c_lo - window.c0;
+    let RowTaps {
+        n,
+        sw,
+        at,
+        m,
+        skip,
+        first,
+        weights,
+        ch,
+    } = RowTaps::new(f, window, yy, &cols);
     // Room for whole vectors past the last column.
     let len = n.next_multiple_of(16) + 32;
-    let j = (yy / 2) as isize;
-    let (first, weights) = if yy.is_multiple_of(2) {
-        (j - 3, &LANCZOS_BEFORE)
-    } else {
-        (j - 2, &LANCZOS_AFTER)
-    };
-    let ch = (f.height as usize).div_ceil(2);
     let vw: [__m256i; 3] =
         std::array::from_fn(|q| _mm256_set1_epi32(pair(weights[2 * q], weights[2 * q + 1])));
     // The sums of raw samples less the weights' sum (1024) times 128 are
