@@ -71,6 +71,18 @@ pub(crate) trait LeastSquares {
     /// `x` moved by `h`.
     fn apply(&self, x: &Self::Params, h: &Self::Step) -> Self::Params;
 
+    /// `x` moved by `alpha · h`, to extrapolate a step that did better than
+    /// its model predicted (see [`minimize`]); `None`, the default, where the
+    /// problem does not extrapolate.
+    fn apply_scaled(
+        &self,
+        _x: &Self::Params,
+        _h: &Self::Step,
+        _alpha: f64,
+    ) -> Option<Self::Params> {
+        None
+    }
+
     /// Whether `h` is below `tol` in every unknown (in the problem's own
     /// relative or absolute sense): the estimate has stopped moving.
     fn is_small(&self, x: &Self::Params, h: &Self::Step, tol: f64) -> bool;
@@ -94,13 +106,15 @@ pub(crate) struct Minimum<P: LeastSquares> {
 /// Each iteration damps the normal matrix by `λ diag(d)`, with `d` the running
 /// maximum of its diagonal (Moré's scaling, which makes the damping invariant
 /// to the units of each unknown) floored at 1e-12 of its largest entry, and
-/// accepts the step when the actual
-/// decrease of the cost is a positive fraction of the predicted one; λ then
-/// follows [`Damping`]. The run stops at zero cost, at an accepted step that
-/// is small or lowers the cost by less than `cost_tolerance`, at a rejected
-/// step that is small (the minimum, to rounding), when λ overflows, when the
-/// normal equations at an accepted estimate cannot be formed, or after
-/// `max_iterations` solves.
+/// accepts the step when the actual decrease of the cost is a positive
+/// fraction of the predicted one; λ then follows [`Damping`]. An accepted
+/// step that lowered the cost by more than predicted is lengthened while
+/// that lowers it further ([`extrapolate`], for problems that give
+/// [`LeastSquares::apply_scaled`]). The run stops at zero cost, at an
+/// accepted step that is small or lowers the cost by less than
+/// `cost_tolerance`, at a rejected step that is small (the minimum, to
+/// rounding), when λ overflows, when the normal equations at an accepted
+/// estimate cannot be formed, or after `max_iterations` solves.
 #[inline]
 pub(crate) fn minimize<P: LeastSquares>(
     problem: &P,
@@ -145,11 +159,15 @@ pub(crate) fn minimize<P: LeastSquares>(
         };
         let small_step = problem.is_small(&x, &h, settings.step_tolerance);
         let predicted = problem.predicted_decrease(&normal, &h, lambda, d.as_ref());
-        let trial = problem.apply(&x, &h);
-        let gain = match problem.trial_cost(&trial) {
+        let mut trial = problem.apply(&x, &h);
+        let trial_cost = problem.trial_cost(&trial);
+        let gain = match trial_cost {
             Some(c) if predicted > 0.0 => (cost - c) / predicted,
             _ => -1.0,
         };
+        if let (true, Some(c)) = (gain > 1.0, trial_cost) {
+            trial = extrapolate(problem, &x, &h, trial, c);
+        }
         if gain > 0.0 {
             let Some(next) = problem.linearize(&trial) else {
                 break;
@@ -178,6 +196,40 @@ pub(crate) fn minimize<P: LeastSquares>(
         iterations,
         converged,
     }
+}
+
+/// Longest extrapolated step, as a multiple of the solved one.
+const MAX_EXTRAPOLATION: f64 = 16.0;
+
+/// The best of `trial` (`x` moved by `h`, at cost `cost`) and `x` moved by
+/// 2h, 4h, … up to [`MAX_EXTRAPOLATION`] while the cost keeps falling.
+///
+/// A gain above 1 means the quadratic model overstated the curvature along
+/// `h`. Under a robust loss it does so step after step: the reweighted
+/// squares majorise the loss, so plain steps fall short by about the same
+/// fraction each time and converge only linearly (docs/measurements.md,
+/// "Extrapolated steps"). A cost evaluation is far cheaper than a linear
+/// solve, and a longer step is kept only where it lowers the cost.
+fn extrapolate<P: LeastSquares>(
+    problem: &P,
+    x: &P::Params,
+    h: &P::Step,
+    trial: P::Params,
+    cost: f64,
+) -> P::Params {
+    let (mut best, mut best_cost) = (trial, cost);
+    let mut alpha = 2.0;
+    while alpha <= MAX_EXTRAPOLATION {
+        let Some(longer) = problem.apply_scaled(x, h, alpha) else {
+            break;
+        };
+        match problem.trial_cost(&longer) {
+            Some(c) if c < best_cost => (best, best_cost) = (longer, c),
+            _ => break,
+        }
+        alpha *= 2.0;
+    }
+    best
 }
 
 /// Nielsen's damping schedule: the damping factor λ and its growth rate ν.
@@ -231,5 +283,96 @@ mod tests {
         assert!((d.lambda - 16.0 / 3.0).abs() < 1e-12);
         let mut big = Damping::new(f64::MAX);
         assert!(!big.reject());
+    }
+
+    /// `min (x − 5)²` whose normal "matrix" overstates the curvature by
+    /// `overstate`, as reweighted squares do under a robust loss: each plain
+    /// step covers only `1 / overstate` of the way.
+    struct Overstated {
+        overstate: f64,
+        extrapolates: bool,
+    }
+
+    impl LeastSquares for Overstated {
+        type Params = f64;
+        /// (x, its cost)
+        type Normal = (f64, f64);
+        type Step = f64;
+        type Diagonal = [f64; 1];
+
+        fn linearize(&self, x: &f64) -> Option<(f64, f64)> {
+            Some((*x, (x - 5.0).powi(2)))
+        }
+        fn normal_cost(&self, n: &(f64, f64)) -> f64 {
+            n.1
+        }
+        fn trial_cost(&self, x: &f64) -> Option<f64> {
+            Some((x - 5.0).powi(2))
+        }
+        fn diagonal(&self, _: &(f64, f64)) -> [f64; 1] {
+            [self.overstate]
+        }
+        fn solve(&self, n: &(f64, f64), lambda: f64, d: &[f64]) -> Option<f64> {
+            Some(-(n.0 - 5.0) / (self.overstate + lambda * d[0]))
+        }
+        fn predicted_decrease(&self, n: &(f64, f64), h: &f64, lambda: f64, d: &[f64]) -> f64 {
+            lambda * d[0] * h * h - (n.0 - 5.0) * h
+        }
+        fn apply(&self, x: &f64, h: &f64) -> f64 {
+            x + h
+        }
+        fn apply_scaled(&self, x: &f64, h: &f64, alpha: f64) -> Option<f64> {
+            self.extrapolates.then(|| x + alpha * h)
+        }
+        fn is_small(&self, _: &f64, h: &f64, tol: f64) -> bool {
+            h.abs() <= tol
+        }
+    }
+
+    #[test]
+    fn steps_that_beat_their_model_are_extrapolated() {
+        let settings = Settings {
+            max_iterations: 1000,
+            initial_damping: 1e-3,
+            step_tolerance: 1e-12,
+            cost_tolerance: 1e-10,
+        };
+        let run = |overstate, extrapolates| {
+            let p = Overstated {
+                overstate,
+                extrapolates,
+            };
+            let start = p.linearize(&-3.0).unwrap();
+            minimize(&p, -3.0, start, &settings)
+        };
+        for overstate in [3.0, 4.0, 9.0] {
+            let plain = run(overstate, false);
+            let longer = run(overstate, true);
+            assert!(plain.converged && longer.converged, "{overstate}");
+            assert!(
+                (plain.params - 5.0).abs() < 1e-3,
+                "{overstate}: {}",
+                plain.params
+            );
+            assert!(
+                (longer.params - 5.0).abs() < 1e-3,
+                "{overstate}: {}",
+                longer.params
+            );
+            // The plain steps converge linearly, the extrapolated ones in
+            // far fewer solves.
+            assert!(
+                2 * longer.iterations <= plain.iterations,
+                "{overstate}: {} against {}",
+                longer.iterations,
+                plain.iterations
+            );
+        }
+        // A model that is right gains 1 (to rounding), and a doubled step
+        // overshoots: the run is the plain one.
+        let (plain, longer) = (run(1.0, false), run(1.0, true));
+        assert!(longer.converged);
+        assert_eq!(longer.params.to_bits(), plain.params.to_bits());
+        assert_eq!(longer.iterations, plain.iterations);
     }
 }

@@ -179,6 +179,11 @@ impl LeastSquares for PoseProblem<'_> {
     }
 
     #[inline]
+    fn apply_scaled(&self, pose: &Pose, h: &Vector6<f64>, alpha: f64) -> Option<Pose> {
+        Some(self.apply(pose, &(h * alpha)))
+    }
+
+    #[inline]
     fn is_small(&self, pose: &Pose, h: &Vector6<f64>, tol: f64) -> bool {
         let w = h.fixed_rows::<3>(0).into_owned();
         let dt = h.fixed_rows::<3>(3).into_owned();

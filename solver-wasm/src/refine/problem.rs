@@ -434,6 +434,25 @@ impl<'a> Problem<'a> {
         )
     }
 
+    /// `state` moved by `alpha · h` (`alpha` = 1 is the step itself, to the bit).
+    fn moved(&self, state: &State, h: &Step, alpha: f64) -> State {
+        let mut poses = state.poses.clone();
+        for (p, d) in poses[self.first..].iter_mut().zip(&h.x) {
+            let d = d * alpha;
+            *p = p.perturbed(
+                &d.fixed_rows::<3>(0).into_owned(),
+                &d.fixed_rows::<3>(3).into_owned(),
+            );
+        }
+        let log_scales = state
+            .log_scales
+            .iter()
+            .zip(&h.s)
+            .map(|(a, b)| a + alpha * b)
+            .collect();
+        State { poses, log_scales }
+    }
+
     /// Packs the result, with uncertainties from the undamped normal matrix at
     /// the final state: covariance `σ² (JᵀWJ)⁻¹`, the pose blocks of which are
     /// `(A⁻¹)_ii + X_i (S − CᵀX)⁻¹ X_iᵀ` with the border.
@@ -659,20 +678,11 @@ impl LeastSquares for Problem<'_> {
     }
 
     fn apply(&self, state: &State, h: &Step) -> State {
-        let mut poses = state.poses.clone();
-        for (p, d) in poses[self.first..].iter_mut().zip(&h.x) {
-            *p = p.perturbed(
-                &d.fixed_rows::<3>(0).into_owned(),
-                &d.fixed_rows::<3>(3).into_owned(),
-            );
-        }
-        let log_scales = state
-            .log_scales
-            .iter()
-            .zip(&h.s)
-            .map(|(a, b)| a + b)
-            .collect();
-        State { poses, log_scales }
+        self.moved(state, h, 1.0)
+    }
+
+    fn apply_scaled(&self, state: &State, h: &Step, alpha: f64) -> Option<State> {
+        Some(self.moved(state, h, alpha))
     }
 
     fn is_small(&self, state: &State, h: &Step, tol: f64) -> bool {
