@@ -1,0 +1,165 @@
+//! Detection's exact output over many rendered frames: every field of every
+//! quad, folded bit for bit into one hash, must stay the one recorded. Speed
+//! work on detection must not change a single output bit; the golden tracks
+//! (tests/bit_parity.rs) cover a few sequences, this covers many poses, blurs,
+//! sizes, pixel formats and option sets. After an intended change of the
+//! results, print the new hash with
+//! `PROXYPOSE_PRINT_HASH=1 cargo test --release -p proxypose-solver --test detect_bits -- --nocapture`.
+#![cfg(not(target_arch = "wasm32"))]
+
+use nalgebra::{Vector2, Vector3};
+use proxypose_solver::pose::so3_exp;
+use proxypose_solver::synth::{add_gaussian_noise, chroma_420_round_trip, gaussian_blur};
+use proxypose_solver::{
+    canonical_pose, render, AntiAlias, Cube, DetectOptions, Detector, FrameRef, Intrinsics, Pose,
+    Quad,
+};
+
+/// The hash the detector gave when this test was written (before the
+/// refinement speed work), on x86_64.
+const EXPECTED: u64 = 0x7684_c495_43bd_d319;
+
+/// A small seeded generator (splitmix64): the frames must be the same on
+/// every run and every machine.
+struct Rng(u64);
+
+impl Rng {
+    fn next(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9e37_79b9_7f4a_7c15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xbf58_476d_1ce4_e5b9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94d0_49bb_1331_11eb);
+        z ^ (z >> 31)
+    }
+
+    /// Uniform in `[lo, hi)`.
+    fn uniform(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * ((self.next() >> 11) as f64 / (1u64 << 53) as f64)
+    }
+}
+
+/// Folds 64 bits into the hash (order-sensitive).
+fn fold(h: &mut u64, v: u64) {
+    *h = (h.rotate_left(7) ^ v).wrapping_mul(0x0100_0000_01b3_u64 | 0x9e37_79b9_0000_0000);
+}
+
+fn fold_f(h: &mut u64, v: f64) {
+    fold(h, v.to_bits());
+}
+
+fn fold_quads(h: &mut u64, quads: &[Quad]) {
+    fold(h, quads.len() as u64);
+    for q in quads {
+        fold(h, q.color as u64);
+        for c in &q.corners {
+            fold_f(h, c.x);
+            fold_f(h, c.y);
+        }
+        fold_f(h, q.area);
+        fold(h, q.pixels as u64);
+        fold(h, u64::from(q.refined));
+        fold_f(h, q.edge_rms);
+        for &c in &q.clipped {
+            fold(h, u64::from(c));
+        }
+        match &q.lines {
+            None => fold(h, 0xdead),
+            Some(lines) => {
+                for l in lines {
+                    fold_f(h, l.normal.x);
+                    fold_f(h, l.normal.y);
+                    fold_f(h, l.offset);
+                    fold(h, l.samples as u64);
+                    fold_f(h, l.rms);
+                    fold(h, u64::from(l.silhouette));
+                    fold_f(h, l.background_luma);
+                }
+            }
+        }
+    }
+}
+
+/// RGB bytes as RGBA (alpha varying, which detection ignores).
+fn to_rgba(rgb: &[u8]) -> Vec<u8> {
+    rgb.chunks_exact(3)
+        .enumerate()
+        .flat_map(|(i, c)| [c[0], c[1], c[2], (i * 37) as u8])
+        .collect()
+}
+
+#[test]
+fn detection_bits_match_the_recorded_hash() {
+    let option_sets = [
+        DetectOptions::default(),
+        DetectOptions {
+            edge_window: 3,
+            ..DetectOptions::default()
+        },
+        DetectOptions {
+            edge_window: 6,
+            silhouette_shift_px: 0.3,
+            silhouette_ref_area: 4000.0,
+            silhouette_background_luma: 2.0,
+            ..DetectOptions::default()
+        },
+    ];
+    let mut detectors: Vec<Detector> = option_sets
+        .iter()
+        .map(|o| Detector::new(*o).unwrap())
+        .collect();
+    let mut rng = Rng(0x5eed_cafe);
+    let mut h = 0x1234_5678_9abc_def0u64;
+    let mut quads_seen = 0usize;
+    for frame in 0..200 {
+        let (w, hgt) = if frame % 2 == 0 {
+            (512, 512)
+        } else {
+            (640, 360)
+        };
+        let k = Intrinsics::from_fov_deg(w, hgt, rng.uniform(40.0, 60.0)).unwrap();
+        let cube = Cube::for_image(hgt, k.fy);
+        let centre = Vector2::new(
+            rng.uniform(0.3, 0.7) * f64::from(w),
+            rng.uniform(0.3, 0.7) * f64::from(hgt),
+        );
+        let p0 = canonical_pose(&k, centre);
+        let axis = Vector3::new(
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+            rng.uniform(-1.0, 1.0),
+        );
+        let angle = rng.uniform(0.0, 1.6);
+        let r = so3_exp(&(axis.normalize() * angle)) * p0.r;
+        let pose = Pose::new(r, p0.t * rng.uniform(0.8, 2.0));
+        let aa = if frame % 7 == 0 {
+            AntiAlias::Exact
+        } else if frame % 5 == 0 {
+            AntiAlias::Supersample(1)
+        } else {
+            AntiAlias::Supersample(2)
+        };
+        let clean = render(&cube, &pose, &k, aa);
+        let sigma = [0.0, 0.6, 1.0, 1.5, 2.2][frame % 5];
+        let noise = [0.0, 2.0, 3.0, 5.0][frame % 4];
+        let mut img = add_gaussian_noise(&gaussian_blur(&clean, sigma), noise, frame as u64);
+        if frame % 3 != 0 {
+            img = chroma_420_round_trip(&img);
+        }
+        let rgba = to_rgba(&img.data);
+        for det in &mut detectors {
+            let quads = det.detect(&img.as_frame());
+            quads_seen += quads.len();
+            fold_quads(&mut h, &quads);
+            if frame % 4 == 1 {
+                let f = FrameRef::new(w, hgt, &rgba, proxypose_solver::PixelFormat::Rgba8).unwrap();
+                fold_quads(&mut h, &det.detect(&f));
+            }
+        }
+    }
+    if std::env::var_os("PROXYPOSE_PRINT_HASH").is_some() {
+        println!("detect_bits hash: {h:#018x} over {quads_seen} quads");
+        return;
+    }
+    assert!(quads_seen > 1000, "{quads_seen} quads");
+    assert_eq!(h, EXPECTED, "detection output changed: hash {h:#018x}");
+}
