@@ -57,8 +57,9 @@ impl TrackResult {
     /// The factor on the rotation acceleration prior of each frame:
     /// [`TrackerOptions::long_run_rot_accel_scale`] on the frames of a run of
     /// at least [`TrackerOptions::long_run_min_frames`] consecutive
-    /// single-face frames, 1 elsewhere.
-    pub(crate) fn long_run_rot_accel_scale(&self, o: &TrackerOptions) -> Vec<f64> {
+    /// single-face frames, 1 elsewhere: the `rot_accel_scale` that
+    /// [`Self::resmooth`] gives [`crate::refine::smooth_track_with_priors`].
+    pub fn long_run_rot_accel_scale(&self, o: &TrackerOptions) -> Vec<f64> {
         let n = self.frames.len();
         let mut out = vec![1.0; n];
         let mut i = 0;
