@@ -8,43 +8,43 @@
 //!
 //! docs/measurements.md ("Extrapolated steps") compares two commits with it.
 
-use proxypose_solver::refine::smooth_track_with_priors;
 use proxypose_solver::track::TrackerOptions;
-use proxypose_solver::{Pose, TrackFile};
+use proxypose_solver::TrackFile;
 
 fn main() {
+    if let Err(e) = run() {
+        eprintln!("smooth_times: {e}");
+        std::process::exit(1);
+    }
+}
+
+fn run() -> Result<(), String> {
     let paths: Vec<String> = std::env::args().skip(1).collect();
     if paths.is_empty() {
-        eprintln!("usage: smooth_times TRACK.json...");
-        std::process::exit(2);
+        return Err("usage: smooth_times TRACK.json...".into());
     }
     let opts = TrackerOptions::default();
-    let smooth = opts.smooth.expect("the default tracker smooths");
     println!(
         "{:>9} {:>7} {:>6} {:>16} {:>16}  track",
         "median ms", "frames", "solves", "initial cost", "final cost"
     );
     for path in &paths {
-        let text = std::fs::read_to_string(path).unwrap_or_else(|e| panic!("{path}: {e}"));
-        let doc: TrackFile = serde_json::from_str(&text).unwrap_or_else(|e| panic!("{path}: {e}"));
+        let text = std::fs::read_to_string(path).map_err(|e| format!("{path}: {e}"))?;
+        let doc: TrackFile = serde_json::from_str(&text).map_err(|e| format!("{path}: {e}"))?;
         let start = doc.to_result();
-        let mut ms: Vec<f64> = (0..21)
-            .map(|_| {
-                let mut r = start.clone();
-                let t = std::time::Instant::now();
-                r.resmooth(&opts).unwrap_or_else(|e| panic!("{path}: {e}"));
-                std::hint::black_box(&r);
-                t.elapsed().as_secs_f64() * 1e3
-            })
-            .collect();
+        let mut ms = Vec::with_capacity(21);
+        for _ in 0..21 {
+            let mut r = start.clone();
+            let t = std::time::Instant::now();
+            r.resmooth(&opts).map_err(|e| format!("{path}: {e}"))?;
+            std::hint::black_box(&r);
+            ms.push(t.elapsed().as_secs_f64() * 1e3);
+        }
         ms.sort_by(f64::total_cmp);
-        // What resmooth hands the smoother, to read its solves and costs.
-        let so = start.noise_scaled_smooth_options(smooth, &opts);
-        let init: Vec<Pose> = start.frames.iter().map(|f| f.frame_pose).collect();
-        let scale = start.long_run_rot_accel_scale(&opts);
-        let k = start.video_intrinsics();
-        let s = smooth_track_with_priors(&start.correspondences(), &init, &k, &so, &[], &scale)
-            .unwrap_or_else(|e| panic!("{path}: {e}"));
+        let s = start
+            .smoothing(&opts, &[])
+            .map_err(|e| format!("{path}: {e}"))?
+            .ok_or_else(|| format!("{path}: one frame, nothing to smooth"))?;
         println!(
             "{:>9.3} {:>7} {:>6} {:>16.9} {:>16.9}  {path}",
             ms[10],
@@ -54,4 +54,5 @@ fn main() {
             s.final_cost
         );
     }
+    Ok(())
 }

@@ -9,7 +9,7 @@ use crate::error::SolveError;
 use crate::frame::{correspondences, FrameStatus};
 use crate::pnp::reprojection_rms;
 use crate::pose::{rotation_angle, Pose};
-use crate::refine::{smooth_track_with_priors, DepthTerm, SmoothOptions};
+use crate::refine::{smooth_track_with_priors, DepthTerm, SmoothOptions, SmoothResult};
 
 impl TrackResult {
     /// Re-runs temporal smoothing (`options.smooth`; `None` restores the
@@ -33,33 +33,44 @@ impl TrackResult {
             f.trans_std = f.frame_trans_std;
         }
         self.smoothed = false;
-        if let Some(mut opts) = options.smooth {
-            if self.frames.len() > 1 {
-                opts = self.noise_scaled_smooth_options(opts, options);
-                let corr = self.correspondences();
-                let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
-                let scale = self.long_run_rot_accel_scale(options);
-                let s = smooth_track_with_priors(&corr, &init, &k, &opts, depth, &scale)?;
-                for (i, f) in self.frames.iter_mut().enumerate() {
-                    f.pose = s.poses[i];
-                    if f.index > 0 {
-                        f.rot_std_deg = s.rot_std_deg[i];
-                        f.trans_std = s.trans_std[i];
-                    }
+        if let Some(s) = self.smoothing(options, depth)? {
+            for (i, f) in self.frames.iter_mut().enumerate() {
+                f.pose = s.poses[i];
+                if f.index > 0 {
+                    f.rot_std_deg = s.rot_std_deg[i];
+                    f.trans_std = s.trans_std[i];
                 }
-                self.smoothed = true;
             }
+            self.smoothed = true;
         }
         self.flag_suspects(&k, options);
         Ok(())
     }
 
+    /// The smoothing that [`Self::resmooth_with_depth`] applies, from the
+    /// per-frame poses, with its solves and costs; `None` when `options`
+    /// has no smoothing or the track has one frame. The track is left as it
+    /// is.
+    pub fn smoothing(
+        &self,
+        options: &TrackerOptions,
+        depth: &[DepthTerm],
+    ) -> Result<Option<SmoothResult>, SolveError> {
+        let Some(opts) = options.smooth.filter(|_| self.frames.len() > 1) else {
+            return Ok(None);
+        };
+        let opts = self.noise_scaled_smooth_options(opts, options);
+        let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
+        let scale = self.long_run_rot_accel_scale(options);
+        let k = self.video_intrinsics();
+        smooth_track_with_priors(&self.correspondences(), &init, &k, &opts, depth, &scale).map(Some)
+    }
+
     /// The factor on the rotation acceleration prior of each frame:
     /// [`TrackerOptions::long_run_rot_accel_scale`] on the frames of a run of
     /// at least [`TrackerOptions::long_run_min_frames`] consecutive
-    /// single-face frames, 1 elsewhere: the `rot_accel_scale` that
-    /// [`Self::resmooth`] gives [`crate::refine::smooth_track_with_priors`].
-    pub fn long_run_rot_accel_scale(&self, o: &TrackerOptions) -> Vec<f64> {
+    /// single-face frames, 1 elsewhere.
+    pub(crate) fn long_run_rot_accel_scale(&self, o: &TrackerOptions) -> Vec<f64> {
         let n = self.frames.len();
         let mut out = vec![1.0; n];
         let mut i = 0;
