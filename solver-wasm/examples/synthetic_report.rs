@@ -5,7 +5,7 @@
 //! assignment), and how many frames beyond 2° were left unflagged:
 //! `cargo run --release -p proxypose-solver --example synthetic_report -- [--n N] [--seed S]
 //! [--set sample|hard] [--kind K] [--threads T] [--worst W] [--no-smooth]
-//! [--no-border-corners]`: `--set
+//! [--no-border-corners] [--motion-prior F]`: `--set
 //! hard` runs the harder damage kinds (ringing, bleed, wobble, flicker, spin,
 //! motion-blur, partial, lowres, long), the default the sample kinds (clean,
 //! soft, diffusion, fast, dropout, slow, far); `--kind` keeps one of the set.
@@ -145,6 +145,7 @@ fn main() {
             "--worst" => worst = val().parse().expect("a count"),
             "--no-smooth" => opts.smooth = None,
             "--no-border-corners" => opts.solve.detect.border_corners = false,
+            "--motion-prior" => opts.motion_prior_min_scale = val().parse().expect("a factor"),
             _ => panic!("unknown argument {a}"),
         }
     }

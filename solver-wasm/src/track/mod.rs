@@ -104,6 +104,21 @@ pub struct TrackerOptions {
     /// [`Self::long_run_rot_accel_scale`] applies to. Default 10; 0 turns it
     /// off.
     pub long_run_min_frames: usize,
+    /// Smallest factor on [`SmoothOptions::w_ar`] over the track's final run
+    /// without two faces, where that prior is loosened to the angular
+    /// acceleration the track shows on its frames fixed by two or more
+    /// faces: the factor is `(1.54 σ_px / √w_ar / a)²`, `a` their median
+    /// acceleration norm (rad/frame²) and `σ_px` the smoothing's pixel noise,
+    /// clamped to `[this, 1]`. 1 turns it off. Default 0.03.
+    ///
+    /// A lone face seen nearly face-on fixes its tilt hardly at all (0.2 px
+    /// of corner error is several degrees), so in a final run the tilt is the
+    /// prior's one-sided extrapolation; a prior much stiffer than the track's
+    /// real acceleration (a fast spin) carries the last well-fixed angular
+    /// velocity on and the error grows with the square of the run's length
+    /// (docs/measurements.md, Harder damage). Runs with faces on both sides
+    /// are held by them and keep the prior.
+    pub motion_prior_min_scale: f64,
 }
 
 impl Default for TrackerOptions {
@@ -121,6 +136,7 @@ impl Default for TrackerOptions {
             min_area_ratio: 0.4,
             long_run_rot_accel_scale: 0.4,
             long_run_min_frames: 10,
+            motion_prior_min_scale: 0.03,
         }
     }
 }

@@ -8,7 +8,7 @@ use crate::cube::Cube;
 use crate::error::SolveError;
 use crate::frame::{correspondences, FrameStatus};
 use crate::pnp::reprojection_rms;
-use crate::pose::{rotation_angle, Pose};
+use crate::pose::{rotation_angle, so3_log, Pose};
 use crate::refine::{smooth_track_with_priors, DepthTerm, SmoothOptions, SmoothResult};
 
 impl TrackResult {
@@ -61,9 +61,71 @@ impl TrackResult {
         };
         let opts = self.noise_scaled_smooth_options(opts, options);
         let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
-        let scale = self.long_run_rot_accel_scale(options);
+        let mut scale = self.long_run_rot_accel_scale(options);
         let k = self.video_intrinsics();
-        smooth_track_with_priors(&self.correspondences(), &init, &k, &opts, depth, &scale).map(Some)
+        let corr = self.correspondences();
+        let first = smooth_track_with_priors(&corr, &init, &k, &opts, depth, &scale)?;
+        let m = self.motion_prior_scale(&first, &opts, options);
+        let n = self.frames.len();
+        let tail = (0..n)
+            .rev()
+            .find(|&i| self.frames[i].faces.len() >= 2)
+            .map_or(0, |i| i + 1);
+        if m >= 1.0 || tail >= n {
+            return Ok(Some(first));
+        }
+        // From the acceleration term centred on the last multi-face frame on:
+        // those are what carry the motion into the tail.
+        for v in &mut scale[tail.saturating_sub(1)..] {
+            *v *= m;
+        }
+        smooth_track_with_priors(&corr, &first.poses, &k, &opts, depth, &scale).map(Some)
+    }
+
+    /// The factor on the rotation acceleration weight of the final run
+    /// without two faces (see [`TrackerOptions::motion_prior_min_scale`]):
+    /// `(1.54 σ_a / a)²`, with `a` the median acceleration norm of the
+    /// smoothed track `first` over frames that, with both neighbours, see two
+    /// or more faces, and `σ_a = σ_px / √w_ar` the prior's standard deviation
+    /// per component (1.54 σ_a is the median norm of such a 3-vector), so
+    /// that the prior allows the motion the well-fixed frames show; clamped
+    /// to `[tracker.motion_prior_min_scale, 1]`, and 1 when that is off or
+    /// fewer than 5 such frames exist.
+    pub(crate) fn motion_prior_scale(
+        &self,
+        first: &SmoothResult,
+        opts: &SmoothOptions,
+        tracker: &TrackerOptions,
+    ) -> f64 {
+        let floor = tracker.motion_prior_min_scale;
+        let n = self.frames.len();
+        // Written to refuse NaN too: a setting or estimate that is not a
+        // number leaves the prior as it is.
+        let usable = floor < 1.0 && opts.w_ar > 0.0 && first.sigma_px.is_finite();
+        if !usable || n < 3 {
+            return 1.0;
+        }
+        let p = &first.poses;
+        let mut acc: Vec<f64> = (1..n - 1)
+            .filter(|&i| (i - 1..=i + 1).all(|j| self.frames[j].faces.len() >= 2))
+            .map(|i| {
+                let a = so3_log(&(p[i + 1].r * p[i].r.transpose()));
+                let b = so3_log(&(p[i].r * p[i - 1].r.transpose()));
+                (a - b).norm()
+            })
+            .collect();
+        if acc.len() < 5 {
+            return 1.0;
+        }
+        acc.sort_by(|a, b| a.total_cmp(b));
+        let typical = acc[acc.len() / 2];
+        let sigma_a = first.sigma_px / opts.w_ar.sqrt();
+        if typical.is_nan() || typical <= 0.0 {
+            return 1.0;
+        }
+        (1.54 * sigma_a / typical)
+            .powi(2)
+            .clamp(floor.max(0.0), 1.0)
     }
 
     /// The factor on the rotation acceleration prior of each frame:
@@ -280,6 +342,79 @@ mod tests {
             ..o
         };
         assert!(t.long_run_rot_accel_scale(&off).iter().all(|&v| v == 1.0));
+    }
+
+    /// The factor matches the prior's spread to the median acceleration of
+    /// the frames fixed by two faces: a track turning with a steady angular
+    /// acceleration `a` gets `(1.54 σ / √w_ar / a)²`, single-face frames do
+    /// not count, and a slower motion or a floor of 1 leaves the prior.
+    #[test]
+    fn motion_prior_follows_the_track_s_own_acceleration() {
+        use crate::pose::so3_exp;
+        use crate::refine::CostTerms;
+        use nalgebra::Vector3;
+        let n = 12;
+        let mut t = track_with_rms(&vec![0.3; n]);
+        let face = crate::frame::FaceObservation {
+            face: crate::cube::Face::NegZ,
+            color: crate::cube::Face::NegZ,
+            corners: [Vector2::zeros(); 4],
+            area: 1000.0,
+            refined: true,
+            clipped: [false; 4],
+        };
+        for (i, f) in t.frames.iter_mut().enumerate() {
+            f.faces = vec![face; if i < 9 { 2 } else { 1 }];
+        }
+        // Angular velocity 10°/frame about z, growing by `a` per frame, and a
+        // much larger acceleration over the single-face frames.
+        let result = |a: f64| {
+            let mut r = t.frames[0].pose.r;
+            let poses = (0..n)
+                .map(|i| {
+                    let step = if i >= 9 { 20.0 * a } else { a };
+                    if i > 0 {
+                        r = so3_exp(&Vector3::new(
+                            0.0,
+                            0.0,
+                            (10.0 + step * i as f64).to_radians(),
+                        )) * r;
+                    }
+                    Pose::new(r, t.frames[0].pose.t)
+                })
+                .collect();
+            SmoothResult {
+                poses,
+                iterations: 0,
+                initial_cost: 0.0,
+                final_cost: 0.0,
+                final_terms: CostTerms::default(),
+                converged: true,
+                rot_std_deg: vec![0.0; n],
+                trans_std: vec![0.0; n],
+                sigma_px: 0.2,
+            }
+        };
+        let o = TrackerOptions::default();
+        let opts = SmoothOptions {
+            w_ar: 1e4,
+            ..SmoothOptions::default()
+        };
+        let a = 1.0f64;
+        let sigma_a = 0.2 / 1e4f64.sqrt();
+        let want = (1.54 * sigma_a / a.to_radians()).powi(2);
+        let got = t.motion_prior_scale(&result(a), &opts, &o);
+        assert!((got - want).abs() < 1e-6 * want, "{got} against {want}");
+        // A motion the prior allows keeps it; so does a floor of 1.
+        assert_eq!(t.motion_prior_scale(&result(0.01), &opts, &o), 1.0);
+        let off = TrackerOptions {
+            motion_prior_min_scale: 1.0,
+            ..o
+        };
+        assert_eq!(t.motion_prior_scale(&result(a), &opts, &off), 1.0);
+        // A fast motion stops at the floor.
+        let floor = t.motion_prior_scale(&result(20.0), &opts, &o);
+        assert_eq!(floor, o.motion_prior_min_scale);
     }
 
     #[test]

@@ -81,6 +81,12 @@ impl Tracker {
                 options.long_run_rot_accel_scale
             )));
         }
+        if !(options.motion_prior_min_scale >= 0.0 && options.motion_prior_min_scale <= 1.0) {
+            return Err(SolveError::InvalidInput(format!(
+                "motion_prior_min_scale must be in [0, 1], got {}",
+                options.motion_prior_min_scale
+            )));
+        }
         if options.rematch_factor.is_nan() || options.rematch_factor <= 1.0 {
             return Err(SolveError::InvalidInput(
                 "rematch_factor must exceed 1".into(),
