@@ -51,7 +51,7 @@ use crate::error::SolveError;
 use crate::frame::FrameStatus;
 use crate::pnp::Correspondence;
 use crate::pose::{rotation_angle, Pose};
-use crate::refine::{smooth_track_with_priors, SmoothOptions};
+use crate::refine::SmoothOptions;
 use crate::track::{TrackResult, TrackedFrame, TrackerOptions};
 use crate::track_bundle::{describe_camera, same_lens};
 use crate::track_file::TrackFile;
@@ -444,20 +444,20 @@ pub fn chain_tracks_with_depth(
         if track.frames.len() > 1 {
             // The noise scale of all windows' frames together, as one track's.
             let opts = pooled(windows).noise_scaled_smooth_options(opts, options);
-            // Long single-face runs get the weaker rotation prior they get
-            // in each window's own smoothing.
-            let rot_scale = track.long_run_rot_accel_scale(options);
-            let mut s = smooth_track_with_priors(&corr, &composed, &k, &opts, &[], &rot_scale)?;
+            // The priors of each window's own smoothing (long single-face
+            // runs, the final run), over the whole chain.
+            let mut s =
+                track.smooth_with_track_priors(&corr, &composed, &k, &opts, &[], options)?;
             if let Some(d) = &depth {
                 let prior = chain_prior(&track, &s, &info, d)?;
                 if !prior.terms.is_empty() {
-                    s = smooth_track_with_priors(
+                    s = track.smooth_with_track_priors(
                         &corr,
                         &composed,
                         &k,
                         &opts,
                         &prior.terms,
-                        &rot_scale,
+                        options,
                     )?;
                 }
                 depth_info = Some(prior.info);

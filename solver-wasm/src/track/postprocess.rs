@@ -7,7 +7,7 @@ use crate::camera::Intrinsics;
 use crate::cube::Cube;
 use crate::error::SolveError;
 use crate::frame::{correspondences, FrameStatus};
-use crate::pnp::reprojection_rms;
+use crate::pnp::{reprojection_rms, Correspondence};
 use crate::pose::{rotation_angle, so3_log, Pose};
 use crate::refine::{smooth_track_with_priors, DepthTerm, SmoothOptions, SmoothResult};
 
@@ -50,7 +50,7 @@ impl TrackResult {
     /// The smoothing that [`Self::resmooth_with_depth`] applies, from the
     /// per-frame poses, with its solves and costs; `None` when `options`
     /// has no smoothing or the track has one frame. The track is left as it
-    /// is.
+    /// is (see [`Self::smooth_with_track_priors`] for the priors).
     pub fn smoothing(
         &self,
         options: &TrackerOptions,
@@ -61,25 +61,47 @@ impl TrackResult {
         };
         let opts = self.noise_scaled_smooth_options(opts, options);
         let init: Vec<Pose> = self.frames.iter().map(|f| f.frame_pose).collect();
-        let mut scale = self.long_run_rot_accel_scale(options);
         let k = self.video_intrinsics();
-        let corr = self.correspondences();
-        let first = smooth_track_with_priors(&corr, &init, &k, &opts, depth, &scale)?;
-        let m = self.motion_prior_scale(&first, &opts, options);
+        self.smooth_with_track_priors(&self.correspondences(), &init, &k, &opts, depth, options)
+            .map(Some)
+    }
+
+    /// Smooths `corr` (this track's correspondences, `k` its camera) from
+    /// `init` with `opts`, under the priors this track's faces call for:
+    /// long single-face runs' weaker rotation prior
+    /// ([`TrackerOptions::long_run_rot_accel_scale`]) and a final run's prior
+    /// matched to the track's own motion
+    /// ([`TrackerOptions::motion_prior_min_scale`], a second smoothing from
+    /// the first; the solves are both runs', the costs the second's). The
+    /// one place these priors are set, for a track and for chained windows.
+    pub(crate) fn smooth_with_track_priors(
+        &self,
+        corr: &[Vec<Correspondence>],
+        init: &[Pose],
+        k: &Intrinsics,
+        opts: &SmoothOptions,
+        depth: &[DepthTerm],
+        options: &TrackerOptions,
+    ) -> Result<SmoothResult, SolveError> {
+        let mut scale = self.long_run_rot_accel_scale(options);
+        let first = smooth_track_with_priors(corr, init, k, opts, depth, &scale)?;
+        let m = self.motion_prior_scale(&first, opts, options);
         let n = self.frames.len();
         let tail = (0..n)
             .rev()
             .find(|&i| self.frames[i].faces.len() >= 2)
             .map_or(0, |i| i + 1);
         if m >= 1.0 || tail >= n {
-            return Ok(Some(first));
+            return Ok(first);
         }
         // From the acceleration term centred on the last multi-face frame on:
         // those are what carry the motion into the tail.
         for v in &mut scale[tail.saturating_sub(1)..] {
             *v *= m;
         }
-        smooth_track_with_priors(&corr, &first.poses, &k, &opts, depth, &scale).map(Some)
+        let mut second = smooth_track_with_priors(corr, &first.poses, k, opts, depth, &scale)?;
+        second.iterations += first.iterations;
+        Ok(second)
     }
 
     /// The factor on the rotation acceleration weight of the final run
