@@ -88,9 +88,19 @@ fn flicker() {
     check(Kind::Flicker, 1.0, 0.26, 2.0);
 }
 
+/// And sequence #103 (14.9°/frame): its final run sees one face nearly
+/// face-on, whose tilt the stiff rotation prior extrapolated to 6.37° off by
+/// the last frame; the final run's prior now follows the track's own angular
+/// acceleration (`TrackerOptions::motion_prior_min_scale`): 3.56°.
 #[test]
 fn spin() {
     check(Kind::Spin, 1.0, 0.16, 3.0);
+    let (m, _) = run(103);
+    assert!(
+        m.max_rot_err_deg < 5.0,
+        "#103: max {:.2}",
+        m.max_rot_err_deg
+    );
 }
 
 #[test]
