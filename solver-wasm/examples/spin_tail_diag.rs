@@ -174,20 +174,14 @@ fn main() {
         }
     }
     te.resmooth(&base).unwrap();
-    print!("true corners err:");
-    for i in from..n {
-        print!(
-            " {:.2}",
-            rotation_angle(&te.frames[i].pose.r, &s.truth[i].r).to_degrees()
-        );
+    for (label, t) in [("true corners", &te), ("injected    ", &ti)] {
+        print!("{label} err:");
+        for i in from..n {
+            print!(
+                " {:.2}",
+                rotation_angle(&t.frames[i].pose.r, &s.truth[i].r).to_degrees()
+            );
+        }
+        println!();
     }
-    println!();
-    print!("injected     err:");
-    for i in from..n {
-        print!(
-            " {:.2}",
-            rotation_angle(&ti.frames[i].pose.r, &s.truth[i].r).to_degrees()
-        );
-    }
-    println!();
 }

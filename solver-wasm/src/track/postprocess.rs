@@ -332,11 +332,8 @@ mod tests {
         assert_eq!((noisy.w_at, noisy.w_ar), (base.w_at, base.w_ar));
     }
 
-    /// Only runs of at least `long_run_min_frames` single-face frames get
-    /// the weaker rotation prior; frames with no face or two end a run.
-    #[test]
-    fn long_single_face_runs_get_the_weaker_rotation_prior() {
-        let counts = [3, 1, 1, 1, 2, 1, 1, 1, 1, 0, 1, 1, 1, 1, 1];
+    /// A track of corner RMS 0.3 px whose frame `i` sees `counts[i]` faces.
+    fn track_with_faces(counts: &[usize]) -> TrackResult {
         let mut t = track_with_rms(&vec![0.3; counts.len()]);
         let face = crate::frame::FaceObservation {
             face: crate::cube::Face::NegZ,
@@ -346,9 +343,18 @@ mod tests {
             refined: true,
             clipped: [false; 4],
         };
-        for (f, &c) in t.frames.iter_mut().zip(&counts) {
+        for (f, &c) in t.frames.iter_mut().zip(counts) {
             f.faces = vec![face; c];
         }
+        t
+    }
+
+    /// Only runs of at least `long_run_min_frames` single-face frames get
+    /// the weaker rotation prior; frames with no face or two end a run.
+    #[test]
+    fn long_single_face_runs_get_the_weaker_rotation_prior() {
+        let counts = [3, 1, 1, 1, 2, 1, 1, 1, 1, 0, 1, 1, 1, 1, 1];
+        let t = track_with_faces(&counts);
         let o = TrackerOptions {
             long_run_min_frames: 5,
             long_run_rot_accel_scale: 0.25,
@@ -376,18 +382,8 @@ mod tests {
         use crate::refine::CostTerms;
         use nalgebra::Vector3;
         let n = 12;
-        let mut t = track_with_rms(&vec![0.3; n]);
-        let face = crate::frame::FaceObservation {
-            face: crate::cube::Face::NegZ,
-            color: crate::cube::Face::NegZ,
-            corners: [Vector2::zeros(); 4],
-            area: 1000.0,
-            refined: true,
-            clipped: [false; 4],
-        };
-        for (i, f) in t.frames.iter_mut().enumerate() {
-            f.faces = vec![face; if i < 9 { 2 } else { 1 }];
-        }
+        let counts: Vec<usize> = (0..n).map(|i| if i < 9 { 2 } else { 1 }).collect();
+        let t = track_with_faces(&counts);
         // Angular velocity 10°/frame about z, growing by `a` per frame, and a
         // much larger acceleration over the single-face frames.
         let result = |a: f64| {
