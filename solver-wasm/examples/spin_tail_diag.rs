@@ -9,15 +9,16 @@
 #[path = "../tests/synth_seq/mod.rs"]
 mod synth_seq;
 
-use proxypose_solver::pose::{rotation_angle, so3_log, Pose};
+use proxypose_solver::pose::{rotation_angle, Pose, Velocity};
 use proxypose_solver::refine::{AccelLoss, SmoothOptions};
 use proxypose_solver::track::TrackerOptions;
 use synth_seq::{generate, Kind};
 
+/// The angular acceleration at frame `n`, °/frame².
 fn accel(p: &[Pose], n: usize) -> f64 {
-    let a = so3_log(&(p[n + 1].r * p[n].r.transpose()));
-    let b = so3_log(&(p[n].r * p[n - 1].r.transpose()));
-    (a - b).norm().to_degrees()
+    (Velocity::between(&p[n], &p[n + 1]).w - Velocity::between(&p[n - 1], &p[n]).w)
+        .norm()
+        .to_degrees()
 }
 
 fn main() {

@@ -8,7 +8,7 @@ use crate::cube::Cube;
 use crate::error::SolveError;
 use crate::frame::{correspondences, FrameStatus};
 use crate::pnp::{reprojection_rms, Correspondence};
-use crate::pose::{rotation_angle, so3_log, Pose};
+use crate::pose::{rotation_angle, Pose, Velocity};
 use crate::refine::{smooth_track_with_priors, DepthTerm, SmoothOptions, SmoothResult};
 
 impl TrackResult {
@@ -85,13 +85,16 @@ impl TrackResult {
     ) -> Result<SmoothResult, SolveError> {
         let mut scale = self.long_run_rot_accel_scale(options);
         let first = smooth_track_with_priors(corr, init, k, opts, depth, &scale)?;
-        let m = self.motion_prior_scale(&first, opts, options);
         let n = self.frames.len();
         let tail = (0..n)
             .rev()
             .find(|&i| self.frames[i].faces.len() >= 2)
             .map_or(0, |i| i + 1);
-        if m >= 1.0 || tail >= n {
+        if tail >= n {
+            return Ok(first);
+        }
+        let m = self.motion_prior_scale(&first, opts, options);
+        if m >= 1.0 {
             return Ok(first);
         }
         // From the acceleration term centred on the last multi-face frame on:
@@ -131,9 +134,8 @@ impl TrackResult {
         let mut acc: Vec<f64> = (1..n - 1)
             .filter(|&i| (i - 1..=i + 1).all(|j| self.frames[j].faces.len() >= 2))
             .map(|i| {
-                let a = so3_log(&(p[i + 1].r * p[i].r.transpose()));
-                let b = so3_log(&(p[i].r * p[i - 1].r.transpose()));
-                (a - b).norm()
+                (Velocity::between(&p[i], &p[i + 1]).w - Velocity::between(&p[i - 1], &p[i]).w)
+                    .norm()
             })
             .collect();
         if acc.len() < 5 {
