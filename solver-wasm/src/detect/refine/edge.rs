@@ -8,12 +8,12 @@ use super::line::{robust_line, LineWork};
 use super::model::{face_model, silhouette_models, EdgeModel};
 use super::scanline::{sample_scanlines, Sample, Scanlines, NEIGHBOUR_UNKNOWN};
 use super::sliver::SLIVER_MIN_BIAS;
-use super::{dot3, median, EdgeLine, Labels, RefineScratch, LUMA};
+use super::{dot3, median, median_level, EdgeLine, Labels, RefineScratch, LUMA};
 use crate::image::FrameRef;
 
 /// The line of edge `i` of `q` (centroid `g`) and the edge blur (Gaussian σ,
-/// px; NaN when unmeasured), with scanline windows of half-width `window`
-/// kept `margin` px clear of the other edges. `None` when the edge is too
+/// px; NaN when unmeasured or `measure_blur` is false), with scanline
+/// windows of half-width `window` kept `margin` px clear of the other edges. `None` when the edge is too
 /// short, fewer than 3 scanlines are usable, or the two sides' colours do not
 /// separate.
 #[allow(clippy::too_many_arguments)]
@@ -25,22 +25,23 @@ pub(super) fn fit_edge(
     g: &Vector2<f64>,
     window: usize,
     margin: f64,
+    measure_blur: bool,
     scratch: &mut RefineScratch,
 ) -> Option<(EdgeLine, f64)> {
     let lines = Scanlines::new(frame, q, i, g)?;
-    sample_scanlines(&lines, labels, q, i, window, margin, &mut scratch.samples);
+    sample_scanlines(&lines, labels, window, margin, &mut scratch.samples);
     let ns = scratch.samples.len();
     if ns < 3 {
         return None;
     }
     // Levels change slowly along an edge (colour drift is smooth), so one robust
     // pair of levels per edge is steadier than per-scanline levels.
-    let inside = median_levels(&scratch.samples, &mut scratch.work, |s| s.inside);
+    let inside = median_levels(&scratch.samples, &mut scratch.levels, |s| s.inside);
     let neighbour = majority_neighbour(&scratch.samples);
     // The model of a silhouette edge that borders a sliver, when one is found.
     let mut background_luma = f64::NAN;
     let (model, sliver_model) = if neighbour == 0 {
-        let outside = median_levels(&scratch.samples, &mut scratch.work, |s| s.outside);
+        let outside = median_levels(&scratch.samples, &mut scratch.levels, |s| s.outside);
         background_luma = dot3(&LUMA, &outside);
         silhouette_models(
             &lines,
@@ -59,7 +60,7 @@ pub(super) fn fit_edge(
             &inside,
             neighbour,
             window,
-            &mut scratch.work,
+            &mut scratch.levels,
         );
         (model, None)
     };
@@ -75,7 +76,11 @@ pub(super) fn fit_edge(
         alt_spread,
         ..
     } = scratch;
-    edge_points(&lines, samples, &model, neighbour, window, pts, spread);
+    // Unmeasured, the spreads stay empty and the blur NaN.
+    spread.clear();
+    alt_spread.clear();
+    let spread_out = measure_blur.then_some(&mut *spread);
+    edge_points(&lines, samples, &model, neighbour, window, pts, spread_out);
     if pts.len() < 3 {
         return None;
     }
@@ -90,7 +95,7 @@ pub(super) fn fit_edge(
             window,
             (c0, c1),
             line,
-            (alt_pts, alt_spread),
+            (alt_pts, measure_blur.then_some(&mut *alt_spread)),
         );
         if let Some(fit) = refit {
             (c0, c1, rms) = fit;
@@ -119,17 +124,14 @@ pub(super) fn fit_edge(
     ))
 }
 
-/// Per channel, the median over the samples of the colour `level` picks.
+/// Per channel, the median over the samples of the colour `level` picks
+/// (means of two pixels).
 fn median_levels(
     samples: &[Sample],
-    work: &mut Vec<f64>,
+    work: &mut Vec<u16>,
     level: impl Fn(&Sample) -> [f64; 3],
 ) -> [f64; 3] {
-    std::array::from_fn(|c| {
-        work.clear();
-        work.extend(samples.iter().map(|s| level(s)[c]));
-        median(work)
-    })
+    std::array::from_fn(|c| median_level(samples.iter().map(|s| level(s)[c]), work))
 }
 
 /// The region beyond the edge, by majority over the scanlines: 0 for black,
@@ -154,11 +156,14 @@ fn edge_points(
     neighbour: u8,
     window: usize,
     pts: &mut Vec<(f64, f64)>,
-    spread: &mut Vec<f64>,
+    mut spread: Option<&mut Vec<f64>>,
 ) {
     let s_in = lines.s_in;
     pts.clear();
-    spread.clear();
+    if let Some(s) = spread.as_deref_mut() {
+        s.clear();
+    }
+    let blur = spread.is_some();
     for smp in samples {
         if smp.neighbour != neighbour && !(neighbour == 0 && smp.neighbour == NEIGHBOUR_UNKNOWN) {
             continue;
@@ -168,28 +173,31 @@ fn edge_points(
         } else {
             window as isize
         };
-        let (k, cm, si) = (smp.major, smp.centre, s_in as isize);
+        let (k, cm) = (smp.major, smp.centre);
+        let (base, stride) = lines.strip(k, cm);
         let mut sum = 0.0;
         let mut ok = true;
         // Moments of the membership's fall across the window: its spread
         // measures the edge blur.
         let (mut prev, mut m0, mut m1, mut m2) = (f64::NAN, 0.0, 0.0, 0.0);
         for o in -smp.w_in..=wo {
-            let c = lines.px(k, cm - si * o);
+            let c = lines.px_at(base + o * stride);
             if !model.explains(&c) {
                 ok = false;
                 break;
             }
             let v = dot3(&model.functional, &c);
             sum += v;
-            let alpha = (v - model.offset) / model.scale;
-            if prev.is_finite() {
-                let (drop, x) = (prev - alpha, o as f64 - 0.5);
-                m0 += drop;
-                m1 += drop * x;
-                m2 += drop * x * x;
+            if blur {
+                let alpha = (v - model.offset) / model.scale;
+                if prev.is_finite() {
+                    let (drop, x) = (prev - alpha, o as f64 - 0.5);
+                    m0 += drop;
+                    m1 += drop * x;
+                    m2 += drop * x * x;
+                }
+                prev = alpha;
             }
-            prev = alpha;
         }
         if !ok {
             continue;
@@ -198,9 +206,9 @@ fn edge_points(
         let alpha_sum = (sum - n * model.offset) / model.scale;
         let e = alpha_sum - smp.w_in as f64 - 0.5;
         pts.push((k as f64, cm as f64 - s_in * e));
-        if m0 > 0.5 {
+        if let (Some(s), true) = (spread.as_deref_mut(), m0 > 0.5) {
             let mean = m1 / m0;
-            spread.push(m2 / m0 - mean * mean);
+            s.push(m2 / m0 - mean * mean);
         }
     }
 }
@@ -218,7 +226,7 @@ fn sliver_refit(
     window: usize,
     (c0, c1): (f64, f64),
     work: &mut LineWork,
-    (sp, ss): (&mut Vec<(f64, f64)>, &mut Vec<f64>),
+    (sp, ss): (&mut Vec<(f64, f64)>, Option<&mut Vec<f64>>),
 ) -> Option<(f64, f64, f64)> {
     edge_points(lines, samples, alt, neighbour, window, sp, ss);
     if sp.len() < 3 {

@@ -1,14 +1,15 @@
 //! The robust line through a scanline's edge points.
 
-use super::median;
-
 /// Reusable buffers of [`robust_line`]: the weights, the residuals and a copy
 /// of them to take the median of.
 #[derive(Debug, Default, Clone)]
 pub(super) struct LineWork {
     weights: Vec<f64>,
     res: Vec<f64>,
-    sorted: Vec<f64>,
+    /// The residuals' bits: residuals are absolute values, and non-negative
+    /// floats order as their bits do, so the median is selected on integers
+    /// (faster than comparing floats, the same value).
+    sorted: Vec<u64>,
 }
 
 /// Huber-weighted least squares fit of `minor = c0 + c1 * major`; returns
@@ -49,8 +50,9 @@ pub(super) fn robust_line(pts: &[(f64, f64)], work: &mut LineWork) -> Option<(f6
         res.clear();
         res.extend(pts.iter().map(|p| (p.1 - (c0 + c1 * (p.0 - mean_x))).abs()));
         sorted.clear();
-        sorted.extend_from_slice(res);
-        let mad = median(sorted) * 1.4826;
+        sorted.extend(res.iter().map(|r| r.to_bits()));
+        let mid = sorted.len() / 2;
+        let mad = f64::from_bits(*sorted.select_nth_unstable(mid).1) * 1.4826;
         let delta = (1.5 * mad).max(0.15);
         for (wt, r) in work.iter_mut().zip(res.iter_mut()) {
             *wt = if *r <= delta { 1.0 } else { delta / *r };

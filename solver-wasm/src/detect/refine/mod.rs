@@ -98,6 +98,8 @@ pub struct Labels<'a> {
 pub struct RefineScratch {
     samples: Vec<Sample>,
     work: Vec<f64>,
+    /// Levels as integers, for [`median_level`].
+    levels: Vec<u16>,
     line: line::LineWork,
     /// An edge's points and membership spreads, and those of the sliver
     /// model's refit.
@@ -155,6 +157,22 @@ fn median(v: &mut [f64]) -> f64 {
     let mid = n / 2;
     v.select_nth_unstable_by(mid, |a, b| a.total_cmp(b));
     v[mid]
+}
+
+/// The median (as [`median`]) of `values` that are whole or half levels
+/// (0–255 in steps of 0.5: pixel values and means of two pixels), selected
+/// as integers: the same value, several times faster than comparing floats,
+/// and these medians run several times on every edge.
+fn median_level(values: impl Iterator<Item = f64>, work: &mut Vec<u16>) -> f64 {
+    work.clear();
+    work.extend(values.map(|v| {
+        let k = (v * 2.0) as u16;
+        debug_assert_eq!(f64::from(k) * 0.5, v, "not a half level");
+        k
+    }));
+    let mid = work.len() / 2;
+    let (_, m, _) = work.select_nth_unstable(mid);
+    f64::from(*m) * 0.5
 }
 
 fn sub3(a: &[f64; 3], b: &[f64; 3]) -> [f64; 3] {
@@ -222,7 +240,7 @@ enum Pass<'g> {
 
 /// One pass: the four edge lines (windows placed by the pass's guide), the
 /// corners they intersect at, and the face's edge blur (σ, px; `None` when no
-/// edge measured one).
+/// edge measured one, and from the second pass, which does not measure it).
 fn refine_pass(
     frame: &FrameRef<'_>,
     labels: &Labels<'_>,
@@ -255,6 +273,9 @@ fn edge_lines(
             silhouette_shift,
         } => (guide, clearance + 0.25, silhouette_shift),
     };
+    // Only the first pass's blur is used (it sets the second pass's
+    // clearance), and measuring it costs a division per window pixel.
+    let measure_blur = matches!(pass, Pass::First);
     let g = (guide[0] + guide[1] + guide[2] + guide[3]) / 4.0;
     let mut lines = [EdgeLine {
         normal: Vector2::zeros(),
@@ -271,7 +292,19 @@ fn edge_lines(
         // window clear of their corners: retry with narrower ones.
         *line = (2..=window.max(2))
             .rev()
-            .find_map(|w| fit_edge(frame, labels, guide, i, &g, w, margin, scratch))
+            .find_map(|w| {
+                fit_edge(
+                    frame,
+                    labels,
+                    guide,
+                    i,
+                    &g,
+                    w,
+                    margin,
+                    measure_blur,
+                    scratch,
+                )
+            })
             .map(|(l, b)| {
                 blurs[i] = b;
                 l

@@ -4,7 +4,7 @@
 
 use super::scanline::{Sample, Scanlines};
 use super::sliver::sliver_color;
-use super::{dot3, median, sub3, Labels, LUMA};
+use super::{dot3, median_level, sub3, Labels, LUMA};
 
 /// How far (RGB levels) a window pixel may lie from the segment between the two
 /// levels; chroma subsampling smears colour by a few tens of levels.
@@ -28,16 +28,19 @@ pub(super) struct EdgeModel {
     gram: Gram,
 }
 
-/// `a·a`, `b·b`, `a·b` of the basis `[a, b]`, and the floored values that
-/// [`EdgeModel::explains`] divides by.
+/// `a·a`, `b·b`, `a·b` of the basis `[a, b]`, and the reciprocals of the
+/// floored values that [`EdgeModel::explains`] would divide by: it runs on
+/// every window pixel, and a multiplication is several times quicker than a
+/// division (the mixture weights differ in the last bit at most, and only
+/// their residual's comparison with the margin is used).
 struct Gram {
     aa: f64,
     bb: f64,
     ab: f64,
-    /// `aa` floored at 1e-9 (one basis colour).
-    aa_floor: f64,
-    /// The determinant floored at 1e-9 (two basis colours).
-    det: f64,
+    /// 1 / `aa` floored at 1e-9 (one basis colour).
+    inv_aa: f64,
+    /// 1 / the determinant floored at 1e-9 (two basis colours).
+    inv_det: f64,
 }
 
 impl EdgeModel {
@@ -64,8 +67,8 @@ impl EdgeModel {
                 aa,
                 bb,
                 ab,
-                aa_floor: aa.max(1e-9),
-                det: (aa * bb - ab * ab).max(1e-9),
+                inv_aa: 1.0 / aa.max(1e-9),
+                inv_det: 1.0 / (aa * bb - ab * ab).max(1e-9),
             },
         }
     }
@@ -79,17 +82,20 @@ impl EdgeModel {
             aa,
             bb,
             ab,
-            aa_floor,
-            det,
+            inv_aa,
+            inv_det,
         } = self.gram;
         let da = dot3(&d, &a);
-        let (x, y) = if bb < 1e-9 {
-            (da / aa_floor, 0.0)
-        } else {
-            let db = dot3(&d, &b);
-            ((da * bb - db * ab) / det, (db * aa - da * ab) / det)
-        };
-        let (x, y) = (x.clamp(-0.2, 1.2), y.clamp(-0.2, 1.2));
+        if bb < 1e-9 {
+            // One basis colour (a face against black): the second's terms
+            // are zeros.
+            let x = (da * inv_aa).clamp(-0.2, 1.2);
+            let r = [d[0] - x * a[0], d[1] - x * a[1], d[2] - x * a[2]];
+            return dot3(&r, &r) < MIX_RGB_MARGIN * MIX_RGB_MARGIN;
+        }
+        let db = dot3(&d, &b);
+        let x = ((da * bb - db * ab) * inv_det).clamp(-0.2, 1.2);
+        let y = ((db * aa - da * ab) * inv_det).clamp(-0.2, 1.2);
         let r = [
             d[0] - x * a[0] - y * b[0],
             d[1] - x * a[1] - y * b[1],
@@ -177,27 +183,23 @@ pub(super) fn face_model(
     inside: &[f64; 3],
     neighbour: u8,
     window: usize,
-    work: &mut Vec<f64>,
+    work: &mut Vec<u16>,
 ) -> EdgeModel {
-    let (ax, mx, dims) = (lines.ax, lines.mx, lines.dims);
-    let width = dims[0] as usize;
+    let (mx, dims) = (lines.mx, lines.dims);
     let in_norm = dot3(inside, inside).sqrt().max(1e-9);
     for smp in samples.iter_mut().filter(|s| s.neighbour == neighbour) {
         let mut best = f64::INFINITY;
+        let (base, stride) = lines.strip(smp.major, smp.centre);
         for o in 1..=window as isize + 2 {
             let m = smp.centre - lines.s_in as isize * o;
             if m < 0 || m >= dims[mx] {
                 break;
             }
-            let (x, y) = if ax == 0 {
-                (smp.major, m)
-            } else {
-                (m, smp.major)
-            };
-            if labels.map[y as usize * width + x as usize].min(6) != neighbour {
+            let at = base + o * stride;
+            if labels.map[at as usize].min(6) != neighbour {
                 continue;
             }
-            let c = lines.px(smp.major, m);
+            let c = lines.px_at(at);
             let cos = dot3(&c, inside) / (dot3(&c, &c).sqrt().max(1e-9) * in_norm);
             if cos < best {
                 best = cos;
@@ -206,14 +208,11 @@ pub(super) fn face_model(
         }
     }
     let cn: [f64; 3] = std::array::from_fn(|c| {
-        work.clear();
-        work.extend(
-            samples
-                .iter()
-                .filter(|s| s.neighbour == neighbour)
-                .map(|s| s.neighbour_color[c]),
-        );
-        median(work)
+        let colors = samples
+            .iter()
+            .filter(|s| s.neighbour == neighbour)
+            .map(|s| s.neighbour_color[c]);
+        median_level(colors, work)
     });
     let cn2 = dot3(&cn, &cn).max(1e-9);
     let k_n = dot3(inside, &cn) / cn2;

@@ -10,6 +10,35 @@ use crate::image::FrameRef;
 /// Luma below which an unlabelled pixel counts as background.
 const BLACK_LUMA: f64 = 40.0;
 
+/// `x.floor() as isize` without the call to `floor` that x86-64's baseline
+/// instructions need (one per scanline); exact for |x| < 2⁵², and `x` is a
+/// pixel coordinate.
+#[inline]
+fn floor_to_isize(x: f64) -> isize {
+    let t = x as isize;
+    if (t as f64) > x {
+        t - 1
+    } else {
+        t
+    }
+}
+
+/// `x.round() as isize` (halves away from zero) without the call to `round`:
+/// exact for |x| < 2⁵², as [`floor_to_isize`].
+#[inline]
+fn round_to_isize(x: f64) -> isize {
+    let t = x as isize;
+    // Exact: `t` and `x` are within 1 of each other.
+    let frac = x - t as f64;
+    if frac >= 0.5 {
+        t + 1
+    } else if frac <= -0.5 {
+        t - 1
+    } else {
+        t
+    }
+}
+
 /// Label code for "no stable region found beyond the edge".
 pub(super) const NEIGHBOUR_UNKNOWN: u8 = 7;
 
@@ -53,8 +82,13 @@ pub(super) struct Scanlines<'f> {
     pub s_in: f64,
     /// Image width and height.
     pub dims: [isize; 2],
-    /// Bytes from a pixel to the next along x and along y.
+    /// The quad's other three edges (from edge `i + 1` on), their end points
+    /// as (major, minor) coordinates: every scanline is bounded by them.
+    others: [[(f64, f64); 2]; 3],
+    /// Pixels from a pixel to the next along x and along y (1 and the width).
     step: [isize; 2],
+    /// Bytes a pixel.
+    channels: usize,
 }
 
 impl<'f> Scanlines<'f> {
@@ -76,7 +110,12 @@ impl<'f> Scanlines<'f> {
         let ch = frame.format.channels() as isize;
         let ax = if d.x.abs() >= d.y.abs() { 0 } else { 1 };
         let mx = 1 - ax;
+        let others = std::array::from_fn(|j| {
+            let (p0, p1) = (q[(i + j + 1) % 4], q[(i + j + 2) % 4]);
+            [(p0[ax], p0[mx]), (p1[ax], p1[mx])]
+        });
         Some(Scanlines {
+            others,
             frame,
             a,
             b,
@@ -86,15 +125,28 @@ impl<'f> Scanlines<'f> {
             mx,
             s_in: -n[mx].signum(),
             dims: [frame.width as isize, frame.height as isize],
-            step: [ch, ch * frame.width as isize],
+            step: [1, frame.width as isize],
+            channels: ch as usize,
         })
     }
 
-    /// The RGB of the pixel at `major` along the edge and `minor` across it
-    /// (both in the image).
+    /// Where scanline `major`'s pixels lie: the row-major pixel index (into
+    /// the frame and the label map alike) of its pixel `centre` across the
+    /// edge, and the step to the next pixel outwards. A window's pixels are
+    /// then one addition apart, not two multiplications: the window loops
+    /// read every pixel of every scanline.
     #[inline]
-    pub fn px(&self, major: isize, minor: isize) -> [f64; 3] {
-        let i = (major * self.step[self.ax] + minor * self.step[self.mx]) as usize;
+    pub fn strip(&self, major: isize, centre: isize) -> (isize, isize) {
+        (
+            major * self.step[self.ax] + centre * self.step[self.mx],
+            -(self.s_in as isize) * self.step[self.mx],
+        )
+    }
+
+    /// The RGB of the pixel at row-major index `i` (from [`Self::strip`]).
+    #[inline]
+    pub fn px_at(&self, i: isize) -> [f64; 3] {
+        let i = i as usize * self.channels;
         let c = &self.frame.data[i..i + 3];
         [f64::from(c[0]), f64::from(c[1]), f64::from(c[2])]
     }
@@ -106,8 +158,6 @@ impl<'f> Scanlines<'f> {
 pub(super) fn sample_scanlines(
     lines: &Scanlines<'_>,
     labels: &Labels<'_>,
-    q: &[Vector2<f64>; 4],
-    i: usize,
     window: usize,
     margin: f64,
     samples: &mut Vec<Sample>,
@@ -118,8 +168,7 @@ pub(super) fn sample_scanlines(
         a[ax].max(b[ax]).floor() as isize,
     );
     samples.clear();
-    samples
-        .extend((lo..=hi).filter_map(|k| sample_scanline(lines, labels, q, i, k, window, margin)));
+    samples.extend((lo..=hi).filter_map(|k| sample_scanline(lines, labels, k, window, margin)));
 }
 
 /// The sample of scanline `k`, or `None` when it leaves the image, meets the
@@ -128,8 +177,6 @@ pub(super) fn sample_scanlines(
 fn sample_scanline(
     lines: &Scanlines<'_>,
     labels: &Labels<'_>,
-    q: &[Vector2<f64>; 4],
-    i: usize,
     k: isize,
     window: usize,
     margin: f64,
@@ -140,10 +187,10 @@ fn sample_scanline(
     }
     let t = (k as f64 - a[ax]) / d[ax];
     let pm = a[mx] + t * d[mx];
-    let ext_in = inward_extent(q, i, ax, k, pm, s_in)?;
-    let cm = pm.round() as isize;
+    let ext_in = inward_extent(lines, k, pm)?;
+    let cm = round_to_isize(pm);
     let si = s_in as isize;
-    let wi = inward_width(q, i, lines, k, cm, ext_in, window, margin)?;
+    let wi = inward_width(lines, k, cm, ext_in, window, margin)?;
     // Outwards the window must cover one neighbouring region only: past a
     // thin neighbour (a sliver of another face, then black) the levels of a
     // third region would bias the area sum.
@@ -155,8 +202,12 @@ fn sample_scanline(
     if lo_m.min(hi_m) < 0 || lo_m.max(hi_m) >= dims[mx] {
         return None;
     }
+    let (base, stride) = lines.strip(k, cm);
     let avg2 = |o1: isize, o2: isize| {
-        let (c1, c2) = (lines.px(k, cm - si * o1), lines.px(k, cm - si * o2));
+        let (c1, c2) = (
+            lines.px_at(base + o1 * stride),
+            lines.px_at(base + o2 * stride),
+        );
         [
             0.5 * (c1[0] + c2[0]),
             0.5 * (c1[1] + c2[1]),
@@ -178,22 +229,13 @@ fn sample_scanline(
 /// How far (px) the face extends inwards from the edge point `pm` along
 /// scanline `k`: the nearest crossing of the other three edges; `None` when
 /// the scanline meets none of them.
-fn inward_extent(
-    q: &[Vector2<f64>; 4],
-    i: usize,
-    ax: usize,
-    k: isize,
-    pm: f64,
-    s_in: f64,
-) -> Option<f64> {
-    let mx = 1 - ax;
+fn inward_extent(lines: &Scanlines<'_>, k: isize, pm: f64) -> Option<f64> {
     let mut ext_in: f64 = f64::INFINITY;
-    for j in 1..4 {
-        let (p0, p1) = (q[(i + j) % 4], q[(i + j + 1) % 4]);
-        let (u0, u1) = (p0[ax] - k as f64, p1[ax] - k as f64);
+    for &[(u0, v0), (u1, v1)] in &lines.others {
+        let (u0, u1) = (u0 - k as f64, u1 - k as f64);
         if u0 * u1 <= 0.0 && (u0 - u1).abs() > 1e-12 {
-            let c = p0[mx] + (p1[mx] - p0[mx]) * (u0 / (u0 - u1));
-            ext_in = ext_in.min((c - pm) * s_in);
+            let c = v0 + (v1 - v0) * (u0 / (u0 - u1));
+            ext_in = ext_in.min((c - pm) * lines.s_in);
         }
     }
     ext_in.is_finite().then_some(ext_in)
@@ -210,10 +252,7 @@ fn inward_extent(
 /// scanlines near their middles, whose line was then extrapolated to the
 /// corners. Instead each scanline keeps the widest inward extent whose box
 /// meets no other edge.
-#[allow(clippy::too_many_arguments)]
 fn inward_width(
-    q: &[Vector2<f64>; 4],
-    i: usize,
     lines: &Scanlines<'_>,
     k: isize,
     cm: isize,
@@ -221,10 +260,17 @@ fn inward_width(
     window: usize,
     margin: f64,
 ) -> Option<isize> {
-    let (ax, mx, s_in) = (lines.ax, lines.mx, lines.s_in);
+    let s_in = lines.s_in;
     let w = window as f64;
-    let mut wi = ((ext_in - 2.5).floor().min(w)) as isize;
+    let mut wi = floor_to_isize(ext_in - 2.5).min(window as isize);
+    if wi < 2 {
+        return None;
+    }
     let major = (k as f64 - 0.5 - margin, k as f64 + 0.5 + margin);
+    // The box's rows along the edge do not depend on its inward width: each
+    // other edge's extent across them is found once, and each narrower box
+    // is then a comparison per edge.
+    let spans = lines.others.map(|[p0, p1]| segment_span(p0, p1, major));
     let outer = cm as f64 - s_in * (w + 2.0);
     while wi >= 2 {
         let inner = cm as f64 + s_in * (wi as f64 + 2.0);
@@ -232,10 +278,10 @@ fn inward_width(
             inner.min(outer) - 0.5 - margin,
             inner.max(outer) + 0.5 + margin,
         );
-        let hit = (1..4).any(|j| {
-            let (p0, p1) = (q[(i + j) % 4], q[(i + j + 1) % 4]);
-            segment_hits_box((p0[ax], p0[mx]), (p1[ax], p1[mx]), major, minor)
-        });
+        let hit = spans
+            .iter()
+            .flatten()
+            .any(|&(lo, hi)| hi >= minor.0 && lo <= minor.1);
         if !hit {
             break;
         }
@@ -275,7 +321,7 @@ fn outer_extent(
     let (ax, dims) = (lines.ax, lines.dims);
     let si = lines.s_in as isize;
     let mx = 1 - ax;
-    let width = dims[0] as usize;
+    let (base, stride) = lines.strip(k, cm);
     let mut first: Option<Region> = None;
     let mut color = [0.0; 3];
     let code = |r: Option<Region>| match r {
@@ -288,9 +334,9 @@ fn outer_extent(
         if m < 0 || m >= dims[mx] {
             return None;
         }
-        let (x, y) = if ax == 0 { (k, m) } else { (m, k) };
-        let lab = labels.map[y as usize * width + x as usize];
-        let c = lines.px(k, m);
+        let at = base + o * stride;
+        let lab = labels.map[at as usize];
+        let c = lines.px_at(at);
         let region = if lab == labels.face {
             Region::Inside
         } else if lab != 0 {
@@ -331,47 +377,87 @@ fn outer_extent(
     })
 }
 
-/// Separation (px) beyond which [`segment_hits_box`] rejects a segment by its
-/// bounding box: far above the rounding of the clipping on image coordinates
-/// (under 1e-9 px), so both answers agree.
-const BOX_CLEARANCE: f64 = 1e-3;
-
-/// Whether the segment `p0`–`p1` meets the box `x ∈ bx, y ∈ by` (Liang–Barsky).
-///
-/// A segment whose own box lies clear of the box by more than
-/// [`BOX_CLEARANCE`] is answered without the clipping's divisions, which
-/// would reject it as well: most of the face's other edges are far from a
-/// scanline's window.
-fn segment_hits_box(p0: (f64, f64), p1: (f64, f64), bx: (f64, f64), by: (f64, f64)) -> bool {
-    let far = |u: f64, v: f64, (lo, hi): (f64, f64)| {
-        u.max(v) < lo - BOX_CLEARANCE || u.min(v) > hi + BOX_CLEARANCE
+/// The extent `(lo, hi)` along the second coordinate of the segment
+/// `p0`–`p1` where its first coordinate lies in `band`; `None` when it does
+/// not enter the band. A box `band × [lo', hi']` meets the segment exactly
+/// when `[lo, hi]` overlaps `[lo', hi']`.
+fn segment_span(p0: (f64, f64), p1: (f64, f64), band: (f64, f64)) -> Option<(f64, f64)> {
+    let du = p1.0 - p0.0;
+    let (t0, t1) = if du.abs() < 1e-12 {
+        // Along the second axis: wholly in the band or wholly out.
+        if p0.0 < band.0 || p0.0 > band.1 {
+            return None;
+        }
+        (0.0, 1.0)
+    } else {
+        let (ta, tb) = ((band.0 - p0.0) / du, (band.1 - p0.0) / du);
+        (ta.min(tb).max(0.0), ta.max(tb).min(1.0))
     };
-    if far(p0.0, p1.0, bx) || far(p0.1, p1.1, by) {
-        return false;
+    if t0 > t1 {
+        return None;
     }
-    let (dx, dy) = (p1.0 - p0.0, p1.1 - p0.1);
-    let (mut t0, mut t1) = (0.0f64, 1.0f64);
-    for (p, q) in [
-        (-dx, p0.0 - bx.0),
-        (dx, bx.1 - p0.0),
-        (-dy, p0.1 - by.0),
-        (dy, by.1 - p0.1),
-    ] {
-        if p.abs() < 1e-12 {
-            if q < 0.0 {
-                return false;
+    let dv = p1.1 - p0.1;
+    let (v0, v1) = (p0.1 + t0 * dv, p0.1 + t1 * dv);
+    Some((v0.min(v1), v0.max(v1)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::{floor_to_isize, round_to_isize, segment_span};
+    use proptest::prelude::*;
+
+    proptest! {
+        /// The span's box test agrees with points sampled along the segment
+        /// wherever the box's edges are not within a hair of the segment.
+        #[test]
+        fn segment_span_finds_the_segment_s_points_in_a_box(
+            p0 in (-50.0..50.0f64, -50.0..50.0f64),
+            p1 in (-50.0..50.0f64, -50.0..50.0f64),
+            b in (-40.0..40.0f64, 0.0..30.0f64),
+            m in (-40.0..40.0f64, 0.0..30.0f64),
+        ) {
+            let (band, minor) = ((b.0, b.0 + b.1), (m.0, m.0 + m.1));
+            let hit = segment_span(p0, p1, band)
+                .is_some_and(|(lo, hi)| hi >= minor.0 && lo <= minor.1);
+            // Sampled: inside the box shrunk by 1e-3 means a hit, outside it
+            // grown by 1e-3 everywhere means none.
+            let (mut inside, mut near) = (false, false);
+            for s in 0..=20_000 {
+                let t = f64::from(s) / 20_000.0;
+                let (u, v) = (p0.0 + t * (p1.0 - p0.0), p0.1 + t * (p1.1 - p0.1));
+                let within = |x: f64, (lo, hi): (f64, f64), e: f64| x >= lo - e && x <= hi + e;
+                inside |= within(u, band, -1e-3) && within(v, minor, -1e-3);
+                near |= within(u, band, 1e-2) && within(v, minor, 1e-2);
             }
-        } else {
-            let r = q / p;
-            if p < 0.0 {
-                t0 = t0.max(r);
-            } else {
-                t1 = t1.min(r);
+            if inside {
+                prop_assert!(hit);
             }
-            if t0 > t1 {
-                return false;
+            if !near {
+                prop_assert!(!hit);
             }
         }
+
+        #[test]
+        fn integer_floor_and_round_match_the_float_ones(x in -1e6..1e6f64) {
+            prop_assert_eq!(floor_to_isize(x), x.floor() as isize);
+            prop_assert_eq!(round_to_isize(x), x.round() as isize);
+        }
     }
-    true
+
+    #[test]
+    fn integer_round_takes_halves_away_from_zero() {
+        for x in [
+            0.5,
+            -0.5,
+            2.5,
+            -2.5,
+            0.49999999999999994,
+            -0.49999999999999994,
+            3.0,
+            -3.0,
+        ] {
+            assert_eq!(round_to_isize(x), x.round() as isize, "{x}");
+            assert_eq!(floor_to_isize(x), x.floor() as isize, "{x}");
+        }
+    }
 }

@@ -69,7 +69,6 @@ pub(super) fn sliver_color(
     work: &mut Vec<f64>,
     picks: &mut Vec<[f64; 3]>,
 ) -> Option<[f64; 3]> {
-    let s_in = lines.s_in as isize;
     let dd = dot3(diff, diff);
     if dd < 1e-9 {
         return None;
@@ -99,8 +98,9 @@ pub(super) fn sliver_color(
     {
         scanlines += 1;
         let mut best: Option<(f64, [f64; 3])> = None;
+        let (base, stride) = lines.strip(smp.major, smp.centre);
         for o in 0..=smp.w_out {
-            let c = sub3(&lines.px(smp.major, smp.centre - s_in * o), outside);
+            let c = sub3(&lines.px_at(base + o * stride), outside);
             let cd = dot3(&c, diff);
             // The part of `c` orthogonal to this face's colour is the same
             // whatever share of this face a mixture removes, so the residual
