@@ -54,8 +54,16 @@ pub(super) fn robust_line(pts: &[(f64, f64)], work: &mut LineWork) -> Option<(f6
         let mid = sorted.len() / 2;
         let mad = f64::from_bits(*sorted.select_nth_unstable(mid).1) * 1.4826;
         let delta = (1.5 * mad).max(0.15);
+        let mut changed = false;
         for (wt, r) in work.iter_mut().zip(res.iter_mut()) {
-            *wt = if *r <= delta { 1.0 } else { delta / *r };
+            let w = if *r <= delta { 1.0 } else { delta / *r };
+            changed |= w.to_bits() != wt.to_bits();
+            *wt = w;
+        }
+        // The same weights give the same line again, and so on to the last
+        // iteration: the fit has converged (on clean edges, at once).
+        if !changed {
+            break;
         }
     }
     let (c0, c1) = c;
