@@ -2,10 +2,13 @@
 //! every target, to find where the wasm solve loses against native (issue
 //! 17). The frames are rendered, blurred, noised and turned into I420 here
 //! (untimed), so native and wasm see the same bytes; then each frame goes
-//! through the page's path: YUV → RGB, detection (segmentation timed on its
-//! own too), the session's matching, PnP and refinement, and at the end the
-//! smoothing; all of it twice (see `run_twice`). Each run's last line is a hash of the track's pose bits: equal hashes
-//! on two targets mean the same track bit for bit.
+//! through the page's path: detection from the I420 planes (converting only
+//! the blocks where a face can be), the session's matching, PnP and
+//! refinement, and at the end the smoothing; all of it twice (see
+//! `run_twice`). The whole frame's conversion and segmentation alone are
+//! timed too, outside the per-frame total. Each run's last line is a hash of
+//! the track's pose bits: equal hashes on two targets mean the same track bit
+//! for bit.
 //!
 //! Native: `cargo run --release -p proxypose-solver --example stage_times`.
 //! Wasm: `scripts/stage-times.sh` builds it for wasm32 (with and without
@@ -124,29 +127,34 @@ fn run_once(i420: &[Vec<u8>], label: &str) {
     for (i, data) in i420.iter().enumerate() {
         let t0 = host::now();
         let f = Yuv420Ref::packed(W, H, data, YuvColour::default()).unwrap();
-        Stage::time(&mut yuv, || f.to_rgb_into(&mut img));
-        let frame = img.as_frame();
         if i == 0 {
-            Stage::time(&mut first, || session.push(&frame)).unwrap();
+            Stage::time(&mut first, || session.push_yuv420(&f, 0)).unwrap();
             detector = session.frame_detector();
         } else {
+            // As the page's worker does: detection from the planes,
+            // converting only the blocks where a face can be.
             let d = detector.as_mut().unwrap();
-            let found = Stage::time(&mut detect, || d.detect(&frame));
+            let found = Stage::time(&mut detect, || d.detect_yuv420(&f));
             Stage::time(&mut pose, || session.push_detected(found)).unwrap();
         }
         all.0.push(host::now() - t0);
-        // Outside the per-frame total: detection already segments the frame.
+        // Outside the per-frame total, for reference: the whole frame's
+        // conversion (which the page's path no longer does) and segmentation
+        // alone (detection segments the frame itself).
+        Stage::time(&mut yuv, || f.to_rgb_into(&mut img));
+        let frame = img.as_frame();
         Stage::time(&mut seg, || segment(&frame, &colors, 70.0, &mut labels));
     }
     let track = Stage::time(&mut smooth, || session.finish().map(|r| r.poses())).unwrap();
+    // The per-frame total, its stages, then the two outside it.
     for (name, s) in [
-        ("yuv->rgb", &yuv),
         ("frame1", &first),
         ("detect", &detect),
-        ("segment", &seg),
         ("pose", &pose),
         ("smooth", &smooth),
         ("per-frame", &all),
+        ("yuv->rgb", &yuv),
+        ("segment", &seg),
     ] {
         host::out(&s.line(name));
     }
