@@ -290,13 +290,12 @@ fn inward_width(
     (wi >= 2).then_some(wi)
 }
 
-/// What lies at a pixel next to an edge, for bounding the scanline window.
+/// A region beyond an edge, for bounding the scanline window. Pixels of this
+/// face and unlabelled bright ones (a mixed edge pixel) belong to none.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 enum Region {
-    Inside,
     Other(u8),
     Black,
-    Mixed,
 }
 
 /// What lies beyond an edge along one scanline.
@@ -327,7 +326,7 @@ fn outer_extent(
     let code = |r: Option<Region>| match r {
         Some(Region::Other(l)) => l.min(6),
         Some(Region::Black) => 0,
-        _ => NEIGHBOUR_UNKNOWN,
+        None => NEIGHBOUR_UNKNOWN,
     };
     for o in 1..=window + 2 {
         let m = cm - si * o;
@@ -336,28 +335,30 @@ fn outer_extent(
         }
         let at = base + o * stride;
         let lab = labels.map[at as usize];
+        if lab == labels.face {
+            continue;
+        }
+        // The colour only where a region's pixel needs it (most of this walk
+        // is through this face's pixels and one region).
         let c = lines.px_at(at);
-        let region = if lab == labels.face {
-            Region::Inside
-        } else if lab != 0 {
+        let region = if lab != 0 {
             Region::Other(lab)
         } else if dot3(&LUMA, &c) < BLACK_LUMA {
             Region::Black
         } else {
-            Region::Mixed
+            continue;
         };
-        match (first, region) {
-            (_, Region::Mixed) | (_, Region::Inside) => {}
-            (None, r) => {
-                first = Some(r);
+        match first {
+            None => {
+                first = Some(region);
                 color = c;
             }
-            (Some(f), r) if f == r => {
+            Some(f) if f == region => {
                 // Deeper pixels of the neighbour are purer than the first one,
                 // which blur mixes with this face.
                 color = c;
             }
-            (Some(f), r) if f != r => {
+            Some(_) => {
                 // A second region starts at `o`: keep its transition (about two
                 // pixels) and the two level pixels out of the window.
                 let wo = (o - 5).min(window);
@@ -367,7 +368,6 @@ fn outer_extent(
                     color,
                 });
             }
-            (Some(_), _) => {}
         }
     }
     Some(Beyond {
