@@ -386,6 +386,16 @@ impl Coefficients {
 const LANCZOS_BEFORE: [i32; 6] = [8, -70, 278, 913, -136, 31];
 const LANCZOS_AFTER: [i32; 6] = [31, -136, 913, 278, -70, 8];
 
+// The horizontal passes (portable and AVX2) pair the taps of mirrored
+// weights.
+const _: () = {
+    let mut t = 0;
+    while t < 6 {
+        assert!(LANCZOS_AFTER[t] == LANCZOS_BEFORE[5 - t]);
+        t += 1;
+    }
+};
+
 /// Fractional bits of the interpolated chroma handed to the matrix.
 const CHROMA_BITS: u32 = 4;
 
@@ -721,22 +731,33 @@ impl RectConverter {
             dst[at + sw..].fill(hi);
         }
         // Horizontal taps: column 2i reads padded samples i .. i + 5 with the
-        // "before" weights, column 2i + 1 samples i + 1 .. i + 6 with "after".
+        // "before" weights, column 2i + 1 samples i + 1 .. i + 6 with "after",
+        // the same weights mirrored. So their sum and difference pair up the
+        // taps, 7 multiplies for 12 (as the AVX2 kernel does: wasm's 32-bit
+        // multiplies are as slow as x86's), and halving them back is exact.
+        let b = LANCZOS_BEFORE;
+        let sum_w = [b[0], b[1] + b[5], b[2] + b[4]];
+        let diff_w = [b[0], b[1] - b[5], b[2] - b[4]];
         for (src, even, odd) in [
             (&self.vu, &mut self.ue, &mut self.uo),
             (&self.vv, &mut self.ve, &mut self.vo),
         ] {
-            let (even, odd) = (&mut even[..n], &mut odd[..n]);
-            even.fill(0);
-            odd.fill(0);
-            for t in 0..6 {
-                let (wb, wa) = (LANCZOS_BEFORE[t], LANCZOS_AFTER[t]);
-                for (e, &s) in even.iter_mut().zip(&src[t..t + n]) {
-                    *e += wb * s;
+            let (sum, diff) = (&mut even[..n], &mut odd[..n]);
+            for (s, &c) in sum.iter_mut().zip(&src[3..3 + n]) {
+                *s = 2 * b[3] * c;
+            }
+            diff.fill(0);
+            for t in 0..3 {
+                let (near, far) = (&src[t..t + n], &src[6 - t..6 - t + n]);
+                for ((s, &p), &q) in sum.iter_mut().zip(near).zip(far) {
+                    *s += sum_w[t] * (p + q);
                 }
-                for (o, &s) in odd.iter_mut().zip(&src[t + 1..t + 1 + n]) {
-                    *o += wa * s;
+                for ((d, &p), &q) in diff.iter_mut().zip(near).zip(far) {
+                    *d += diff_w[t] * (p - q);
                 }
+            }
+            for (s, d) in sum.iter_mut().zip(diff.iter_mut()) {
+                (*s, *d) = ((*s + *d) >> 1, (*s - *d) >> 1);
             }
         }
         // The matrix on whole rows (chroma de-interleaved into luma

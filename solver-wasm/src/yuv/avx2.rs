@@ -14,23 +14,12 @@
 
 use std::arch::x86_64::*;
 
-use super::{
-    Coefficients, RowTaps, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_AFTER, LANCZOS_BEFORE,
-};
+use super::{Coefficients, RowTaps, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_BEFORE};
 
 /// Low bits of a split vertical sum: 2^4 times the largest paired tap
 /// (2 · 913) still fits `i16`, and so does the high part of the sum of two
 /// sums (|sum| < 2^18).
 const SPLIT_BITS: u32 = 4;
-
-// The horizontal pass pairs the taps of mirrored weights.
-const _: () = {
-    let mut t = 0;
-    while t < 6 {
-        assert!(LANCZOS_AFTER[t] == LANCZOS_BEFORE[5 - t]);
-        t += 1;
-    }
-};
 
 // The kernel takes the interpolated chroma as the high half of a 32-bit lane
 // and the channels from one 32-bit shift of each: it needs these shifts.
