@@ -13,9 +13,9 @@ use crate::image::FrameRef;
 
 /// The line of edge `i` of `q` (centroid `g`) and the edge blur (Gaussian σ,
 /// px; NaN when unmeasured or `measure_blur` is false), with scanline
-/// windows of half-width `window` kept `margin` px clear of the other edges. `None` when the edge is too
-/// short, fewer than 3 scanlines are usable, or the two sides' colours do not
-/// separate.
+/// windows of half-width `window` kept `margin` px clear of the other edges.
+/// `None` when the edge is too short, fewer than 3 scanlines are usable, or
+/// the two sides' colours do not separate.
 #[allow(clippy::too_many_arguments)]
 pub(super) fn fit_edge(
     frame: &FrameRef<'_>,
