@@ -733,8 +733,8 @@ impl RectConverter {
         // Horizontal taps: column 2i reads padded samples i .. i + 5 with the
         // "before" weights, column 2i + 1 samples i + 1 .. i + 6 with "after",
         // the same weights mirrored. So their sum and difference pair up the
-        // taps, 7 multiplies for 12 (as the AVX2 kernel does: wasm's 32-bit
-        // multiplies are as slow as x86's), and halving them back is exact.
+        // taps: 7 multiplies for 12 (as the AVX2 kernel does; 32-bit
+        // multiplies are slow in wasm as on x86), and halving back is exact.
         let b = LANCZOS_BEFORE;
         let sum_w = [b[0], b[1] + b[5], b[2] + b[4]];
         let diff_w = [b[0], b[1] - b[5], b[2] - b[4]];

@@ -11,8 +11,8 @@ use crate::image::FrameRef;
 const BLACK_LUMA: f64 = 40.0;
 
 /// `x.floor() as isize` without the call to `floor` that x86-64's baseline
-/// instructions need (one per scanline); exact for |x| < 2⁵², and `x` is a
-/// pixel coordinate.
+/// instructions need (one per scanline); exact while `x` fits `isize` (32
+/// bits on wasm32), and `x` is a pixel coordinate.
 #[inline]
 fn floor_to_isize(x: f64) -> isize {
     let t = x as isize;
@@ -24,7 +24,7 @@ fn floor_to_isize(x: f64) -> isize {
 }
 
 /// `x.round() as isize` (halves away from zero) without the call to `round`:
-/// exact for |x| < 2⁵², as [`floor_to_isize`].
+/// exact where [`floor_to_isize`] is.
 #[inline]
 fn round_to_isize(x: f64) -> isize {
     let t = x as isize;
@@ -338,8 +338,7 @@ fn outer_extent(
         if lab == labels.face {
             continue;
         }
-        // The colour only where a region's pixel needs it (most of this walk
-        // is through this face's pixels and one region).
+        // This face's pixels end no region, so their colour is not read.
         let c = lines.px_at(at);
         let region = if lab != 0 {
             Region::Other(lab)
@@ -419,8 +418,9 @@ mod tests {
             let (band, minor) = ((b.0, b.0 + b.1), (m.0, m.0 + m.1));
             let hit = segment_span(p0, p1, band)
                 .is_some_and(|(lo, hi)| hi >= minor.0 && lo <= minor.1);
-            // Sampled: inside the box shrunk by 1e-3 means a hit, outside it
-            // grown by 1e-3 everywhere means none.
+            // Sampled: a point inside the box shrunk by 1e-3 means a hit; no
+            // point inside it grown by 1e-2 (more than the samples' spacing)
+            // means none.
             let (mut inside, mut near) = (false, false);
             for s in 0..=20_000 {
                 let t = f64::from(s) / 20_000.0;
