@@ -43,6 +43,14 @@ fi
 echo "test-web: wasm-bindgen tests of the solver's bindings (Node)" >&2
 CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
   cargo test --release --target wasm32-unknown-unknown -p proxypose-solver --test wasm_bindings
+# Again built with SIMD128, as the page's fast module is: its YUV kernel
+# (src/yuv/kernel/simd128.rs) must give the same bytes. Its own target
+# folder, so the two flag sets do not rebuild each other.
+echo "test-web: the same tests built with SIMD128 (Node)" >&2
+CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUNNER=wasm-bindgen-test-runner \
+  CARGO_TARGET_WASM32_UNKNOWN_UNKNOWN_RUSTFLAGS="-C target-feature=+simd128" \
+  CARGO_TARGET_DIR="${CARGO_TARGET_DIR:-$PWD/target}/wasm-simd128" \
+  cargo test --release --target wasm32-unknown-unknown -p proxypose-solver --test wasm_bindings
 
 [ -d www/node_modules/playwright-core ] || npm --prefix www ci --no-audit --no-fund
 

@@ -11,8 +11,9 @@
 use crate::error::SolveError;
 use crate::image::RgbImage;
 
-#[cfg(target_arch = "x86_64")]
-mod avx2;
+mod kernel;
+
+use kernel::Kernel;
 
 /// Matrix coefficients of the YUV → RGB conversion (ITU-R recommendation).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
@@ -386,7 +387,7 @@ impl Coefficients {
 const LANCZOS_BEFORE: [i32; 6] = [8, -70, 278, 913, -136, 31];
 const LANCZOS_AFTER: [i32; 6] = [31, -136, 913, 278, -70, 8];
 
-// The horizontal passes (portable and AVX2) pair the taps of mirrored
+// The horizontal passes (portable and SIMD) pair the taps of mirrored
 // weights.
 const _: () = {
     let mut t = 0;
@@ -509,12 +510,10 @@ pub(crate) struct RectConverter {
     rr: Vec<u8>,
     gg: Vec<u8>,
     bb: Vec<u8>,
-    /// The AVX2 kernel's buffers.
-    #[cfg(target_arch = "x86_64")]
-    simd: avx2::Rows,
-    /// Converts with the portable passes even where the CPU has AVX2, so
-    /// that tests can compare the two.
-    #[cfg(target_arch = "x86_64")]
+    /// The SIMD kernel's buffers.
+    simd: kernel::Rows,
+    /// Converts with the portable passes even where there is a SIMD kernel,
+    /// so that tests can compare the two.
     portable: bool,
 }
 
@@ -573,16 +572,16 @@ impl RectConverter {
         }
     }
 
-    /// Whether to convert with the AVX2 kernel: where the CPU has it and
-    /// the matrix fits its multiplies.
-    #[cfg(target_arch = "x86_64")]
-    fn simd(&self, k: &Coefficients) -> bool {
-        !self.portable && std::arch::is_x86_feature_detected!("avx2") && avx2::fits(k)
+    /// The SIMD kernel to convert with, if there is one for this CPU and
+    /// matrix ([`Kernel::for_matrix`]) and the portable passes are not asked
+    /// for.
+    fn kernel(&self, k: &Coefficients) -> Option<Kernel> {
+        Kernel::for_matrix(k).filter(|_| !self.portable)
     }
 
     /// Centres the chroma samples that rows `rows` and columns `cols` read
     /// (taps three samples out, clamped to the frame) into `pu` and `pv`
-    /// (or the AVX2 kernel's rows, where it runs).
+    /// (or the SIMD kernel's rows, where it runs).
     fn centre(
         &mut self,
         f: &Yuv420Ref<'_>,
@@ -590,9 +589,6 @@ impl RectConverter {
         rows: std::ops::Range<usize>,
         cols: std::ops::Range<usize>,
     ) -> Window {
-        // Only the AVX2 kernel's choice depends on the matrix.
-        #[cfg(not(target_arch = "x86_64"))]
-        let _ = k;
         let (w, h) = (f.width as usize, f.height as usize);
         let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
         let (ci0, ci1) = (cols.start / 2, cols.end.div_ceil(2));
@@ -604,13 +600,10 @@ impl RectConverter {
             r0,
             c0,
             width,
-            #[cfg(target_arch = "x86_64")]
-            simd: self.simd(k),
+            kernel: self.kernel(k),
         };
-        #[cfg(target_arch = "x86_64")]
-        if window.simd {
-            // SAFETY: `simd` holds only where the CPU runs AVX2.
-            unsafe { avx2::centre(&mut self.simd, f, &window, r1) };
+        if let Some(kernel) = window.kernel {
+            kernel.centre(&mut self.simd, f, &window, r1);
             return window;
         }
         for (dst, plane) in [(&mut self.pu, f.u), (&mut self.pv, f.v)] {
@@ -640,10 +633,8 @@ impl RectConverter {
         yy: usize,
         cols: std::ops::Range<usize>,
     ) {
-        #[cfg(target_arch = "x86_64")]
-        if window.simd {
-            // SAFETY: `simd` holds only where the CPU runs AVX2.
-            unsafe { avx2::row(&mut self.simd, f, k, window, out, yy, cols) };
+        if let Some(kernel) = window.kernel {
+            kernel.row(&mut self.simd, f, k, window, out, yy, cols);
             return;
         }
         #[cfg(target_arch = "x86_64")]
@@ -733,7 +724,7 @@ impl RectConverter {
         // Horizontal taps: column 2i reads padded samples i .. i + 5 with the
         // "before" weights, column 2i + 1 samples i + 1 .. i + 6 with "after",
         // the same weights mirrored. So their sum and difference pair up the
-        // taps: 7 multiplies for 12 (as the AVX2 kernel does; 32-bit
+        // taps: 7 multiplies for 12 (as the SIMD kernels do; 32-bit
         // multiplies are slow in wasm as on x86), and halving back is exact.
         let b = LANCZOS_BEFORE;
         let sum_w = [b[0], b[1] + b[5], b[2] + b[4]];
@@ -802,7 +793,7 @@ impl RectConverter {
 }
 
 /// Where one row's span reads its chroma, for the portable passes and the
-/// AVX2 kernel alike.
+/// SIMD kernels alike.
 struct RowTaps {
     /// Chroma columns the span outputs (`ci0..ci0 + n`, `ci0` its first).
     n: usize,
@@ -854,9 +845,8 @@ struct Window {
     r0: usize,
     c0: usize,
     width: usize,
-    /// Whether the rows are converted with the AVX2 kernel.
-    #[cfg(target_arch = "x86_64")]
-    simd: bool,
+    /// The SIMD kernel the rows are converted with, if any.
+    kernel: Option<Kernel>,
 }
 
 #[cfg(test)]
@@ -991,13 +981,16 @@ mod tests {
         [y, u, v, uv]
     }
 
-    /// The AVX2 kernel gives the portable passes' bytes: odd and even sizes,
+    /// The SIMD kernel gives the portable passes' bytes: odd and even sizes,
     /// I420 and NV12, every matrix and range, whole frames, rectangles and
     /// spans at any offset including the frame's edges.
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn simd_kernel_equals_the_portable_passes() {
-        if !RectConverter::default().simd(&Coefficients::new(YuvColour::default())) {
+        if RectConverter::default()
+            .kernel(&Coefficients::new(YuvColour::default()))
+            .is_none()
+        {
             eprintln!("no SIMD kernel on this CPU: nothing to compare");
             return;
         }

@@ -24,6 +24,7 @@ use proxypose_solver::refine::SmoothOptions;
 use proxypose_solver::synth::rgb_to_i420;
 use proxypose_solver::track::{TrackResult, Tracker, TrackerOptions};
 use proxypose_solver::wasm::{self as api, JsTracker};
+mod golden_rgb;
 mod golden_track;
 mod synth_seq;
 
@@ -327,6 +328,16 @@ fn track_native(video: &Video, query: [f64; 2], opts: TrackerOptions) -> TrackRe
 fn tracks_are_bit_identical_to_the_native_build() {
     if let Err(report) = golden_track::check(&golden_track::run_all()) {
         panic!("the wasm32 build's track differs from the native build's:\n{report}");
+    }
+}
+
+/// The wasm32 build converts YUV to RGB with the native build's bytes
+/// (tests/golden_rgb): the SIMD128 kernel where the build has it, the
+/// portable passes where not.
+#[wasm_bindgen_test]
+fn conversions_are_bit_identical_to_the_native_build() {
+    if let Err(report) = golden_rgb::check(&golden_rgb::lines()) {
+        panic!("the wasm32 build's conversion differs from the native build's:\n{report}");
     }
 }
 

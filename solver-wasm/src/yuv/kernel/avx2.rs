@@ -1,80 +1,12 @@
-//! The AVX2 kernel of [`RectConverter`](super::RectConverter): the portable
-//! row passes' sums in 16-bit multiply-adds (`vpmaddwd`), which give the same
-//! exact integers, so the same bytes (a test holds the two paths together).
-//!
-//! The 32-bit multiplies of the portable passes are slow on x86, and the
-//! multiplier is what the kernel waits on, so every product here is of two
-//! `i16` and there are as few as the sums allow: the vertical pass
-//! multiplies the chroma of two rows at once (their bytes interleaved); the
-//! vertical sums, which do not fit `i16`, are split into
-//! `lo + 2^SPLIT_BITS · hi` so that one `vpmaddwd` with the weights
-//! `(w, 2^SPLIT_BITS · w)` takes a whole tap; and the horizontal pass takes
-//! the sum and the difference of a chroma sample's even and odd columns,
-//! whose mirrored weights pair up their taps (7 multiplies for 12 taps).
+//! The AVX2 kernel (see [`super`]): 256-bit vectors, 16 chroma columns
+//! (32 pixels) a step.
 
 use std::arch::x86_64::*;
 
-use super::{Coefficients, RowTaps, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_BEFORE};
-
-/// Low bits of a split vertical sum: 2^4 times the largest paired tap
-/// (2 · 913) still fits `i16`, and so does the high part of the sum of two
-/// sums (|sum| < 2^18).
-const SPLIT_BITS: u32 = 4;
-
-// The kernel takes the interpolated chroma as the high half of a 32-bit lane
-// and the channels from one 32-bit shift of each: it needs these shifts.
-const _: () = assert!(20 - CHROMA_BITS == 16);
-const _: () = assert!(COEF_BITS + CHROMA_BITS >= 16);
-
-/// The kernel's row buffers.
-#[derive(Debug, Clone, Default)]
-pub(super) struct Rows {
-    /// The window's chroma samples as they are (de-interleaved, not
-    /// centred: the centring is one subtraction from each sum), with slack
-    /// for whole vectors read past the last row's end.
-    u: Vec<u8>,
-    v: Vec<u8>,
-    /// One luma row's vertical sums (×1024), split `(lo, hi)`, padded as
-    /// the portable pass pads them.
-    su: Vec<i32>,
-    sv: Vec<i32>,
-}
-
-/// Whether the matrix's coefficients fit the kernel's `i16` multiplies
-/// (all do for the matrices and ranges there are; the blue one, which does
-/// not, is taken as `2^14 + rest`).
-pub(super) fn fits(k: &Coefficients) -> bool {
-    [k.cy, k.crv, -k.cgu, -k.cgv, k.cbu - (1 << 14)]
-        .iter()
-        .all(|&c| i16::try_from(c).is_ok())
-}
-
-/// A lane of two `i16`: `lo` in the low half.
-fn pair(lo: i32, hi: i32) -> i32 {
-    (lo & 0xffff) | (hi << 16)
-}
-
-/// Copies the chroma rows `window.r0..r1`, columns `window.c0..` of `f`
-/// into `rows`.
-///
-/// # Safety
-/// The CPU must support AVX2.
-#[target_feature(enable = "avx2")]
-pub(super) unsafe fn centre(rows: &mut Rows, f: &Yuv420Ref<'_>, window: &Window, r1: usize) {
-    let width = window.width;
-    for (dst, plane) in [(&mut rows.u, f.u), (&mut rows.v, f.v)] {
-        dst.clear();
-        for r in window.r0..r1 {
-            let src = &plane[r * f.uv_stride + window.c0 * f.uv_step..];
-            if f.uv_step == 1 {
-                dst.extend_from_slice(&src[..width]);
-            } else {
-                dst.extend((0..width).map(|i| src[i * f.uv_step]));
-            }
-        }
-        dst.extend([0; 16]);
-    }
-}
+use super::{pair, Rows, SPLIT_BITS};
+use crate::yuv::{
+    Coefficients, RowTaps, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_BEFORE,
+};
 
 /// 16-byte masks that gather channel `ch` of 16 pixels into bytes
 /// `16 c .. 16 c + 16` of their packed RGB (`-128` zeroes a byte).

@@ -1,0 +1,144 @@
+//! The SIMD kernels of [`RectConverter`](super::RectConverter): AVX2 on
+//! x86-64 CPUs that have it, SIMD128 in WebAssembly built with it (the
+//! page's fast module). Both compute the portable row passes' sums in 16-bit
+//! multiply-adds (`vpmaddwd`, `i32x4.dot_i16x8_s`), which give the same
+//! exact integers, so the same bytes (tests hold the paths together).
+//!
+//! The portable passes' 32-bit multiplies are slow on x86 and in wasm, and
+//! the multiplier is what the passes wait on, so every product in a kernel
+//! is of two `i16` and there are as few as the sums allow: the vertical pass
+//! multiplies the chroma of two rows at once (their bytes interleaved); the
+//! vertical sums, which do not fit `i16`, are split into
+//! `lo + 2^SPLIT_BITS · hi` so that one multiply-add with the weights
+//! `(w, 2^SPLIT_BITS · w)` takes a whole tap; and the horizontal pass takes
+//! the sum and the difference of a chroma sample's even and odd columns,
+//! whose mirrored weights pair up their taps (7 multiplies for 12 taps).
+
+#[cfg(target_arch = "x86_64")]
+mod avx2;
+#[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+mod simd128;
+
+use super::{Coefficients, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS};
+
+/// Low bits of a split vertical sum: 2^4 times the largest paired tap
+/// (2 · 913) still fits `i16`, and so does the high part of the sum of two
+/// sums (|sum| < 2^18).
+#[cfg_attr(
+    not(any(
+        target_arch = "x86_64",
+        all(target_arch = "wasm32", target_feature = "simd128")
+    )),
+    allow(dead_code)
+)]
+const SPLIT_BITS: u32 = 4;
+
+// The kernels take the interpolated chroma as the high half of a 32-bit lane
+// and the channels from one 32-bit shift of each: they need these shifts.
+const _: () = assert!(20 - CHROMA_BITS == 16);
+const _: () = assert!(COEF_BITS + CHROMA_BITS >= 16);
+
+/// The kernels' row buffers.
+#[derive(Debug, Clone, Default)]
+#[cfg_attr(
+    not(any(
+        target_arch = "x86_64",
+        all(target_arch = "wasm32", target_feature = "simd128")
+    )),
+    allow(dead_code)
+)]
+pub(super) struct Rows {
+    /// The window's chroma samples as they are (de-interleaved, not
+    /// centred: the centring is one subtraction from each sum), with slack
+    /// for whole vectors read past the last row's end.
+    u: Vec<u8>,
+    v: Vec<u8>,
+    /// One luma row's vertical sums (×1024), split `(lo, hi)`, padded as
+    /// the portable pass pads them.
+    su: Vec<i32>,
+    sv: Vec<i32>,
+}
+
+/// Proof that this build and CPU run a kernel and that the frame's matrix
+/// fits its `i16` multiplies; only [`Kernel::for_matrix`] makes one.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct Kernel(());
+
+impl Kernel {
+    /// The kernel for coefficients `k`, if there is one: where the CPU has
+    /// AVX2 (x86-64) or the build has SIMD128 (wasm32), and the matrix fits
+    /// (all do for the matrices and ranges there are; the blue coefficient,
+    /// which does not, is taken as `2^14 + rest`).
+    pub(super) fn for_matrix(k: &Coefficients) -> Option<Kernel> {
+        let fits = [k.cy, k.crv, -k.cgu, -k.cgv, k.cbu - (1 << 14)]
+            .iter()
+            .all(|&c| i16::try_from(c).is_ok());
+        #[cfg(target_arch = "x86_64")]
+        let cpu = std::arch::is_x86_feature_detected!("avx2");
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        let cpu = true;
+        #[cfg(not(any(
+            target_arch = "x86_64",
+            all(target_arch = "wasm32", target_feature = "simd128")
+        )))]
+        let cpu = false;
+        (fits && cpu).then_some(Kernel(()))
+    }
+
+    /// Copies the chroma rows `window.r0..r1`, columns `window.c0..` of `f`
+    /// into `rows`.
+    pub(super) fn centre(self, rows: &mut Rows, f: &Yuv420Ref<'_>, window: &Window, r1: usize) {
+        let width = window.width;
+        for (dst, plane) in [(&mut rows.u, f.u), (&mut rows.v, f.v)] {
+            dst.clear();
+            for r in window.r0..r1 {
+                let src = &plane[r * f.uv_stride + window.c0 * f.uv_step..];
+                if f.uv_step == 1 {
+                    dst.extend_from_slice(&src[..width]);
+                } else {
+                    dst.extend((0..width).map(|i| src[i * f.uv_step]));
+                }
+            }
+            dst.extend([0; 16]);
+        }
+    }
+
+    /// The kernel of [`RectConverter::row`](super::RectConverter): the same
+    /// passes over the same padded columns.
+    #[allow(clippy::too_many_arguments)]
+    pub(super) fn row(
+        self,
+        rows: &mut Rows,
+        f: &Yuv420Ref<'_>,
+        k: &Coefficients,
+        window: &Window,
+        out: &mut [u8],
+        yy: usize,
+        cols: std::ops::Range<usize>,
+    ) {
+        // SAFETY: a `Kernel` exists only where the CPU runs AVX2.
+        #[cfg(target_arch = "x86_64")]
+        unsafe {
+            avx2::row(rows, f, k, window, out, yy, cols)
+        };
+        #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
+        simd128::row(rows, f, k, window, out, yy, cols);
+        #[cfg(not(any(
+            target_arch = "x86_64",
+            all(target_arch = "wasm32", target_feature = "simd128")
+        )))]
+        let _ = (rows, f, k, window, out, yy, cols);
+    }
+}
+
+/// A lane of two `i16`: `lo` in the low half.
+#[cfg_attr(
+    not(any(
+        target_arch = "x86_64",
+        all(target_arch = "wasm32", target_feature = "simd128")
+    )),
+    allow(dead_code)
+)]
+fn pair(lo: i32, hi: i32) -> i32 {
+    (lo & 0xffff) | (hi << 16)
+}
