@@ -8,7 +8,9 @@
 //! `run_twice`). The whole frame's conversion and segmentation alone are
 //! timed too, outside the per-frame total. Each run's last line is a hash of
 //! the track's pose bits: equal hashes on two targets mean the same track bit
-//! for bit.
+//! for bit. Last, detection's stages one by one over the same frames (the
+//! detect bench's stages, `benches/stages`), so that the two targets can be
+//! compared stage by stage.
 //!
 //! Native: `cargo run --release -p proxypose-solver --example stage_times`.
 //! Wasm: `scripts/stage-times.sh` builds it for wasm32 (with and without
@@ -18,14 +20,20 @@
 //! `run`, which the runner calls.
 
 use nalgebra::{Vector2, Vector3};
+use proxypose_solver::detect::partial_rgb::PartialRgb;
 use proxypose_solver::detect::segment::{default_colors, segment};
 use proxypose_solver::pose::so3_exp;
 use proxypose_solver::synth::{add_gaussian_noise, gaussian_blur, rgb_to_i420};
 use proxypose_solver::yuv::{Yuv420Ref, YuvColour};
 use proxypose_solver::{
-    canonical_pose, AntiAlias, CameraSpec, Cube, Intrinsics, Pose, Renderer, RgbImage,
-    TrackSession, TrackSettings,
+    canonical_pose, AntiAlias, CameraSpec, Cube, DetectOptions, Detector, Intrinsics, Pose,
+    Renderer, RgbImage, TrackSession, TrackSettings,
 };
+
+use std::hint::black_box;
+
+#[path = "../benches/stages/mod.rs"]
+mod stages;
 
 const W: u32 = 512;
 const H: u32 = 512;
@@ -173,13 +181,88 @@ fn run_once(i420: &[Vec<u8>], label: &str) {
     ));
 }
 
+/// Detection's stages on each frame (the whole frame converted first,
+/// untimed), each the fastest of a few repeats: the stages' sums over the
+/// frames, and detection whole from the planes and from the RGB.
+fn detection_stages(i420: &[Vec<u8>]) {
+    const REPEATS: usize = 3;
+    let fastest = |f: &mut dyn FnMut()| {
+        (0..REPEATS)
+            .map(|_| {
+                let t0 = host::now();
+                f();
+                host::now() - t0
+            })
+            .fold(f64::INFINITY, f64::min)
+    };
+    let opts = DetectOptions::default();
+    let mut detector = Detector::new(opts).unwrap();
+    let (mut img, mut partial) = (RgbImage::new(0, 0), PartialRgb::new());
+    let names = [
+        "face blocks' conversion",
+        "segmentation",
+        "components",
+        "contour tracing",
+        "polygon fitting",
+        "sub-pixel refinement",
+        "detect, from the planes",
+        "detect, from RGB",
+    ];
+    let mut sums = [0.0; 8];
+    let mut faces = 0;
+    for data in i420 {
+        let f = Yuv420Ref::packed(W, H, data, YuvColour::default()).unwrap();
+        f.to_rgb_into(&mut img);
+        let mut st = stages::Stages::new(img.as_frame());
+        faces += st.faces();
+        let margin = 2 * (opts.edge_window + 4);
+        let t = [
+            fastest(&mut || partial.convert_for(&f, &opts.colors, opts.color_threshold, margin)),
+            fastest(&mut || {
+                black_box(st.segment());
+            }),
+            fastest(&mut || {
+                black_box(st.components());
+            }),
+            fastest(&mut || {
+                black_box(st.trace());
+            }),
+            fastest(&mut || {
+                black_box(st.fit());
+            }) - fastest(&mut || {
+                black_box(st.trace());
+            }),
+            fastest(&mut || {
+                black_box(st.refine());
+            }),
+            fastest(&mut || {
+                black_box(detector.detect_yuv420(&f, &mut partial));
+            }),
+            fastest(&mut || {
+                black_box(detector.detect(&img.as_frame()));
+            }),
+        ];
+        for (s, t) in sums.iter_mut().zip(t) {
+            *s += t;
+        }
+    }
+    host::out(&format!(
+        "detection stages over {} frames ({faces} faces), fastest of {REPEATS} each:",
+        i420.len()
+    ));
+    for (name, s) in names.iter().zip(sums) {
+        host::out(&format!("  {name:<24} total {s:>8.2} ms"));
+    }
+}
+
 /// Two runs over the same frames: the first cold (fresh memory, and in wasm
 /// code the engine has not optimised yet), the second as a reused worker
-/// module runs its next video.
+/// module runs its next video; then detection stage by stage.
 fn run_twice() {
     let i420 = frames();
     run_once(&i420, "first run");
     run_once(&i420, "second run");
+    detection_stages(&i420);
 }
 
 /// The wasm runner's entry point.

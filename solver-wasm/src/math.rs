@@ -96,3 +96,72 @@ pub fn hypot(x: f64, y: f64) -> f64 {
 pub fn cbrt(x: f64) -> f64 {
     libm::cbrt(x)
 }
+
+/// The larger of `x` and `y`, the other where one is NaN: `f64::max`'s value
+/// (and its sign of zero on x86-64).
+///
+/// Written out for the per-scanline loops: wasm32 has no instruction with
+/// these NaN rules, so there `f64::max` is a call into compiler-builtins'
+/// `fmax`, and engines do not inline calls between wasm functions by default.
+#[inline(always)]
+pub fn max(x: f64, y: f64) -> f64 {
+    if x.is_nan() || x < y {
+        y
+    } else {
+        x
+    }
+}
+
+/// The smaller of `x` and `y`, the other where one is NaN: `f64::min`'s value
+/// (and its sign of zero on x86-64); written out as [`max`] is.
+#[inline(always)]
+pub fn min(x: f64, y: f64) -> f64 {
+    if x.is_nan() || y < x {
+        y
+    } else {
+        x
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use proptest::prelude::*;
+
+    /// Bits, with every NaN as one (f64::max may return either NaN input).
+    fn bits(x: f64) -> u64 {
+        if x.is_nan() {
+            u64::MAX
+        } else {
+            x.to_bits()
+        }
+    }
+
+    const SPECIAL: [f64; 8] = [
+        0.0,
+        -0.0,
+        1.0,
+        -1.0,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NAN,
+        f64::MIN_POSITIVE,
+    ];
+
+    #[test]
+    fn max_and_min_are_the_std_ones_on_special_values() {
+        for x in SPECIAL {
+            for y in SPECIAL {
+                assert_eq!(bits(super::max(x, y)), bits(x.max(y)), "max({x}, {y})");
+                assert_eq!(bits(super::min(x, y)), bits(x.min(y)), "min({x}, {y})");
+            }
+        }
+    }
+
+    proptest! {
+        #[test]
+        fn max_and_min_are_the_std_ones(x in any::<f64>(), y in any::<f64>()) {
+            prop_assert_eq!(bits(super::max(x, y)), bits(x.max(y)));
+            prop_assert_eq!(bits(super::min(x, y)), bits(x.min(y)));
+        }
+    }
+}

@@ -215,24 +215,32 @@ impl PartialRgb {
         }
         #[cfg(not(target_arch = "x86_64"))]
         self.scratch.bounds(f, bw, bh);
-        let Bounds { tiles, y_max, .. } = &self.scratch;
+        let Bounds {
+            tiles, y_max, near, ..
+        } = &mut self.scratch;
         // A block's taps reach three chroma samples past its tile, so the
-        // tiles around it bound them.
+        // tiles around it bound them: the ranges of the 3×3 tiles around
+        // each, as a row pass then a column pass (6 merges a block, not 9).
+        let merge = |t: [i32; 4], s: [i32; 4]| {
+            [
+                t[0].min(s[0]),
+                t[1].max(s[1]),
+                t[2].min(s[2]),
+                t[3].max(s[3]),
+            ]
+        };
+        near.clear();
+        near.extend((0..bw * bh).map(|i| {
+            let (row, bx) = (&tiles[i - i % bw..][..bw], i % bw);
+            row[bx.saturating_sub(1)..(bx + 2).min(bw)]
+                .iter()
+                .fold(EMPTY_RANGES, |t, &s| merge(t, s))
+        }));
         let bound = PeakBound::new(f.colour);
         for by in 0..bh {
             for bx in 0..bw {
-                let mut t = [i32::MAX, i32::MIN, i32::MAX, i32::MIN];
-                for ty in by.saturating_sub(1)..(by + 2).min(bh) {
-                    for tx in bx.saturating_sub(1)..(bx + 2).min(bw) {
-                        let s = tiles[ty * bw + tx];
-                        t = [
-                            t[0].min(s[0]),
-                            t[1].max(s[1]),
-                            t[2].min(s[2]),
-                            t[3].max(s[3]),
-                        ];
-                    }
-                }
+                let t = (by.saturating_sub(1)..(by + 2).min(bh))
+                    .fold(EMPTY_RANGES, |t, ty| merge(t, near[ty * bw + bx]));
                 let peak = bound.at(y_max[by * bw + bx], (t[0], t[1]), (t[2], t[3]));
                 self.lit.push(peak >= limit);
             }
@@ -261,11 +269,16 @@ impl PartialRgb {
     }
 }
 
+/// The ranges `[u_min, u_max, v_min, v_max]` of no samples.
+const EMPTY_RANGES: [i32; 4] = [i32::MAX, i32::MIN, i32::MAX, i32::MIN];
+
 /// Per-frame bounds of the planes' blocks, and the row buffers that make them.
 #[derive(Debug, Clone, Default)]
 struct Bounds {
     /// Per chroma tile: min and max of the centred U and V samples.
     tiles: Vec<[i32; 4]>,
+    /// Per chroma tile: the same over it and its neighbours in its row.
+    near: Vec<[i32; 4]>,
     /// Per block: its brightest luma.
     y_max: Vec<u8>,
     /// Element-wise min and max of a band's U then V rows.
@@ -306,6 +319,7 @@ impl Bounds {
             hi,
             band,
             packed,
+            ..
         } = self;
         tiles.clear();
         lo.resize(2 * cw, 0);
@@ -335,10 +349,10 @@ impl Bounds {
             }
             for tx in 0..bw {
                 let (c0, c1) = (tx * ct, ((tx + 1) * ct).min(cw));
-                let (ul, _) = min_max(&lo[c0..c1]);
-                let (_, uh) = min_max(&hi[c0..c1]);
-                let (vl, _) = min_max(&lo[cw + c0..cw + c1]);
-                let (_, vh) = min_max(&hi[cw + c0..cw + c1]);
+                let ul = smallest(&lo[c0..c1]);
+                let uh = largest(&hi[c0..c1]);
+                let vl = smallest(&lo[cw + c0..cw + c1]);
+                let vh = largest(&hi[cw + c0..cw + c1]);
                 tiles.push([
                     i32::from(ul) - 128,
                     i32::from(uh) - 128,
@@ -358,30 +372,35 @@ impl Bounds {
                     *m = (*m).max(p);
                 }
             }
-            y_max.extend(band.chunks(BLOCK).map(|px| min_max(px).1));
+            y_max.extend(band.chunks(BLOCK).map(largest));
         }
     }
 }
 
-/// The smallest and largest byte of `px` (at most 16 of them). A full
-/// chunk is folded as a fixed-size array, which the compiler turns into
-/// vector min/max; a short one (the frame's last) byte by byte.
-#[inline]
-fn min_max(px: &[u8]) -> (u8, u8) {
-    match <&[u8; 16]>::try_from(px) {
-        Ok(a) => (
-            a.iter().fold(u8::MAX, |m, &b| m.min(b)),
-            a.iter().fold(u8::MIN, |m, &b| m.max(b)),
-        ),
-        Err(_) => match <&[u8; 8]>::try_from(px) {
-            Ok(a) => (
-                a.iter().fold(u8::MAX, |m, &b| m.min(b)),
-                a.iter().fold(u8::MIN, |m, &b| m.max(b)),
-            ),
-            Err(_) => px
-                .iter()
-                .fold((u8::MAX, u8::MIN), |(lo, hi), &b| (lo.min(b), hi.max(b))),
-        },
+/// The smallest byte of `px` (at most 16 of them).
+#[inline(always)]
+fn smallest(px: &[u8]) -> u8 {
+    fold_bytes(px, u8::MAX, u8::min)
+}
+
+/// The largest byte of `px` (at most 16 of them).
+#[inline(always)]
+fn largest(px: &[u8]) -> u8 {
+    fold_bytes(px, u8::MIN, u8::max)
+}
+
+/// `px` folded by `f` from `init`. A full chunk is folded as a fixed-size
+/// array, which the compiler turns into vector operations; a short one
+/// (the frame's last) byte by byte. Inlined, as it runs several times a
+/// block (a call each cost more than the fold in wasm).
+#[inline(always)]
+fn fold_bytes(px: &[u8], init: u8, f: impl Fn(u8, u8) -> u8 + Copy) -> u8 {
+    if let Ok(a) = <&[u8; 16]>::try_from(px) {
+        a.iter().fold(init, |m, &b| f(m, b))
+    } else if let Ok(a) = <&[u8; 8]>::try_from(px) {
+        a.iter().fold(init, |m, &b| f(m, b))
+    } else {
+        px.iter().fold(init, |m, &b| f(m, b))
     }
 }
 

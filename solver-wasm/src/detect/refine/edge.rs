@@ -10,6 +10,7 @@ use super::scanline::{sample_scanlines, Sample, Scanlines, NEIGHBOUR_UNKNOWN};
 use super::sliver::SLIVER_MIN_BIAS;
 use super::{dot3, median, median_level, EdgeLine, Labels, RefineScratch, LUMA};
 use crate::image::FrameRef;
+use crate::math::max;
 
 /// The line of edge `i` of `q` (centroid `g`) and the edge blur (Gaussian σ,
 /// px; NaN when unmeasured or `measure_blur` is false), with scanline
@@ -237,7 +238,7 @@ fn sliver_refit(
     // edge's two ends.
     let (a, b, ax, s_in) = (lines.a, lines.b, lines.ax, lines.s_in);
     let at = |x: f64| (c0 + c1 * x - s0 - s1 * x) * -s_in;
-    let bias = at(a[ax]).max(at(b[ax]));
+    let bias = max(at(a[ax]), at(b[ax]));
     (bias >= SLIVER_MIN_BIAS).then_some((s0, s1, srms))
 }
 
@@ -264,8 +265,6 @@ fn edge_blur(spread: &mut [f64], c1: f64) -> f64 {
     if spread.is_empty() {
         f64::NAN
     } else {
-        (median(spread) - 1.0 / 6.0 - c1 * c1 / 12.0)
-            .max(0.0)
-            .sqrt()
+        max(median(spread) - 1.0 / 6.0 - c1 * c1 / 12.0, 0.0).sqrt()
     }
 }

@@ -1,5 +1,7 @@
 //! The robust line through a scanline's edge points.
 
+use crate::math::max;
+
 /// Reusable buffers of [`robust_line`]: the weights, the residuals and a copy
 /// of them to take the median of.
 #[derive(Debug, Default, Clone)]
@@ -53,7 +55,7 @@ pub(super) fn robust_line(pts: &[(f64, f64)], work: &mut LineWork) -> Option<(f6
         sorted.extend(res.iter().map(|r| r.to_bits()));
         let mid = sorted.len() / 2;
         let mad = f64::from_bits(*sorted.select_nth_unstable(mid).1) * 1.4826;
-        let delta = (1.5 * mad).max(0.15);
+        let delta = max(1.5 * mad, 0.15);
         let mut changed = false;
         for (wt, r) in work.iter_mut().zip(res.iter_mut()) {
             let w = if *r <= delta { 1.0 } else { delta / *r };
@@ -73,5 +75,5 @@ pub(super) fn robust_line(pts: &[(f64, f64)], work: &mut LineWork) -> Option<(f6
         num += wt * r * r;
         den += wt;
     }
-    Some((c0 - c1 * mean_x, c1, (num / den.max(1e-12)).sqrt()))
+    Some((c0 - c1 * mean_x, c1, (num / max(den, 1e-12)).sqrt()))
 }

@@ -24,6 +24,7 @@ mod sliver;
 use nalgebra::Vector2;
 
 use crate::image::FrameRef;
+use crate::math::{max, min};
 
 use edge::fit_edge;
 use scanline::Sample;
@@ -220,7 +221,7 @@ const FIRST_PASS_CLEARANCE: f64 = 3.0;
 /// to the corners.
 fn recentred_clearance(blur: Option<f64>) -> f64 {
     blur.map_or(FIRST_PASS_CLEARANCE, |s| {
-        (0.5 + 2.5 * s).min(FIRST_PASS_CLEARANCE)
+        min(0.5 + 2.5 * s, FIRST_PASS_CLEARANCE)
     })
 }
 
@@ -321,11 +322,7 @@ fn edge_lines(
     }
     // The edge blur of the face: the largest of its edges' (one soft edge
     // must not see its neighbour's profile).
-    let blur = blurs
-        .iter()
-        .copied()
-        .filter(|b| b.is_finite())
-        .reduce(f64::max);
+    let blur = blurs.iter().copied().filter(|b| b.is_finite()).reduce(max);
     (lines, blur)
 }
 
@@ -346,10 +343,11 @@ fn intersect_corners(lines: &[EdgeLine; 4], coarse: &[Vector2<f64>; 4]) -> [Vect
         // Blur and thresholding cut off the acute tips of foreshortened faces,
         // so a corner may move far along its longer edge; a wild intersection
         // (nearly parallel lines, a failed fit) moves farther still.
-        let edge = (coarse[(i + 1) % 4] - coarse[i])
-            .norm()
-            .max((coarse[(i + 3) % 4] - coarse[i]).norm());
-        if p.iter().all(|v| v.is_finite()) && (p - coarse[i]).norm() < 3.0f64.max(0.35 * edge) {
+        let edge = max(
+            (coarse[(i + 1) % 4] - coarse[i]).norm(),
+            (coarse[(i + 3) % 4] - coarse[i]).norm(),
+        );
+        if p.iter().all(|v| v.is_finite()) && (p - coarse[i]).norm() < max(3.0, 0.35 * edge) {
             out[i] = p;
         }
     }

@@ -5,6 +5,7 @@
 use super::scanline::{Sample, Scanlines};
 use super::sliver::sliver_color;
 use super::{dot3, median_level, sub3, Labels, LUMA};
+use crate::math::max;
 
 /// How far (RGB levels) a window pixel may lie from the segment between the two
 /// levels; chroma subsampling smears colour by a few tens of levels.
@@ -67,8 +68,8 @@ impl EdgeModel {
                 aa,
                 bb,
                 ab,
-                inv_aa: 1.0 / aa.max(1e-9),
-                inv_det: 1.0 / (aa * bb - ab * ab).max(1e-9),
+                inv_aa: 1.0 / max(aa, 1e-9),
+                inv_det: 1.0 / max(aa * bb - ab * ab, 1e-9),
             },
         }
     }
@@ -142,7 +143,7 @@ pub(super) fn silhouette_models(
         // the edge on the sliver's far side, px too far out: the
         // functional orthogonal to the sliver's colour reads 0 on both
         // it and the background, as for a labelled neighbour.
-        let k_s = dot3(&diff, &cs) / dot3(&cs, &cs).max(1e-9);
+        let k_s = dot3(&diff, &cs) / max(dot3(&cs, &cs), 1e-9);
         let perp = [
             diff[0] - k_s * cs[0],
             diff[1] - k_s * cs[1],
@@ -186,7 +187,7 @@ pub(super) fn face_model(
     work: &mut Vec<u16>,
 ) -> EdgeModel {
     let (mx, dims) = (lines.mx, lines.dims);
-    let in_norm = dot3(inside, inside).sqrt().max(1e-9);
+    let in_norm = max(dot3(inside, inside).sqrt(), 1e-9);
     for smp in samples.iter_mut().filter(|s| s.neighbour == neighbour) {
         let mut best = f64::INFINITY;
         let (base, stride) = lines.strip(smp.major, smp.centre);
@@ -200,7 +201,7 @@ pub(super) fn face_model(
                 continue;
             }
             let c = lines.px_at(at);
-            let cos = dot3(&c, inside) / (dot3(&c, &c).sqrt().max(1e-9) * in_norm);
+            let cos = dot3(&c, inside) / (max(dot3(&c, &c).sqrt(), 1e-9) * in_norm);
             if cos < best {
                 best = cos;
                 smp.neighbour_color = c;
@@ -214,7 +215,7 @@ pub(super) fn face_model(
             .map(|s| s.neighbour_color[c]);
         median_level(colors, work)
     });
-    let cn2 = dot3(&cn, &cn).max(1e-9);
+    let cn2 = max(dot3(&cn, &cn), 1e-9);
     let k_n = dot3(inside, &cn) / cn2;
     let perp = [
         inside[0] - k_n * cn[0],

@@ -6,6 +6,7 @@ use nalgebra::Vector2;
 
 use super::{dot3, outward_normal, Labels, LUMA};
 use crate::image::FrameRef;
+use crate::math::{max, min};
 
 /// Luma below which an unlabelled pixel counts as background.
 const BLACK_LUMA: f64 = 40.0;
@@ -164,8 +165,8 @@ pub(super) fn sample_scanlines(
 ) {
     let (a, b, ax) = (lines.a, lines.b, lines.ax);
     let (lo, hi) = (
-        a[ax].min(b[ax]).ceil() as isize,
-        a[ax].max(b[ax]).floor() as isize,
+        min(a[ax], b[ax]).ceil() as isize,
+        max(a[ax], b[ax]).floor() as isize,
     );
     samples.clear();
     samples.extend((lo..=hi).filter_map(|k| sample_scanline(lines, labels, k, window, margin)));
@@ -235,7 +236,7 @@ fn inward_extent(lines: &Scanlines<'_>, k: isize, pm: f64) -> Option<f64> {
         let (u0, u1) = (u0 - k as f64, u1 - k as f64);
         if u0 * u1 <= 0.0 && (u0 - u1).abs() > 1e-12 {
             let c = v0 + (v1 - v0) * (u0 / (u0 - u1));
-            ext_in = ext_in.min((c - pm) * lines.s_in);
+            ext_in = min(ext_in, (c - pm) * lines.s_in);
         }
     }
     ext_in.is_finite().then_some(ext_in)
@@ -275,8 +276,8 @@ fn inward_width(
     while wi >= 2 {
         let inner = cm as f64 + s_in * (wi as f64 + 2.0);
         let minor = (
-            inner.min(outer) - 0.5 - margin,
-            inner.max(outer) + 0.5 + margin,
+            min(inner, outer) - 0.5 - margin,
+            max(inner, outer) + 0.5 + margin,
         );
         let hit = spans
             .iter()
@@ -390,14 +391,14 @@ fn segment_span(p0: (f64, f64), p1: (f64, f64), band: (f64, f64)) -> Option<(f64
         (0.0, 1.0)
     } else {
         let (ta, tb) = ((band.0 - p0.0) / du, (band.1 - p0.0) / du);
-        (ta.min(tb).max(0.0), ta.max(tb).min(1.0))
+        (max(min(ta, tb), 0.0), min(max(ta, tb), 1.0))
     };
     if t0 > t1 {
         return None;
     }
     let dv = p1.1 - p0.1;
     let (v0, v1) = (p0.1 + t0 * dv, p0.1 + t1 * dv);
-    Some((v0.min(v1), v0.max(v1)))
+    Some((min(v0, v1), max(v0, v1)))
 }
 
 #[cfg(test)]

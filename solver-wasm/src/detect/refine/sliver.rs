@@ -4,6 +4,7 @@
 use super::model::MIX_RGB_MARGIN;
 use super::scanline::{Sample, Scanlines, NEIGHBOUR_UNKNOWN};
 use super::{dot3, median, sub3, Labels};
+use crate::math::max;
 
 /// Smallest share of another face's colour, and largest share of this
 /// face's, for a pixel beyond a silhouette edge to count as showing a sliver.
@@ -133,7 +134,7 @@ pub(super) fn sliver_color(
                 if dot3(&fit, &fit) > MIX_RGB_MARGIN * MIX_RGB_MARGIN {
                     continue;
                 }
-                let a = a.max(0.0);
+                let a = max(a, 0.0);
                 let own = [c[0] - a * diff[0], c[1] - a * diff[1], c[2] - a * diff[2]];
                 best = Some((b, own));
             }
