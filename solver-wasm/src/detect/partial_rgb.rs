@@ -281,11 +281,16 @@ struct Bounds {
     near: Vec<[i32; 4]>,
     /// Per block: its brightest luma.
     y_max: Vec<u8>,
-    /// Element-wise min and max of a band's U then V rows.
+    /// Element-wise min and max of a band's U then V rows, each padded to
+    /// whole tiles.
     lo: Vec<u8>,
     hi: Vec<u8>,
     /// Element-wise max of a band's luma rows.
     band: Vec<u8>,
+    /// Scratch of [`fold_groups`], and the tiles' folds of `lo` and `hi`.
+    fold: Vec<u8>,
+    lo_t: Vec<u8>,
+    hi_t: Vec<u8>,
     /// A chroma row de-interleaved (NV12).
     packed: Vec<u8>,
 }
@@ -310,8 +315,11 @@ impl Bounds {
         let (cw, ch) = (w.div_ceil(2), h.div_ceil(2));
         let ct = BLOCK / 2;
         // Chroma tiles line up with luma blocks: tile (tx, ty) is block (tx, ty).
-        // Element-wise min and max down each band's rows first (contiguous
-        // bytes, which vectorise), then one reduction per tile or block.
+        // Element-wise min and max down each band's rows first, then across
+        // each tile or block (contiguous bytes both, which vectorise). Each
+        // plane's row is padded to whole tiles with bytes that change no
+        // bound.
+        let cwp = bw * ct;
         let Bounds {
             tiles,
             y_max,
@@ -319,16 +327,19 @@ impl Bounds {
             hi,
             band,
             packed,
+            fold,
+            lo_t,
+            hi_t,
             ..
         } = self;
         tiles.clear();
-        lo.resize(2 * cw, 0);
-        hi.resize(2 * cw, 0);
         for ty in 0..bh {
-            lo.fill(u8::MAX);
-            hi.fill(u8::MIN);
+            lo.clear();
+            lo.resize(2 * cwp + ct, u8::MAX);
+            hi.clear();
+            hi.resize(2 * cwp + ct, u8::MIN);
             for r in ty * ct..((ty + 1) * ct).min(ch) {
-                for (plane, at) in [(f.u, 0usize), (f.v, cw)] {
+                for (plane, at) in [(f.u, 0usize), (f.v, cwp)] {
                     let row = &plane[r * f.uv_stride..];
                     let row: &[u8] = if f.uv_step == 1 {
                         &row[..cw]
@@ -347,61 +358,61 @@ impl Bounds {
                     }
                 }
             }
-            for tx in 0..bw {
-                let (c0, c1) = (tx * ct, ((tx + 1) * ct).min(cw));
-                let ul = smallest(&lo[c0..c1]);
-                let uh = largest(&hi[c0..c1]);
-                let vl = smallest(&lo[cw + c0..cw + c1]);
-                let vh = largest(&hi[cw + c0..cw + c1]);
-                tiles.push([
-                    i32::from(ul) - 128,
-                    i32::from(uh) - 128,
-                    i32::from(vl) - 128,
-                    i32::from(vh) - 128,
-                ]);
-            }
+            lo_t.clear();
+            hi_t.clear();
+            fold_groups(lo, 2 * bw, ct, u8::min, fold, lo_t);
+            fold_groups(hi, 2 * bw, ct, u8::max, fold, hi_t);
+            tiles.extend((0..bw).map(|tx| {
+                [lo_t[tx], hi_t[tx], lo_t[bw + tx], hi_t[bw + tx]].map(|b| i32::from(b) - 128)
+            }));
         }
         // Brightest luma per block, the same way.
         y_max.clear();
-        band.resize(w, 0);
         for by in 0..bh {
-            band.fill(0);
+            band.clear();
+            band.resize(bw * BLOCK + BLOCK, 0);
             for y in by * BLOCK..((by + 1) * BLOCK).min(h) {
                 let row = &f.y[y * f.y_stride..y * f.y_stride + w];
                 for (m, &p) in band.iter_mut().zip(row) {
                     *m = (*m).max(p);
                 }
             }
-            y_max.extend(band.chunks(BLOCK).map(largest));
+            fold_groups(band, bw, BLOCK, u8::max, fold, y_max);
         }
     }
 }
 
-/// The smallest byte of `px` (at most 16 of them).
+/// Appends to `out` the fold by `f` of each of the first `groups` groups of
+/// `group` bytes of `v` (`group` a power of two; `v` holds at least `group`
+/// more bytes, of any value, and is left scratch; `tmp` is scratch too).
+///
+/// As log2(group) whole-row passes (pairs, pairs of pairs, …), which the
+/// compiler vectorises, where a fold per group stays scalar: each pass
+/// takes `f` of every byte and the one `s` after it, so that after the pass
+/// of `s` each byte holds the fold of the `2 s` from it, and a group's first
+/// byte never reads past its group.
 #[inline(always)]
-fn smallest(px: &[u8]) -> u8 {
-    fold_bytes(px, u8::MAX, u8::min)
-}
-
-/// The largest byte of `px` (at most 16 of them).
-#[inline(always)]
-fn largest(px: &[u8]) -> u8 {
-    fold_bytes(px, u8::MIN, u8::max)
-}
-
-/// `px` folded by `f` from `init`. A full chunk is folded as a fixed-size
-/// array, which the compiler turns into vector operations; a short one
-/// (the frame's last) byte by byte. Inlined, as it runs several times a
-/// block (a call each cost more than the fold in wasm).
-#[inline(always)]
-fn fold_bytes(px: &[u8], init: u8, f: impl Fn(u8, u8) -> u8 + Copy) -> u8 {
-    if let Ok(a) = <&[u8; 16]>::try_from(px) {
-        a.iter().fold(init, |m, &b| f(m, b))
-    } else if let Ok(a) = <&[u8; 8]>::try_from(px) {
-        a.iter().fold(init, |m, &b| f(m, b))
-    } else {
-        px.iter().fold(init, |m, &b| f(m, b))
+fn fold_groups(
+    v: &mut Vec<u8>,
+    groups: usize,
+    group: usize,
+    f: impl Fn(u8, u8) -> u8 + Copy,
+    tmp: &mut Vec<u8>,
+    out: &mut Vec<u8>,
+) {
+    debug_assert!(group.is_power_of_two());
+    let n = groups * group;
+    assert!(v.len() >= n + group);
+    tmp.resize(v.len(), 0);
+    let mut s = 1;
+    while s < group {
+        for ((d, &a), &b) in tmp[..n].iter_mut().zip(&v[..n]).zip(&v[s..s + n]) {
+            *d = f(a, b);
+        }
+        std::mem::swap(v, tmp);
+        s *= 2;
     }
+    out.extend(v[..n].iter().step_by(group));
 }
 
 #[cfg(test)]
@@ -493,6 +504,33 @@ mod tests {
                 }
                 p.complete(&f);
                 assert!(p.image.data == full.data);
+            }
+        }
+    }
+
+    /// The passes of `fold_groups` give each group's plain fold, whatever
+    /// the padding past the groups holds.
+    #[test]
+    fn group_folds_are_the_plain_folds() {
+        let mut rng = Rng::new(5);
+        let (mut tmp, mut out) = (Vec::new(), Vec::new());
+        for group in [1, 2, 8, 16] {
+            for groups in [0, 1, 3, 32, 33] {
+                let mut v: Vec<u8> = (0..(groups + 1) * group)
+                    .map(|_| (rng.uniform() * 256.0) as u8)
+                    .collect();
+                let want: Vec<(u8, u8)> = v
+                    .chunks(group)
+                    .take(groups)
+                    .map(|g| (*g.iter().min().unwrap(), *g.iter().max().unwrap()))
+                    .collect();
+                let mut w = v.clone();
+                out.clear();
+                fold_groups(&mut v, groups, group, u8::min, &mut tmp, &mut out);
+                assert_eq!(out, want.iter().map(|m| m.0).collect::<Vec<_>>());
+                out.clear();
+                fold_groups(&mut w, groups, group, u8::max, &mut tmp, &mut out);
+                assert_eq!(out, want.iter().map(|m| m.1).collect::<Vec<_>>());
             }
         }
     }
