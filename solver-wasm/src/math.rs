@@ -97,14 +97,36 @@ pub fn cbrt(x: f64) -> f64 {
     libm::cbrt(x)
 }
 
-/// The larger of `x` and `y`, the other where one is NaN: `f64::max`'s value
-/// (and its sign of zero on x86-64).
+/// The larger of `x` and `y`, the other where one is NaN: `f64::max`.
 ///
-/// Written out for the per-scanline loops: wasm32 has no instruction with
-/// these NaN rules, so there `f64::max` is a call into compiler-builtins'
-/// `fmax`, and engines do not inline calls between wasm functions by default.
+/// Written out in wasm32 for the per-scanline loops: wasm32 has no
+/// instruction with these NaN rules, so there `f64::max` is a call into
+/// compiler-builtins' `fmax`, and engines do not inline calls between wasm
+/// functions by default. Natively `f64::max` is a few instructions, fewer
+/// than the comparisons written out (17% more in refinement).
 #[inline(always)]
 pub fn max(x: f64, y: f64) -> f64 {
+    if cfg!(target_arch = "wasm32") {
+        max_by_comparison(x, y)
+    } else {
+        x.max(y)
+    }
+}
+
+/// The smaller of `x` and `y`, the other where one is NaN: `f64::min`,
+/// written out in wasm32 as [`max`] is.
+#[inline(always)]
+pub fn min(x: f64, y: f64) -> f64 {
+    if cfg!(target_arch = "wasm32") {
+        min_by_comparison(x, y)
+    } else {
+        x.min(y)
+    }
+}
+
+/// [`max`] by comparisons, with x86-64's sign of zero.
+#[inline(always)]
+fn max_by_comparison(x: f64, y: f64) -> f64 {
     if x.is_nan() || x < y {
         y
     } else {
@@ -112,10 +134,10 @@ pub fn max(x: f64, y: f64) -> f64 {
     }
 }
 
-/// The smaller of `x` and `y`, the other where one is NaN: `f64::min`'s value
-/// (and its sign of zero on x86-64); written out as [`max`] is.
+/// [`min`] by comparisons, with x86-64's sign of zero (compiler-builtins'
+/// `fmin` gives `min(−0, +0) = +0`, x86-64 `−0`).
 #[inline(always)]
-pub fn min(x: f64, y: f64) -> f64 {
+fn min_by_comparison(x: f64, y: f64) -> f64 {
     if x.is_nan() || y < x {
         y
     } else {
@@ -148,20 +170,24 @@ mod tests {
     ];
 
     #[test]
-    fn max_and_min_are_the_std_ones_on_special_values() {
+    fn max_and_min_by_comparison_are_the_std_ones_on_special_values() {
         for x in SPECIAL {
             for y in SPECIAL {
-                assert_eq!(bits(super::max(x, y)), bits(x.max(y)), "max({x}, {y})");
-                assert_eq!(bits(super::min(x, y)), bits(x.min(y)), "min({x}, {y})");
+                let (max, min) = (
+                    super::max_by_comparison(x, y),
+                    super::min_by_comparison(x, y),
+                );
+                assert_eq!(bits(max), bits(x.max(y)), "max({x}, {y})");
+                assert_eq!(bits(min), bits(x.min(y)), "min({x}, {y})");
             }
         }
     }
 
     proptest! {
         #[test]
-        fn max_and_min_are_the_std_ones(x in any::<f64>(), y in any::<f64>()) {
-            prop_assert_eq!(bits(super::max(x, y)), bits(x.max(y)));
-            prop_assert_eq!(bits(super::min(x, y)), bits(x.min(y)));
+        fn max_and_min_by_comparison_are_the_std_ones(x in any::<f64>(), y in any::<f64>()) {
+            prop_assert_eq!(bits(super::max_by_comparison(x, y)), bits(x.max(y)));
+            prop_assert_eq!(bits(super::min_by_comparison(x, y)), bits(x.min(y)));
         }
     }
 }

@@ -74,7 +74,11 @@ impl EdgeModel {
         }
     }
 
-    /// Whether `c` is close to a mixture the model allows.
+    /// Whether `c` is close to a mixture the model allows. Inlined natively:
+    /// it runs on every window pixel, and out of line it cost 8% more of
+    /// refinement's instructions (in wasm inlining it made refinement slower
+    /// in Node, so the compiler decides there).
+    #[cfg_attr(not(target_arch = "wasm32"), inline(always))]
     pub fn explains(&self, c: &[f64; 3]) -> bool {
         let d = sub3(c, &self.origin);
         // Least squares in the span of the (one or two) basis colours.
