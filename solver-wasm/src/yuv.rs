@@ -679,16 +679,15 @@ impl RectConverter {
             "a span starts on an even column"
         );
         let w = f.width as usize;
+        let taps = RowTaps::new(f, window, yy, &cols);
         let RowTaps {
             n,
             sw,
             at,
             m,
-            skip,
-            first,
             weights,
-            ch,
-        } = RowTaps::new(f, window, yy, &cols);
+            ..
+        } = taps;
         for v in [&mut self.vu, &mut self.vv] {
             v.resize(n + 6, 0);
         }
@@ -704,22 +703,16 @@ impl RectConverter {
         let round = 1i32 << (COEF_BITS + CHROMA_BITS - 1);
         let shift = COEF_BITS + CHROMA_BITS;
         let chroma_round = 1i32 << (20 - CHROMA_BITS - 1);
+        let rows = taps.tap_rows(window);
         for (dst, plane) in [(&mut self.vu, &self.pu), (&mut self.vv, &self.pv)] {
-            let dst = &mut dst[..n + 6];
             let acc = &mut dst[at..at + sw];
             acc.fill(0);
-            for (t, &wt) in weights.iter().enumerate() {
-                let r = (first + t as isize).clamp(0, ch as isize - 1) as usize;
-                let row = (r - window.r0) * window.width + skip;
+            for (&wt, &row) in weights.iter().zip(&rows) {
                 for (a, &c) in acc.iter_mut().zip(&plane[row..row + sw]) {
                     *a += wt * c;
                 }
             }
-            // Repeated edge samples where the window passes the frame's
-            // edge (only there: elsewhere the window holds real columns).
-            let (lo, hi) = (dst[at], dst[at + sw - 1]);
-            dst[..at].fill(lo);
-            dst[at + sw..].fill(hi);
+            taps.pad_edges(dst);
         }
         // Horizontal taps: column 2i reads padded samples i .. i + 5 with the
         // "before" weights, column 2i + 1 samples i + 1 .. i + 6 with "after",
@@ -794,6 +787,7 @@ impl RectConverter {
 
 /// Where one row's span reads its chroma, for the portable passes and the
 /// SIMD kernels alike.
+#[derive(Clone, Copy)]
 struct RowTaps {
     /// Chroma columns the span outputs (`ci0..ci0 + n`, `ci0` its first).
     n: usize,
@@ -836,6 +830,24 @@ impl RowTaps {
             weights,
             ch: (f.height as usize).div_ceil(2),
         }
+    }
+
+    /// Where each of the six vertical taps' rows starts in the centred
+    /// window (at the span's first sample), in tap order.
+    fn tap_rows(&self, window: &Window) -> [usize; 6] {
+        std::array::from_fn(|t| {
+            let r = (self.first + t as isize).clamp(0, self.ch as isize - 1) as usize;
+            (r - window.r0) * window.width + self.skip
+        })
+    }
+
+    /// Repeats the edge samples of a vertical pass's row `dst` (samples at
+    /// `at..at + sw`) out to its padding, `0..n + 6`: only where the window
+    /// passes the frame's edge (elsewhere the window holds real columns).
+    fn pad_edges(&self, dst: &mut [i32]) {
+        let (lo, hi) = (dst[self.at], dst[self.at + self.sw - 1]);
+        dst[..self.at].fill(lo);
+        dst[self.at + self.sw..self.n + 6].fill(hi);
     }
 }
 

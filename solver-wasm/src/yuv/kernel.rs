@@ -19,7 +19,7 @@ mod avx2;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
 mod simd128;
 
-use super::{Coefficients, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS};
+use super::{Coefficients, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_BEFORE};
 
 /// Low bits of a split vertical sum: 2^4 times the largest paired tap
 /// (2 · 913) still fits `i16`, and so does the high part of the sum of two
@@ -128,6 +128,77 @@ impl Kernel {
             all(target_arch = "wasm32", target_feature = "simd128")
         )))]
         let _ = (rows, f, k, window, out, yy, cols);
+    }
+}
+
+/// The kernels' constants as 32-bit lanes (two `i16` where paired), which
+/// each kernel splats into its vectors: one derivation for both.
+#[cfg_attr(
+    not(any(
+        target_arch = "x86_64",
+        all(target_arch = "wasm32", target_feature = "simd128")
+    )),
+    allow(dead_code)
+)]
+struct Lanes {
+    /// The vertical taps' weights, rows `2q` and `2q + 1` paired.
+    vertical: [i32; 3],
+    /// Added to each vertical sum of raw samples: the weights' sum (1024)
+    /// times −128 turns it into the sum of the centred samples.
+    centring: i32,
+    /// The low `SPLIT_BITS` of a 32-bit lane.
+    low: i32,
+    /// The horizontal taps `(w, 2^SPLIT_BITS · w)` of the sum of a chroma
+    /// sample's even and odd columns and of their difference: column 2i's
+    /// taps are samples P0..P5 (padded i..) with weights B, and column
+    /// 2i + 1's P1..P6 with B mirrored, so their sum is
+    /// B0 (P0 + P6) + (B1 + B5)(P1 + P5) + (B2 + B4)(P2 + P4) + 2 B3 P3 and
+    /// their difference B0 (P0 − P6) + (B1 − B5)(P1 − P5) + (B2 − B4)(P2 − P4).
+    sum: [i32; 4],
+    diff: [i32; 3],
+    /// Twice the rounding of ×2^20 to ×2^CHROMA_BITS, as the sum is twice a
+    /// column's.
+    chroma_round: i32,
+    /// The luma coefficient for the even pixel of a pair and the odd one.
+    luma_even: i32,
+    luma_odd: i32,
+    /// The rounding, less the luma offset's term (cy · y0 · 2^CHROMA_BITS).
+    round: i32,
+    /// The chroma coefficients against the lane `(U, V)`; blue's less 2^14,
+    /// whose part is added as a shift.
+    red: i32,
+    green: i32,
+    blue: i32,
+    /// The high half of a 32-bit lane.
+    high: i32,
+}
+
+#[cfg_attr(
+    not(any(
+        target_arch = "x86_64",
+        all(target_arch = "wasm32", target_feature = "simd128")
+    )),
+    allow(dead_code)
+)]
+impl Lanes {
+    fn new(k: &Coefficients, weights: &[i32; 6]) -> Lanes {
+        let b = LANCZOS_BEFORE;
+        let tap = |w: i32| pair(w, w << SPLIT_BITS);
+        Lanes {
+            vertical: std::array::from_fn(|q| pair(weights[2 * q], weights[2 * q + 1])),
+            centring: -128 * weights.iter().sum::<i32>(),
+            low: (1 << SPLIT_BITS) - 1,
+            sum: [tap(b[0]), tap(b[1] + b[5]), tap(b[2] + b[4]), tap(2 * b[3])],
+            diff: [tap(b[0]), tap(b[1] - b[5]), tap(b[2] - b[4])],
+            chroma_round: 1 << (20 - CHROMA_BITS),
+            luma_even: pair(k.cy, 0),
+            luma_odd: pair(0, k.cy),
+            round: (1 << (COEF_BITS + CHROMA_BITS - 1)) - ((k.y0 * k.cy) << CHROMA_BITS),
+            red: pair(0, k.crv),
+            green: pair(-k.cgu, -k.cgv),
+            blue: pair(k.cbu - (1 << 14), 0),
+            high: !0xffff,
+        }
     }
 }
 

@@ -3,10 +3,8 @@
 
 use std::arch::x86_64::*;
 
-use super::{pair, Rows, SPLIT_BITS};
-use crate::yuv::{
-    Coefficients, RowTaps, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_BEFORE,
-};
+use super::{Lanes, Rows, SPLIT_BITS};
+use crate::yuv::{Coefficients, RowTaps, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS};
 
 /// 16-byte masks that gather channel `ch` of 16 pixels into bytes
 /// `16 c .. 16 c + 16` of their packed RGB (`-128` zeroes a byte).
@@ -54,24 +52,23 @@ pub(super) unsafe fn row(
     cols: std::ops::Range<usize>,
 ) {
     let w = f.width as usize;
+    let taps = RowTaps::new(f, window, yy, &cols);
     let RowTaps {
         n,
         sw,
         at,
         m,
-        skip,
-        first,
         weights,
-        ch,
-    } = RowTaps::new(f, window, yy, &cols);
+        ..
+    } = taps;
+    let lanes = Lanes::new(k, weights);
     // Room for whole vectors past the last column.
     let len = n.next_multiple_of(16) + 32;
-    let vw: [__m256i; 3] =
-        std::array::from_fn(|q| _mm256_set1_epi32(pair(weights[2 * q], weights[2 * q + 1])));
-    // The sums of raw samples less the weights' sum (1024) times 128 are
-    // the sums of the centred samples.
-    let centring = _mm256_set1_epi32(-128 * weights.iter().sum::<i32>());
-    let low = _mm256_set1_epi32((1 << SPLIT_BITS) - 1);
+    let vw = lanes.vertical.map(|v| _mm256_set1_epi32(v));
+    let (centring, low) = (
+        _mm256_set1_epi32(lanes.centring),
+        _mm256_set1_epi32(lanes.low),
+    );
     // The high half of s << (16 − SPLIT_BITS) is s >> SPLIT_BITS.
     let split = |s: __m256i| {
         _mm256_blend_epi16(
@@ -80,12 +77,8 @@ pub(super) unsafe fn row(
             0xaa,
         )
     };
-    let base: [[usize; 2]; 3] = std::array::from_fn(|q| {
-        std::array::from_fn(|i| {
-            let r = (first + (2 * q + i) as isize).clamp(0, ch as isize - 1) as usize;
-            (r - window.r0) * window.width + skip
-        })
-    });
+    let rows_at = taps.tap_rows(window);
+    let base: [[usize; 2]; 3] = std::array::from_fn(|q| [rows_at[2 * q], rows_at[2 * q + 1]]);
     for (dst, src) in [(&mut rows.su, &rows.u), (&mut rows.sv, &rows.v)] {
         dst.resize(len, 0);
         for p in (0..sw).step_by(16) {
@@ -103,31 +96,23 @@ pub(super) unsafe fn row(
             _mm256_storeu_si256(dst[at + p + 8..at + p + 16].as_mut_ptr().cast(), split(hi));
         }
         // Repeated edge samples, as the portable pass has them.
-        let (lo, hi) = (dst[at], dst[at + sw - 1]);
-        dst[..at].fill(lo);
-        dst[at + sw..n + 6].fill(hi);
+        taps.pad_edges(dst);
     }
 
-    // Column 2i's taps are samples P0..P5 (padded i..) with weights B, and
-    // column 2i + 1's P1..P6 with B mirrored: their sum is
-    // B0 (P0 + P6) + (B1 + B5)(P1 + P5) + (B2 + B4)(P2 + P4) + 2 B3 P3 and
-    // their difference B0 (P0 − P6) + (B1 − B5)(P1 − P5) + (B2 − B4)(P2 − P4).
-    let b = LANCZOS_BEFORE;
-    let tap = |w: i32| _mm256_set1_epi32(pair(w, w << SPLIT_BITS));
-    let sum_w = [tap(b[0]), tap(b[1] + b[5]), tap(b[2] + b[4]), tap(2 * b[3])];
-    let diff_w = [tap(b[0]), tap(b[1] - b[5]), tap(b[2] - b[4])];
-    // Twice the rounding of ×2^20 to ×2^CHROMA_BITS, as the sum is twice a column's.
-    let chroma_round = _mm256_set1_epi32(1 << (20 - CHROMA_BITS));
-
-    let luma_even = _mm256_set1_epi32(pair(k.cy, 0));
-    let luma_odd = _mm256_set1_epi32(pair(0, k.cy));
-    // The rounding, less the luma offset's term (cy · y0 · 2^CHROMA_BITS).
-    let round =
-        _mm256_set1_epi32((1 << (COEF_BITS + CHROMA_BITS - 1)) - ((k.y0 * k.cy) << CHROMA_BITS));
-    let red = _mm256_set1_epi32(pair(0, k.crv));
-    let green = _mm256_set1_epi32(pair(-k.cgu, -k.cgv));
-    let blue = _mm256_set1_epi32(pair(k.cbu - (1 << 14), 0));
-    let high = _mm256_set1_epi32(!0xffff);
+    // The horizontal taps and the matrix (see `Lanes`).
+    let sum_w: [__m256i; 4] = std::array::from_fn(|t| _mm256_set1_epi32(lanes.sum[t]));
+    let diff_w: [__m256i; 3] = std::array::from_fn(|t| _mm256_set1_epi32(lanes.diff[t]));
+    let [chroma_round, luma_even, luma_odd, round, red, green, blue, high] = [
+        lanes.chroma_round,
+        lanes.luma_even,
+        lanes.luma_odd,
+        lanes.round,
+        lanes.red,
+        lanes.green,
+        lanes.blue,
+        lanes.high,
+    ]
+    .map(|v| _mm256_set1_epi32(v));
     let masks: [[__m256i; 3]; 3] = std::array::from_fn(|c| {
         std::array::from_fn(|ch| {
             _mm256_broadcastsi128_si256(_mm_loadu_si128(RGB_MASKS[c][ch].as_ptr().cast()))

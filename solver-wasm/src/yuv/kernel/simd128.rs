@@ -5,10 +5,8 @@
 
 use core::arch::wasm32::*;
 
-use super::{pair, Rows, SPLIT_BITS};
-use crate::yuv::{
-    Coefficients, RowTaps, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_BEFORE,
-};
+use super::{Lanes, Rows, SPLIT_BITS};
+use crate::yuv::{Coefficients, RowTaps, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS};
 
 /// Four lanes of `s` from `at`, unchecked: the taps' loads are most of the
 /// kernel's instructions, so the caller checks the bound once a row.
@@ -106,32 +104,24 @@ pub(super) fn row(
     cols: std::ops::Range<usize>,
 ) {
     let w = f.width as usize;
+    let taps = RowTaps::new(f, window, yy, &cols);
     let RowTaps {
         n,
         sw,
         at,
         m,
-        skip,
-        first,
         weights,
-        ch,
-    } = RowTaps::new(f, window, yy, &cols);
+        ..
+    } = taps;
+    let lanes = Lanes::new(k, weights);
     // Room for whole vectors past the last column.
     let len = n.next_multiple_of(16) + 32;
-    let vw: [v128; 3] =
-        std::array::from_fn(|q| i32x4_splat(pair(weights[2 * q], weights[2 * q + 1])));
-    // The sums of raw samples less the weights' sum (1024) times 128 are
-    // the sums of the centred samples.
-    let centring = i32x4_splat(-128 * weights.iter().sum::<i32>());
-    let low = i32x4_splat((1 << SPLIT_BITS) - 1);
+    let vw = lanes.vertical.map(|v| i32x4_splat(v));
+    let (centring, low) = (i32x4_splat(lanes.centring), i32x4_splat(lanes.low));
     // The high half of s << (16 − SPLIT_BITS) is s >> SPLIT_BITS.
     let split = |s: v128| blend_odd(v128_and(s, low), i32x4_shl(s, 16 - SPLIT_BITS));
-    let base: [[usize; 2]; 3] = std::array::from_fn(|q| {
-        std::array::from_fn(|i| {
-            let r = (first + (2 * q + i) as isize).clamp(0, ch as isize - 1) as usize;
-            (r - window.r0) * window.width + skip
-        })
-    });
+    let rows_at = taps.tap_rows(window);
+    let base: [[usize; 2]; 3] = std::array::from_fn(|q| [rows_at[2 * q], rows_at[2 * q + 1]]);
     for (dst, src) in [(&mut rows.su, &rows.u), (&mut rows.sv, &rows.v)] {
         dst.resize(len, 0);
         for p in (0..sw).step_by(16) {
@@ -160,30 +150,23 @@ pub(super) fn row(
             }
         }
         // Repeated edge samples, as the portable pass has them.
-        let (lo, hi) = (dst[at], dst[at + sw - 1]);
-        dst[..at].fill(lo);
-        dst[at + sw..n + 6].fill(hi);
+        taps.pad_edges(dst);
     }
 
-    // Column 2i's taps are samples P0..P5 (padded i..) with weights B, and
-    // column 2i + 1's P1..P6 with B mirrored: their sum is
-    // B0 (P0 + P6) + (B1 + B5)(P1 + P5) + (B2 + B4)(P2 + P4) + 2 B3 P3 and
-    // their difference B0 (P0 − P6) + (B1 − B5)(P1 − P5) + (B2 − B4)(P2 − P4).
-    let b = LANCZOS_BEFORE;
-    let tap = |w: i32| i32x4_splat(pair(w, w << SPLIT_BITS));
-    let sum_w = [tap(b[0]), tap(b[1] + b[5]), tap(b[2] + b[4]), tap(2 * b[3])];
-    let diff_w = [tap(b[0]), tap(b[1] - b[5]), tap(b[2] - b[4])];
-    // Twice the rounding of ×2^20 to ×2^CHROMA_BITS, as the sum is twice a column's.
-    let chroma_round = i32x4_splat(1 << (20 - CHROMA_BITS));
-
-    let luma_even = i32x4_splat(pair(k.cy, 0));
-    let luma_odd = i32x4_splat(pair(0, k.cy));
-    // The rounding, less the luma offset's term (cy · y0 · 2^CHROMA_BITS).
-    let round = i32x4_splat((1 << (COEF_BITS + CHROMA_BITS - 1)) - ((k.y0 * k.cy) << CHROMA_BITS));
-    let red = i32x4_splat(pair(0, k.crv));
-    let green = i32x4_splat(pair(-k.cgu, -k.cgv));
-    let blue = i32x4_splat(pair(k.cbu - (1 << 14), 0));
-    let high = i32x4_splat(!0xffff);
+    // The horizontal taps and the matrix (see `Lanes`).
+    let sum_w: [v128; 4] = std::array::from_fn(|t| i32x4_splat(lanes.sum[t]));
+    let diff_w: [v128; 3] = std::array::from_fn(|t| i32x4_splat(lanes.diff[t]));
+    let [chroma_round, luma_even, luma_odd, round, red, green, blue, high] = [
+        lanes.chroma_round,
+        lanes.luma_even,
+        lanes.luma_odd,
+        lanes.round,
+        lanes.red,
+        lanes.green,
+        lanes.blue,
+        lanes.high,
+    ]
+    .map(|v| i32x4_splat(v));
 
     let ystart = yy * f.y_stride + cols.start;
     let yrow = &f.y[ystart..ystart + m];
