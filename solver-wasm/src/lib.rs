@@ -18,7 +18,7 @@ pub mod camera; // Pinhole camera, intrinsics, the camera spec users give, the c
 pub mod cube; // The proxy cube: vertices, faces, face colours, default edge.
 pub mod error; // Errors of the public API.
 pub mod image; // Borrowed and owned 8-bit colour frames, display rotation.
-pub mod math; // The transcendental functions, one implementation on every target.
+pub mod math; // The transcendental functions, one implementation on every target; f64 max/min without wasm32 calls.
 pub mod pose; // Rigid poses, SO(3) maps and the SO(3) residuals of the priors.
 pub mod yuv; // Decoded YUV 4:2:0 frames and the one YUV → RGB conversion every shell uses.
 

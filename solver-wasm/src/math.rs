@@ -12,6 +12,9 @@
 //! methods, and nalgebra's routines that call std transcendentals inside
 //! (its general SVD's `hypot`) are replaced where results depend on them
 //! (the homography's SVD, `pnp/homography.rs`).
+//!
+//! Also [`max`] and [`min`] of `f64`: the std methods' values, without the
+//! call they are in wasm32 (see [`max`]), for the per-pixel loops.
 
 /// Sine (radians).
 #[inline]
