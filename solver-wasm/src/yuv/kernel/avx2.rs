@@ -35,7 +35,7 @@ unsafe fn load(s: &[i32], at: usize) -> __m256i {
     _mm256_loadu_si256(s.as_ptr().add(at).cast())
 }
 
-/// The kernel of [`RectConverter::row`](super::RectConverter): the same
+/// The kernel of [`RectConverter::row`](crate::yuv::RectConverter): the same
 /// passes over the same padded columns.
 ///
 /// # Safety
