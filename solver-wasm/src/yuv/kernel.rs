@@ -14,6 +14,16 @@
 //! the sum and the difference of a chroma sample's even and odd columns,
 //! whose mirrored weights pair up their taps (7 multiplies for 12 taps).
 
+// Where no kernel is built (wasm32 without SIMD128, other CPUs), its
+// buffers and constants go unused.
+#![cfg_attr(
+    not(any(
+        target_arch = "x86_64",
+        all(target_arch = "wasm32", target_feature = "simd128")
+    )),
+    allow(dead_code)
+)]
+
 #[cfg(target_arch = "x86_64")]
 mod avx2;
 #[cfg(all(target_arch = "wasm32", target_feature = "simd128"))]
@@ -24,13 +34,6 @@ use super::{Coefficients, Window, Yuv420Ref, CHROMA_BITS, COEF_BITS, LANCZOS_BEF
 /// Low bits of a split vertical sum: 2^4 times the largest paired tap
 /// (2 · 913) still fits `i16`, and so does the high part of the sum of two
 /// sums (|sum| < 2^18).
-#[cfg_attr(
-    not(any(
-        target_arch = "x86_64",
-        all(target_arch = "wasm32", target_feature = "simd128")
-    )),
-    allow(dead_code)
-)]
 const SPLIT_BITS: u32 = 4;
 
 // The kernels take the interpolated chroma as the high half of a 32-bit lane
@@ -40,13 +43,6 @@ const _: () = assert!(COEF_BITS + CHROMA_BITS >= 16);
 
 /// The kernels' row buffers.
 #[derive(Debug, Clone, Default)]
-#[cfg_attr(
-    not(any(
-        target_arch = "x86_64",
-        all(target_arch = "wasm32", target_feature = "simd128")
-    )),
-    allow(dead_code)
-)]
 pub(super) struct Rows {
     /// The window's chroma samples as they are (de-interleaved, not
     /// centred: the centring is one subtraction from each sum), with slack
@@ -133,13 +129,6 @@ impl Kernel {
 
 /// The kernels' constants as 32-bit lanes (two `i16` where paired), which
 /// each kernel splats into its vectors: one derivation for both.
-#[cfg_attr(
-    not(any(
-        target_arch = "x86_64",
-        all(target_arch = "wasm32", target_feature = "simd128")
-    )),
-    allow(dead_code)
-)]
 struct Lanes {
     /// The vertical taps' weights, rows `2q` and `2q + 1` paired.
     vertical: [i32; 3],
@@ -173,13 +162,6 @@ struct Lanes {
     high: i32,
 }
 
-#[cfg_attr(
-    not(any(
-        target_arch = "x86_64",
-        all(target_arch = "wasm32", target_feature = "simd128")
-    )),
-    allow(dead_code)
-)]
 impl Lanes {
     fn new(k: &Coefficients, weights: &[i32; 6]) -> Lanes {
         let b = LANCZOS_BEFORE;
@@ -203,13 +185,6 @@ impl Lanes {
 }
 
 /// A lane of two `i16`: `lo` in the low half.
-#[cfg_attr(
-    not(any(
-        target_arch = "x86_64",
-        all(target_arch = "wasm32", target_feature = "simd128")
-    )),
-    allow(dead_code)
-)]
 fn pair(lo: i32, hi: i32) -> i32 {
     (lo & 0xffff) | (hi << 16)
 }
