@@ -27,13 +27,16 @@ import { rotate, mulT, logSO3, videoCamera, project, cubeEdges, readTrack, isMet
 const BASE = new URL('.', import.meta.url);
 
 /** A module worker next to this file, also when the page is on another
- * origin. A page address with `no-simd` names it so that it loads the
- * solver built without SIMD, as a browser without SIMD would (a test of the
- * fallback); the name, unlike a query, leaves the worker's address, and so
- * the offline cache, as they are. */
+ * origin. Its name carries the page address's test flags: `no-simd` loads
+ * the solver built without SIMD, as a browser without SIMD would (a test of
+ * the fallback), and `no-warm-up` skips the worker's warm-up (benchmarks
+ * that time the solver beside it); the name, unlike a query, leaves the
+ * worker's address, and so the offline cache, as they are. */
 function startWorker() {
   const url = new URL('worker.js', BASE);
-  const options = { type: 'module', name: new URLSearchParams(location.search).has('no-simd') ? 'no-simd' : 'solver' };
+  const query = new URLSearchParams(location.search);
+  const flags = ['no-simd', 'no-warm-up'].filter((f) => query.has(f));
+  const options = { type: 'module', name: ['solver', ...flags].join(' ') };
   if (url.origin === location.origin) return new Worker(url, options);
   // Browsers refuse cross-origin worker scripts; a same-origin blob that
   // imports it works wherever the host allows CORS.

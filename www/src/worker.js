@@ -15,6 +15,7 @@
 //               {type: 'firstFrame', id, blob|url, name}
 //               {type: 'render', id, width, height, config}
 //               {type: 'proxyTrackGeometry', id, track, width, height, u, v}
+//               {type: 'warmUp', id}: answers when the warm-up (see warmUp) has run
 //               {type: 'trackInSource', id, track, geometry}
 // Messages out: {type: 'progress'|'frames'|'track'|'done'|'error'|'result', id, ...}
 //               A solve with `sendFrames` answers `done` with each proxy's
@@ -63,10 +64,13 @@ import { Input, ALL_FORMATS, BlobSource, VideoSampleSink } from './vendor/mediab
 const HAS_SIMD = WebAssembly.validate(new Uint8Array([
   0, 97, 115, 109, 1, 0, 0, 0, 1, 5, 1, 96, 0, 1, 123, 3, 2, 1, 0, 10, 10, 1, 8, 0, 65, 0, 253, 15, 253, 98, 11,
 ]));
+// The page's test flags, words of the worker's name (see startWorker in
+// proxypose-viewer.js).
+const FLAGS = new Set(self.name.split(' '));
 // The SIMD build where the browser has SIMD, else the one without (the same
 // solver, the same bits: its arithmetic is scalar IEEE either way). A worker
-// named `no-simd` takes the fallback anyway, so the page can test it.
-const SIMD = HAS_SIMD && self.name !== 'no-simd';
+// flagged `no-simd` takes the fallback anyway, so the page can test it.
+const SIMD = HAS_SIMD && !FLAGS.has('no-simd');
 const ready = init({
   module_or_path: new URL(SIMD ? './pkg/proxypose_solver_bg.wasm' : './pkg/proxypose_solver_compat_bg.wasm', import.meta.url),
 });
@@ -674,9 +678,68 @@ async function firstFrame(msg) {
   throw new ReadError(`${msg.name}: no frame could be decoded`);
 }
 
+/** Set by the first request that decodes or solves: the warm-up stops at
+ * its next frame, so that it delays a real request by a frame at most. */
+let asked = false;
+
+/** Times the warm-up solves the bundled example: the second and third
+ * solves still ran faster than the first (docs/measurements.md, The page's
+ * first video), and each costs a third of the first. */
+const WARM_UP_PASSES = 3;
+
+/** Runs the page's whole path on the bundled example (examples/ beside
+ * this file), `WARM_UP_PASSES` times, while the worker waits for its
+ * first request: demuxing, decoding, copying the planes out and tracking
+ * from them.
+ *
+ * Engines start wasm and JavaScript in baseline code and optimise a
+ * function only once it has run hot, so without it the first video a page
+ * solved took two to three times as long as the later ones. Resolves to
+ * what it did (`{frames, ms, stopped}`); a page without the example, or a
+ * worker flagged `no-warm-up`, skips it (`frames: 0`). Cheap requests
+ * (settings, rendering) are answered between its frames. */
+async function warmUp() {
+  const t0 = performance.now();
+  let n = 0;
+  if (!FLAGS.has('no-warm-up')) {
+    try {
+      await ready;
+      const job = { url: new URL('./examples/proxy.mp4', import.meta.url).href, name: 'warm-up' };
+      for (let pass = 0; pass < WARM_UP_PASSES && !asked; pass++) n += await warmUpPass(job);
+    } catch {
+      // A warm-up that fails leaves the worker as it was, only colder.
+    }
+  }
+  return { frames: n, ms: performance.now() - t0, stopped: asked };
+}
+
+/** One solve of the warm-up, stopped at the first request; the frames it
+ * tracked. */
+async function warmUpPass(job) {
+  let tracker = null;
+  let n = 0;
+  try {
+    for await (const frame of frames(job)) {
+      if (asked || !frame.yuv) break;
+      // No query: the tracker finds the cube in frame 1, as a chain's
+      // windows are tracked.
+      tracker ??= new solver.Tracker(frame.width, frame.height, {});
+      tracker.pushYuv(frame.yuv, frame.layout);
+      n++;
+      await nextTask();
+    }
+    if (tracker && !asked) tracker.finish();
+  } finally {
+    tracker?.free();
+  }
+  return n;
+}
+const warmedUp = warmUp();
+
 // One message at a time, in arrival order (see the top of the file).
 let queue = Promise.resolve();
 self.onmessage = (e) => {
+  if (e.data?.type === 'solve' || e.data?.type === 'firstFrame') asked = true;
   queue = queue.then(() => handle(e.data));
 };
 
@@ -708,6 +771,11 @@ async function handle(msg) {
         post({ type: 'result', id: msg.id, value: rgba }, [rgba.buffer]);
         break;
       }
+      case 'warmUp':
+        // Answered once the warm-up has run (the page's benchmark waits
+        // for it, as a user's first drop comes seconds after the page).
+        post({ type: 'result', id: msg.id, value: await warmedUp });
+        break;
       case 'info':
         post({
           type: 'result',
