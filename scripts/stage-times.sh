@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Per-stage solve times of the same 49 frames natively and in wasm (Node),
+# Per-stage solve times of the same 49 frames natively and in wasm (Node, and
+# headless Chromium where it is installed),
 # the wasm built as the page's two solver modules are (build-web.sh's
 # wasm-fast profile, with and without SIMD): solver-wasm/examples/stage_times.rs.
 # Equal pose hashes in the three runs mean the same track bit for bit.
@@ -24,3 +25,8 @@ echo "== wasm, SIMD (Node $(node --version))"
 node scripts/stage-times.mjs "$target_dir/wasm32-unknown-unknown/wasm-fast/examples/stage_times.wasm"
 echo "== wasm, no SIMD"
 node scripts/stage-times.mjs "$target_dir/wasm32-unknown-unknown/wasm-compat/examples/stage_times.wasm"
+# The page's engine, where Chromium and the page's npm packages are here.
+if [[ -x "${CHROMIUM:-/usr/bin/chromium}" && -d www/node_modules/playwright-core ]]; then
+  echo "== wasm, SIMD, in Chromium"
+  node scripts/stage-times.mjs --chromium "$target_dir/wasm32-unknown-unknown/wasm-fast/examples/stage_times.wasm"
+fi
