@@ -4,8 +4,8 @@
 //! (untimed), so native and wasm see the same bytes; then each frame goes
 //! through the page's path: detection from the I420 planes (converting only
 //! the blocks where a face can be), the session's matching, PnP and
-//! refinement, and at the end the smoothing; all of it twice (see
-//! `run_twice`). The whole frame's conversion and segmentation alone are
+//! refinement, and at the end the smoothing; all of it four times (see
+//! `run_all`). The whole frame's conversion and segmentation alone are
 //! timed too, outside the per-frame total. Each run's last line is a hash of
 //! the track's pose bits: equal hashes on two targets mean the same track bit
 //! for bit. Last, detection's stages one by one over the same frames (the
@@ -15,9 +15,10 @@
 //! Native: `cargo run --release -p proxypose-solver --example stage_times`.
 //! Wasm: `scripts/stage-times.sh` builds it for wasm32 (with and without
 //! SIMD) and runs it in Node (`scripts/stage-times.mjs`), beside the native
-//! run. On wasm32 the program has no clock or console of its own, so it
-//! imports `host.now_ms` and `host.print` (Node provides both); it exports
-//! `run`, which the runner calls.
+//! run (and in headless Chromium, `--chromium`). On wasm32 the program has
+//! no clock or console of its own, so it imports `host.now_ms` and
+//! `host.print` (the runner provides both); it exports `run`, which the
+//! runner calls.
 
 use nalgebra::{Vector2, Vector3};
 use proxypose_solver::detect::partial_rgb::PartialRgb;
@@ -255,13 +256,18 @@ fn detection_stages(i420: &[Vec<u8>]) {
     }
 }
 
-/// Two runs over the same frames: the first cold (fresh memory, and in wasm
-/// code the engine has not optimised yet), the second as a reused worker
-/// module runs its next video; then detection stage by stage.
-fn run_twice() {
+/// Four runs over the same frames: the first cold (fresh
+/// memory, and in wasm code the engine has not optimised yet), the second
+/// as a reused worker module runs its next video, the fourth once the
+/// engine has optimised what it will (Chromium had not by the second:
+/// docs/measurements.md, WebAssembly in Chromium); then detection stage by
+/// stage.
+fn run_all() {
     let i420 = frames();
     run_once(&i420, "first run");
     run_once(&i420, "second run");
+    run_once(&i420, "third run");
+    run_once(&i420, "fourth run");
     detection_stages(&i420);
 }
 
@@ -269,10 +275,10 @@ fn run_twice() {
 #[cfg(target_arch = "wasm32")]
 #[no_mangle]
 pub extern "C" fn run() {
-    run_twice();
+    run_all();
 }
 
 fn main() {
     #[cfg(not(target_arch = "wasm32"))]
-    run_twice();
+    run_all();
 }
