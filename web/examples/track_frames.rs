@@ -4,7 +4,8 @@
 //! `cargo run --release -p proxypose-web --example track_frames -- synth DIR`
 //! writes a degraded synthetic proxy sequence (`DIR/frames.rgba`,
 //! `DIR/meta.json`); `... -- track FRAMES.rgba WIDTH HEIGHT CONFIG.json`
-//! tracks raw RGBA frames and prints `{"track": <proxypose.track/1>,
+//! tracks raw RGBA frames (`track-i420`: raw yuv420p frames, as the page's
+//! `pushYuv` takes them) and prints `{"track": <proxypose.track/1>,
 //! "per_frame_ms": [...], "total_ms": t}`. CONFIG is the page's tracker
 //! settings (the solver's `TrackSettings`: `fov_deg` or `focal_px`, `query`,
 //! `cube_edge`, `tracker`), read and checked by the solver as the page's are,
@@ -18,7 +19,7 @@ use proxypose_solver::pose::so3_exp;
 use proxypose_solver::synth::{add_gaussian_noise, chroma_420_round_trip, gaussian_blur};
 use proxypose_solver::{
     canonical_pose, AntiAlias, Cube, FrameRef, Intrinsics, PixelFormat, Pose, Renderer, TrackFile,
-    TrackSession, TrackSettings,
+    TrackSession, TrackSettings, Yuv420Ref, YuvColour,
 };
 use serde_json::json;
 
@@ -26,9 +27,18 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("synth") if args.len() == 2 => synth(&args[1]),
-        Some("track") if args.len() == 5 => track(&args[1], &args[2], &args[3], &args[4]),
+        Some(kind @ ("track" | "track-i420")) if args.len() == 5 => track(
+            &args[1],
+            &args[2],
+            &args[3],
+            &args[4],
+            kind == "track-i420",
+        ),
         _ => {
-            eprintln!("usage: track_frames synth DIR | track FRAMES.rgba WIDTH HEIGHT CONFIG.json");
+            eprintln!(
+                "usage: track_frames synth DIR | track FRAMES.rgba WIDTH HEIGHT CONFIG.json \
+                 | track-i420 FRAMES.yuv WIDTH HEIGHT CONFIG.json"
+            );
             std::process::exit(2);
         }
     }
@@ -66,12 +76,17 @@ fn synth(dir: &str) {
     std::fs::write(format!("{dir}/meta.json"), meta.to_string()).unwrap();
 }
 
-fn track(frames: &str, width: &str, height: &str, config: &str) {
+fn track(frames: &str, width: &str, height: &str, config: &str, i420: bool) {
     let (w, h): (u32, u32) = (width.parse().unwrap(), height.parse().unwrap());
     let settings: TrackSettings =
         serde_json::from_str(&std::fs::read_to_string(config).unwrap()).unwrap();
     let data = std::fs::read(frames).unwrap();
-    let size = w as usize * h as usize * 4;
+    let (wu, hu) = (w as usize, h as usize);
+    let size = if i420 {
+        wu * hu + 2 * wu.div_ceil(2) * hu.div_ceil(2)
+    } else {
+        wu * hu * 4
+    };
     assert_eq!(
         data.len() % size,
         0,
@@ -82,8 +97,15 @@ fn track(frames: &str, width: &str, height: &str, config: &str) {
     let mut per_frame_ms = Vec::new();
     for chunk in data.chunks_exact(size) {
         let t0 = Instant::now();
-        t.push(&FrameRef::new(w, h, chunk, PixelFormat::Rgba8).unwrap())
-            .unwrap();
+        if i420 {
+            // Untagged, as the page gives the planes of an untagged stream.
+            let colour = YuvColour::from_tags(None, None);
+            t.push_yuv420(&Yuv420Ref::packed(w, h, chunk, colour).unwrap(), 0)
+                .unwrap();
+        } else {
+            t.push(&FrameRef::new(w, h, chunk, PixelFormat::Rgba8).unwrap())
+                .unwrap();
+        }
         per_frame_ms.push(t0.elapsed().as_secs_f64() * 1e3);
     }
     let result = t.finish().unwrap();

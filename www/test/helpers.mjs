@@ -108,6 +108,16 @@ export function decodeRgba(video, name) {
   return out;
 }
 
+/** The video's frames as raw yuv420p (FFmpeg's planes: what WebCodecs'
+ * `copyTo` gives the page's worker for the same file), cached. */
+export function decodeI420(video, name) {
+  const out = path.join(WORK, `${name}.yuv`);
+  if (!fs.existsSync(out)) {
+    execFileSync('ffmpeg', ['-v', 'error', '-y', '-i', video, '-f', 'rawvideo', '-pix_fmt', 'yuv420p', out]);
+  }
+  return out;
+}
+
 const nativeTool = () => cargoTool(path.join(TARGET, 'release', 'examples', 'track_frames'), ['-p', 'proxypose-web', '--example', 'track_frames']);
 
 /** The `proxypose` command line (built when missing). */
@@ -126,11 +136,12 @@ export function synthFrames() {
   return { file: path.join(dir, 'frames.rgba'), meta: JSON.parse(fs.readFileSync(path.join(dir, 'meta.json'), 'utf8')) };
 }
 
-/** The native tracker on raw RGBA frames: {track, per_frame_ms, total_ms}. */
-export function nativeTrack(file, width, height, config) {
+/** The native tracker on raw RGBA frames (with `i420`, raw yuv420p ones):
+ * {track, per_frame_ms, total_ms}. */
+export function nativeTrack(file, width, height, config, { i420 = false } = {}) {
   const cfg = path.join(WORK, `config-${process.pid}.json`);
   fs.writeFileSync(cfg, JSON.stringify(config));
-  const out = execFileSync(nativeTool(), ['track', file, String(width), String(height), cfg], { maxBuffer: 1 << 28 });
+  const out = execFileSync(nativeTool(), [i420 ? 'track-i420' : 'track', file, String(width), String(height), cfg], { maxBuffer: 1 << 28 });
   return JSON.parse(out.toString());
 }
 

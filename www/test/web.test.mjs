@@ -10,7 +10,7 @@ import fs from 'node:fs';
 import path from 'node:path';
 import { execFileSync } from 'node:child_process';
 import {
-  start, newPage, waitTrack, cases, synthFrames, nativeTrack, compareTracks, decodeRgba, hasFfmpeg, cliBinary,
+  start, newPage, waitTrack, cases, synthFrames, nativeTrack, compareTracks, decodeRgba, decodeI420, hasFfmpeg, cliBinary,
   OUT, WORK,
 } from './helpers.mjs';
 
@@ -44,17 +44,25 @@ async function withSolver(fn, args) {
   }
 }
 
-/** In-page helper source: tracks raw RGBA frames fetched from `url`;
- * with `passes`, that many times in the one module, the last pass's track
- * and times returned (`firstPass`, `secondPass`: the first two's times,
- * `sameBits`: whether every pass gave the same track). */
-const trackRaw = async (solver, { url, width, height, config, resmooth, passes = 1 }) => {
+/** In-page helper source: tracks raw RGBA frames fetched from `url` (with
+ * `i420`, raw yuv420p frames, through `pushYuv` as the page's worker gives
+ * it a decoder's planes); with `passes`, that many times in the one module,
+ * the last pass's track and times returned (`firstPass`, `secondPass`: the
+ * first two's times, `passMs`: each pass's total, `sameBits`: whether every
+ * pass gave the same track). */
+const trackRaw = async (solver, { url, width, height, config, resmooth, passes = 1, i420 = false }) => {
   const buf = new Uint8Array(await (await fetch(url)).arrayBuffer());
-  const size = width * height * 4;
+  const [cw, ch] = [Math.ceil(width / 2), Math.ceil(height / 2)];
+  const size = i420 ? width * height + 2 * cw * ch : width * height * 4;
+  const layout = {
+    format: 'I420', width, height, matrix: null, full_range: null, rotation: 0,
+    planes: [{ offset: 0, stride: width }, { offset: width * height, stride: cw }, { offset: width * height + cw * ch, stride: cw }],
+  };
   let tracker;
   let perFrame;
   let firstPass;
   let secondPass;
+  const passMs = [];
   let track;
   let sameBits = true;
   for (let p = 0; p < passes; p++) {
@@ -64,16 +72,18 @@ const trackRaw = async (solver, { url, width, height, config, resmooth, passes =
     for (let o = 0; o + size <= buf.length; o += size) {
       const frame = buf.subarray(o, o + size);
       const t0 = performance.now();
-      tracker.push(frame, width, height);
+      if (i420) tracker.pushYuv(frame, layout);
+      else tracker.push(frame, width, height);
       perFrame.push(performance.now() - t0);
     }
     const t = tracker.finish();
     if (track) sameBits &&= JSON.stringify(t) === JSON.stringify(track);
     track = t;
     if (p === 1) secondPass = perFrame;
+    passMs.push(perFrame.reduce((a, b) => a + b, 0));
     firstPass ??= perFrame;
   }
-  const out = { track, perFrame, firstPass, secondPass, sameBits };
+  const out = { track, perFrame, firstPass, secondPass, passMs, sameBits };
   if (resmooth) out.resmoothed = resmooth.map((s) => tracker.resmooth(s));
   tracker.free();
   return out;
@@ -138,41 +148,53 @@ test('native and wasm give the same track on identical frames (synthetic, degrad
 });
 
 test('native and wasm agree on ffmpeg-decoded sample frames; per-frame time', { skip: !hasFfmpeg() && 'needs ffmpeg' }, async () => {
-  const ratios = [];
-  const secondRatios = [];
-  const warmRatios = [];
-  for (const c of CASES) {
-    const raw = decodeRgba(c.video, c.id);
-    const k = c.gt.intrinsics;
-    const config = { fov_deg: 45, query: c.gt.query };
-    const native = nativeTrack(raw, k.width, k.height, config);
-    // Four passes in one module: the first in code the engine has not
-    // optimised yet (a fresh module), the second as the page's worker runs
-    // a reader's first video (after its warm-up on the bundled example),
-    // the fourth once the engine has optimised what it will.
-    const wasm = await withSolver(trackRaw, { url: `/work/${path.basename(raw)}`, width: k.width, height: k.height, config, passes: 4 });
-    const d = compareTracks(native.track, wasm.track);
-    const sum = (v) => v.reduce((a, b) => a + b, 0);
-    // Browsers coarsen performance.now() to 0.1 ms, so the sums are the
-    // steadier comparison; the medians show the typical frame.
-    const nat = sum(native.per_frame_ms);
-    const ratio = sum(wasm.firstPass) / nat;
-    const second = sum(wasm.secondPass) / nat;
-    const warm = sum(wasm.perFrame) / nat;
-    ratios.push(ratio);
-    secondRatios.push(second);
-    warmRatios.push(warm);
-    bench(`${c.name} solve time wasm / native, all frames, passes 1 / 2 / 4 in one module (median frame)`,
-      `${sum(wasm.firstPass).toFixed(1)} / ${sum(wasm.secondPass).toFixed(1)} / ${sum(wasm.perFrame).toFixed(1)} ms / ${nat.toFixed(1)} ms = ` +
-      `${ratio.toFixed(2)} / ${second.toFixed(2)} / ${warm.toFixed(2)} (${median(wasm.firstPass).toFixed(2)} / ` +
-      `${median(wasm.perFrame).toFixed(2)} / ${median(native.per_frame_ms).toFixed(2)} ms); max |Δ| ${d.maxDiff.toExponential(2)}`);
-    assert.equal(d.maxDiff, 0, `${c.name}: poses differ by ${d.maxDiff}`);
-    assert.deepEqual(d.mismatches, [], `${c.name}: frames differ`);
-    assert.ok(wasm.sameBits, `${c.name}: the module's second pass gave another track`);
+  // Both ways in: RGBA frames (the page's canvas fallback) and the
+  // decoder's I420 planes (its path for H.264 and VP9, which converts them
+  // in the solver).
+  for (const i420 of [false, true]) {
+    const what = i420 ? 'I420 planes' : 'RGBA';
+    const ratios = [];
+    const secondRatios = [];
+    const warmRatios = [];
+    for (const c of CASES) {
+      const raw = i420 ? decodeI420(c.video, c.id) : decodeRgba(c.video, c.id);
+      const k = c.gt.intrinsics;
+      const config = { fov_deg: 45, query: c.gt.query };
+      // Two native runs, the faster counted (as the wasm's optimised
+      // figure is the faster of two passes): one run on this shared
+      // machine is often 50% slower than the next.
+      const sum = (v) => v.reduce((a, b) => a + b, 0);
+      const natives = [0, 1].map(() => nativeTrack(raw, k.width, k.height, config, { i420 }));
+      const native = natives.reduce((a, b) => (sum(b.per_frame_ms) < sum(a.per_frame_ms) ? b : a));
+      // Four passes in one module: the first in code the engine has not
+      // optimised yet (a fresh module), the second as the page's worker
+      // runs a reader's first video (after its warm-up on the bundled
+      // example), the third and fourth once the engine has optimised what
+      // it will.
+      const wasm = await withSolver(trackRaw, { url: `/work/${path.basename(raw)}`, width: k.width, height: k.height, config, passes: 4, i420 });
+      const d = compareTracks(native.track, wasm.track);
+      // Browsers coarsen performance.now() to 0.1 ms, so the sums are the
+      // steadier comparison; the medians show the typical frame.
+      const nat = sum(native.per_frame_ms);
+      const ratio = sum(wasm.firstPass) / nat;
+      const second = sum(wasm.secondPass) / nat;
+      const optimised = Math.min(...wasm.passMs.slice(2));
+      const warm = optimised / nat;
+      ratios.push(ratio);
+      secondRatios.push(second);
+      warmRatios.push(warm);
+      bench(`${c.name} (${what}) solve time wasm / native, all frames, passes 1 / 2 / the faster of 3 and 4 in one module (median frame)`,
+        `${sum(wasm.firstPass).toFixed(1)} / ${sum(wasm.secondPass).toFixed(1)} / ${optimised.toFixed(1)} ms / ${nat.toFixed(1)} ms = ` +
+        `${ratio.toFixed(2)} / ${second.toFixed(2)} / ${warm.toFixed(2)} (${median(wasm.firstPass).toFixed(2)} / ` +
+        `${median(wasm.perFrame).toFixed(2)} / ${median(native.per_frame_ms).toFixed(2)} ms); max |Δ| ${d.maxDiff.toExponential(2)}`);
+      assert.equal(d.maxDiff, 0, `${c.name} (${what}): poses differ by ${d.maxDiff}`);
+      assert.deepEqual(d.mismatches, [], `${c.name} (${what}): frames differ`);
+      assert.ok(wasm.sameBits, `${c.name} (${what}): the module's passes gave other tracks`);
+    }
+    bench(`solve time wasm / native (${what}, all frames, warm-up included), median over cases (target <= 2)`, median(ratios).toFixed(2));
+    bench(`solve time wasm / native (${what}, all frames, second pass: a page's first video after its warm-up), median over cases`, median(secondRatios).toFixed(2));
+    bench(`solve time wasm / native (${what}, all frames, passes 3 and 4: optimised), median over cases (target <= 1.3)`, median(warmRatios).toFixed(2));
   }
-  bench('solve time wasm / native (all frames, warm-up included), median over cases (target <= 2)', median(ratios).toFixed(2));
-  bench('solve time wasm / native (all frames, second pass: a page\'s first video after its warm-up), median over cases', median(secondRatios).toFixed(2));
-  bench('solve time wasm / native (all frames, fourth pass: optimised), median over cases (target <= 1.3)', median(warmRatios).toFixed(2));
 });
 
 test('re-smoothing equals solving afresh with the new weights', async () => {
