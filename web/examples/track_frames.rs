@@ -27,13 +27,9 @@ fn main() {
     let args: Vec<String> = std::env::args().skip(1).collect();
     match args.first().map(String::as_str) {
         Some("synth") if args.len() == 2 => synth(&args[1]),
-        Some(kind @ ("track" | "track-i420")) if args.len() == 5 => track(
-            &args[1],
-            &args[2],
-            &args[3],
-            &args[4],
-            kind == "track-i420",
-        ),
+        Some(kind @ ("track" | "track-i420")) if args.len() == 5 => {
+            track(&args[1], &args[2], &args[3], &args[4], kind == "track-i420")
+        }
         _ => {
             eprintln!(
                 "usage: track_frames synth DIR | track FRAMES.rgba WIDTH HEIGHT CONFIG.json \
