@@ -77,11 +77,12 @@ cp -r "$pkg" "$dist/pkg"
 cp "$www/node_modules/mediabunny/dist/bundles/mediabunny.min.mjs" "$dist/vendor/mediabunny.mjs"
 cp "$www/node_modules/mediabunny/LICENSE" "$dist/vendor/mediabunny.LICENSE"
 
-# The service worker's precache list: every file of the site but the
-# example video, under a version that changes with the content.
+# The service worker's precache list: every file of the site (the example
+# video too, 41 KB: the worker warms up on it, offline as well), under a
+# version that changes with the content.
 (
   cd "$dist"
-  files=$(find . -type f ! -name sw.js ! -path './examples/*' | sort)
+  files=$(find . -type f ! -name sw.js | sort)
   version=$(cat $files | sha256sum | cut -c1-12)
   list=$(printf '%s\n' ./ $files | sed 's|^\./||; s|^$|./|' | awk 'BEGIN{printf "["} {printf "%s\"%s\"", (NR>1?", ":""), ($0==""?"./":$0)} END{printf "]"}')
   sed -i "s|__VERSION__|$version|; s|__FILES__|$list|" sw.js

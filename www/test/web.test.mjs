@@ -707,6 +707,13 @@ test('works offline once visited (service worker)', async () => {
       return s.renderCanonical(64, 64, {}).length === 64 * 64 * 4;
     });
     assert.ok(ok);
+    // The worker's warm-up finds the bundled example in the cache.
+    const warm = await page.evaluate(() => {
+      const v = document.querySelector('proxypose-viewer');
+      v._ensureClient();
+      return v.client.request({ type: 'warmUp' }).then((r) => r.value);
+    });
+    assert.ok(warm.frames > 0 && !warm.stopped, `the worker's warm-up ran offline: ${JSON.stringify(warm)}`);
   } finally {
     await context.close();
   }
