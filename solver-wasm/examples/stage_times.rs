@@ -256,12 +256,11 @@ fn detection_stages(i420: &[Vec<u8>]) {
     }
 }
 
-/// Four runs over the same frames: the first cold (fresh
-/// memory, and in wasm code the engine has not optimised yet), the second
-/// as a reused worker module runs its next video, the fourth once the
-/// engine has optimised what it will (Chromium had not by the second:
-/// docs/measurements.md, WebAssembly in Chromium); then detection stage by
-/// stage.
+/// Four runs over the same frames: the first cold (fresh memory, and in
+/// wasm code the engine has not optimised yet), the second as a reused
+/// worker module runs its next video, the fourth once the engine has
+/// optimised what it will (Chromium has not by the second); then detection
+/// stage by stage.
 fn run_all() {
     let i420 = frames();
     run_once(&i420, "first run");

@@ -91,11 +91,11 @@ fn track(frames: &str, width: &str, height: &str, config: &str, i420: bool) {
     let start = Instant::now();
     let mut t = TrackSession::new(w, h, &settings).unwrap();
     let mut per_frame_ms = Vec::new();
+    // Untagged, as the page gives the planes of an untagged stream.
+    let colour = YuvColour::from_tags(None, None);
     for chunk in data.chunks_exact(size) {
         let t0 = Instant::now();
         if i420 {
-            // Untagged, as the page gives the planes of an untagged stream.
-            let colour = YuvColour::from_tags(None, None);
             t.push_yuv420(&Yuv420Ref::packed(w, h, chunk, colour).unwrap(), 0)
                 .unwrap();
         } else {

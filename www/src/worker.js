@@ -682,9 +682,9 @@ async function firstFrame(msg) {
  * its next frame, so that it delays a real request by a frame at most. */
 let asked = false;
 
-/** Times the warm-up solves the bundled example: the second and third
- * solves still ran faster than the first (docs/measurements.md, The page's
- * first video), and each costs a third of the first. */
+/** Times the warm-up solves the bundled example: one solve leaves code
+ * the engine has not yet optimised, and the later ones are cheap
+ * (docs/measurements.md, The page's first video). */
 const WARM_UP_PASSES = 3;
 
 /** Runs the page's whole path on the bundled example (examples/ beside
@@ -693,8 +693,8 @@ const WARM_UP_PASSES = 3;
  * from them.
  *
  * Engines start wasm and JavaScript in baseline code and optimise a
- * function only once it has run hot, so without it the first video a page
- * solved took two to three times as long as the later ones. Resolves to
+ * function only once it has run hot, so a reader's first video would
+ * otherwise be solved in the slow code. Resolves to
  * what it did (`{frames, ms, stopped}`); a page without the example, or a
  * worker flagged `no-warm-up`, skips it (`frames: 0`). Cheap requests
  * (settings, rendering) are answered between its frames. */

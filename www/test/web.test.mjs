@@ -89,6 +89,13 @@ const trackRaw = async (solver, { url, width, height, config, resmooth, passes =
   return out;
 };
 
+/** The page's worker's warm-up, once it has run: `{frames, ms, stopped}`. */
+const workerWarmUp = (page) => page.evaluate(() => {
+  const v = document.querySelector('proxypose-viewer');
+  v._ensureClient();
+  return v.client.request({ type: 'warmUp' }).then((r) => r.value);
+});
+
 const median = (v) => [...v].sort((a, b) => a - b)[Math.floor(v.length / 2)];
 
 test('bindings: defaults, errors, canonical render', async () => {
@@ -381,11 +388,7 @@ test('upload through the drop zone, ground truth, settings, downloads, screensho
     await page.waitForFunction(() => customElements.get('proxypose-viewer'));
     // The worker warms up on the bundled example when it starts; a user's
     // first drop comes seconds after the page, so the first file waits for it.
-    const warm = await page.evaluate(() => {
-      const v = document.querySelector('proxypose-viewer');
-      v._ensureClient();
-      return v.client.request({ type: 'warmUp' }).then((r) => r.value);
-    });
+    const warm = await workerWarmUp(page);
     assert.ok(warm.frames > 0 && !warm.stopped, `the worker's warm-up ran: ${JSON.stringify(warm)}`);
     bench('the worker\'s warm-up on the bundled example at start', `${warm.frames} frames in ${warm.ms.toFixed(0)} ms`);
     const gtFile = path.join(WORK, `${c.id}-gt.json`);
@@ -708,11 +711,7 @@ test('works offline once visited (service worker)', async () => {
     });
     assert.ok(ok);
     // The worker's warm-up finds the bundled example in the cache.
-    const warm = await page.evaluate(() => {
-      const v = document.querySelector('proxypose-viewer');
-      v._ensureClient();
-      return v.client.request({ type: 'warmUp' }).then((r) => r.value);
-    });
+    const warm = await workerWarmUp(page);
     assert.ok(warm.frames > 0 && !warm.stopped, `the worker's warm-up ran offline: ${JSON.stringify(warm)}`);
   } finally {
     await context.close();
