@@ -3,7 +3,7 @@
 //! `cargo run --release -p proxypose-solver --example sample_report [-- --no-smooth] [w_t=..]
 //! [w_r=..] [w_at=..] [w_ar=..] [loss_at=l2|huber|cauchy] [acc_t=MM] [loss_ar=..] [acc_r=DEG]
 //! [huber=PX] [cauchy=PX] [window=PX] [min_area=PX2] [register=0|1] [border=0|1]
-//! [motion_prior=F]` (settings on top of the
+//! [motion_prior=F] [threshold=RGB] [erosion=PX]` (settings on top of the
 //! default smoothing; `acc_t`, `acc_r` are the acceleration losses' scales in
 //! mm/frame² and °/frame²).
 #[path = "../tests/common/mod.rs"]
@@ -74,6 +74,8 @@ fn main() {
             }
             "window" => opts.solve.detect.edge_window = v as usize,
             "min_area" => opts.solve.detect.min_area = v,
+            "threshold" => opts.solve.detect.color_threshold = v,
+            "erosion" => opts.max_color_erosion_px = v,
             "register" => opts.auto_register = v > 0.0,
             "border" => opts.solve.detect.border_corners = v > 0.0,
             "motion_prior" => opts.motion_prior_min_scale = v,

@@ -5,11 +5,15 @@
 //! assignment), and how many frames beyond 2° were left unflagged:
 //! `cargo run --release -p proxypose-solver --example synthetic_report -- [--n N] [--seed S]
 //! [--set sample|hard] [--kind K] [--threads T] [--worst W] [--no-smooth]
-//! [--no-border-corners] [--motion-prior F]`: `--set
+//! [--no-border-corners] [--motion-prior F] [--threshold RGB] [--erosion PX]`: `--set
 //! hard` runs the harder damage kinds (ringing, bleed, wobble, flicker, spin,
 //! motion-blur, partial, lowres, long), the default the sample kinds (clean,
 //! soft, diffusion, fast, dropout, slow, far); `--kind` keeps one of the set.
-//! `PP_DEBUG=I` prints the per-frame errors of sequence index `I`.
+//! `PP_DEBUG=I` prints the per-frame errors of sequence index `I`, with
+//! `PP_QUADS=F,G,..` what the default detector finds in those frames, and with
+//! `PP_DUMP=DIR` those frames as PPM images in `DIR`. `--threshold` is the
+//! detector's colour threshold, `--erosion` the tracker's
+//! `max_color_erosion_px` (0: the threshold stays as given).
 #[path = "../tests/synth_seq/mod.rs"]
 mod synth_seq;
 
@@ -145,6 +149,8 @@ fn main() {
             "--worst" => worst = val().parse().expect("a count"),
             "--no-smooth" => opts.smooth = None,
             "--no-border-corners" => opts.solve.detect.border_corners = false,
+            "--threshold" => opts.solve.detect.color_threshold = val().parse().expect("a distance"),
+            "--erosion" => opts.max_color_erosion_px = val().parse().expect("px"),
             "--motion-prior" => opts.motion_prior_min_scale = val().parse().expect("a factor"),
             _ => panic!("unknown argument {a}"),
         }
@@ -268,6 +274,13 @@ fn main() {
             if std::env::var("PP_QUADS")
                 .is_ok_and(|v| v.split(',').any(|x| x == f.index.to_string()))
             {
+                if let Ok(dir) = std::env::var("PP_DUMP") {
+                    // The frame as a PPM, to look at what the detector saw.
+                    let img = &s.frames[f.index];
+                    let mut out = format!("P6\n{} {}\n255\n", img.width, img.height).into_bytes();
+                    out.extend_from_slice(&img.data);
+                    std::fs::write(format!("{dir}/f{:02}.ppm", f.index), out).unwrap();
+                }
                 let mut d = proxypose_solver::Detector::new(Default::default()).unwrap();
                 for q in d.detect(&s.frames[f.index].as_frame()) {
                     println!(

@@ -206,8 +206,34 @@ impl FrameSolver {
     ) -> FrameResult {
         let best = match prior {
             Some(p) => self.solve_with_prior(&quads, p, colors),
-            None => self.solve_without_prior(&quads, colors),
+            None => self.solve_without_prior(&quads, colors, None),
         };
+        self.frame_result(quads, best, prior)
+    }
+
+    /// [`FrameSolver::solve_quads`] without a prior (every assignment the
+    /// colours and geometry allow), where of the solutions that fit about
+    /// equally well the one nearest the pose `near` wins: a tracker's
+    /// re-solve after its prediction failed, which must not turn a lone
+    /// face by 90° or 180° about its normal at random.
+    pub fn solve_quads_near(
+        &self,
+        quads: Vec<Quad>,
+        near: &Pose,
+        colors: &[Option<Face>; 6],
+    ) -> FrameResult {
+        let best = self.solve_without_prior(&quads, colors, Some(near));
+        self.frame_result(quads, best, None)
+    }
+
+    /// The result of a solve: detected when `best` fits within
+    /// [`SolveOptions::max_rms_px`], else predicted at `prior` or lost.
+    fn frame_result(
+        &self,
+        quads: Vec<Quad>,
+        best: Option<Solved>,
+        prior: Option<&Pose>,
+    ) -> FrameResult {
         match (best, prior) {
             (Some(s), _) if s.rms <= self.options.max_rms_px => FrameResult {
                 status: FrameStatus::Detected,
@@ -471,8 +497,13 @@ impl FrameSolver {
         (crate::pose::rotation_angle(&pose.r, &prior.r).to_degrees() / sigma).powi(2)
     }
 
-    fn solve_without_prior(&self, quads: &[Quad], colors: &[Option<Face>; 6]) -> Option<Solved> {
-        let mut best: Option<Solved> = None;
+    fn solve_without_prior(
+        &self,
+        quads: &[Quad],
+        colors: &[Option<Face>; 6],
+        near: Option<&Pose>,
+    ) -> Option<Solved> {
+        let mut found: Vec<Solved> = Vec::new();
         // Hypotheses from the two largest quads: their colour names the face,
         // the four cyclic orders and two IPPE solutions give eight starts each.
         for q in quads.iter().filter(|q| !q.is_clipped()).take(2) {
@@ -485,19 +516,30 @@ impl FrameSolver {
                 }
                 for (cand, _) in face_pose_candidates(&self.cube, face, &corners, &self.intrinsics)
                 {
-                    if let Some(s) = self.fit_from(quads, &cand, colors) {
-                        let better = match &best {
-                            None => true,
-                            Some(b) => (s.faces.len(), -s.score) > (b.faces.len(), -b.score),
-                        };
-                        if better {
-                            best = Some(s);
-                        }
-                    }
+                    found.extend(self.fit_from(quads, &cand, colors));
                 }
             }
         }
-        best
+        let most = found.iter().map(|s| s.faces.len()).max()?;
+        found.retain(|s| s.faces.len() == most);
+        let Some(near) = near else {
+            // The first of the best scores, as the search order found them.
+            return found
+                .into_iter()
+                .reduce(|b, s| if s.score < b.score { s } else { b });
+        };
+        // A square face fits its corners equally well turned by 90°, 180° or
+        // 270° about its normal: among the solutions that are not clearly
+        // worse than the best (the rule of `solve_with_prior`), the one
+        // nearest the prediction is the tracking hypothesis, never an
+        // arbitrary turn of a lone face.
+        let best = found.iter().map(|s| s.score).fold(f64::INFINITY, f64::min);
+        found
+            .into_iter()
+            .filter(|s| !(best < 0.7 * s.score && best + 0.3 < s.score))
+            .map(|s| (crate::pose::rotation_angle(&s.pose.r, &near.r), s))
+            .reduce(|b, c| if c.0 < b.0 { c } else { b })
+            .map(|(_, s)| s)
     }
 }
 
@@ -519,4 +561,44 @@ pub fn solve_frame(
     options: &SolveOptions,
 ) -> Result<FrameResult, SolveError> {
     FrameSolver::new(*intrinsics, *cube, *options)?.solve(frame, prior, &identity_colors())
+}
+
+#[cfg(test)]
+mod tests {
+    use nalgebra::{Matrix3, Rotation3, Vector3};
+
+    use super::*;
+    use crate::matching::identity_colors;
+    use crate::pose::rotation_angle;
+    use crate::render::{render, AntiAlias};
+
+    /// A lone face fits its corners equally well turned by 90°, 180° or 270°
+    /// about its normal: the re-solve keeps the turn nearest the pose it is
+    /// given, whichever that is.
+    #[test]
+    fn re_solve_near_a_pose_keeps_a_lone_face_s_turn_nearest_it() {
+        let k = Intrinsics::from_fov_deg(512, 512, 45.0).unwrap();
+        let cube = Cube::for_image(512, k.fy);
+        let truth = Pose::new(Matrix3::identity(), Vector3::new(0.02, -0.01, 1.0));
+        let img = render(&cube, &truth, &k, AntiAlias::Supersample(2));
+        let mut s = FrameSolver::new(k, cube, SolveOptions::default()).unwrap();
+        let quads = s
+            .solve(&img.as_frame(), None, &identity_colors())
+            .unwrap()
+            .quads;
+        assert_eq!(quads.len(), 1, "one face in view");
+        for turn in [0.0f64, 90.0, 180.0, 270.0] {
+            // The pose the tracker predicted: this turn about the view axis
+            // and 8° more, off any of the lone face's solutions.
+            let about = |deg: f64| {
+                Rotation3::from_axis_angle(&Vector3::z_axis(), deg.to_radians()).into_inner()
+            };
+            let near = Pose::new(about(turn + 8.0), truth.t);
+            let r = s.solve_quads_near(quads.clone(), &near, &identity_colors());
+            assert_eq!(r.status, FrameStatus::Detected);
+            let got = r.pose.unwrap();
+            let off = rotation_angle(&got.r, &about(turn)).to_degrees();
+            assert!(off < 2.0, "turn {turn}: {off:.2} deg from it");
+        }
+    }
 }

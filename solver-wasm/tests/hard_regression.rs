@@ -66,14 +66,47 @@ fn check(kind: Kind, ate_mm: f64, are_deg: f64, max_deg: f64) {
     }
 }
 
+/// Sequence `index` alone: every frame within `max_deg`, none beyond 3°
+/// unflagged.
+fn check_one(index: usize, max_deg: f64) {
+    let (m, r) = run(index);
+    assert!(
+        m.max_rot_err_deg < max_deg,
+        "#{index}: max {:.2} deg",
+        m.max_rot_err_deg
+    );
+    assert_eq!(
+        unflagged_beyond_3_deg(&m, &r),
+        Vec::<usize>::new(),
+        "#{index}: frames beyond 3° unflagged"
+    );
+}
+
+fn unflagged_beyond_3_deg(m: &Metrics, r: &TrackResult) -> Vec<usize> {
+    m.per_frame
+        .iter()
+        .zip(&r.frames)
+        .filter(|(e, f)| e.rot_deg.unwrap_or(0.0) > 3.0 && !f.suspect)
+        .map(|(_, f)| f.index)
+        .collect()
+}
+
 #[test]
 fn ringing() {
     check(Kind::Ringing, 2.0, 0.2, 2.0);
 }
 
+/// And sequence #55: the blurred chroma leaves a band of each face's outer
+/// pixels outside the colour threshold (this kind's frame 1 shows 1.6–2.6
+/// px, the sample videos about 0.5), and once the cube recedes its faces of
+/// 500–900 px² were labelled too thinly to pass as quads: a lone face ended
+/// the track 14.4° off. Frame 1's erosion now loosens the threshold
+/// (`TrackerOptions::max_color_erosion_px`): 4.51° at worst, in a flagged
+/// single-face run.
 #[test]
 fn bleed() {
     check(Kind::Bleed, 3.0, 0.45, 5.0);
+    check_one(55, 5.0);
 }
 
 /// Non-rigid corners: the rigid fit cannot follow them, so the bounds are
@@ -123,9 +156,16 @@ fn long() {
 /// and the velocity with it, and the track came back 90° turned (ARE 53.8°).
 /// Fragments far smaller than their face's prediction are now left out
 /// (`TrackerOptions::min_area_ratio`): ARE 0.24°, max 2.2°.
+///
+/// And sequence #87: after the blob, a lone face's re-solve took one of its
+/// turns about its normal at random (180°), and the track alternated between
+/// the two for the rest of the video, 180° off on every other frame,
+/// unflagged. The re-solve now keeps the turn nearest the prediction
+/// (`FrameSolver::solve_quads_near`).
 #[test]
 fn partial() {
     check(Kind::Partial, 1.1, 0.25, 3.5);
     let (m, _) = run(33);
     assert!(m.max_rot_err_deg < 3.5, "#33: max {:.2}", m.max_rot_err_deg);
+    check_one(87, 3.0);
 }

@@ -119,7 +119,31 @@ pub struct TrackerOptions {
     /// (docs/measurements.md, Harder damage). Runs with faces on both sides
     /// are held by them and keep the prior.
     pub motion_prior_min_scale: f64,
+    /// Widest colour erosion (px) that frame 1's faces may show before the
+    /// detector's colour threshold is loosened, in steps of
+    /// [`COLOR_THRESHOLD_STEP`] up to [`COLOR_THRESHOLD_LOOSEST`]: the
+    /// erosion is the band inside a refined face outline that the threshold
+    /// leaves unlabelled, (area − labelled pixels) / perimeter, the median
+    /// over frame 1's faces. Default 1.2; 0 turns it off.
+    ///
+    /// Where a video's chroma is blurred by a few pixels, a face's outer
+    /// pixels keep its luma but lose enough of its colour to fall outside the
+    /// threshold; the labels then stop 2–3 px inside the outline, and once
+    /// the cube recedes its smaller faces no longer pass as quads
+    /// (docs/measurements.md, Harder damage). Videos that label their faces
+    /// up to their outlines (about 0.5 px) keep the threshold they were given.
+    pub max_color_erosion_px: f64,
 }
+
+/// How much [`TrackerOptions::max_color_erosion_px`] loosens the colour
+/// threshold at a time (RGB distance).
+pub const COLOR_THRESHOLD_STEP: f64 = 30.0;
+
+/// The loosest colour threshold [`TrackerOptions::max_color_erosion_px`]
+/// goes to (RGB distance): beyond it, mixtures of two faces' colours at
+/// their shared edges start to pass as either (on the sample videos, a
+/// threshold of 130 for every video made ARE worse, 0.40° to 0.54°).
+pub const COLOR_THRESHOLD_LOOSEST: f64 = 130.0;
 
 impl Default for TrackerOptions {
     fn default() -> Self {
@@ -137,6 +161,7 @@ impl Default for TrackerOptions {
             long_run_rot_accel_scale: 0.4,
             long_run_min_frames: 10,
             motion_prior_min_scale: 0.03,
+            max_color_erosion_px: 1.2,
         }
     }
 }

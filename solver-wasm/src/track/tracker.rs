@@ -4,7 +4,10 @@
 
 use nalgebra::{Vector2, Vector3};
 
-use super::{InitSource, TrackResult, TrackedFrame, TrackerOptions};
+use super::{
+    InitSource, TrackResult, TrackedFrame, TrackerOptions, COLOR_THRESHOLD_LOOSEST,
+    COLOR_THRESHOLD_STEP,
+};
 use crate::camera::Intrinsics;
 use crate::canonical::canonical_pose;
 use crate::cube::{Cube, Face};
@@ -148,6 +151,7 @@ impl Tracker {
         if !self.frames.is_empty() {
             return self.push_quads(width, height, quads);
         }
+        quads = self.loosen_color_threshold(quads, detect);
         // Frame 1 calibrates on, and learns the colours from, whole faces.
         quads.retain(|q| !q.is_clipped());
         let calibrated = self.calibrate(&quads);
@@ -160,6 +164,32 @@ impl Tracker {
         let tracked = self.first_frame(quads)?;
         self.frames.push(tracked);
         Ok(self.frames.last().unwrap())
+    }
+
+    /// Frame 1's `quads`, detected again with a looser colour threshold
+    /// while their colour erosion exceeds
+    /// [`TrackerOptions::max_color_erosion_px`]; the detector and the
+    /// options keep the threshold found.
+    fn loosen_color_threshold(
+        &mut self,
+        mut quads: Vec<Quad>,
+        detect: &mut dyn FnMut(&mut Detector) -> Vec<Quad>,
+    ) -> Vec<Quad> {
+        let limit = self.options.max_color_erosion_px;
+        let mut opts = self.options.solve.detect;
+        let min_area = 1.6 * opts.min_area_for(self.intrinsics.height);
+        while limit > 0.0
+            && color_erosion_px(&quads, min_area).is_some_and(|e| e > limit)
+            && opts.color_threshold + COLOR_THRESHOLD_STEP <= COLOR_THRESHOLD_LOOSEST
+        {
+            opts.color_threshold += COLOR_THRESHOLD_STEP;
+            let Ok(d) = Detector::new(opts) else { break };
+            self.detector = d;
+            self.options.solve.detect = opts;
+            self.solver.options.detect = opts;
+            quads = detect(&mut self.detector);
+        }
+        quads
     }
 
     /// The detector frames after the first are detected with (frame 1 may
@@ -306,7 +336,7 @@ impl Tracker {
             _ => !quads.is_empty(),
         };
         if bad {
-            let alt = self.solver.solve_quads(quads, None, &self.colors);
+            let alt = self.solver.solve_quads_near(quads, &prior, &self.colors);
             let better = alt.status == FrameStatus::Detected
                 && (r.status != FrameStatus::Detected
                     || alt.faces.len() > r.faces.len()
@@ -412,4 +442,26 @@ impl Tracker {
         r.resmooth(&self.options)?;
         Ok(r)
     }
+}
+
+/// The median colour erosion (px) of the whole refined quads of at least
+/// `min_area` px²: (area − labelled pixels) / perimeter, how far inside the
+/// refined outline the colour threshold stops labelling; `None` without
+/// such quads.
+fn color_erosion_px(quads: &[Quad], min_area: f64) -> Option<f64> {
+    let mut e: Vec<f64> = quads
+        .iter()
+        .filter(|q| q.refined && !q.is_clipped() && q.area >= min_area)
+        .map(|q| {
+            let perimeter: f64 = (0..4)
+                .map(|i| (q.corners[i] - q.corners[(i + 1) % 4]).norm())
+                .sum();
+            (q.area - q.pixels as f64) / perimeter.max(1.0)
+        })
+        .collect();
+    if e.is_empty() {
+        return None;
+    }
+    e.sort_by(|a, b| a.total_cmp(b));
+    Some(e[e.len() / 2])
 }
