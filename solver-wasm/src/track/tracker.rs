@@ -137,8 +137,9 @@ impl Tracker {
     }
 
     /// [`push`](Self::push) of a `width × height` frame that `detect` finds
-    /// the faces of with the detector it is given (twice on frame 1, which
-    /// may recalibrate the detector in between): a frame held in another form
+    /// the faces of with the detector it is given (up to four times on frame
+    /// 1, which may loosen the colour threshold and recalibrate the detector
+    /// in between): a frame held in another form
     /// ([`Detector::detect_yuv420`]) then tracks as its pixels would.
     pub(crate) fn push_with(
         &mut self,
