@@ -5,7 +5,8 @@
 //! assignment), and how many frames beyond 2° were left unflagged:
 //! `cargo run --release -p proxypose-solver --example synthetic_report -- [--n N] [--seed S]
 //! [--set sample|hard] [--kind K] [--threads T] [--worst W] [--no-smooth]
-//! [--no-border-corners] [--motion-prior F] [--threshold RGB] [--erosion PX]`: `--set
+//! [--no-border-corners] [--motion-prior F] [--threshold RGB] [--erosion PX]
+//! [--lone-jump F]`: `--set
 //! hard` runs the harder damage kinds (ringing, bleed, wobble, flicker, spin,
 //! motion-blur, partial, lowres, long), the default the sample kinds (clean,
 //! soft, diffusion, fast, dropout, slow, far); `--kind` keeps one of the set.
@@ -13,7 +14,8 @@
 //! `PP_QUADS=F,G,..` what the default detector finds in those frames, and with
 //! `PP_DUMP=DIR` those frames as PPM images in `DIR`. `--threshold` is the
 //! detector's colour threshold, `--erosion` the tracker's
-//! `max_color_erosion_px` (0: the threshold stays as given).
+//! `max_color_erosion_px` (0: the threshold stays as given), `--lone-jump`
+//! its `max_lone_face_jump` (0: off).
 #[path = "../tests/synth_seq/mod.rs"]
 mod synth_seq;
 
@@ -151,6 +153,7 @@ fn main() {
             "--no-border-corners" => opts.solve.detect.border_corners = false,
             "--threshold" => opts.solve.detect.color_threshold = val().parse().expect("a distance"),
             "--erosion" => opts.max_color_erosion_px = val().parse().expect("px"),
+            "--lone-jump" => opts.max_lone_face_jump = val().parse().expect("a fraction"),
             "--motion-prior" => opts.motion_prior_min_scale = val().parse().expect("a factor"),
             _ => panic!("unknown argument {a}"),
         }

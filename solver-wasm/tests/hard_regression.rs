@@ -162,10 +162,20 @@ fn long() {
 /// the two for the rest of the video, 180° off on every other frame,
 /// unflagged. The re-solve now keeps the turn nearest the prediction
 /// (`FrameSolver::solve_quads_near`).
+///
+/// And sequences #69 and #87 again: a fragment of a face (1,154 px² of
+/// 1,952; 763 of 1,850), the only quad of a frame after frames without any,
+/// was fitted as the whole face, 0.3–0.55 of the depth behind the cube, and
+/// the smoothing followed it: ATE 32.3 and 22.4 mm. A lone face that far
+/// from the prediction is now left out (`TrackerOptions::max_lone_face_jump`).
 #[test]
 fn partial() {
     check(Kind::Partial, 1.1, 0.25, 3.5);
     let (m, _) = run(33);
     assert!(m.max_rot_err_deg < 3.5, "#33: max {:.2}", m.max_rot_err_deg);
     check_one(87, 3.0);
+    for i in [69, 87] {
+        let (m, _) = run(i);
+        assert!(m.ate_mm < 5.0, "#{i}: ATE {:.2} mm", m.ate_mm);
+    }
 }

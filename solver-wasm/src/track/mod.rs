@@ -133,7 +133,27 @@ pub struct TrackerOptions {
     /// (docs/measurements.md, Harder damage). Videos that label their faces
     /// up to their outlines (about 0.5 px) keep the threshold they were given.
     pub max_color_erosion_px: f64,
+    /// Largest distance, as a fraction of the predicted depth, that a frame
+    /// solved from one whole face alone (no other face, whole or cut by the
+    /// border) may put the cube from the prediction while the last detected
+    /// frame is at most [`LONE_FACE_GATE_FRAMES`] back and saw two whole
+    /// faces (after lone faces, whose poses scatter by degrees, the
+    /// prediction may be far off); beyond it the frame is predicted instead. Default 0.15; 0 turns it off.
+    ///
+    /// A lone face's depth comes from its size, so a fragment of it (a blob
+    /// erasing part of the face) fitted as the whole face lands the cube far
+    /// behind where it is, 0.3–0.55 of its depth on the synthetic partial
+    /// kind, and the smoothing, whose translation prior is robust so that
+    /// real changes of motion pass, follows it (docs/measurements.md, Harder
+    /// damage). A whole face seen a few frames after the last fix stays
+    /// within a few per cent of the prediction.
+    pub max_lone_face_jump: f64,
 }
+
+/// How many frames back the last detected frame may lie for
+/// [`TrackerOptions::max_lone_face_jump`] to apply: the prediction is then
+/// still good to a few per cent of the depth.
+pub const LONE_FACE_GATE_FRAMES: usize = 6;
 
 /// How much [`TrackerOptions::max_color_erosion_px`] loosens the colour
 /// threshold at a time (RGB distance).
@@ -162,6 +182,7 @@ impl Default for TrackerOptions {
             long_run_min_frames: 10,
             motion_prior_min_scale: 0.03,
             max_color_erosion_px: 1.2,
+            max_lone_face_jump: 0.15,
         }
     }
 }

@@ -4,7 +4,7 @@
 
 use super::{TrackResult, TrackerOptions};
 use crate::camera::Intrinsics;
-use crate::cube::Cube;
+use crate::cube::{Cube, Face};
 use crate::error::SolveError;
 use crate::frame::{correspondences, FrameStatus};
 use crate::pnp::{reprojection_rms, Correspondence};
@@ -228,8 +228,9 @@ impl TrackResult {
 
     /// Flags frames whose final pose should not be trusted: poorly determined
     /// (large rotation uncertainty), inconsistent (the pose does not explain
-    /// the frame's own faces, or a multi-face measurement disagrees with the
-    /// sequence), or bridged over a gap of several undetected frames.
+    /// the frame's own faces, a multi-face measurement disagrees with the
+    /// sequence, or a face was assigned against its colour), or bridged over
+    /// a gap of several undetected frames.
     fn flag_suspects(&mut self, k: &Intrinsics, o: &TrackerOptions) {
         let cube = Cube::new(self.cube_edge);
         let mut rms: Vec<f64> = self
@@ -246,6 +247,12 @@ impl TrackResult {
             .iter()
             .map(|f| f.status != FrameStatus::Detected)
             .collect();
+        // The face each colour shows: its own, or the one frame 1 showed it on
+        // (the tracker's colour belief).
+        let mut colour_face = Face::ALL;
+        for o in self.frames.first().map_or(&[][..], |f| &f.faces[..]) {
+            colour_face[o.color.index()] = o.face;
+        }
         // Whether a frame with two or more faces comes at or after each index.
         let mut multi_after = vec![false; n + 1];
         for i in (0..n).rev() {
@@ -261,7 +268,14 @@ impl TrackResult {
             let disagree = f.faces.len() >= 2
                 && rotation_angle(&f.pose.r, &f.frame_pose.r).to_degrees()
                     > o.suspect_disagreement_deg;
+            // A quad taken for a face other than the one its colour shows:
+            // geometry overruled colour, which a wrong prediction also does.
+            let against_colour = f
+                .faces
+                .iter()
+                .any(|o| colour_face[o.color.index()] != o.face);
             f.suspect = gap
+                || against_colour
                 || tail
                 || f.rot_std_deg > o.suspect_rot_std_deg
                 || (reproj.is_finite() && reproj > (4.0 * typical).max(2.0))
@@ -312,6 +326,35 @@ mod tests {
             frames,
             smoothed: false,
         }
+    }
+
+    /// A face assigned against its colour flags its frame: geometry overruled
+    /// colour, as a wrong prediction makes it do. Frame 1's own pairs of
+    /// colour and face are the belief, not the palette.
+    #[test]
+    fn a_face_assigned_against_its_colour_is_suspect() {
+        let mut r = track_with_rms(&[0.5; 4]);
+        let k = r.intrinsics;
+        let cube = Cube::new(r.cube_edge);
+        let proj = crate::matching::project_faces(&cube, &r.frames[0].pose, &k);
+        let seen = |face: Face, color: Face| crate::frame::FaceObservation {
+            face,
+            color,
+            corners: proj[face.index()].unwrap(),
+            area: 5000.0,
+            refined: true,
+            clipped: [false; 4],
+        };
+        // Frame 1 showed blue on −z (its own face) and green on +y.
+        r.frames[0].faces = vec![seen(Face::NegZ, Face::NegY), seen(Face::PosY, Face::PosX)];
+        // Blue on its own face, against frame 1's belief.
+        r.frames[1].faces = vec![seen(Face::NegY, Face::NegY)];
+        r.frames[2].faces = vec![seen(Face::PosY, Face::PosX)];
+        // Green on its own face, against frame 1's belief too.
+        r.frames[3].faces = vec![seen(Face::PosX, Face::PosX)];
+        r.flag_suspects(&k, &TrackerOptions::default());
+        let flags: Vec<bool> = r.frames.iter().map(|f| f.suspect).collect();
+        assert_eq!(flags, [false, true, false, true]);
     }
 
     /// Both acceleration priors get the noise scale: each weight is px², so

@@ -6,7 +6,7 @@ use nalgebra::{Vector2, Vector3};
 
 use super::{
     InitSource, TrackResult, TrackedFrame, TrackerOptions, COLOR_THRESHOLD_LOOSEST,
-    COLOR_THRESHOLD_STEP,
+    COLOR_THRESHOLD_STEP, LONE_FACE_GATE_FRAMES,
 };
 use crate::camera::Intrinsics;
 use crate::canonical::canonical_pose;
@@ -14,7 +14,7 @@ use crate::cube::{Cube, Face};
 use crate::detect::polygon::signed_area;
 use crate::detect::{Detector, Quad};
 use crate::error::SolveError;
-use crate::frame::{correspondences, FaceObservation, FrameSolver, FrameStatus};
+use crate::frame::{correspondences, FaceObservation, FrameResult, FrameSolver, FrameStatus};
 use crate::image::FrameRef;
 use crate::matching::{
     front_winding, identity_colors, is_front_facing, project_faces, quad_face_distance,
@@ -347,6 +347,17 @@ impl Tracker {
                 rematched = true;
             }
         }
+        if self.lone_face_jumps(&r, &prior) {
+            r = FrameResult {
+                status: FrameStatus::Predicted,
+                pose: Some(prior),
+                faces: Vec::new(),
+                rms_px: f64::NAN,
+                rot_std_deg: f64::NAN,
+                trans_std: f64::NAN,
+                ..r
+            };
+        }
         let (pose, status) = match (r.status, r.pose) {
             (FrameStatus::Detected, Some(p)) => (p, FrameStatus::Detected),
             _ => (prior, FrameStatus::Predicted),
@@ -375,6 +386,29 @@ impl Tracker {
             frame_trans_std: r.trans_std,
             rematched,
             suspect: false,
+        }
+    }
+
+    /// Whether `r`, solved from one whole face alone, puts the cube farther from
+    /// the prediction `prior` than [`TrackerOptions::max_lone_face_jump`]
+    /// allows while the last detected frame is recent and saw two whole faces.
+    fn lone_face_jumps(&self, r: &FrameResult, prior: &Pose) -> bool {
+        let limit = self.options.max_lone_face_jump;
+        let (FrameStatus::Detected, Some(pose)) = (r.status, r.pose) else {
+            return false;
+        };
+        // The prediction is good only from a frame that two faces fixed: after
+        // lone faces, whose poses scatter by degrees, it may be far off.
+        let recent = self
+            .frames
+            .iter()
+            .rev()
+            .take(LONE_FACE_GATE_FRAMES)
+            .find(|f| f.status == FrameStatus::Detected)
+            .is_some_and(|f| f.faces.iter().filter(|o| !o.is_clipped()).count() >= 2);
+        let lone = matches!(r.faces.as_slice(), [f] if !f.is_clipped());
+        limit > 0.0 && recent && lone && prior.t.z > 0.0 && {
+            (pose.t - prior.t).norm() > limit * prior.t.z
         }
     }
 
