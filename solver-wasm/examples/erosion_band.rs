@@ -9,6 +9,7 @@ mod common;
 #[path = "../tests/synth_seq/mod.rs"]
 mod synth_seq;
 
+use proxypose_solver::track::color_erosion_px;
 use proxypose_solver::{Detector, FrameRef};
 
 fn band(frame: &FrameRef<'_>, thr: f64) -> f64 {
@@ -16,20 +17,8 @@ fn band(frame: &FrameRef<'_>, thr: f64) -> f64 {
         color_threshold: thr,
         ..Default::default()
     };
-    let mut d = Detector::new(o).unwrap();
-    let mut v: Vec<f64> = d
-        .detect(frame)
-        .iter()
-        .filter(|q| q.refined && q.area > 800.0 && !q.is_clipped())
-        .map(|q| {
-            let per: f64 = (0..4)
-                .map(|i| (q.corners[i] - q.corners[(i + 1) % 4]).norm())
-                .sum();
-            (q.area - q.pixels as f64) / per
-        })
-        .collect();
-    v.sort_by(|a, b| a.total_cmp(b));
-    v.get(v.len() / 2).copied().unwrap_or(f64::NAN)
+    let quads = Detector::new(o).unwrap().detect(frame);
+    color_erosion_px(&quads, 800.0).unwrap_or(f64::NAN)
 }
 
 fn main() {

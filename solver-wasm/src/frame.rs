@@ -132,6 +132,22 @@ pub struct FrameResult {
     pub trans_std: f64,
 }
 
+impl FrameResult {
+    /// A frame left to the prediction `prior`: no face used, `quads` kept as
+    /// found.
+    pub fn predicted(quads: Vec<Quad>, prior: Pose) -> Self {
+        FrameResult {
+            status: FrameStatus::Predicted,
+            pose: Some(prior),
+            faces: Vec::new(),
+            quads,
+            rms_px: f64::NAN,
+            rot_std_deg: f64::NAN,
+            trans_std: f64::NAN,
+        }
+    }
+}
+
 /// Solves frames one at a time; holds the detector's buffers.
 #[derive(Debug, Clone)]
 pub struct FrameSolver {
@@ -244,15 +260,7 @@ impl FrameSolver {
                 rot_std_deg: s.rot_std_deg,
                 trans_std: s.trans_std,
             },
-            (_, Some(p)) => FrameResult {
-                status: FrameStatus::Predicted,
-                pose: Some(*p),
-                faces: Vec::new(),
-                quads,
-                rms_px: f64::NAN,
-                rot_std_deg: f64::NAN,
-                trans_std: f64::NAN,
-            },
+            (_, Some(p)) => FrameResult::predicted(quads, *p),
             (_, None) => FrameResult {
                 status: FrameStatus::Lost,
                 pose: None,

@@ -18,7 +18,7 @@ use crate::pose::Pose;
 use crate::refine::SmoothOptions;
 
 pub use calibrate::calibrate_first_frame;
-pub use tracker::Tracker;
+pub use tracker::{color_erosion_px, Tracker};
 
 /// How the first frame's pose was obtained.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
@@ -128,25 +128,24 @@ pub struct TrackerOptions {
     ///
     /// Where a video's chroma is blurred by a few pixels, a face's outer
     /// pixels keep its luma but lose enough of its colour to fall outside the
-    /// threshold; the labels then stop 2–3 px inside the outline, and once
-    /// the cube recedes its smaller faces no longer pass as quads
+    /// threshold; the labels then stop pixels short of the outline, and once the
+    /// cube recedes its smaller faces no longer pass as quads
     /// (docs/measurements.md, Harder damage). Videos that label their faces
-    /// up to their outlines (about 0.5 px) keep the threshold they were given.
+    /// up to their outlines keep the threshold they were given.
     pub max_color_erosion_px: f64,
     /// Largest distance, as a fraction of the predicted depth, that a frame
     /// solved from one whole face alone (no other face, whole or cut by the
     /// border) may put the cube from the prediction while the last detected
     /// frame is at most [`LONE_FACE_GATE_FRAMES`] back and saw two whole
     /// faces (after lone faces, whose poses scatter by degrees, the
-    /// prediction may be far off); beyond it the frame is predicted instead. Default 0.15; 0 turns it off.
+    /// prediction may be far off); beyond it the frame is predicted
+    /// instead. Default 0.15; 0 turns it off.
     ///
     /// A lone face's depth comes from its size, so a fragment of it (a blob
     /// erasing part of the face) fitted as the whole face lands the cube far
-    /// behind where it is, 0.3–0.55 of its depth on the synthetic partial
-    /// kind, and the smoothing, whose translation prior is robust so that
-    /// real changes of motion pass, follows it (docs/measurements.md, Harder
-    /// damage). A whole face seen a few frames after the last fix stays
-    /// within a few per cent of the prediction.
+    /// behind where it is, and the smoothing, whose translation prior is
+    /// robust so that real changes of motion pass, follows it
+    /// (docs/measurements.md, Harder damage).
     pub max_lone_face_jump: f64,
 }
 
@@ -160,9 +159,8 @@ pub const LONE_FACE_GATE_FRAMES: usize = 6;
 pub const COLOR_THRESHOLD_STEP: f64 = 30.0;
 
 /// The loosest colour threshold [`TrackerOptions::max_color_erosion_px`]
-/// goes to (RGB distance): beyond it, mixtures of two faces' colours at
-/// their shared edges start to pass as either (on the sample videos, a
-/// threshold of 130 for every video made ARE worse, 0.40° to 0.54°).
+/// goes to (RGB distance): looser ones let mixtures of two faces' colours at
+/// their shared edges pass as either (docs/measurements.md, Harder damage).
 pub const COLOR_THRESHOLD_LOOSEST: f64 = 130.0;
 
 impl Default for TrackerOptions {

@@ -511,6 +511,14 @@ mod tests {
                 clean_prior_reference_px: f64::NAN,
                 ..o
             },
+            TrackerOptions {
+                max_color_erosion_px: -1.0,
+                ..o
+            },
+            TrackerOptions {
+                max_lone_face_jump: f64::NAN,
+                ..o
+            },
         ] {
             assert!(Tracker::new(k, cube, None, bad).is_err());
         }

@@ -90,6 +90,16 @@ impl Tracker {
                 options.motion_prior_min_scale
             )));
         }
+        for (name, v) in [
+            ("max_color_erosion_px", options.max_color_erosion_px),
+            ("max_lone_face_jump", options.max_lone_face_jump),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err(SolveError::InvalidInput(format!(
+                    "{name} must be finite and >= 0 (0 turns it off), got {v}"
+                )));
+            }
+        }
         if options.rematch_factor.is_nan() || options.rematch_factor <= 1.0 {
             return Err(SolveError::InvalidInput(
                 "rematch_factor must exceed 1".into(),
@@ -348,15 +358,7 @@ impl Tracker {
             }
         }
         if self.lone_face_jumps(&r, &prior) {
-            r = FrameResult {
-                status: FrameStatus::Predicted,
-                pose: Some(prior),
-                faces: Vec::new(),
-                rms_px: f64::NAN,
-                rot_std_deg: f64::NAN,
-                trans_std: f64::NAN,
-                ..r
-            };
+            r = FrameResult::predicted(r.quads, prior);
         }
         let (pose, status) = match (r.status, r.pose) {
             (FrameStatus::Detected, Some(p)) => (p, FrameStatus::Detected),
@@ -483,7 +485,7 @@ impl Tracker {
 /// `min_area` px²: (area − labelled pixels) / perimeter, how far inside the
 /// refined outline the colour threshold stops labelling; `None` without
 /// such quads.
-fn color_erosion_px(quads: &[Quad], min_area: f64) -> Option<f64> {
+pub fn color_erosion_px(quads: &[Quad], min_area: f64) -> Option<f64> {
     let mut e: Vec<f64> = quads
         .iter()
         .filter(|q| q.refined && !q.is_clipped() && q.area >= min_area)
