@@ -3,7 +3,8 @@
 //! `cargo run --release -p proxypose-solver --example sample_report [-- --no-smooth] [w_t=..]
 //! [w_r=..] [w_at=..] [w_ar=..] [loss_at=l2|huber|cauchy] [acc_t=MM] [loss_ar=..] [acc_r=DEG]
 //! [huber=PX] [cauchy=PX] [window=PX] [min_area=PX2] [register=0|1] [border=0|1]
-//! [motion_prior=F] [threshold=RGB] [erosion=PX]` (settings on top of the
+//! [motion_prior=F] [threshold=RGB] [erosion=PX] [persistent=DEG]
+//! [rot_std=DEG] [tail_std=DEG] [long_run=N]` (settings on top of the
 //! default smoothing; `acc_t`, `acc_r` are the acceleration losses' scales in
 //! mm/frame² and °/frame²).
 #[path = "../tests/common/mod.rs"]
@@ -79,6 +80,10 @@ fn main() {
             "register" => opts.auto_register = v > 0.0,
             "border" => opts.solve.detect.border_corners = v > 0.0,
             "motion_prior" => opts.motion_prior_min_scale = v,
+            "persistent" => opts.suspect_persistent_rot_std_deg = v,
+            "rot_std" => opts.suspect_rot_std_deg = v,
+            "long_run" => opts.long_run_min_frames = v as usize,
+            "tail_std" => opts.suspect_tail_rot_std_deg = v,
             _ => panic!("unknown setting {k}"),
         }
     }
@@ -129,7 +134,10 @@ fn main() {
             .filter(|e| e.rot_deg.unwrap_or(0.0) > 2.0)
             .count();
         if std::env::var("PP_SUSP").is_ok() {
-            println!("  suspects {suspect}: frames >2deg {above2}, unflagged of them {bad_suspect}, flagged with <1deg {false_alarm}");
+            println!(
+                "  suspects {suspect}: frames >2deg {above2}, unflagged of them {bad_suspect}, flagged with <1deg {false_alarm}, residual persistence {:.2}",
+                r.residual_persistence()
+            );
         }
         // The per-case targets, in the order of the columns.
         let misses: String = [
@@ -167,12 +175,13 @@ fn main() {
         if std::env::var("PP_DEBUG").is_ok_and(|c| case.name.starts_with(&c)) {
             for (e, f) in m.per_frame.iter().zip(&r.frames) {
                 println!(
-                    "  f{:02} {:?} faces {} rms {:.2} std {:.2} rot {:.2} perframe {:.2} t {:.1}mm dt {:+.1},{:+.1},{:+.1}mm z {:.3} susp {} rematch {}",
+                    "  f{:02} {:?} faces {} rms {:.2} std {:.2} fstd {:.2} rot {:.2} perframe {:.2} t {:.1}mm dt {:+.1},{:+.1},{:+.1}mm z {:.3} susp {} rematch {}",
                     f.index,
                     f.status,
                     f.faces.len(),
                     f.rms_px,
                     f.rot_std_deg,
+                    f.frame_rot_std_deg,
                     e.rot_deg.unwrap_or(f64::NAN),
                     proxypose_solver::pose::rotation_angle(&f.frame_pose.r, &case.poses[f.index].r).to_degrees(),
                     e.trans.unwrap_or(f64::NAN) * 1000.0,

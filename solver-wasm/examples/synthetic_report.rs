@@ -15,7 +15,8 @@
 //! `PP_DUMP=DIR` those frames as PPM images in `DIR`. `--threshold` is the
 //! detector's colour threshold, `--erosion` the tracker's
 //! `max_color_erosion_px` (0: the threshold stays as given), `--lone-jump`
-//! its `max_lone_face_jump` (0: off).
+//! its `max_lone_face_jump` (0: off), `--long-run` its `long_run_min_frames`,
+//! `--persistent` its `suspect_persistent_rot_std_deg` (0: off).
 #[path = "../tests/synth_seq/mod.rs"]
 mod synth_seq;
 
@@ -37,6 +38,7 @@ struct Outcome {
     dropped: Vec<usize>,
     metrics: Metrics,
     track: TrackResult,
+    truth: Vec<proxypose_solver::Pose>,
 }
 
 fn run_one(index: usize, base: u64, kinds: &[Kind], opts: &TrackerOptions) -> Outcome {
@@ -58,6 +60,7 @@ fn run_one(index: usize, base: u64, kinds: &[Kind], opts: &TrackerOptions) -> Ou
         dropped: s.dropped,
         metrics,
         track,
+        truth: s.truth,
     }
 }
 
@@ -154,6 +157,8 @@ fn main() {
             "--threshold" => opts.solve.detect.color_threshold = val().parse().expect("a distance"),
             "--erosion" => opts.max_color_erosion_px = val().parse().expect("px"),
             "--lone-jump" => opts.max_lone_face_jump = val().parse().expect("a fraction"),
+            "--long-run" => opts.long_run_min_frames = val().parse().expect("a count"),
+            "--persistent" => opts.suspect_persistent_rot_std_deg = val().parse().expect("degrees"),
             "--motion-prior" => opts.motion_prior_min_scale = val().parse().expect("a factor"),
             _ => panic!("unknown argument {a}"),
         }
@@ -212,6 +217,10 @@ fn main() {
         outs.len(),
         start.elapsed().as_secs_f64()
     );
+
+    if let Ok(path) = std::env::var("PP_FRAMES") {
+        write_frames(&path, &outs);
+    }
 
     let mut by_err: Vec<&Outcome> = outs.iter().collect();
     by_err.sort_by(|a, b| {
@@ -312,13 +321,14 @@ fn main() {
                 .map(|x| format!("{}:{:.0}", x.face.label(), x.area))
                 .collect();
             println!(
-                "  f{:02} {:?} faces [{}] truth [{}] rms {:.2} std {:.2} rot {:.2} perframe {:.2} t {:.1}mm susp {} rematch {}",
+                "  f{:02} {:?} faces [{}] truth [{}] rms {:.2} std {:.2} fstd {:.2} rot {:.2} perframe {:.2} t {:.1}mm susp {} rematch {}",
                 f.index,
                 f.status,
                 faces.join(" "),
                 truth.join(" "),
                 f.rms_px,
                 f.rot_std_deg,
+                f.frame_rot_std_deg,
                 e.rot_deg.unwrap_or(f64::NAN),
                 per_frame,
                 e.trans.unwrap_or(f64::NAN) * 1000.0,
@@ -327,4 +337,79 @@ fn main() {
             );
         }
     }
+}
+
+/// Every frame of every sequence as a CSV row, to study the suspect flag
+/// offline: the frame's errors, uncertainties and fit, and the lag-1
+/// correlation of its corner residuals (against the smoothed pose) with the
+/// previous frame's, which is near 0 for independent noise and near 1 for a
+/// slow non-rigid wobble.
+fn write_frames(path: &str, outs: &[Outcome]) {
+    use proxypose_solver::matching::project_faces;
+    use proxypose_solver::Cube;
+    use std::fmt::Write;
+    let mut csv = String::from(
+        "index,kind,frame,status,faces,rms,std,fstd,err,perframe,suspect,lag1,track_rms\n",
+    );
+    for o in outs {
+        let t = &o.track;
+        let cube = Cube::new(t.cube_edge);
+        let mut rms: Vec<f64> = t
+            .frames
+            .iter()
+            .filter(|f| f.index > 0 && f.rms_px.is_finite())
+            .map(|f| f.rms_px)
+            .collect();
+        rms.sort_by(|a, b| a.total_cmp(b));
+        let track_rms = rms.get(rms.len() / 2).copied().unwrap_or(f64::NAN);
+        let residuals: Vec<Vec<(usize, nalgebra::Vector2<f64>)>> = t
+            .frames
+            .iter()
+            .map(|f| {
+                let proj = project_faces(&cube, &f.pose, &t.intrinsics);
+                f.faces
+                    .iter()
+                    .filter_map(|x| proj[x.face.index()].map(|p| (x, p)))
+                    .flat_map(|(x, p)| {
+                        (0..4).map(move |j| (4 * x.face.index() + j, x.corners[j] - p[j]))
+                    })
+                    .collect()
+            })
+            .collect();
+        for (i, (e, f)) in o.metrics.per_frame.iter().zip(&t.frames).enumerate() {
+            let lag1 = if i == 0 {
+                f64::NAN
+            } else {
+                let (mut dot, mut a2, mut b2) = (0.0, 0.0, 0.0);
+                for (c, r) in &residuals[i] {
+                    if let Some((_, q)) = residuals[i - 1].iter().find(|(d, _)| d == c) {
+                        dot += r.dot(q);
+                        a2 += r.norm_squared();
+                        b2 += q.norm_squared();
+                    }
+                }
+                dot / (a2 * b2).sqrt()
+            };
+            let per_frame = rotation_angle(&f.frame_pose.r, &o.truth[f.index].r).to_degrees();
+            writeln!(
+                csv,
+                "{},{},{},{:?},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.4},{:.4}",
+                o.index,
+                o.kind.name(),
+                f.index,
+                f.status,
+                f.faces.len(),
+                f.rms_px,
+                f.rot_std_deg,
+                f.frame_rot_std_deg,
+                e.rot_deg.unwrap_or(f64::NAN),
+                per_frame,
+                f.suspect,
+                lag1,
+                track_rms
+            )
+            .unwrap();
+        }
+    }
+    std::fs::write(path, csv).unwrap();
 }

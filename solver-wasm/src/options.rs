@@ -590,6 +590,21 @@ pub fn option_table() -> Vec<OptionInfo> {
             "Flag the frames of a track's final run of single-face frames whose rotation \
              uncertainty exceeds this, degrees (their tilt is only extrapolated).",
         ),
+        Entry::new(
+            "suspect_persistent_rot_std_deg",
+            "tracker.suspect_persistent_rot_std_deg",
+            Flags,
+            "Suspect persistent σ",
+            Number,
+            n(t.suspect_persistent_rot_std_deg),
+        )
+        .unit("deg")
+        .min(0.0)
+        .advanced()
+        .help(
+            "Flag frames whose rotation uncertainty, widened for corner misfit that persists \
+             from frame to frame (a cube not quite rigid), exceeds this, degrees; 0 turns it off.",
+        ),
     ]
 }
 

@@ -17,12 +17,17 @@ use synth_seq::{generate, spec_in, track, Kind};
 const BASE_SEED: u64 = 1;
 
 fn run(index: usize) -> (Metrics, TrackResult) {
-    let (kind, seed) = spec_in(&Kind::HARD, BASE_SEED, index);
+    run_in(BASE_SEED, index)
+}
+
+/// Sequence `index` of the report's `--seed base`.
+fn run_in(base: u64, index: usize) -> (Metrics, TrackResult) {
+    let (kind, seed) = spec_in(&Kind::HARD, base, index);
     let s = generate(kind, seed);
     let r = track(&s, TrackerOptions::default());
     let m = evaluate(&r.poses(), &s.truth, &s.intrinsics, &EvalOptions::default()).unwrap();
     println!(
-        "#{index} {}: ATE {:.2} mm, ARE {:.3} deg, RPE-r {:.3} deg, 2D {:.3} px, max {:.2} deg",
+        "seed {base} #{index} {}: ATE {:.2} mm, ARE {:.3} deg, RPE-r {:.3} deg, 2D {:.3} px, max {:.2} deg",
         kind.name(),
         m.ate_mm,
         m.are_deg,
@@ -69,7 +74,12 @@ fn check(kind: Kind, ate_mm: f64, are_deg: f64, max_deg: f64) {
 /// Sequence `index` alone: every frame within `max_deg`, none beyond 3°
 /// unflagged.
 fn check_one(index: usize, max_deg: f64) {
-    let (m, r) = run(index);
+    check_one_in(BASE_SEED, index, max_deg);
+}
+
+/// [`check_one`] on sequence `index` of the report's `--seed base`.
+fn check_one_in(base: u64, index: usize, max_deg: f64) {
+    let (m, r) = run_in(base, index);
     assert!(
         m.max_rot_err_deg < max_deg,
         "#{index}: max {:.2} deg",
@@ -111,9 +121,16 @@ fn bleed() {
 
 /// Non-rigid corners: the rigid fit cannot follow them, so the bounds are
 /// those of what it gets (mean ARE 1.43° on these two), not the 0.5°.
+///
+/// And sequence #74 of seed 2: its corners are off the same way for tens of
+/// frames, which smoothing does not average away, and 31 frames 3–3.9° off
+/// read a smoothed uncertainty of 0.3–0.5°, unflagged. The flag now widens
+/// the uncertainty for the misfit that persists
+/// (`TrackerOptions::suspect_persistent_rot_std_deg`).
 #[test]
 fn wobble() {
     check(Kind::Wobble, 8.0, 1.7, 4.0);
+    check_one_in(2, 74, 5.0);
 }
 
 #[test]

@@ -332,6 +332,10 @@ pub struct DetectArgs {
     #[arg(long, value_name = "DEG", value_parser = table_value("suspect_tail_rot_std_deg"),
           help = table_help("suspect_tail_rot_std_deg"))]
     pub suspect_tail_rot_std_deg: Option<f64>,
+    /// Suspect uncertainty widened for persistent misfit, degrees.
+    #[arg(long, value_name = "DEG", value_parser = table_value("suspect_persistent_rot_std_deg"),
+          help = table_help("suspect_persistent_rot_std_deg"))]
+    pub suspect_persistent_rot_std_deg: Option<f64>,
 }
 
 impl DetectArgs {
@@ -379,6 +383,9 @@ impl DetectArgs {
         }
         if let Some(v) = self.suspect_tail_rot_std_deg {
             o.suspect_tail_rot_std_deg = v;
+        }
+        if let Some(v) = self.suspect_persistent_rot_std_deg {
+            o.suspect_persistent_rot_std_deg = v;
         }
         if let Some(v) = self.suspect_disagreement_deg {
             o.suspect_disagreement_deg = v;
@@ -553,6 +560,10 @@ mod tests {
             ("suspect_rot_std_deg", t.suspect_rot_std_deg),
             ("suspect_disagreement_deg", t.suspect_disagreement_deg),
             ("suspect_tail_rot_std_deg", t.suspect_tail_rot_std_deg),
+            (
+                "suspect_persistent_rot_std_deg",
+                t.suspect_persistent_rot_std_deg,
+            ),
         ];
         for (id, want) in expected {
             let said = help_default("track", id);

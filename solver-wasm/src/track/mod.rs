@@ -57,6 +57,19 @@ pub struct TrackerOptions {
     /// smoothed pose drifts where the uncertainty, which assumes unbiased
     /// corners, says little (docs/measurements.md, Harder damage).
     pub suspect_tail_rot_std_deg: f64,
+    /// Frames are flagged suspect when their rotation uncertainty, widened
+    /// for the misfit that persists from frame to frame, exceeds this
+    /// (degrees): the smoothed uncertainty times `√((1 + ρ)/(1 − ρ))`, ρ the
+    /// track's [`TrackResult::residual_persistence`], up to the frame's own
+    /// per-frame uncertainty. Default 0.4; 0 turns it off.
+    ///
+    /// The smoothed uncertainty assumes independent corner errors; the
+    /// corners of a cube that is not quite rigid are off the same way for
+    /// tens of frames, which smoothing does not average away. Frames 3° off
+    /// were seen at up to 7 times this widened uncertainty, where the other
+    /// limits (1.5° on any frame, 0.5° on lone faces) left them unflagged
+    /// (docs/measurements.md, Harder damage).
+    pub suspect_persistent_rot_std_deg: f64,
     /// Typical per-frame corner RMS (px, the median over detected frames) at
     /// and above which the smoothing's acceleration weights
     /// [`SmoothOptions::w_ar`] and [`SmoothOptions::w_at`] are used as given;
@@ -173,6 +186,7 @@ impl Default for TrackerOptions {
             suspect_rot_std_deg: 1.5,
             suspect_disagreement_deg: 3.0,
             suspect_tail_rot_std_deg: 0.5,
+            suspect_persistent_rot_std_deg: 0.4,
             clean_prior_reference_px: 0.5,
             clean_prior_min_scale: 1.0 / 3.0,
             min_area_ratio: 0.4,

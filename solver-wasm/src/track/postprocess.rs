@@ -7,9 +7,14 @@ use crate::camera::Intrinsics;
 use crate::cube::{Cube, Face};
 use crate::error::SolveError;
 use crate::frame::{correspondences, FrameStatus};
+use crate::matching::project_faces;
 use crate::pnp::{reprojection_rms, Correspondence};
 use crate::pose::{rotation_angle, Pose, Velocity};
 use crate::refine::{smooth_track_with_priors, DepthTerm, SmoothOptions, SmoothResult};
+use nalgebra::Vector2;
+
+/// A corner's key (4 × face index + corner) and its residual, px.
+type CornerResidual = (usize, Vector2<f64>);
 
 impl TrackResult {
     /// Re-runs temporal smoothing (`options.smooth`; `None` restores the
@@ -226,8 +231,68 @@ impl TrackResult {
         (typical / reference).powi(2).clamp(floor, 1.0)
     }
 
+    /// How much of the corners' misfit persists from one frame to the next:
+    /// the median, over pairs of consecutive detected frames after the first,
+    /// of the correlation between their residuals (detected corner minus the
+    /// projection of the final pose) at the corners both saw, in `[0, 1]`;
+    /// 0 when no pair shares four corners.
+    ///
+    /// Independent corner noise gives near 0 (a little more, as the smoothed
+    /// pose's own error is smooth); a proxy cube that is not quite rigid, or
+    /// whose faces are biased by the same blur every frame, gives near 1, and
+    /// then smoothing over neighbouring frames does not average its error
+    /// away.
+    pub fn residual_persistence(&self) -> f64 {
+        let cube = Cube::new(self.cube_edge);
+        let k = self.video_intrinsics();
+        // Frame 1's pose is canonical, not fitted: its misfit is registration.
+        // Per detected frame: (4 × face index + corner, residual px).
+        let residuals: Vec<Option<Vec<CornerResidual>>> = self
+            .frames
+            .iter()
+            .map(|f| {
+                if f.index == 0 || f.status != FrameStatus::Detected {
+                    return None;
+                }
+                let proj = project_faces(&cube, &f.pose, &k);
+                Some(
+                    f.faces
+                        .iter()
+                        .filter_map(|o| proj[o.face.index()].map(|p| (o, p)))
+                        .flat_map(|(o, p)| {
+                            (0..4).map(move |j| (4 * o.face.index() + j, o.corners[j] - p[j]))
+                        })
+                        .collect(),
+                )
+            })
+            .collect();
+        let mut lag1: Vec<f64> = residuals
+            .windows(2)
+            .filter_map(|w| {
+                let (a, b) = (w[0].as_ref()?, w[1].as_ref()?);
+                let (mut dot, mut a2, mut b2, mut shared) = (0.0, 0.0, 0.0, 0);
+                for (c, r) in b {
+                    if let Some((_, q)) = a.iter().find(|(d, _)| d == c) {
+                        dot += r.dot(q);
+                        a2 += q.norm_squared();
+                        b2 += r.norm_squared();
+                        shared += 1;
+                    }
+                }
+                let c = dot / (a2 * b2).sqrt();
+                (shared >= 4 && c.is_finite()).then_some(c)
+            })
+            .collect();
+        if lag1.is_empty() {
+            return 0.0;
+        }
+        lag1.sort_by(|a, b| a.total_cmp(b));
+        lag1[lag1.len() / 2].clamp(0.0, 1.0)
+    }
+
     /// Flags frames whose final pose should not be trusted: poorly determined
-    /// (large rotation uncertainty), inconsistent (the pose does not explain
+    /// (large rotation uncertainty, or a large one once the misfit that
+    /// persists from frame to frame is counted), inconsistent (the pose does not explain
     /// the frame's own faces, a multi-face measurement disagrees with the
     /// sequence, or a face was assigned against its colour), or bridged over
     /// a gap of several undetected frames.
@@ -258,7 +323,25 @@ impl TrackResult {
         for i in (0..n).rev() {
             multi_after[i] = multi_after[i + 1] || self.frames[i].faces.len() >= 2;
         }
+        // Against noise whose frame-to-frame correlation is ρ, averaging over
+        // frames gains (1 − ρ)/(1 + ρ) of what it gains against independent
+        // noise (an AR(1) process's variance inflation), and never more than
+        // the frame's own solve: so the smoothed uncertainty, which assumes
+        // independent corners, is widened by √((1 + ρ)/(1 − ρ)) up to the
+        // per-frame one.
+        let rho = self.residual_persistence().min(0.99);
+        let widen = ((1.0 + rho) / (1.0 - rho)).sqrt();
+        let limit = o.suspect_persistent_rot_std_deg;
         for i in 1..n {
+            let persistent = {
+                let f = &self.frames[i];
+                let own = if f.frame_rot_std_deg.is_nan() {
+                    f.rot_std_deg
+                } else {
+                    f.rot_std_deg.max(f.frame_rot_std_deg)
+                };
+                o.suspect_persistent_rot_std_deg > 0.0 && (f.rot_std_deg * widen).min(own) > limit
+            };
             let tail = (!multi_after[i] || self.frames[i].faces.len() == 1)
                 && self.frames[i].rot_std_deg > o.suspect_tail_rot_std_deg;
             let gap =
@@ -276,6 +359,7 @@ impl TrackResult {
                 .any(|o| colour_face[o.color.index()] != o.face);
             f.suspect = gap
                 || against_colour
+                || persistent
                 || tail
                 || f.rot_std_deg > o.suspect_rot_std_deg
                 || (reproj.is_finite() && reproj > (4.0 * typical).max(2.0))
@@ -326,6 +410,101 @@ mod tests {
             frames,
             smoothed: false,
         }
+    }
+
+    /// A fixed misfit of about 1 px that differs from corner to corner.
+    fn wobble(c: usize) -> Vector2<f64> {
+        Vector2::new(((c * 7) % 5) as f64 - 2.0, ((c * 3) % 4) as f64 - 1.5) * 0.5
+    }
+
+    /// +1 on even frames, −1 on odd ones.
+    fn sign(n: usize) -> f64 {
+        if n.is_multiple_of(2) {
+            1.0
+        } else {
+            -1.0
+        }
+    }
+
+    /// A 12-frame track whose frames see faces −z and +y at the canonical
+    /// pose, each corner moved by `offset(frame, corner)` px, with the given
+    /// smoothed and per-frame rotation uncertainties.
+    fn track_with_misfit(
+        offset: impl Fn(usize, usize) -> Vector2<f64>,
+        rot_std_deg: f64,
+        frame_rot_std_deg: f64,
+    ) -> TrackResult {
+        let mut r = track_with_rms(&[0.5; 12]);
+        let k = r.intrinsics;
+        let proj = crate::matching::project_faces(&Cube::new(r.cube_edge), &r.frames[0].pose, &k);
+        for (n, f) in r.frames.iter_mut().enumerate() {
+            f.faces = [Face::NegZ, Face::PosY]
+                .iter()
+                .enumerate()
+                .map(|(i, &face)| {
+                    let p = proj[face.index()].unwrap();
+                    crate::frame::FaceObservation {
+                        face,
+                        color: face,
+                        corners: std::array::from_fn(|j| p[j] + offset(n, 4 * i + j)),
+                        area: 5000.0,
+                        refined: true,
+                        clipped: [false; 4],
+                    }
+                })
+                .collect();
+            if n > 0 {
+                f.rot_std_deg = rot_std_deg;
+                f.frame_rot_std_deg = frame_rot_std_deg;
+            }
+        }
+        r
+    }
+
+    /// The same misfit every frame persists (ρ = 1); a misfit whose sign
+    /// alternates from frame to frame does not (ρ = 0 after clamping).
+    #[test]
+    fn residual_persistence_tells_a_steady_misfit_from_a_changing_one() {
+        let steady = track_with_misfit(|_, c| wobble(c), 0.3, 0.6);
+        assert!(
+            steady.residual_persistence() > 0.99,
+            "{}",
+            steady.residual_persistence()
+        );
+        let changing = track_with_misfit(|n, c| wobble(c) * sign(n), 0.3, 0.6);
+        assert_eq!(changing.residual_persistence(), 0.0);
+        // Too few shared corners give no evidence either way.
+        let mut bare = track_with_misfit(|_, c| wobble(c), 0.3, 0.6);
+        for f in &mut bare.frames {
+            f.faces.clear();
+        }
+        assert_eq!(bare.residual_persistence(), 0.0);
+    }
+
+    /// A smoothed uncertainty of 0.3° passes where the misfit changes from
+    /// frame to frame, and is flagged where it persists, since smoothing
+    /// then gains nothing over the per-frame 0.6°; 0 turns the rule off.
+    #[test]
+    fn a_persistent_misfit_widens_the_uncertainty_the_flag_reads() {
+        let o = TrackerOptions::default();
+        let flags = |r: &mut TrackResult, o: &TrackerOptions| {
+            let k = r.intrinsics;
+            r.flag_suspects(&k, o);
+            r.frames[1..].iter().filter(|f| f.suspect).count()
+        };
+        let mut steady = track_with_misfit(|_, c| wobble(c), 0.3, 0.6);
+        assert_eq!(flags(&mut steady, &o), 11);
+        let mut changing = track_with_misfit(|n, c| wobble(c) * sign(n), 0.3, 0.6);
+        assert_eq!(flags(&mut changing, &o), 0);
+        // Where it does not persist, the limit reads the smoothed one as is.
+        let mut loose = track_with_misfit(|n, c| wobble(c) * sign(n), 0.45, 0.9);
+        assert_eq!(flags(&mut loose, &o), 11);
+        let off = TrackerOptions {
+            suspect_persistent_rot_std_deg: 0.0,
+            ..o
+        };
+        let mut steady = track_with_misfit(|_, c| wobble(c), 0.3, 0.6);
+        assert_eq!(flags(&mut steady, &off), 0);
     }
 
     /// A face assigned against its colour flags its frame: geometry overruled
@@ -517,6 +696,10 @@ mod tests {
             },
             TrackerOptions {
                 max_lone_face_jump: f64::NAN,
+                ..o
+            },
+            TrackerOptions {
+                suspect_persistent_rot_std_deg: -0.4,
                 ..o
             },
         ] {

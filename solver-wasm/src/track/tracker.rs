@@ -93,6 +93,10 @@ impl Tracker {
         for (name, v) in [
             ("max_color_erosion_px", options.max_color_erosion_px),
             ("max_lone_face_jump", options.max_lone_face_jump),
+            (
+                "suspect_persistent_rot_std_deg",
+                options.suspect_persistent_rot_std_deg,
+            ),
         ] {
             if !(v.is_finite() && v >= 0.0) {
                 return Err(SolveError::InvalidInput(format!(
