@@ -340,20 +340,17 @@ fn main() {
 }
 
 /// Every frame of every sequence as a CSV row, to study the suspect flag
-/// offline: the frame's errors, uncertainties and fit, and the lag-1
-/// correlation of its corner residuals (against the smoothed pose) with the
-/// previous frame's, which is near 0 for independent noise and near 1 for a
-/// slow non-rigid wobble.
+/// offline: the frame's errors, uncertainties and fit, and the correlation of
+/// its corner residuals with the previous frame's
+/// (`TrackResult::residual_correlations`), near 0 for independent noise and
+/// near 1 for a slow non-rigid wobble.
 fn write_frames(path: &str, outs: &[Outcome]) {
-    use proxypose_solver::matching::project_faces;
-    use proxypose_solver::Cube;
     use std::fmt::Write;
     let mut csv = String::from(
         "index,kind,frame,status,faces,rms,std,fstd,err,perframe,suspect,lag1,track_rms\n",
     );
     for o in outs {
         let t = &o.track;
-        let cube = Cube::new(t.cube_edge);
         let mut rms: Vec<f64> = t
             .frames
             .iter()
@@ -362,34 +359,8 @@ fn write_frames(path: &str, outs: &[Outcome]) {
             .collect();
         rms.sort_by(|a, b| a.total_cmp(b));
         let track_rms = rms.get(rms.len() / 2).copied().unwrap_or(f64::NAN);
-        let residuals: Vec<Vec<(usize, nalgebra::Vector2<f64>)>> = t
-            .frames
-            .iter()
-            .map(|f| {
-                let proj = project_faces(&cube, &f.pose, &t.intrinsics);
-                f.faces
-                    .iter()
-                    .filter_map(|x| proj[x.face.index()].map(|p| (x, p)))
-                    .flat_map(|(x, p)| {
-                        (0..4).map(move |j| (4 * x.face.index() + j, x.corners[j] - p[j]))
-                    })
-                    .collect()
-            })
-            .collect();
+        let lag1 = t.residual_correlations();
         for (i, (e, f)) in o.metrics.per_frame.iter().zip(&t.frames).enumerate() {
-            let lag1 = if i == 0 {
-                f64::NAN
-            } else {
-                let (mut dot, mut a2, mut b2) = (0.0, 0.0, 0.0);
-                for (c, r) in &residuals[i] {
-                    if let Some((_, q)) = residuals[i - 1].iter().find(|(d, _)| d == c) {
-                        dot += r.dot(q);
-                        a2 += r.norm_squared();
-                        b2 += q.norm_squared();
-                    }
-                }
-                dot / (a2 * b2).sqrt()
-            };
             let per_frame = rotation_angle(&f.frame_pose.r, &o.truth[f.index].r).to_degrees();
             writeln!(
                 csv,
@@ -405,7 +376,7 @@ fn write_frames(path: &str, outs: &[Outcome]) {
                 e.rot_deg.unwrap_or(f64::NAN),
                 per_frame,
                 f.suspect,
-                lag1,
+                lag1[i].unwrap_or(f64::NAN),
                 track_rms
             )
             .unwrap();

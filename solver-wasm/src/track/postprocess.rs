@@ -231,22 +231,15 @@ impl TrackResult {
         (typical / reference).powi(2).clamp(floor, 1.0)
     }
 
-    /// How much of the corners' misfit persists from one frame to the next:
-    /// the median, over pairs of consecutive detected frames after the first,
-    /// of the correlation between their residuals (detected corner minus the
-    /// projection of the final pose) at the corners both saw, in `[0, 1]`;
-    /// 0 when no pair shares four corners.
-    ///
-    /// Independent corner noise gives near 0 (a little more, as the smoothed
-    /// pose's own error is smooth); a proxy cube that is not quite rigid, or
-    /// whose faces are biased by the same blur every frame, gives near 1, and
-    /// then smoothing over neighbouring frames does not average its error
-    /// away.
-    pub fn residual_persistence(&self) -> f64 {
+    /// Per frame, the correlation of its corner residuals (detected corner
+    /// minus the projection of the final pose) with the previous frame's, at
+    /// the corners both saw, in `[-1, 1]`; `None` unless both frames are
+    /// detected frames after the first and share at least four corners.
+    /// Frame 1's pose is the canonical one, not fitted: its misfit measures
+    /// the registration.
+    pub fn residual_correlations(&self) -> Vec<Option<f64>> {
         let cube = Cube::new(self.cube_edge);
         let k = self.video_intrinsics();
-        // Frame 1's pose is canonical, not fitted: its misfit is registration.
-        // Per detected frame: (4 × face index + corner, residual px).
         let residuals: Vec<Option<Vec<CornerResidual>>> = self
             .frames
             .iter()
@@ -266,23 +259,37 @@ impl TrackResult {
                 )
             })
             .collect();
-        let mut lag1: Vec<f64> = residuals
-            .windows(2)
-            .filter_map(|w| {
-                let (a, b) = (w[0].as_ref()?, w[1].as_ref()?);
-                let (mut dot, mut a2, mut b2, mut shared) = (0.0, 0.0, 0.0, 0);
-                for (c, r) in b {
-                    if let Some((_, q)) = a.iter().find(|(d, _)| d == c) {
-                        dot += r.dot(q);
-                        a2 += q.norm_squared();
-                        b2 += r.norm_squared();
-                        shared += 1;
-                    }
+        let mut out = vec![None; residuals.len()];
+        for (i, w) in residuals.windows(2).enumerate() {
+            let (Some(a), Some(b)) = (&w[0], &w[1]) else {
+                continue;
+            };
+            let (mut dot, mut a2, mut b2, mut shared) = (0.0, 0.0, 0.0, 0);
+            for (c, r) in b {
+                if let Some((_, q)) = a.iter().find(|(d, _)| d == c) {
+                    dot += r.dot(q);
+                    a2 += q.norm_squared();
+                    b2 += r.norm_squared();
+                    shared += 1;
                 }
-                let c = dot / (a2 * b2).sqrt();
-                (shared >= 4 && c.is_finite()).then_some(c)
-            })
-            .collect();
+            }
+            let c = dot / (a2 * b2).sqrt();
+            out[i + 1] = (shared >= 4 && c.is_finite()).then_some(c);
+        }
+        out
+    }
+
+    /// How much of the corners' misfit persists from one frame to the next:
+    /// the median of [`Self::residual_correlations`], clamped to `[0, 1]`;
+    /// 0 when no frame has one.
+    ///
+    /// Independent corner noise gives near 0 (a little more, as the smoothed
+    /// pose's own error is smooth); a proxy cube that is not quite rigid, or
+    /// whose faces are biased by the same blur every frame, gives near 1, and
+    /// then smoothing over neighbouring frames does not average its error
+    /// away.
+    pub fn residual_persistence(&self) -> f64 {
+        let mut lag1: Vec<f64> = self.residual_correlations().into_iter().flatten().collect();
         if lag1.is_empty() {
             return 0.0;
         }
