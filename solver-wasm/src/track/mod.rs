@@ -65,9 +65,9 @@ pub struct TrackerOptions {
     ///
     /// The smoothed uncertainty assumes independent corner errors; the
     /// corners of a cube that is not quite rigid are off the same way for
-    /// tens of frames, which smoothing does not average away. Frames 3° off
-    /// were seen at up to 7 times this widened uncertainty, where the other
-    /// limits (1.5° on any frame, 0.5° on lone faces) left them unflagged
+    /// tens of frames, which smoothing does not average away: frames 3–4° off
+    /// read 0.3–0.5° smoothed and 0.45–1.8° per frame, under the other
+    /// limits (1.5° on any frame, 0.5° on lone faces), and went unflagged
     /// (docs/measurements.md, Harder damage).
     pub suspect_persistent_rot_std_deg: f64,
     /// Typical per-frame corner RMS (px, the median over detected frames) at
