@@ -13,7 +13,7 @@ fn bad(msg: String) -> SolveError {
     SolveError::InvalidInput(msg)
 }
 
-/// A points file, checked for its shape ([`PointsFile::load`]).
+/// A points file, checked for its shape ([`PointsFile::parse`]).
 #[derive(Debug, Clone, PartialEq)]
 pub struct PointsFile {
     /// The video the annotator was shown (informative: the command's video

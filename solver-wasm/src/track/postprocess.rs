@@ -55,7 +55,12 @@ impl TrackResult {
     /// The smoothing that [`Self::resmooth_with_depth`] applies, from the
     /// per-frame poses, with its solves and costs; `None` when `options`
     /// has no smoothing or the track has one frame. The track is left as it
-    /// is (see [`Self::smooth_with_track_priors`] for the priors).
+    /// is. Its priors are those of the track: the acceleration weights
+    /// scaled to the corner noise ([`Self::noise_scaled_smooth_options`]),
+    /// the weaker rotation prior over long single-face runs
+    /// ([`TrackerOptions::long_run_rot_accel_scale`]) and a final run's prior
+    /// matched to the track's own motion
+    /// ([`TrackerOptions::motion_prior_min_scale`]).
     pub fn smoothing(
         &self,
         options: &TrackerOptions,
