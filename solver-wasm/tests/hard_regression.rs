@@ -141,7 +141,8 @@ fn flicker() {
 /// And sequence #103 (14.9°/frame): its final run sees one face nearly
 /// face-on, whose tilt the stiff rotation prior extrapolated to 6.37° off by
 /// the last frame; the final run's prior now follows the track's own angular
-/// acceleration (`TrackerOptions::motion_prior_min_scale`): 3.56°.
+/// acceleration (`TrackerOptions::motion_prior_min_scale`), the 90th
+/// percentile of its two-face frames': 2.62°.
 #[test]
 fn spin() {
     check(Kind::Spin, 1.0, 0.16, 3.0);

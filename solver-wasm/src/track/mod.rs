@@ -120,8 +120,9 @@ pub struct TrackerOptions {
     /// Smallest factor on [`SmoothOptions::w_ar`] over the track's final run
     /// without two faces, where that prior is loosened to the angular
     /// acceleration the track shows on its frames fixed by two or more
-    /// faces: the factor is `(1.54 σ_px / √w_ar / a)²`, `a` their median
-    /// acceleration norm (rad/frame²) and `σ_px` the smoothing's pixel noise,
+    /// faces: the factor is `(1.54 σ_px / √w_ar / a)²`, `a` the 90th
+    /// percentile of their acceleration norms (rad/frame²) and `σ_px` the
+    /// smoothing's pixel noise,
     /// clamped to `[this, 1]`. 1 turns it off. Default 0.03.
     ///
     /// A lone face seen nearly face-on fixes its tilt hardly at all (0.2 px

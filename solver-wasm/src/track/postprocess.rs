@@ -119,9 +119,9 @@ impl TrackResult {
 
     /// The factor on the rotation acceleration weight of the final run
     /// without two faces (see [`TrackerOptions::motion_prior_min_scale`]):
-    /// `(1.54 σ_a / a)²`, with `a` the median acceleration norm of the
-    /// smoothed track `first` over frames that, with both neighbours, see two
-    /// or more faces, and `σ_a = σ_px / √w_ar` the prior's standard deviation
+    /// `(1.54 σ_a / a)²`, with `a` the 90th percentile of the acceleration
+    /// norms of the smoothed track `first` over frames that, with both
+    /// neighbours, see two or more faces, and `σ_a = σ_px / √w_ar` the prior's standard deviation
     /// per component (1.54 σ_a is the median norm of such a 3-vector), so
     /// that the prior allows the motion the well-fixed frames show; clamped
     /// to `[tracker.motion_prior_min_scale, 1]`, and 1 when that is off or
@@ -152,7 +152,11 @@ impl TrackResult {
             return 1.0;
         }
         acc.sort_by(|a, b| a.total_cmp(b));
-        let typical = acc[acc.len() / 2];
+        // The 90th percentile, not the median: a final run often turns faster
+        // than the track's typical frame, and a prior fitted to the median
+        // held fast spins' final runs back (docs/measurements.md, Harder
+        // damage).
+        let typical = acc[((acc.len() as f64 * 0.9) as usize).min(acc.len() - 1)];
         let sigma_a = first.sigma_px / opts.w_ar.sqrt();
         if typical.is_nan() || typical <= 0.0 {
             return 1.0;
@@ -669,6 +673,20 @@ mod tests {
         // A fast motion stops at the floor.
         let floor = t.motion_prior_scale(&result(20.0), &opts, &o);
         assert_eq!(floor, o.motion_prior_min_scale);
+        // Unequal accelerations: the fastest tenth sets the factor, not the
+        // median (frames 1–7 see two faces with both neighbours).
+        let steps = [0.5, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0];
+        let mut mixed = result(0.0);
+        let (mut r, mut angle) = (t.frames[0].pose.r, 10.0f64);
+        for i in 1..n {
+            r = so3_exp(&Vector3::new(0.0, 0.0, angle.to_radians())) * r;
+            mixed.poses[i] = Pose::new(r, t.frames[0].pose.t);
+            angle += steps.get(i - 1).copied().unwrap_or(20.0);
+        }
+        mixed.sigma_px = 2.0;
+        let want = (1.54 * (2.0 / 1e4f64.sqrt()) / 4.0f64.to_radians()).powi(2);
+        let got = t.motion_prior_scale(&mixed, &opts, &o);
+        assert!((got - want).abs() < 1e-6 * want, "{got} against {want}");
     }
 
     #[test]
