@@ -346,25 +346,16 @@ fn main() {
 /// near 1 for a slow non-rigid wobble.
 fn write_frames(path: &str, outs: &[Outcome]) {
     use std::fmt::Write;
-    let mut csv = String::from(
-        "index,kind,frame,status,faces,rms,std,fstd,err,perframe,suspect,lag1,track_rms\n",
-    );
+    let mut csv =
+        String::from("index,kind,frame,status,faces,rms,std,fstd,err,perframe,suspect,lag1\n");
     for o in outs {
         let t = &o.track;
-        let mut rms: Vec<f64> = t
-            .frames
-            .iter()
-            .filter(|f| f.index > 0 && f.rms_px.is_finite())
-            .map(|f| f.rms_px)
-            .collect();
-        rms.sort_by(|a, b| a.total_cmp(b));
-        let track_rms = rms.get(rms.len() / 2).copied().unwrap_or(f64::NAN);
         let lag1 = t.residual_correlations();
         for (i, (e, f)) in o.metrics.per_frame.iter().zip(&t.frames).enumerate() {
             let per_frame = rotation_angle(&f.frame_pose.r, &o.truth[f.index].r).to_degrees();
             writeln!(
                 csv,
-                "{},{},{},{:?},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.4},{:.4}",
+                "{},{},{},{:?},{},{:.4},{:.4},{:.4},{:.4},{:.4},{},{:.4}",
                 o.index,
                 o.kind.name(),
                 f.index,
@@ -377,7 +368,6 @@ fn write_frames(path: &str, outs: &[Outcome]) {
                 per_frame,
                 f.suspect,
                 lag1[i].unwrap_or(f64::NAN),
-                track_rms
             )
             .unwrap();
         }

@@ -63,11 +63,10 @@ pub struct TrackerOptions {
     /// track's [`TrackResult::residual_persistence`], up to the frame's own
     /// per-frame uncertainty. Default 0.4; 0 turns it off.
     ///
-    /// The smoothed uncertainty assumes independent corner errors; the
+    /// The smoothed uncertainty assumes independent corner errors, but the
     /// corners of a cube that is not quite rigid are off the same way for
-    /// tens of frames, which smoothing does not average away: frames 3–4° off
-    /// read 0.3–0.5° smoothed and 0.45–1.8° per frame, under the other
-    /// limits (1.5° on any frame, 0.5° on lone faces), and went unflagged
+    /// tens of frames, which smoothing does not average away, so frames
+    /// several degrees off read well under the other limits
     /// (docs/measurements.md, Harder damage).
     pub suspect_persistent_rot_std_deg: f64,
     /// Typical per-frame corner RMS (px, the median over detected frames) at

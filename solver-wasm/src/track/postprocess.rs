@@ -345,9 +345,13 @@ impl TrackResult {
         // the frame's own solve: so the smoothed uncertainty, which assumes
         // independent corners, is widened by √((1 + ρ)/(1 − ρ)) up to the
         // per-frame one.
-        let rho = self.residual_persistence().min(0.99);
-        let widen = ((1.0 + rho) / (1.0 - rho)).sqrt();
         let limit = o.suspect_persistent_rot_std_deg;
+        let rho = if limit > 0.0 {
+            self.residual_persistence().min(0.99)
+        } else {
+            0.0
+        };
+        let widen = ((1.0 + rho) / (1.0 - rho)).sqrt();
         for i in 1..n {
             let persistent = {
                 let f = &self.frames[i];
@@ -356,7 +360,7 @@ impl TrackResult {
                 } else {
                     f.rot_std_deg.max(f.frame_rot_std_deg)
                 };
-                o.suspect_persistent_rot_std_deg > 0.0 && (f.rot_std_deg * widen).min(own) > limit
+                limit > 0.0 && (f.rot_std_deg * widen).min(own) > limit
             };
             let tail = (!multi_after[i] || self.frames[i].faces.len() == 1)
                 && self.frames[i].rot_std_deg > o.suspect_tail_rot_std_deg;
