@@ -15,9 +15,10 @@ use proxypose_solver::{
     Quad,
 };
 
-/// The hash the detector gave when this test was written (before the
-/// refinement speed work), on x86_64.
-const EXPECTED: u64 = 0x12a1_c8f4_f759_3d84;
+/// The hash the detector gives on x86_64: as recorded before the refinement
+/// speed work until small faces' edges were retried with a narrower margin
+/// (2026-12-25; `SMALL_FACE_EDGE_PX` in `detect::refine`).
+const EXPECTED: u64 = 0x7a8b_cb4d_35d2_c556;
 
 /// `rng`'s next uniform draw mapped onto `[lo, hi)`.
 fn uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {

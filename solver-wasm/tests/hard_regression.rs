@@ -159,9 +159,17 @@ fn motion_blur() {
     check(Kind::MotionBlur, 3.0, 0.4, 2.0);
 }
 
+/// And sequence #79 of seed 2: a cube receding to depth 2.2 in 256×256
+/// frames, whose last faces have 11–18 px edges. The margins at both ends of
+/// each edge left them few scanlines or none, and the edges that fell back
+/// to the coarse polygon put the lone faces 4–6% too far: ATE 26.9 mm. A
+/// small face's edges are now retried nearer the corners
+/// (`SMALL_FACE_EDGE_PX` in `detect::refine`): 7.0 mm.
 #[test]
 fn lowres() {
     check(Kind::LowRes, 3.3, 0.55, 5.0);
+    let (m, _) = run_in(2, 79);
+    assert!(m.ate_mm < 10.0, "seed 2 #79: ATE {:.2} mm", m.ate_mm);
 }
 
 #[test]

@@ -214,6 +214,19 @@ pub fn refine_quad(
 /// while the edge blur is unknown: the reach of a Gaussian blur of σ ≈ 1 px.
 const FIRST_PASS_CLEARANCE: f64 = 3.0;
 
+/// A face all of whose coarse edges are shorter than this (px) is small: the
+/// margins at both ends of an edge (wider still across a slanted one) leave
+/// it a few scanlines or none, and the coarse polygon's line that a failed
+/// edge falls back to lies inside the face by the blur's erosion, so a far
+/// cube's lone small face reads too far away (docs/measurements.md, Harder
+/// damage).
+const SMALL_FACE_EDGE_PX: f64 = 32.0;
+
+/// The margin (px) with which a small face's failed edges are retried, in
+/// both passes: within a blurred neighbouring edge's reach, whose bias on the
+/// end scanlines is smaller than the fallback line's.
+const SMALL_FACE_MARGIN: f64 = 1.0;
+
 /// The clearance of the second pass, given the first pass's edge blur (σ, px).
 /// Windows must keep clear of the other edges by the blur's reach, and no
 /// more: on sharp renders a fixed wide clearance leaves a small face's edges
@@ -287,6 +300,9 @@ fn edge_lines(
         background_luma: f64::NAN,
     }; 4];
     let mut blurs = [f64::NAN; 4];
+    let small = (0..4)
+        .map(|j| (coarse[(j + 1) % 4] - coarse[j]).norm())
+        .all(|l| l < SMALL_FACE_EDGE_PX);
     for (i, line) in lines.iter_mut().enumerate() {
         scratch.note_reads(guide[i], guide[(i + 1) % 4], window.max(2));
         // Short edges of small or foreshortened faces cannot hold the full
@@ -305,6 +321,27 @@ fn edge_lines(
                     measure_blur,
                     scratch,
                 )
+            })
+            .or_else(|| {
+                // A small face's edges lose most of their scanlines to the
+                // margin at both corners; retry them closer to the corners
+                // rather than fall back to the coarse polygon's line.
+                if !small || SMALL_FACE_MARGIN >= margin {
+                    return None;
+                }
+                (2..=window.max(2)).rev().find_map(|w| {
+                    fit_edge(
+                        frame,
+                        labels,
+                        guide,
+                        i,
+                        &g,
+                        w,
+                        SMALL_FACE_MARGIN,
+                        measure_blur,
+                        scratch,
+                    )
+                })
             })
             .map(|(l, b)| {
                 blurs[i] = b;
@@ -425,6 +462,42 @@ mod tests {
         // Points on y = 40 at the ends: how far the line lies beyond them.
         let out = [30.3, 95.6].map(|x| l.offset - l.normal.dot(&Vector2::new(x, 40.0)));
         (out, l.silhouette)
+    }
+
+    /// A lone face of 15 and 17 px edges, turned 40° and blurred, as a far
+    /// cube's face in a 256-pixel video: its edges keep fitted lines and its
+    /// corners their place. With the margins of larger faces three of its
+    /// edges fell back to the coarse polygon and a corner was 1.45 px off.
+    #[test]
+    fn a_small_face_keeps_its_edges() {
+        let v = |x: f64, y: f64| Vector2::new(x, y);
+        let (s, c) = crate::math::sin_cos(40f64.to_radians());
+        let centre = v(120.3, 110.7);
+        let truth = [v(-7.5, -8.5), v(7.5, -8.5), v(7.5, 8.5), v(-7.5, 8.5)]
+            .map(|p| centre + Vector2::new(c * p.x - s * p.y, s * p.x + c * p.y));
+        let img = paint_polygons(256, 256, &[(&truth, Face::NegY.color())]);
+        let img = gaussian_blur(&img, 0.8);
+        let mut d = Detector::new(DetectOptions::default()).unwrap();
+        let quads = d.detect(&img.as_frame());
+        let q = quads
+            .iter()
+            .find(|q| q.color == Face::NegY)
+            .expect("blue face");
+        let lines = q.lines.expect("refined");
+        let err = q
+            .corners
+            .iter()
+            .map(|p| {
+                truth
+                    .iter()
+                    .map(|t| (p - t).norm())
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .fold(0.0, f64::max);
+        let samples = lines.map(|l| l.samples);
+        eprintln!("samples {samples:?}, worst corner {err:.3} px");
+        assert!(samples.iter().all(|&n| n >= 3), "{samples:?}");
+        assert!(err < 0.3, "{err}");
     }
 
     #[test]
