@@ -17,8 +17,10 @@ use proxypose_solver::{
 
 /// The hash the detector gives on x86_64: as recorded before the refinement
 /// speed work until small faces' edges were retried with a narrower margin
-/// (2026-12-25; `SMALL_FACE_EDGE_PX` in `detect::refine`).
-const EXPECTED: u64 = 0x7a8b_cb4d_35d2_c556;
+/// and outlines whose Douglas–Peucker vertices include a point on an edge
+/// were kept as quads (2026-12-25: `SMALL_FACE_EDGE_PX` in `detect::refine`,
+/// `fit_quad`; 1,412 quads, then 1,415).
+const EXPECTED: u64 = 0xf70b_3e75_e3f4_b83b;
 
 /// `rng`'s next uniform draw mapped onto `[lo, hi)`.
 fn uniform(rng: &mut Rng, lo: f64, hi: f64) -> f64 {
