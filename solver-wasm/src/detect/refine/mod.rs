@@ -445,16 +445,22 @@ mod tests {
         chroma_420_round_trip(&gaussian_blur(&img, 1.0))
     }
 
-    /// The red face's top edge line: its outward offset from y = 40 at both
-    /// ends (px) and whether it was taken for a silhouette.
-    fn top_edge(img: &RgbImage) -> ([f64; 2], bool) {
+    /// The corners and edge lines of the quad of `face`'s colour that the
+    /// default detector refines in `img`.
+    fn detected(img: &RgbImage, face: Face) -> ([Vector2<f64>; 4], [super::EdgeLine; 4]) {
         let mut d = Detector::new(DetectOptions::default()).unwrap();
         let quads = d.detect(&img.as_frame());
         let q = quads
             .iter()
-            .find(|q| q.color == Face::PosY)
-            .expect("red face");
-        let lines = q.lines.expect("refined");
+            .find(|q| q.color == face)
+            .unwrap_or_else(|| panic!("no {} quad", face.label()));
+        (q.corners, q.lines.expect("refined"))
+    }
+
+    /// The red face's top edge line: its outward offset from y = 40 at both
+    /// ends (px) and whether it was taken for a silhouette.
+    fn top_edge(img: &RgbImage) -> ([f64; 2], bool) {
+        let (_, lines) = detected(img, Face::PosY);
         let l = lines
             .iter()
             .find(|l| l.normal.y < -0.9)
@@ -476,16 +482,8 @@ mod tests {
         let truth = [v(-7.5, -8.5), v(7.5, -8.5), v(7.5, 8.5), v(-7.5, 8.5)]
             .map(|p| centre + Vector2::new(c * p.x - s * p.y, s * p.x + c * p.y));
         let img = paint_polygons(256, 256, &[(&truth, Face::NegY.color())]);
-        let img = gaussian_blur(&img, 0.8);
-        let mut d = Detector::new(DetectOptions::default()).unwrap();
-        let quads = d.detect(&img.as_frame());
-        let q = quads
-            .iter()
-            .find(|q| q.color == Face::NegY)
-            .expect("blue face");
-        let lines = q.lines.expect("refined");
-        let err = q
-            .corners
+        let (corners, lines) = detected(&gaussian_blur(&img, 0.8), Face::NegY);
+        let err = corners
             .iter()
             .map(|p| {
                 truth
