@@ -151,12 +151,17 @@ fn track_with_a_depth_map_is_metric() {
     let tf = load(&out);
     assert_eq!(tf.units.as_deref(), Some("m"));
     let d = tf.depth.as_ref().unwrap();
-    assert!((d.scale_m - SCALE).abs() < 1e-3 * SCALE, "{d:?}");
-    // Metric without alignment: every frame's depth within 2 % of the truth.
+    // The scale is the map's depth over the unitless track's, whose depths
+    // on these 256-pixel renders are off by 0.13% on average (within 0.3%
+    // per frame; the small faces' retried edges read a few hundredths of a
+    // pixel wide), so it is within 0.2%; the map's prior then brings every
+    // frame's metric depth within 0.15% (0.43% before the retry).
+    assert!((d.scale_m - SCALE).abs() < 2e-3 * SCALE, "{d:?}");
+    // Metric without alignment: every frame's depth within 0.5% of the truth.
     for (f, g) in tf.frames.iter().zip(&gt) {
         let want = g.t.z * SCALE;
         assert!(
-            (f.t[2] / want - 1.0).abs() < 0.02,
+            (f.t[2] / want - 1.0).abs() < 0.005,
             "frame {}: {}",
             f.index,
             f.t[2]
