@@ -379,10 +379,8 @@ fn silhouette_scale(area: f64, reference: f64) -> f64 {
 /// Fits a convex quadrilateral to a closed contour: Douglas–Peucker at
 /// `eps * perimeter`, retried with a larger tolerance when noise leaves extra
 /// vertices; the result must cover the contour's area closely. Where that
-/// finds none, the first tolerance's vertices that lie within a pixel of the
-/// line through their neighbours are dropped: Douglas–Peucker keeps such a
-/// point in the middle of an edge when its first chord runs nearly parallel
-/// to that edge.
+/// finds none, the first tolerance's vertices that lie on an edge are dropped
+/// ([`polygon::drop_edge_vertices`]).
 pub fn fit_quad(contour: &[Vector2<f64>], eps: f64) -> Option<[Vector2<f64>; 4]> {
     if contour.len() < 8 {
         return None;
@@ -392,76 +390,40 @@ pub fn fit_quad(contour: &[Vector2<f64>], eps: f64) -> Option<[Vector2<f64>; 4]>
     let covers = |q: &[Vector2<f64>; 4]| {
         (polygon::signed_area(q).abs() - contour_area).abs() <= 0.1 * contour_area
     };
-    for scale in [1.0, 1.5, 2.0, 2.5] {
-        let idx = polygon::approx_closed(contour, eps * scale * per);
+    let quad = |idx: &[usize]| -> [Vector2<f64>; 4] { std::array::from_fn(|j| contour[idx[j]]) };
+    let mut first = polygon::approx_closed(contour, eps * per);
+    for (k, scale) in [1.0, 1.5, 2.0, 2.5].into_iter().enumerate() {
+        let retried;
+        let idx = if k == 0 {
+            &first
+        } else {
+            retried = polygon::approx_closed(contour, eps * scale * per);
+            &retried
+        };
         if idx.len() < 4 {
             break;
         }
         if idx.len() > 4 {
             continue;
         }
-        let q = idx_quad(contour, &idx);
-        if !polygon::is_convex_quad(&q) || (scale > 1.0 && !covers(&q)) {
+        let q = quad(idx);
+        if !polygon::is_convex_quad(&q) || (k > 0 && !covers(&q)) {
             break;
         }
         return Some(q);
     }
-    let mut idx = polygon::approx_closed(contour, eps * per);
-    drop_edge_vertices(contour, &mut idx);
-    if idx.len() != 4 {
+    polygon::drop_edge_vertices(contour, &mut first, EDGE_VERTEX_PX);
+    if first.len() != 4 {
         return None;
     }
-    let q = idx_quad(contour, &idx);
+    let q = quad(&first);
     (polygon::is_convex_quad(&q) && covers(&q)).then_some(q)
-}
-
-fn idx_quad(contour: &[Vector2<f64>], idx: &[usize]) -> [Vector2<f64>; 4] {
-    [
-        contour[idx[0]],
-        contour[idx[1]],
-        contour[idx[2]],
-        contour[idx[3]],
-    ]
 }
 
 /// Largest distance (px) from the line through its neighbours at which a
 /// Douglas–Peucker vertex is taken to lie on an edge: a pixel staircase's
 /// reach.
 const EDGE_VERTEX_PX: f64 = 1.0;
-
-/// Drops, nearest first, the vertices `idx` (into `contour`) within
-/// [`EDGE_VERTEX_PX`] of the line through their neighbours, down to four.
-/// Douglas–Peucker keeps a point in the middle of an edge when its first
-/// chord runs nearly parallel to that edge (the farthest point from it is
-/// then anywhere along the edge), and no larger tolerance drops that point
-/// before it drops a true corner.
-fn drop_edge_vertices(contour: &[Vector2<f64>], idx: &mut Vec<usize>) {
-    while idx.len() > 4 {
-        let n = idx.len();
-        let off_line = |i: usize| {
-            let (a, p, b) = (
-                contour[idx[(i + n - 1) % n]],
-                contour[idx[i]],
-                contour[idx[(i + 1) % n]],
-            );
-            let d = b - a;
-            let len = d.norm();
-            if len < 1e-9 {
-                (p - a).norm()
-            } else {
-                d.perp(&(p - a)).abs() / len
-            }
-        };
-        let (i, dist) = (0..n)
-            .map(|i| (i, off_line(i)))
-            .min_by(|a, b| a.1.total_cmp(&b.1))
-            .expect("more than four vertices");
-        if dist > EDGE_VERTEX_PX {
-            return;
-        }
-        idx.remove(i);
-    }
-}
 
 #[cfg(test)]
 mod tests {
@@ -475,117 +437,24 @@ mod tests {
     /// so the face was lost for four frames.
     #[test]
     fn a_vertex_on_an_edge_does_not_lose_the_quad() {
+        #[rustfmt::skip]
         const OUTLINE: [(i16, i16); 110] = [
-            (168, 129),
-            (169, 130),
-            (169, 131),
-            (170, 132),
-            (170, 133),
-            (171, 134),
-            (171, 135),
-            (172, 136),
-            (173, 137),
-            (173, 138),
-            (174, 139),
-            (175, 140),
-            (175, 141),
-            (176, 142),
-            (176, 143),
-            (177, 144),
-            (177, 145),
-            (178, 146),
-            (179, 147),
-            (179, 148),
-            (178, 148),
-            (177, 148),
-            (176, 148),
-            (175, 149),
-            (174, 149),
-            (173, 149),
-            (172, 149),
-            (171, 149),
-            (170, 149),
-            (169, 150),
-            (168, 150),
-            (167, 150),
-            (166, 150),
-            (165, 150),
-            (164, 151),
-            (163, 151),
-            (162, 151),
-            (161, 151),
-            (160, 151),
-            (159, 151),
-            (158, 152),
-            (157, 152),
-            (156, 152),
-            (155, 152),
-            (154, 152),
-            (153, 153),
-            (152, 153),
-            (151, 153),
-            (150, 153),
-            (149, 153),
-            (148, 153),
-            (147, 154),
-            (146, 154),
-            (145, 154),
-            (144, 154),
-            (143, 154),
-            (142, 155),
-            (141, 154),
-            (140, 153),
-            (140, 152),
-            (140, 151),
-            (139, 150),
-            (139, 149),
-            (139, 148),
-            (138, 147),
-            (138, 146),
-            (138, 145),
-            (137, 144),
-            (137, 143),
-            (136, 142),
-            (136, 141),
-            (136, 140),
-            (135, 139),
-            (135, 138),
-            (134, 137),
-            (134, 136),
-            (134, 135),
-            (135, 135),
-            (136, 134),
-            (137, 134),
-            (138, 134),
-            (139, 134),
-            (140, 134),
-            (141, 134),
-            (142, 134),
-            (143, 134),
-            (144, 133),
-            (145, 133),
-            (146, 133),
-            (147, 133),
-            (148, 133),
-            (149, 132),
-            (150, 132),
-            (151, 132),
-            (152, 132),
-            (153, 132),
-            (154, 132),
-            (155, 131),
-            (156, 131),
-            (157, 131),
-            (158, 131),
-            (159, 131),
-            (160, 131),
-            (161, 130),
-            (162, 130),
-            (163, 130),
-            (164, 130),
-            (165, 130),
-            (166, 130),
-            (167, 130),
+            (168, 129), (169, 130), (169, 131), (170, 132), (170, 133), (171, 134), (171, 135),
+            (172, 136), (173, 137), (173, 138), (174, 139), (175, 140), (175, 141), (176, 142),
+            (176, 143), (177, 144), (177, 145), (178, 146), (179, 147), (179, 148), (178, 148),
+            (177, 148), (176, 148), (175, 149), (174, 149), (173, 149), (172, 149), (171, 149),
+            (170, 149), (169, 150), (168, 150), (167, 150), (166, 150), (165, 150), (164, 151),
+            (163, 151), (162, 151), (161, 151), (160, 151), (159, 151), (158, 152), (157, 152),
+            (156, 152), (155, 152), (154, 152), (153, 153), (152, 153), (151, 153), (150, 153),
+            (149, 153), (148, 153), (147, 154), (146, 154), (145, 154), (144, 154), (143, 154),
+            (142, 155), (141, 154), (140, 153), (140, 152), (140, 151), (139, 150), (139, 149),
+            (139, 148), (138, 147), (138, 146), (138, 145), (137, 144), (137, 143), (136, 142),
+            (136, 141), (136, 140), (135, 139), (135, 138), (134, 137), (134, 136), (134, 135),
+            (135, 135), (136, 134), (137, 134), (138, 134), (139, 134), (140, 134), (141, 134),
+            (142, 134), (143, 134), (144, 133), (145, 133), (146, 133), (147, 133), (148, 133),
+            (149, 132), (150, 132), (151, 132), (152, 132), (153, 132), (154, 132), (155, 131),
+            (156, 131), (157, 131), (158, 131), (159, 131), (160, 131), (161, 130), (162, 130),
+            (163, 130), (164, 130), (165, 130), (166, 130), (167, 130)
         ];
         let contour: Vec<Vector2<f64>> = OUTLINE
             .iter()

@@ -83,6 +83,42 @@ pub fn approx_closed(pts: &[Vector2<f64>], eps: f64) -> Vec<usize> {
     keep
 }
 
+/// Drops, nearest first, the vertices `idx` (indices into `pts`, in order)
+/// within `tol` px of the line through their neighbours, down to four.
+/// Douglas–Peucker keeps a point in the middle of an edge when its first
+/// chord runs nearly parallel to that edge (the farthest point from it is
+/// then anywhere along the edge), and no larger tolerance drops that point
+/// before it drops a true corner.
+pub fn drop_edge_vertices(pts: &[Vector2<f64>], idx: &mut Vec<usize>, tol: f64) {
+    while idx.len() > 4 {
+        let n = idx.len();
+        let off_line = |i: usize| {
+            let (a, p, b) = (
+                pts[idx[(i + n - 1) % n]],
+                pts[idx[i]],
+                pts[idx[(i + 1) % n]],
+            );
+            let d = b - a;
+            let len = d.norm();
+            if len < 1e-9 {
+                (p - a).norm()
+            } else {
+                d.perp(&(p - a)).abs() / len
+            }
+        };
+        let Some((i, dist)) = (0..n)
+            .map(|i| (i, off_line(i)))
+            .min_by(|a, b| a.1.total_cmp(&b.1))
+        else {
+            return;
+        };
+        if dist > tol {
+            return;
+        }
+        idx.remove(i);
+    }
+}
+
 /// Whether four points form a strictly convex quadrilateral in the given order.
 pub fn is_convex_quad(q: &[Vector2<f64>; 4]) -> bool {
     let mut sign = 0.0;

@@ -300,47 +300,26 @@ fn edge_lines(
         background_luma: f64::NAN,
     }; 4];
     let mut blurs = [f64::NAN; 4];
+    // A small face's edges lose most of their scanlines to the margin at
+    // both corners: after the face's margin, they are retried closer to the
+    // corners rather than fall back to the coarse polygon's line.
     let small = (0..4)
         .map(|j| (coarse[(j + 1) % 4] - coarse[j]).norm())
         .all(|l| l < SMALL_FACE_EDGE_PX);
+    let margins: &[f64] = if small && SMALL_FACE_MARGIN < margin {
+        &[margin, SMALL_FACE_MARGIN]
+    } else {
+        &[margin]
+    };
     for (i, line) in lines.iter_mut().enumerate() {
         scratch.note_reads(guide[i], guide[(i + 1) % 4], window.max(2));
         // Short edges of small or foreshortened faces cannot hold the full
         // window clear of their corners: retry with narrower ones.
-        *line = (2..=window.max(2))
-            .rev()
-            .find_map(|w| {
-                fit_edge(
-                    frame,
-                    labels,
-                    guide,
-                    i,
-                    &g,
-                    w,
-                    margin,
-                    measure_blur,
-                    scratch,
-                )
-            })
-            .or_else(|| {
-                // A small face's edges lose most of their scanlines to the
-                // margin at both corners; retry them closer to the corners
-                // rather than fall back to the coarse polygon's line.
-                if !small || SMALL_FACE_MARGIN >= margin {
-                    return None;
-                }
+        *line = margins
+            .iter()
+            .find_map(|&m| {
                 (2..=window.max(2)).rev().find_map(|w| {
-                    fit_edge(
-                        frame,
-                        labels,
-                        guide,
-                        i,
-                        &g,
-                        w,
-                        SMALL_FACE_MARGIN,
-                        measure_blur,
-                        scratch,
-                    )
+                    fit_edge(frame, labels, guide, i, &g, w, m, measure_blur, scratch)
                 })
             })
             .map(|(l, b)| {
